@@ -1,0 +1,220 @@
+"""Discrete Kalman filter with a known control input: batched numpy, and a filterpy reference.
+
+All functions broadcast over leading axes: ``x`` (..., n), ``P`` (..., n, n); a single
+covariance (n, n) may serve a batch of states (N, n), since the covariance recursion does not
+depend on the data.
+
+Notes
+-----
+Predict with the applied control :math:`u_k` (zero-order hold over the step):
+
+.. math::
+
+    \\hat x^-_{k+1} = \\Phi \\hat x_k + \\Gamma u_k, \\qquad
+    P^-_{k+1} = \\Phi P_k \\Phi^T + Q_d .
+
+Update with :math:`y_{k+1} = H x_{k+1} + v`, :math:`v \\sim N(0, R)`:
+
+.. math::
+
+    S = H P^- H^T + R, \\quad K = P^- H^T S^{-1}, \\quad
+    \\hat x = \\hat x^- + K (y - H \\hat x^-),
+
+    P = (I - K H) P^- (I - K H)^T + K R K^T \\quad \\text{(Joseph form)} .
+
+The normalized innovation squared is :math:`\\nu^T S^{-1} \\nu`, χ²(2) when the filter is right.
+
+References
+----------
+``../shared/paper/MODEL.md``, "Measurements" (the paper estimates X with a discrete KF).
+R. E. Kalman, 1960; Bucy & Joseph, 1968 (the Joseph form).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+
+def _t(M: Array) -> Array:
+    return np.swapaxes(M, -1, -2)
+
+
+def symmetrize(P: Array) -> Array:
+    """(P + Pᵀ) / 2: removes the asymmetry that rounding adds at every step."""
+    return 0.5 * (P + _t(P))
+
+
+class Prediction(NamedTuple):
+    """Prior state and covariance."""
+
+    x: Array
+    P: Array
+
+
+class Update(NamedTuple):
+    """Posterior state and covariance, with the innovation statistics of the update."""
+
+    x: Array
+    """(..., n) posterior estimate."""
+    P: Array
+    """(..., n, n) posterior covariance."""
+    innovation: Array
+    """(..., m) ν = y − H x̂⁻."""
+    S: Array
+    """(..., m, m) innovation covariance."""
+    K: Array
+    """(..., n, m) gain."""
+    nis: Array
+    """(...,) νᵀ S⁻¹ ν."""
+
+
+def _matvec(M: Array, v: Array) -> Array:
+    # M v for M (..., n, p), v (..., p); einsum keeps each row's arithmetic independent of the
+    # batch size (BLAS matmul does not), so N filters equal N single filters bit for bit
+    return np.einsum("...ij,...j->...i", M, v)
+
+
+def predict_state(x: Array, u: Array, Phi: Array, Gamma: Array) -> Array:
+    """x̂⁻ = Φ x̂ + Γ u, for x (..., n), u (..., m); Φ and Γ both shared or both per row."""
+    # x̂⁻ = Φ x̂ + Γ u = [Φ | Γ] [x̂; u]
+    return _matvec(np.concatenate([Phi, Gamma], axis=-1), np.concatenate([x, u], axis=-1))
+
+
+def predict_covariance(P: Array, Phi: Array, Qd: Array) -> Array:
+    """P⁻ = Φ P Φᵀ + Q_d, symmetrized."""
+    # P⁻ = Φ P Φᵀ + Q_d
+    return symmetrize(Phi @ P @ _t(Phi) + Qd)
+
+
+def predict(x: Array, P: Array, u: Array, Phi: Array, Gamma: Array, Qd: Array) -> Prediction:
+    """Kalman predict with the known control u over one step."""
+    return Prediction(predict_state(x, u, Phi, Gamma), predict_covariance(P, Phi, Qd))
+
+
+class Gain(NamedTuple):
+    """Data-independent part of an update: S, K and the Joseph-form posterior P."""
+
+    P: Array
+    S: Array
+    K: Array
+
+
+def gain(P_prior: Array, H: Array, R: Array) -> Gain:
+    """S, K and the posterior covariance for prior P⁻ (no data needed)."""
+    PHt = P_prior @ _t(H)
+    # S = H P⁻ Hᵀ + R
+    S = symmetrize(H @ PHt + R)
+    # K = P⁻ Hᵀ S⁻¹, via solve (S Kᵀ = H P⁻), never inv
+    K = _t(np.linalg.solve(S, _t(PHt)))
+    n = P_prior.shape[-1]
+    IKH = np.eye(n) - K @ H
+    # P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ: Joseph form stays SPD under rounding
+    P = symmetrize(IKH @ P_prior @ _t(IKH) + K @ R @ _t(K))
+    return Gain(P=P, S=S, K=K)
+
+
+def innovation_stats(
+    y: Array, x_prior: Array, H: Array, S_inv: Array
+) -> tuple[Array, Array]:
+    """Innovation ν = y − H x̂⁻ and NIS = νᵀ S⁻¹ ν, for a precomputed S⁻¹."""
+    # ν = y − H x̂⁻
+    nu = y - _matvec(H, x_prior)
+    # NIS = νᵀ S⁻¹ ν
+    nis = np.einsum("...i,...i->...", nu, _matvec(S_inv, nu))
+    return nu, nis
+
+
+def correct_state(x_prior: Array, nu: Array, K: Array) -> Array:
+    """x̂ = x̂⁻ + K ν."""
+    return x_prior + _matvec(K, nu)
+
+
+def spd_inverse(S: Array) -> Array:
+    """S⁻¹ of a small SPD matrix via solve against I, symmetrized."""
+    return symmetrize(np.linalg.solve(S, np.broadcast_to(np.eye(S.shape[-1]), S.shape)))
+
+
+def update(x_prior: Array, P_prior: Array, y: Array, H: Array, R: Array) -> Update:
+    """Kalman update (Joseph form, symmetrized)."""
+    g = gain(P_prior, H, R)
+    nu, nis = innovation_stats(y, x_prior, H, spd_inverse(g.S))
+    return Update(x=correct_state(x_prior, nu, g.K), P=g.P, innovation=nu, S=g.S, K=g.K, nis=nis)
+
+
+class CovarianceSequence(NamedTuple):
+    """The filter's covariance recursion over an episode, computed once (data-independent)."""
+
+    P_post: Array
+    """(T + 1, n, n): P_0 = P0, then the posterior after each step's update."""
+    P_prior: Array
+    """(T, n, n) prior before step k's update."""
+    K: Array
+    """(T, n, m) gain of step k."""
+    S: Array
+    """(T, m, m) innovation covariance of step k."""
+    S_inv: Array
+    """(T, m, m) its inverse."""
+    sigma_post: Array
+    """(T + 1, n) √diag(P_post)."""
+
+
+def covariance_sequence(
+    P0: Array, Phi: Array, Qd: Array, H: Array, R: Array, time_invariant: bool = False
+) -> CovarianceSequence:
+    """Run P⁻ = Φ P Φᵀ + Q_d and the Joseph update over T steps.
+
+    Parameters
+    ----------
+    P0 : (n, n)
+    Phi, Qd : (T, n, n)
+    H : (T, m, n)
+    R : (m, m)
+    time_invariant : bool
+        If True, step 0's matrices are used for every step (faster, same result).
+    """
+    T, n = Phi.shape[0], Phi.shape[-1]
+    m = H.shape[-2]
+    P_post = np.empty((T + 1, n, n))
+    P_prior = np.empty((T, n, n))
+    K = np.empty((T, n, m))
+    S = np.empty((T, m, m))
+    P_post[0] = P0
+    for k in range(T):
+        j = 0 if time_invariant else k
+        P_prior[k] = predict_covariance(P_post[k], Phi[j], Qd[j])
+        g = gain(P_prior[k], H[j], R)
+        P_post[k + 1], K[k], S[k] = g.P, g.K, g.S
+    sigma = np.sqrt(np.einsum("tii->ti", P_post))
+    return CovarianceSequence(
+        P_post=P_post, P_prior=P_prior, K=K, S=S, S_inv=spd_inverse(S), sigma_post=sigma
+    )
+
+
+def make_filterpy(
+    x0: Array, P0: Array, Phi: Array, Gamma: Array, Qd: Array, H: Array, R: Array
+) -> KalmanFilter:
+    """A ``filterpy.kalman.KalmanFilter`` set up with the same model (reference oracle).
+
+    filterpy's update already uses the Joseph form; :func:`filterpy_step` adds the
+    symmetrization so both implementations agree to rounding.
+    """
+    n, m = Gamma.shape
+    kf = KalmanFilter(dim_x=n, dim_z=H.shape[0], dim_u=m)
+    kf.x = np.array(x0, dtype=float).reshape(n, 1)
+    kf.P = np.array(P0, dtype=float)
+    kf.F, kf.B, kf.Q, kf.H, kf.R = Phi.copy(), Gamma.copy(), Qd.copy(), H.copy(), R.copy()
+    return kf
+
+
+def filterpy_step(kf: KalmanFilter, u: Array, y: Array) -> None:
+    """One predict (with u) and update (with y) of a filterpy filter, P symmetrized."""
+    kf.predict(u=np.asarray(u, dtype=float).reshape(-1, 1))
+    kf.P = symmetrize(kf.P)
+    kf.update(np.asarray(y, dtype=float).reshape(-1, 1))
+    kf.P = symmetrize(kf.P)

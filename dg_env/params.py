@@ -1,0 +1,222 @@
+"""Frozen scenario parameters, in SI units.
+
+One dataclass per concern, composed into a :class:`Scenario`. Every field is SI (rad, rad/s,
+m/s, m/s², s); datasheet units (deg/h, arcmin, mg, deg) exist only in the YAML files under
+``configs/scenarios/`` and are converted once, at load, by :mod:`dg_env.config`. The YAML key,
+its unit factor and its allowed range are stated in each field's ``metadata`` so the loader and
+the documentation share one source.
+
+References
+----------
+``../shared/paper/MODEL.md``: legend of the paper's Fig. 4 and the values the paper leaves out.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+DEG = math.pi / 180.0
+"""One degree [rad]."""
+ARCMIN = DEG / 60.0
+"""One arc minute [rad]."""
+DEG_PER_H = DEG / 3600.0
+"""One degree per hour [rad/s]."""
+DEG_PER_S = DEG
+"""One degree per second [rad/s]."""
+DEG_PER_MIN = DEG / 60.0
+"""One degree per minute [rad/s]."""
+G0 = 9.80665
+"""Standard gravity g [m/s²] (also the unit behind ``mg``)."""
+MILLI_G = 1e-3 * G0
+"""One milli-g [m/s²]."""
+
+SystematicTruth = Literal["fixed", "prior"]
+
+
+def _f(
+    yaml_key: str,
+    scale: float = 1.0,
+    *,
+    default: Any = dataclasses.MISSING,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = True,
+    doc: str = "",
+) -> Any:
+    """A dataclass field carrying its YAML key, unit factor (YAML → SI) and allowed range."""
+    meta = {
+        "yaml": yaml_key,
+        "scale": scale,
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "hi_open": hi_open,
+        "doc": doc,
+    }
+    if default is dataclasses.MISSING:
+        return field(metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Vehicle trajectory: a straight run at constant speed, or a constant-rate turn."""
+
+    latitude_rad: float = _f(
+        "latitude_deg", DEG, default=60 * DEG, lo=-89.0, hi=89.0, lo_open=True, hi_open=True,
+        doc="latitude φ; |φ| < 89 deg since V_E / (R cos φ) blows up at the poles",
+    )
+    heading_rad: float = _f("heading_deg", DEG, default=45 * DEG, doc="true heading (course)")
+    speed_mps: float = _f("speed_mps", default=20.0, lo=0.0, hi_open=False, doc="ground speed")
+    turn_rate_radps: float = _f(
+        "turn_rate_dps", DEG_PER_S, default=0.0, doc="constant heading rate (0: straight run)"
+    )
+
+
+@dataclass(frozen=True)
+class ErrorSource:
+    """One instrument error: a systematic (constant) part plus a first-order Gauss-Markov part.
+
+    Units are those of the quantity: rad/s for a gyro drift, m/s² for the accelerometer. In
+    YAML the keys carry the datasheet unit of their section (``systematic_dph`` for a gyro,
+    ``systematic_mps2`` for the accelerometer).
+    """
+
+    systematic: float = _f(
+        "systematic_{u}", doc="systematic value (its truth if fixed; P0 = value²)"
+    )
+    random_rms: float = _f("random_rms_{u}", lo=0.0, hi_open=False, doc="stationary RMS σ")
+    random_mu_per_s: float = _f(
+        "random_mu_per_s", lo=0.0, lo_open=True, hi_open=False, doc="damping μ [1/s]"
+    )
+    systematic_truth: SystematicTruth = _f(
+        "systematic_truth", default="fixed",
+        doc="'fixed': truth equals the value every episode; 'prior': drawn from N(0, value²)",
+    )
+
+
+@dataclass(frozen=True)
+class Instrument:
+    """Gyro drifts about X and Z, accelerometer error, and the accelerometer signal noise."""
+
+    gyro_x: ErrorSource = field(metadata={"yaml": "gyro_x", "unit": ("dph", DEG_PER_H)})
+    gyro_z: ErrorSource = field(metadata={"yaml": "gyro_z", "unit": ("dph", DEG_PER_H)})
+    accelerometer: ErrorSource = field(metadata={"yaml": "accelerometer", "unit": ("mps2", 1.0)})
+    accel_noise_rms_mps2: float = _f(
+        "accel_noise_rms_mps2", lo=0.0, lo_open=True, hi_open=False,
+        doc="white noise of the accelerometer signal y1, RMS per sample",
+    )
+
+
+@dataclass(frozen=True)
+class Gnss:
+    """GNSS receiver velocity error."""
+
+    velocity_noise_rms_mps: float = _f(
+        "velocity_noise_rms_mps", default=0.1, lo=0.0, lo_open=True, hi_open=False,
+        doc="white noise of the GNSS north velocity (measurement y2), RMS per sample",
+    )
+
+
+@dataclass(frozen=True)
+class InitialErrors:
+    """Standard deviations of the initial tilt, heading and velocity errors.
+
+    The truth is drawn from N(0, σ²) each episode; the filter starts at x̂0 = 0 with these σ².
+    """
+
+    tilt_rad: float = _f("tilt_arcmin", ARCMIN, default=ARCMIN, lo=0.0, hi_open=False)
+    heading_rad: float = _f("heading_deg", DEG, default=DEG, lo=0.0, hi_open=False)
+    velocity_mps: float = _f("velocity_mps", default=0.03, lo=0.0, hi_open=False)
+
+
+@dataclass(frozen=True)
+class ControlLimits:
+    """Largest correction the torquers and the integrator can apply (action ±1 maps to these)."""
+
+    omega_x_radps: float = _f(
+        "omega_x_dps", DEG_PER_S, default=1.0 * DEG_PER_S, lo=0.0, lo_open=True, hi_open=False,
+        doc="X torquer rate ω_x^k limit",
+    )
+    omega_z_radps: float = _f(
+        "omega_z_dps", DEG_PER_S, default=1.0 * DEG_PER_S, lo=0.0, lo_open=True, hi_open=False,
+        doc="Z torquer rate ω_z^k limit",
+    )
+    accel_mps2: float = _f(
+        "accel_mps2", default=0.1, lo=0.0, lo_open=True, hi_open=False,
+        doc="integrator correction limit",
+    )
+
+
+@dataclass(frozen=True)
+class Reward:
+    """Weights of r = −[(γ/γ_ref)² + w_β (β/β_ref)² + w_u ‖a‖²] on the true errors."""
+
+    heading_ref_rad: float = _f(
+        "heading_ref_arcmin", ARCMIN, default=10 * ARCMIN, lo=0.0, lo_open=True, hi_open=False
+    )
+    tilt_ref_rad: float = _f(
+        "tilt_ref_arcmin", ARCMIN, default=10 * ARCMIN, lo=0.0, lo_open=True, hi_open=False
+    )
+    tilt_weight: float = _f("tilt_weight", default=1.0, lo=0.0, hi_open=False)
+    action_weight: float = _f("action_weight", default=0.01, lo=0.0, hi_open=False)
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Step, duration and divergence limit of an episode."""
+
+    dt_s: float = _f("dt_s", default=1.0, lo=0.0, lo_open=True, hi_open=False, doc="step h")
+    duration_s: float = _f("duration_s", default=300.0, lo=0.0, lo_open=True, hi_open=False)
+    divergence_limit_rad: float = _f(
+        "divergence_limit_deg", DEG, default=10 * DEG, lo=0.0, lo_open=True, hi_open=False,
+        doc="episode terminates when the true |γ| or |β| exceeds this",
+    )
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps h in the episode."""
+        return max(1, round(self.duration_s / self.dt_s))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete scenario: trajectory, instrument errors, GNSS, prior, limits, reward, episode."""
+
+    name: str
+    description: str
+    instrument: Instrument = field(metadata={"yaml": "instrument"})
+    vehicle: Vehicle = field(default_factory=Vehicle, metadata={"yaml": "vehicle"})
+    gnss: Gnss = field(default_factory=Gnss, metadata={"yaml": "gnss"})
+    initial: InitialErrors = field(
+        default_factory=InitialErrors, metadata={"yaml": "initial_errors"}
+    )
+    limits: ControlLimits = field(
+        default_factory=ControlLimits, metadata={"yaml": "control_limits"}
+    )
+    reward: Reward = field(default_factory=Reward, metadata={"yaml": "reward"})
+    episode: Episode = field(default_factory=Episode, metadata={"yaml": "episode"})
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps in an episode."""
+        return self.episode.n_steps
+
+    @property
+    def error_sources(self) -> tuple[ErrorSource, ErrorSource, ErrorSource]:
+        """The three error sources in state order: gyro X, gyro Z, accelerometer."""
+        ins = self.instrument
+        return (ins.gyro_x, ins.gyro_z, ins.accelerometer)
+
+    @property
+    def time_invariant(self) -> bool:
+        """True when the model matrices are the same at every step (no turn)."""
+        return self.vehicle.turn_rate_radps == 0.0
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with top-level sections replaced (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)

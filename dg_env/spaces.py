@@ -1,0 +1,72 @@
+"""Observation and action layouts: the one place that maps physical units to what a policy sees.
+
+Observation (float32, 25 entries)
+---------------------------------
+=======  =========================================  ==========================================
+index    quantity                                   scaling
+=======  =========================================  ==========================================
+0–8      filter estimate x̂ of the 9 states          β̂, γ̂ [arcmin]; δV̂_N [m/s];
+                                                    ω̂ drifts [deg/h]; δâ [mg]
+9–17     filter σ of the same states                log10 of σ in the units of 0–8
+18       north velocity V_N                         [m/s] / 10
+19       east velocity V_E                          [m/s] / 10
+20       latitude φ                                 [rad]
+21, 22   sin ψ, cos ψ of the heading                —
+23       GNSS available                             1.0 or 0.0
+24       elapsed fraction of the episode            k / T
+=======  =========================================  ==========================================
+
+Action (float32, 3 entries, each in [−1, 1])
+--------------------------------------------
+a = (a_x, a_z, a_v) ↦ u = (a_x ω_x,max, a_z ω_z,max, a_v a_max): the correction rates ω_x^k,
+ω_z^k [rad/s] and the integrator correction [m/s²], with the limits of the scenario's
+``control_limits`` section (:func:`action_to_control`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from dg_env.params import ARCMIN, DEG_PER_H, MILLI_G, ControlLimits
+
+OBS_STATE_SCALE = np.array(
+    [1 / ARCMIN, 1 / ARCMIN, 1.0] + [1 / DEG_PER_H] * 4 + [1 / MILLI_G] * 2
+)
+"""Multiply a state in SI by this to get observation units (arcmin, m/s, deg/h, mg)."""
+OBS_STATE_UNITS = ("arcmin", "arcmin", "m/s", "deg/h", "deg/h", "deg/h", "deg/h", "mg", "mg")
+OBS_ESTIMATE = slice(0, 9)
+OBS_LOG_SIGMA = slice(9, 18)
+OBS_CONTEXT = slice(18, 25)
+OBS_DIM = 25
+VELOCITY_OBS_SCALE = 0.1
+"""Velocities are observed in units of 10 m/s."""
+ACTION_DIM = 3
+
+
+def control_limits_vector(limits: ControlLimits) -> NDArray[np.float64]:
+    """(3,) largest |u|: ω_x^k [rad/s], ω_z^k [rad/s], integrator correction [m/s²]."""
+    return np.array([limits.omega_x_radps, limits.omega_z_radps, limits.accel_mps2])
+
+
+def action_to_control(action: ArrayLike, limits: ControlLimits) -> NDArray[np.float64]:
+    """Physical correction u = a ∘ u_max for an action a already clipped to [−1, 1].
+
+    Examples
+    --------
+    >>> from dg_env.params import ControlLimits, DEG
+    >>> u = action_to_control([1.0, -0.5, 0.0], ControlLimits())
+    >>> [round(float(v), 6) for v in u / [DEG, DEG, 1.0]]
+    [1.0, -0.5, 0.0]
+    """
+    return np.asarray(action, dtype=float) * control_limits_vector(limits)
+
+
+def control_to_action(control: ArrayLike, limits: ControlLimits) -> NDArray[np.float64]:
+    """Unclipped action a = u / u_max for a physical correction u (inverse of the above)."""
+    return np.asarray(control, dtype=float) / control_limits_vector(limits)
+
+
+def estimate_from_observation(obs: ArrayLike) -> NDArray[np.float64]:
+    """Filter estimate x̂ (..., 9) in SI units from observations (..., 25)."""
+    return np.asarray(obs, dtype=float)[..., OBS_ESTIMATE] / OBS_STATE_SCALE

@@ -1,0 +1,114 @@
+"""Truth simulation: initial error draws, propagation with process noise, and measurements.
+
+Randomness comes only from explicit ``numpy.random.Generator`` arguments. Each episode draws
+its initial state (9 standard normals) and then one block of standard normals for all its
+steps (11 a step: 9 process, 2 measurement) in one call per generator, so a batch of envs with
+per-env generators stays fast and each env's stream is independent of the batch it runs in.
+
+Notes
+-----
+.. math::
+
+    x_{k+1} = \\Phi x_k + \\Gamma u_k + L z_k, \\quad L L^T = Q_d, \\qquad
+    y_{k+1} = H_{k+1} x_{k+1} + \\operatorname{diag}(\\sigma_{y1}, \\sigma_{y2})\\, e_{k+1}
+
+with :math:`z_k, e_k` standard normal. Initial state: β, γ, δV_N ~ N(0, σ²) from the
+scenario's initial errors; a systematic state is its fixed value, or ~ N(0, value²) when the
+scenario draws it from the prior; a Gauss-Markov state ~ N(0, σ_i²), its stationary law.
+
+References
+----------
+``../shared/paper/MODEL.md``; issue #2, deliverable 4 (values the paper leaves out).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dg_env.model import N_MEASUREMENTS, N_STATES, RANDOM_STATES, SYSTEMATIC_STATES, S
+from dg_env.params import Scenario
+
+Array = NDArray[np.float64]
+NOISE_PER_STEP = N_STATES + N_MEASUREMENTS
+"""Standard normals drawn per step: 9 for the process, 2 for the measurements."""
+
+
+class InitialLaw(NamedTuple):
+    """Law of the true initial state, and the filter's prior."""
+
+    truth_mean: Array
+    """(9,) mean of x0 (fixed systematic values; zero elsewhere)."""
+    truth_std: Array
+    """(9,) standard deviation of x0 (zero for fixed systematic states)."""
+    x0_filter: Array
+    """(9,) filter's initial estimate x̂0 = 0."""
+    P0: Array
+    """(9, 9) filter's prior covariance, diagonal."""
+
+
+def initial_law(scenario: Scenario) -> InitialLaw:
+    """The truth's initial distribution and the filter's prior for a scenario.
+
+    P0 = diag(σβ², σγ², σV², s_x², σ1², s_z², σ2², s_a², σ3²), with s the systematic values.
+    """
+    ini = scenario.initial
+    prior_std = np.zeros(N_STATES)
+    prior_std[S.BETA] = ini.tilt_rad
+    prior_std[S.GAMMA] = ini.heading_rad
+    prior_std[S.DV_N] = ini.velocity_mps
+    truth_mean = np.zeros(N_STATES)
+    truth_std = prior_std.copy()
+    for src, s_idx, r_idx in zip(
+        scenario.error_sources, SYSTEMATIC_STATES, RANDOM_STATES, strict=True
+    ):
+        prior_std[s_idx] = abs(src.systematic)
+        prior_std[r_idx] = src.random_rms
+        truth_std[r_idx] = src.random_rms
+        if src.systematic_truth == "fixed":
+            truth_mean[s_idx] = src.systematic
+        else:
+            truth_std[s_idx] = abs(src.systematic)
+    return InitialLaw(
+        truth_mean=truth_mean,
+        truth_std=truth_std,
+        x0_filter=np.zeros(N_STATES),
+        P0=np.diag(prior_std**2),
+    )
+
+
+def draw_episode(
+    rng: np.random.Generator, law: InitialLaw, noise_out: Array
+) -> Array:
+    """Draw an episode: returns the initial truth (9,) and fills ``noise_out`` (T, 11).
+
+    Two calls of ``rng``: 9 standard normals for x0, then the whole episode's noise in place.
+    """
+    x0 = law.truth_mean + law.truth_std * rng.standard_normal(N_STATES)
+    rng.standard_normal(out=noise_out)
+    return x0
+
+
+def _matvec(M: Array, v: Array) -> Array:
+    # M v for M (..., n, p), v (..., p); einsum keeps each row's arithmetic independent of N
+    return np.einsum("...ij,...j->...i", M, v)
+
+
+def propagate(x: Array, u: Array, z: Array, Phi: Array, Gamma: Array, L: Array) -> Array:
+    """x_{k+1} = Φ x_k + Γ u_k + L z_k (row vectors, broadcast over leading axes).
+
+    Computed as one product [Φ | Γ | L] [x; u; z], a third of the cost of three products.
+    """
+    # x⁺ = Φ x + Γ u + L z = [Φ | Γ | L] [x; u; z]
+    # Φ, Γ, L are all one step's (n, ·) or all per env (N, n, ·)
+    M = np.concatenate([Phi, Gamma, L], axis=-1)
+    v = np.concatenate([x, u, z], axis=-1)
+    return _matvec(M, v)
+
+
+def measure(x: Array, e: Array, H: Array, R_sqrt: Array) -> Array:
+    """y = H x + diag(σ_y) e."""
+    # y = H x + v,  v = σ_y ∘ e
+    return _matvec(H, x) + R_sqrt * e
