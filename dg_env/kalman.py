@@ -32,13 +32,13 @@ R. E. Kalman, 1960; Bucy & Joseph, 1968 (the Joseph form).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 
 
 def _t(M: Array) -> Array:
@@ -119,15 +119,11 @@ def gain(P_prior: Array, H: Array, R: Array) -> Gain:
     return Gain(P=P, S=S, K=K)
 
 
-def innovation_stats(
-    y: Array, x_prior: Array, H: Array, S_inv: Array
-) -> tuple[Array, Array]:
+def innovation_stats(y: Array, x_prior: Array, H: Array, S_inv: Array) -> tuple[Array, Array]:
     """Innovation ν = y − H x̂⁻ and NIS = νᵀ S⁻¹ ν, for a precomputed S⁻¹."""
     # ν = y − H x̂⁻
     nu = y - _matvec(H, x_prior)
-    # NIS = νᵀ S⁻¹ ν
-    nis = np.einsum("...i,...i->...", nu, _matvec(S_inv, nu))
-    return nu, nis
+    return nu, nis(nu, S_inv)
 
 
 def correct_state(x_prior: Array, nu: Array, K: Array) -> Array:
@@ -145,6 +141,53 @@ def update(x_prior: Array, P_prior: Array, y: Array, H: Array, R: Array) -> Upda
     g = gain(P_prior, H, R)
     nu, nis = innovation_stats(y, x_prior, H, spd_inverse(g.S))
     return Update(x=correct_state(x_prior, nu, g.K), P=g.P, innovation=nu, S=g.S, K=g.K, nis=nis)
+
+
+def gain_form_matrix(Phi: Array, Gamma: Array, H: Array, K: Array) -> Array:
+    r"""The (…, n + m, n + p + m) matrix mapping [x̂_k; u_k; y_{k+1}] to [x̂_{k+1}; ν_{k+1}].
+
+    For a precomputed gain K the whole predict-update is one linear map.
+
+    Notes
+    -----
+    With :math:`\hat x^- = \Phi\hat x + \Gamma u` and :math:`\nu = y - H\hat x^-`,
+    :math:`\hat x^+ = \hat x^- + K\nu = (I - KH)\hat x^- + K y`, so
+
+    .. math::
+
+        \begin{bmatrix} \hat x_{k+1} \\ \nu_{k+1} \end{bmatrix} =
+        \begin{bmatrix} (I-KH)\Phi & (I-KH)\Gamma & K \\
+                         -H\Phi & -H\Gamma & I \end{bmatrix}
+        \begin{bmatrix} \hat x_k \\ u_k \\ y_{k+1} \end{bmatrix}.
+    """
+    n, m = Gamma.shape[-2:]
+    p = H.shape[-2]
+    batch = np.broadcast_shapes(Phi.shape[:-2], Gamma.shape[:-2], H.shape[:-2], K.shape[:-2])
+    F = np.zeros((*batch, n + p, n + m + p))
+    F[..., :n, :n] = Phi
+    F[..., :n, n : n + m] = Gamma
+    prior = F[..., :n, : n + m].copy()
+    # ν rows: −H [Φ | Γ] and I on y
+    F[..., n:, : n + m] = -(H @ prior)
+    F[..., n:, n + m :] = np.eye(p)
+    # x̂⁺ rows: (I − K H) [Φ | Γ] and K on y
+    F[..., :n, : n + m] = prior - K @ (H @ prior)
+    F[..., :n, n + m :] = K
+    return F
+
+
+def gain_form_step(x: Array, u: Array, y: Array, F: Array) -> tuple[Array, Array]:
+    """x̂_{k+1} and ν_{k+1} from x̂_k, u_k, y_{k+1} with :func:`gain_form_matrix` F."""
+    # [x̂⁺; ν] = F [x̂; u; y]
+    out = _matvec(F, np.concatenate([x, u, y], axis=-1))
+    n = x.shape[-1]
+    return out[..., :n], out[..., n:]
+
+
+def nis(nu: Array, S_inv: Array) -> Array:
+    """Normalized innovation squared νᵀ S⁻¹ ν."""
+    # NIS = νᵀ S⁻¹ ν
+    return np.einsum("...i,...ij,...j->...", nu, S_inv, nu)
 
 
 class CovarianceSequence(NamedTuple):

@@ -34,7 +34,8 @@ The paper's eq. (2) in vector form:
 with :math:`\\omega_\\eta = U\\cos\\varphi + V_E/R` and, nonzero entries only,
 :math:`A_{\\beta\\gamma} = -\\omega_\\eta`, :math:`A_{\\beta,\\delta V} = -1/R`,
 :math:`A_{\\beta,\\omega_x^s} = A_{\\beta,\\omega_x^r} = 1`,
-:math:`A_{\\gamma\\beta} = \\omega_\\eta`, :math:`A_{\\gamma,\\omega_z^s} = A_{\\gamma,\\omega_z^r} = 1`,
+:math:`A_{\\gamma\\beta} = \\omega_\\eta`,
+:math:`A_{\\gamma,\\omega_z^s} = A_{\\gamma,\\omega_z^r} = 1`,
 :math:`A_{\\delta V,\\beta} = g`, :math:`A_{\\delta V,\\delta a^s} = A_{\\delta V,\\delta a^r} = 1`,
 :math:`A_{ii} = -\\mu_i` for the three Gauss-Markov states, and
 :math:`G_{ii} = \\sqrt{2\\sigma_i^2\\mu_i}` for unit-intensity white noises :math:`w`.
@@ -84,7 +85,17 @@ class S(IntEnum):
 
 STATE_NAMES: tuple[str, ...] = tuple(s.name.lower() for s in S)
 """State names in state order: ``beta, gamma, dv_n, omega_x_s, …``."""
-STATE_SYMBOLS: tuple[str, ...] = ("β", "γ", "δV_N", "ω_x^s", "ω_x^r", "ω_z^s", "ω_z^r", "δa^s", "δa^r")
+STATE_SYMBOLS: tuple[str, ...] = (
+    "β",
+    "γ",
+    "δV_N",
+    "ω_x^s",
+    "ω_x^r",
+    "ω_z^s",
+    "ω_z^r",
+    "δa^s",
+    "δa^r",
+)
 """The paper's symbols in state order."""
 RANDOM_STATES = (S.OMEGA_X_R, S.OMEGA_Z_R, S.DA_R)
 """Gauss-Markov states, in the order of the error sources (gyro X, gyro Z, accelerometer)."""

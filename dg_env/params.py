@@ -67,7 +67,13 @@ class Vehicle:
     """Vehicle trajectory: a straight run at constant speed, or a constant-rate turn."""
 
     latitude_rad: float = _f(
-        "latitude_deg", DEG, default=60 * DEG, lo=-89.0, hi=89.0, lo_open=True, hi_open=True,
+        "latitude_deg",
+        DEG,
+        default=60 * DEG,
+        lo=-89.0,
+        hi=89.0,
+        lo_open=True,
+        hi_open=True,
         doc="latitude φ; |φ| < 89 deg since V_E / (R cos φ) blows up at the poles",
     )
     heading_rad: float = _f("heading_deg", DEG, default=45 * DEG, doc="true heading (course)")
@@ -94,7 +100,8 @@ class ErrorSource:
         "random_mu_per_s", lo=0.0, lo_open=True, hi_open=False, doc="damping μ [1/s]"
     )
     systematic_truth: SystematicTruth = _f(
-        "systematic_truth", default="fixed",
+        "systematic_truth",
+        default="fixed",
         doc="'fixed': truth equals the value every episode; 'prior': drawn from N(0, value²)",
     )
 
@@ -107,7 +114,10 @@ class Instrument:
     gyro_z: ErrorSource = field(metadata={"yaml": "gyro_z", "unit": ("dph", DEG_PER_H)})
     accelerometer: ErrorSource = field(metadata={"yaml": "accelerometer", "unit": ("mps2", 1.0)})
     accel_noise_rms_mps2: float = _f(
-        "accel_noise_rms_mps2", lo=0.0, lo_open=True, hi_open=False,
+        "accel_noise_rms_mps2",
+        lo=0.0,
+        lo_open=True,
+        hi_open=False,
         doc="white noise of the accelerometer signal y1, RMS per sample",
     )
 
@@ -117,7 +127,11 @@ class Gnss:
     """GNSS receiver velocity error."""
 
     velocity_noise_rms_mps: float = _f(
-        "velocity_noise_rms_mps", default=0.1, lo=0.0, lo_open=True, hi_open=False,
+        "velocity_noise_rms_mps",
+        default=0.1,
+        lo=0.0,
+        lo_open=True,
+        hi_open=False,
         doc="white noise of the GNSS north velocity (measurement y2), RMS per sample",
     )
 
@@ -139,15 +153,29 @@ class ControlLimits:
     """Largest correction the torquers and the integrator can apply (action ±1 maps to these)."""
 
     omega_x_radps: float = _f(
-        "omega_x_dps", DEG_PER_S, default=1.0 * DEG_PER_S, lo=0.0, lo_open=True, hi_open=False,
+        "omega_x_dps",
+        DEG_PER_S,
+        default=1.0 * DEG_PER_S,
+        lo=0.0,
+        lo_open=True,
+        hi_open=False,
         doc="X torquer rate ω_x^k limit",
     )
     omega_z_radps: float = _f(
-        "omega_z_dps", DEG_PER_S, default=1.0 * DEG_PER_S, lo=0.0, lo_open=True, hi_open=False,
+        "omega_z_dps",
+        DEG_PER_S,
+        default=1.0 * DEG_PER_S,
+        lo=0.0,
+        lo_open=True,
+        hi_open=False,
         doc="Z torquer rate ω_z^k limit",
     )
     accel_mps2: float = _f(
-        "accel_mps2", default=0.1, lo=0.0, lo_open=True, hi_open=False,
+        "accel_mps2",
+        default=0.1,
+        lo=0.0,
+        lo_open=True,
+        hi_open=False,
         doc="integrator correction limit",
     )
 
@@ -173,7 +201,12 @@ class Episode:
     dt_s: float = _f("dt_s", default=1.0, lo=0.0, lo_open=True, hi_open=False, doc="step h")
     duration_s: float = _f("duration_s", default=300.0, lo=0.0, lo_open=True, hi_open=False)
     divergence_limit_rad: float = _f(
-        "divergence_limit_deg", DEG, default=10 * DEG, lo=0.0, lo_open=True, hi_open=False,
+        "divergence_limit_deg",
+        DEG,
+        default=10 * DEG,
+        lo=0.0,
+        lo_open=True,
+        hi_open=False,
         doc="episode terminates when the true |γ| or |β| exceeds this",
     )
 

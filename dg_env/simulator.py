@@ -28,11 +28,13 @@ from numpy.typing import NDArray
 from dg_env import kalman, truth
 from dg_env.discretize import ModelSequence, model_sequence
 from dg_env.model import S
-from dg_env.params import Scenario
+from dg_env.params import ARCMIN, Scenario
 from dg_env.spaces import (
+    ESTIMATE_BOUND,
     OBS_DIM,
     OBS_STATE_SCALE,
     VELOCITY_OBS_SCALE,
+    control_limits_vector,
 )
 
 Array = NDArray[np.float64]
@@ -48,6 +50,16 @@ class ScenarioCore(NamedTuple):
     static_obs: NDArray[np.float32]
     """(T + 1, 16) observation entries 9–24 at each step (log σ and context)."""
     n_steps: int
+    truth_M: Array
+    """(T or 1, 11, 23) :func:`dg_env.truth.step_matrix` of each step (1 if time-invariant)."""
+    filter_F: Array
+    """(T, 11, 14) :func:`dg_env.kalman.gain_form_matrix` of each step."""
+    u_max: Array
+    """(3,) correction limits: action ±1 ↦ ±u_max."""
+    state_cost: Array
+    """(2,) weights of β², γ² in the cost: w_β/β_ref², 1/γ_ref²."""
+    sigma_info: Array
+    """(T + 1, 2) filter σ of β and γ [arcmin] at each step (for ``info``)."""
 
 
 @functools.lru_cache(maxsize=64)
@@ -70,8 +82,30 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
     static[:, 14] = 1.0  # GNSS available at every step in these scenarios
     static[:, 15] = np.arange(T + 1) / T
     static32 = static.astype(np.float32)
-    static32.setflags(write=False)
-    return ScenarioCore(scenario, model, law, cov, static32, T)
+    n_mat = 1 if model.time_invariant else T
+    truth_M = truth.step_matrix(
+        model.Phi[:n_mat], model.Gamma[:n_mat], model.L[:n_mat], model.H[:n_mat], model.R_sqrt
+    )
+    filter_F = kalman.gain_form_matrix(model.Phi, model.Gamma, model.H, cov.K)
+    rw = scenario.reward
+    state_cost = np.array([rw.tilt_weight / rw.tilt_ref_rad**2, 1.0 / rw.heading_ref_rad**2])
+    sigma_info = cov.sigma_post[:, : S.GAMMA + 1] / ARCMIN
+    arrays = (static32, truth_M, filter_F, state_cost, sigma_info)
+    for a in arrays:
+        a.setflags(write=False)
+    return ScenarioCore(
+        scenario=scenario,
+        model=model,
+        law=law,
+        cov=cov,
+        static_obs=static32,
+        n_steps=T,
+        truth_M=truth_M,
+        filter_F=filter_F,
+        u_max=control_limits_vector(scenario.limits),
+        state_cost=state_cost,
+        sigma_info=sigma_info,
+    )
 
 
 class BatchState(NamedTuple):
@@ -117,61 +151,46 @@ def reset_batch(
             x_hat=np.empty((N, 9)),
             noise=np.empty((N, T, truth.NOISE_PER_STEP)),
         )
+    if which is None:
         which = np.ones(N, dtype=bool)
-    assert which is not None
     for i in np.flatnonzero(which):
-        state.x[i] = truth.draw_episode(rngs[i], core.law, state.noise[i])
+        state.x[i] = truth.draw_episode(rngs[int(i)], core.law, state.noise[i])
     state.x_hat[which] = core.law.x0_filter
     state.k[which] = 0
     return state
 
 
-def _at_step(a: Array, k: NDArray[np.int64], shared_k: int | None, invariant: bool) -> Array:
-    """Matrices of step k: one shared (T-invariant model, or all envs at one k) or per env."""
-    if invariant:
-        return a[0]
-    if shared_k is not None:
-        return a[shared_k]
-    return a[k]
-
-
 def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchState, StepResult]:
     """Advance every env one step under corrections ``u`` (N, 3) [SI]; updates ``state`` in place.
 
-    The caller must not step an env whose k has reached T (its episode is over).
+    The caller must not step an env whose k has reached T (its episode is over). When all envs
+    are at the same step (the usual case) they share that step's matrices; otherwise each env
+    gathers its own, with the same arithmetic per row.
     """
-    m = core.model
     k = state.k
     k0 = int(k[0])
-    shared_k = k0 if bool(np.all(k == k0)) else None
-    inv = m.time_invariant
-    Phi = _at_step(m.Phi, k, shared_k, inv)
-    Gamma = _at_step(m.Gamma, k, shared_k, inv)
-    L = _at_step(m.L, k, shared_k, inv)
-    H = _at_step(m.H, k, shared_k, inv)
-    K = _at_step(core.cov.K, k, shared_k, False)
-    S_inv = _at_step(core.cov.S_inv, k, shared_k, False)
-    if shared_k is not None:
+    if len(k) == 1 or bool((k == k0).all()):
+        sel: int | NDArray[np.int64] = k0
         z = state.noise[:, k0]
     else:
+        sel = k
         z = state.noise[np.arange(len(k)), k]
-    # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e
-    x_next = truth.propagate(state.x, u, z[:, :9], Phi, Gamma, L)
-    y = truth.measure(x_next, z[:, 9:], H, m.R_sqrt)
-    # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻;  x̂ = x̂⁻ + K ν
-    x_prior = kalman.predict_state(state.x_hat, u, Phi, Gamma)
-    nu, nis = kalman.innovation_stats(y, x_prior, H, S_inv)
-    x_post = kalman.correct_state(x_prior, nu, K)
+    M = core.truth_M[0 if core.model.time_invariant else sel]
+    # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e  (one product, truth.step_matrix)
+    x_next, y = truth.propagate_and_measure(state.x, u, z, M)
+    # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻;  x̂ = x̂⁻ + K ν  (kalman.gain_form_matrix)
+    x_post, nu = kalman.gain_form_step(state.x_hat, u, y, core.filter_F[sel])
     state.x[:] = x_next
     state.x_hat[:] = x_post
     state.k[:] += 1
-    return state, StepResult(y=y, innovation=nu, nis=nis)
+    return state, StepResult(y=y, innovation=nu, nis=kalman.nis(nu, core.cov.S_inv[sel]))
 
 
 def observe(core: ScenarioCore, state: BatchState) -> NDArray[np.float32]:
     """Observations (N, 25) float32: scaled estimates, then log σ and context at step k."""
     obs = np.empty((len(state.k), OBS_DIM), dtype=np.float32)
-    obs[:, :9] = state.x_hat * OBS_STATE_SCALE
+    est = np.multiply(state.x_hat, OBS_STATE_SCALE, out=obs[:, :9], casting="same_kind")
+    np.minimum(np.maximum(est, -ESTIMATE_BOUND, out=est), ESTIMATE_BOUND, out=est)
     obs[:, 9:] = core.static_obs[state.k]
     return obs
 
@@ -185,19 +204,19 @@ class RewardTerms(NamedTuple):
     reward: Array
 
 
-def reward_terms(scenario: Scenario, x: Array, action: Array) -> RewardTerms:
+def reward_terms(core: ScenarioCore, x: Array, action: Array) -> RewardTerms:
     """The quadratic cost on the true errors ``x`` (N, 9) and clipped actions (N, 3)."""
-    rw = scenario.reward
-    # (γ/γ_ref)²
-    heading = (x[:, S.GAMMA] / rw.heading_ref_rad) ** 2
-    # w_β (β/β_ref)²
-    tilt = rw.tilt_weight * (x[:, S.BETA] / rw.tilt_ref_rad) ** 2
+    # [w_β (β/β_ref)², (γ/γ_ref)²]
+    beta_gamma = x[:, S.BETA : S.GAMMA + 1]
+    cost = beta_gamma * beta_gamma * core.state_cost
     # w_u ‖a‖²
-    act = rw.action_weight * np.einsum("ni,ni->n", action, action)
+    act = core.scenario.reward.action_weight * (action * action).sum(axis=-1)
+    tilt, heading = cost[:, 0], cost[:, 1]
     return RewardTerms(heading, tilt, act, -(heading + tilt + act))
 
 
-def diverged(scenario: Scenario, x: Array) -> NDArray[np.bool_]:
+def diverged(core: ScenarioCore, x: Array) -> NDArray[np.bool_]:
     """(N,) True where the true |γ| or |β| exceeds the scenario's divergence limit."""
-    lim = scenario.episode.divergence_limit_rad
-    return (np.abs(x[:, S.GAMMA]) > lim) | (np.abs(x[:, S.BETA]) > lim)
+    return np.abs(x[:, S.BETA : S.GAMMA + 1]).max(axis=-1) > (
+        core.scenario.episode.divergence_limit_rad
+    )

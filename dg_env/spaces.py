@@ -6,7 +6,8 @@ Observation (float32, 25 entries)
 index    quantity                                   scaling
 =======  =========================================  ==========================================
 0–8      filter estimate x̂ of the 9 states          β̂, γ̂ [arcmin]; δV̂_N [m/s];
-                                                    ω̂ drifts [deg/h]; δâ [mg]
+                                                    ω̂ drifts [deg/h]; δâ [mg];
+                                                    clipped to ±1e4
 9–17     filter σ of the same states                log10 of σ in the units of 0–8
 18       north velocity V_N                         [m/s] / 10
 19       east velocity V_E                          [m/s] / 10
@@ -30,9 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from dg_env.params import ARCMIN, DEG_PER_H, MILLI_G, ControlLimits
 
-OBS_STATE_SCALE = np.array(
-    [1 / ARCMIN, 1 / ARCMIN, 1.0] + [1 / DEG_PER_H] * 4 + [1 / MILLI_G] * 2
-)
+OBS_STATE_SCALE = np.array([1 / ARCMIN, 1 / ARCMIN, 1.0] + [1 / DEG_PER_H] * 4 + [1 / MILLI_G] * 2)
 """Multiply a state in SI by this to get observation units (arcmin, m/s, deg/h, mg)."""
 OBS_STATE_UNITS = ("arcmin", "arcmin", "m/s", "deg/h", "deg/h", "deg/h", "deg/h", "mg", "mg")
 OBS_ESTIMATE = slice(0, 9)
@@ -42,6 +41,13 @@ OBS_DIM = 25
 VELOCITY_OBS_SCALE = 0.1
 """Velocities are observed in units of 10 m/s."""
 ACTION_DIM = 3
+ESTIMATE_BOUND = 1e4
+"""Estimates are clipped to ±this (in observation units) so the Box is finite; a true error
+past the divergence limit (10 deg = 600 arcmin by default) ends the episode long before."""
+OBS_LOW = np.array([-ESTIMATE_BOUND] * 9 + [-20.0] * 9 + [-100.0, -100.0, -1.6, -1, -1, 0, 0])
+"""Lower bounds of the observation Box (log σ ≥ −20, |V| ≤ 1000 m/s, |φ| < 1.6 rad)."""
+OBS_HIGH = -OBS_LOW
+OBS_HIGH[-2:] = 1.0
 
 
 def control_limits_vector(limits: ControlLimits) -> NDArray[np.float64]:

@@ -79,9 +79,7 @@ def initial_law(scenario: Scenario) -> InitialLaw:
     )
 
 
-def draw_episode(
-    rng: np.random.Generator, law: InitialLaw, noise_out: Array
-) -> Array:
+def draw_episode(rng: np.random.Generator, law: InitialLaw, noise_out: Array) -> Array:
     """Draw an episode: returns the initial truth (9,) and fills ``noise_out`` (T, 11).
 
     Two calls of ``rng``: 9 standard normals for x0, then the whole episode's noise in place.
@@ -91,24 +89,40 @@ def draw_episode(
     return x0
 
 
-def _matvec(M: Array, v: Array) -> Array:
-    # M v for M (..., n, p), v (..., p); einsum keeps each row's arithmetic independent of N
-    return np.einsum("...ij,...j->...i", M, v)
+def step_matrix(Phi: Array, Gamma: Array, L: Array, H: Array, R_sqrt: Array) -> Array:
+    r"""The (…, 11, 23) matrix that maps [x_k; u_k; z_k; e_{k+1}] to [x_{k+1}; y_{k+1}].
 
+    Notes
+    -----
+    .. math::
 
-def propagate(x: Array, u: Array, z: Array, Phi: Array, Gamma: Array, L: Array) -> Array:
-    """x_{k+1} = Φ x_k + Γ u_k + L z_k (row vectors, broadcast over leading axes).
+        \begin{bmatrix} x_{k+1} \\ y_{k+1} \end{bmatrix} =
+        \begin{bmatrix} \Phi & \Gamma & L & 0 \\
+                         H\Phi & H\Gamma & H L & \operatorname{diag}\sigma_y \end{bmatrix}
+        \begin{bmatrix} x_k \\ u_k \\ z_k \\ e_{k+1} \end{bmatrix}
 
-    Computed as one product [Φ | Γ | L] [x; u; z], a third of the cost of three products.
+    one product per step instead of four (the truth propagation and its measurement).
     """
-    # x⁺ = Φ x + Γ u + L z = [Φ | Γ | L] [x; u; z]
-    # Φ, Γ, L are all one step's (n, ·) or all per env (N, n, ·)
-    M = np.concatenate([Phi, Gamma, L], axis=-1)
-    v = np.concatenate([x, u, z], axis=-1)
-    return _matvec(M, v)
+    n, m = Gamma.shape[-2:]
+    p = H.shape[-2]
+    batch = np.broadcast_shapes(Phi.shape[:-2], Gamma.shape[:-2], L.shape[:-2], H.shape[:-2])
+    M = np.zeros((*batch, n + p, n + m + n + p))
+    # x⁺ = Φ x + Γ u + L z
+    M[..., :n, :n] = Phi
+    M[..., :n, n : n + m] = Gamma
+    M[..., :n, n + m : 2 * n + m] = L
+    # y = H x⁺ + σ_y ∘ e = HΦ x + HΓ u + HL z + σ_y ∘ e
+    M[..., n:, : 2 * n + m] = H @ M[..., :n, : 2 * n + m]
+    M[..., n:, 2 * n + m :] = np.diag(R_sqrt)
+    return M
 
 
-def measure(x: Array, e: Array, H: Array, R_sqrt: Array) -> Array:
-    """y = H x + diag(σ_y) e."""
-    # y = H x + v,  v = σ_y ∘ e
-    return _matvec(H, x) + R_sqrt * e
+def propagate_and_measure(x: Array, u: Array, noise: Array, M: Array) -> tuple[Array, Array]:
+    """x_{k+1} (N, 9) and y_{k+1} (N, 2) from x_k, u_k and the step's 11 standard normals.
+
+    ``M`` is :func:`step_matrix` of the step. ``einsum`` keeps each row's arithmetic independent
+    of the batch size (BLAS ``matmul`` picks kernels by size), so N envs equal N single envs.
+    """
+    # [x⁺; y] = M [x; u; z; e]
+    out = np.einsum("...ij,...j->...i", M, np.concatenate([x, u, noise], axis=-1))
+    return out[..., :N_STATES], out[..., N_STATES:]

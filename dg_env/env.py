@@ -1,0 +1,182 @@
+"""``DirectionalGyro-v0``: learned correction control of a GNSS-corrected directional gyro."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from dg_env.config import load_scenario
+from dg_env.params import Scenario
+from dg_env.simulator import BatchState, observe, reset_batch, scenario_core
+from dg_env.spaces import ACTION_DIM, OBS_HIGH, OBS_LOW
+from dg_env.transition import check_action, single_info, transition
+
+
+def observation_space() -> spaces.Box:
+    """Box (25,) float32 with finite bounds: see the table in :class:`DirectionalGyroEnv`."""
+    return spaces.Box(OBS_LOW.astype(np.float32), OBS_HIGH.astype(np.float32), dtype=np.float32)
+
+
+def action_space() -> spaces.Box:
+    """Box(−1, 1, (3,), float32)."""
+    return spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
+
+
+class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
+    """Correction control of a directional gyro whose heading error a Kalman filter estimates.
+
+    ## Description
+
+    A directional gyro's spin axis is kept level by an accelerometer and an integrator;
+    comparing the integrated velocity with a GNSS receiver's north velocity makes the heading
+    error γ observable through the east velocity. A 9-state Kalman filter estimates the tilt β,
+    γ, the velocity error δV_N and the gyro and accelerometer errors (the paper in
+    ``../shared/paper/``, eq. 2). Each step the agent sets the correction rates of the torquers
+    and the integrator correction; the truth then propagates one step h (exact
+    discretization), the accelerometer and the GNSS give measurements, and the filter predicts
+    with the applied correction and updates. The agent sees the filter, never the truth.
+
+    ## Action Space
+
+    ``Box(-1, 1, (3,), float32)``; values outside are clipped (and counted in ``info``), NaN or
+    inf raise ``ValueError``. Mapped by :func:`dg_env.spaces.action_to_control`:
+
+    | index | quantity                          | unit  | scaling                       |
+    |-------|-----------------------------------|-------|-------------------------------|
+    | 0     | X correction rate ω_x^k (on β̇)    | rad/s | a · ``control_limits.omega_x``|
+    | 1     | Z correction rate ω_z^k (on γ̇)    | rad/s | a · ``control_limits.omega_z``|
+    | 2     | integrator correction (on δV̇_N)  | m/s²  | a · ``control_limits.accel``  |
+
+    ## Observation Space
+
+    ``Box((25,), float32)`` with the finite bounds of :data:`dg_env.spaces.OBS_LOW`/``OBS_HIGH``
+    (estimates clipped to ±1e4):
+
+    | index | quantity                                  | scaling                             |
+    |-------|-------------------------------------------|-------------------------------------|
+    | 0–1   | filter estimate of β, γ                   | arcmin                              |
+    | 2     | filter estimate of δV_N                   | m/s                                 |
+    | 3–6   | filter estimate of ω_x^s, ω_x^r, ω_z^s, ω_z^r | deg/h                           |
+    | 7–8   | filter estimate of δa^s, δa^r             | mg                                  |
+    | 9–17  | filter σ of the same states               | log10(σ in the units of 0–8)        |
+    | 18    | north velocity V_N                        | m/s ÷ 10                            |
+    | 19    | east velocity V_E                         | m/s ÷ 10                            |
+    | 20    | latitude φ                                | rad                                 |
+    | 21–22 | sin ψ, cos ψ of the heading               | —                                   |
+    | 23    | GNSS available                            | 1 or 0                              |
+    | 24    | elapsed fraction of the episode           | k / T                               |
+
+    ## Rewards
+
+    r = −[(γ/γ_ref)² + w_β (β/β_ref)² + w_u ‖a‖²] on the true γ, β after the step and the
+    clipped action a, with γ_ref = β_ref = 10 arcmin, w_β = 1, w_u = 0.01 by default (the
+    scenario's ``reward`` section). It is the quadratic cost the ``lqg`` agent minimizes.
+
+    ## Starting State
+
+    β, γ, δV_N ~ N(0, σ²) (σ = 1 arcmin, 1 deg, 0.03 m/s by default); systematic drifts and the
+    accelerometer bias are fixed at the scenario's values (``paper``) or drawn from the filter's
+    prior (``nominal``); the Gauss-Markov errors start from their stationary law. The filter
+    starts at x̂ = 0 with its prior P0.
+
+    ## Episode End
+
+    Truncated after ``duration_s / dt_s`` steps (300 by default) by ``TimeLimit``; the raw env
+    also reports ``truncated`` at that step, its horizon. Terminated when the true |γ| or |β|
+    exceeds ``episode.divergence_limit_deg`` (10 deg).
+
+    ## Arguments
+
+    - ``scenario``: a bundled name (``paper``, ``nominal``, ``paper-heading-1deg``, …), a
+      path to a YAML file, or a :class:`dg_env.params.Scenario`.
+    - ``render_mode``: ``None``, ``"rgb_array"`` (a figure of the episode so far) or ``"ansi"``.
+
+    ``info`` holds the true errors (``true_state`` in SI, ``gamma_arcmin``, ``beta_arcmin``,
+    ``dv_n_mps``), the filter's σ, ``nis`` and ``innovation``, the applied ``control``, the
+    clipped-entry counts (``n_clipped`` this step, ``n_clipped_total`` this episode) and each
+    reward term (``cost_heading``, ``cost_tilt``, ``cost_action``).
+
+    ## Version History
+
+    - v0: initial release (the paper's model, exact discretization, Kalman filter).
+
+    ## Example
+
+    >>> import gymnasium as gym
+    >>> import dg_env
+    >>> env = gym.make("DirectionalGyro-v0", scenario="paper")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, obs.dtype
+    ((25,), dtype('float32'))
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    >>> isinstance(reward, float), terminated, truncated
+    (True, False, False)
+    """
+
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 30}
+
+    def __init__(
+        self, scenario: str | Path | Scenario = "paper", render_mode: str | None = None
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.scenario = load_scenario(scenario)
+        self._core = scenario_core(self.scenario)
+        self.render_mode = render_mode
+        self.observation_space = observation_space()
+        self.action_space = action_space()
+        self._state: BatchState | None = None
+        self._clipped_total = 0
+        self._history: list[dict[str, Any]] = []
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        # the single env is the batch of one; its buffers are reused across episodes
+        self._state = reset_batch(self._core, [self.np_random], self._state)
+        self._clipped_total = 0
+        info = single_info(self._core, self._state, None)
+        self._history = [info] if self.render_mode is not None else []
+        return observe(self._core, self._state)[0], info
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        if int(self._state.k[0]) >= self._core.n_steps:
+            raise RuntimeError(
+                f"episode is over (its {self._core.n_steps} steps are done): call reset()"
+            )
+        tr = transition(self._core, self._state, check_action(action, 1))
+        self._clipped_total += int(tr.n_clipped[0])
+        info = single_info(self._core, self._state, tr)
+        info["n_clipped_total"] = self._clipped_total
+        if self.render_mode is not None:
+            self._history.append(info)
+        return (
+            tr.obs[0],
+            float(tr.reward[0]),
+            bool(tr.terminated[0]),
+            bool(tr.truncated[0]),
+            info,
+        )
+
+    def render(self) -> Any:
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode to make")
+            return None
+        if self._state is None:
+            raise RuntimeError("call reset() before render()")
+        from dg_env import render
+
+        if self.render_mode == "ansi":
+            return render.status_line(self._history[-1], self._core.n_steps)
+        return render.episode_figure(self._history, self.scenario)

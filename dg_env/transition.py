@@ -1,0 +1,154 @@
+"""One env transition for a batch: action checks, clipping, the step, reward and episode end.
+
+The single env (a batch of one) and the native vector env both call :func:`transition`, so
+the action → correction → truth → measurement → filter → observation → reward chain exists
+once.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dg_env.model import S
+from dg_env.params import ARCMIN
+from dg_env.simulator import (
+    BatchState,
+    RewardTerms,
+    ScenarioCore,
+    StepResult,
+    diverged,
+    observe,
+    reward_terms,
+    step_batch,
+)
+from dg_env.spaces import ACTION_DIM
+
+Array = NDArray[np.float64]
+
+
+def check_action(action: Any, n_envs: int) -> Array:
+    """The action as a float64 (N, 3) array; raises ValueError for a wrong shape, NaN or inf.
+
+    A single env passes shape (3,); a vector env (N, 3).
+    """
+    a = np.asarray(action, dtype=np.float64)
+    expected = (ACTION_DIM,) if n_envs == 1 and a.ndim == 1 else (n_envs, ACTION_DIM)
+    if a.shape != expected:
+        raise ValueError(f"action must have shape {expected}, got {a.shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        where = [tuple(int(i) for i in idx) for idx in np.argwhere(bad)]
+        raise ValueError(
+            f"action has non-finite entries at index {where[:8]}: {a[bad][:8].tolist()} "
+            "(actions must be finite; values outside [-1, 1] are clipped)"
+        )
+    return a.reshape(n_envs, ACTION_DIM)
+
+
+class Transition(NamedTuple):
+    """Batched result of one env step (every array has leading axis N)."""
+
+    obs: NDArray[np.float32]
+    reward: Array
+    terminated: NDArray[np.bool_]
+    truncated: NDArray[np.bool_]
+    action: Array
+    """(N, 3) clipped action."""
+    n_clipped: NDArray[np.int64]
+    """(N,) action entries clipped this step."""
+    control: Array
+    """(N, 3) applied corrections [rad/s, rad/s, m/s²]."""
+    terms: RewardTerms
+    result: StepResult
+
+
+def transition(core: ScenarioCore, state: BatchState, raw_action: Array) -> Transition:
+    """Clip, map to corrections, step truth and filter, then reward and episode end."""
+    a = np.minimum(np.maximum(raw_action, -1.0), 1.0)
+    n_clipped = (a != raw_action).sum(axis=-1)
+    # u = a ∘ u_max (dg_env.spaces.action_to_control)
+    u = a * core.u_max
+    state, result = step_batch(core, state, u)
+    terms = reward_terms(core, state.x, a)
+    terminated = diverged(core, state.x)
+    truncated = (state.k >= core.n_steps) & ~terminated
+    return Transition(
+        obs=observe(core, state),
+        reward=terms.reward,
+        terminated=terminated,
+        truncated=truncated,
+        action=a,
+        n_clipped=n_clipped,
+        control=u,
+        terms=terms,
+        result=result,
+    )
+
+
+SCALAR_INFO = (
+    "beta_arcmin",
+    "gamma_arcmin",
+    "dv_n_mps",
+    "sigma_beta_arcmin",
+    "sigma_gamma_arcmin",
+    "step",
+)
+"""Scalar info keys present after reset and after every step."""
+STEP_SCALAR_INFO = ("nis", "n_clipped", "cost_heading", "cost_tilt", "cost_action")
+"""Scalar info keys present after a step only."""
+_INFO_SCALE = np.array([1 / ARCMIN, 1 / ARCMIN, 1.0])
+
+
+def _scalar_table(
+    core: ScenarioCore, state: BatchState, tr: Transition | None
+) -> tuple[tuple[str, ...], Array]:
+    # one (N, n_keys) table of the scalar diagnostics, so that unbatching is one tolist()
+    keys = SCALAR_INFO if tr is None else SCALAR_INFO + STEP_SCALAR_INFO
+    table = np.empty((len(state.k), len(keys)))
+    # β, γ [arcmin], δV_N [m/s]: the first three states
+    np.multiply(state.x[:, : S.DV_N + 1], _INFO_SCALE, out=table[:, 0:3])
+    table[:, 3:5] = core.sigma_info[state.k]
+    table[:, 5] = state.k
+    if tr is not None:
+        t = tr.terms
+        table[:, 6] = tr.result.nis
+        table[:, 7] = tr.n_clipped
+        table[:, 8] = t.heading
+        table[:, 9] = t.tilt
+        table[:, 10] = t.action
+    return keys, table
+
+
+def _vector_info(state: BatchState, tr: Transition | None) -> dict[str, Array]:
+    info = {"true_state": state.x.copy()}
+    if tr is not None:
+        info.update(innovation=tr.result.innovation, control=tr.control)
+    return info
+
+
+def batch_info(core: ScenarioCore, state: BatchState, tr: Transition | None) -> dict[str, Any]:
+    """Per-step diagnostics as arrays (N, …): true errors, filter σ, innovation, corrections.
+
+    The true error state is here and never in the observation.
+    """
+    keys, table = _scalar_table(core, state, tr)
+    info: dict[str, Any] = {key: table[:, j] for j, key in enumerate(keys)}
+    info["step"] = state.k.copy()
+    if tr is not None:
+        info["n_clipped"] = tr.n_clipped
+    info.update(_vector_info(state, tr))
+    return info
+
+
+def single_info(core: ScenarioCore, state: BatchState, tr: Transition | None) -> dict[str, Any]:
+    """:func:`batch_info` of a batch of one, as Python floats/ints and (n,) arrays."""
+    keys, table = _scalar_table(core, state, tr)
+    info: dict[str, Any] = dict(zip(keys, table[0].tolist(), strict=True))
+    info["step"] = int(info["step"])
+    if tr is not None:
+        info["n_clipped"] = int(info["n_clipped"])
+    info.update({key: value[0] for key, value in _vector_info(state, tr).items()})
+    return info

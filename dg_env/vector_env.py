@@ -1,0 +1,133 @@
+"""Native batched vector env: N episodes of one scenario stepped as one numpy computation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from dg_env.config import load_scenario
+from dg_env.env import action_space, observation_space
+from dg_env.params import Scenario
+from dg_env.simulator import BatchState, observe, reset_batch, scenario_core
+from dg_env.transition import batch_info, check_action, transition
+
+
+class DirectionalGyroVectorEnv(VectorEnv):
+    """N copies of :class:`dg_env.env.DirectionalGyroEnv` stepped together.
+
+    Same dynamics, observations, rewards and info keys as the single env (which is this
+    computation with N = 1), as arrays with a leading axis N. Sub-env i is seeded seed + i, so
+    ``reset(seed=s)`` reproduces N single envs reset with seeds s, …, s + N − 1 bit for bit.
+
+    Autoreset is ``SAME_STEP`` (declared in ``metadata``): an env whose episode ends is reset
+    within the same ``step``; the returned observation starts its new episode, and
+    ``info["final_obs"]`` / ``info["final_info"]`` (masked by ``info["_final_obs"]``) hold the
+    last observation and info of the episode that ended.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of envs N ≥ 1.
+    scenario : str, Path or Scenario
+        As for the single env.
+    max_episode_steps : int, optional
+        Passed by ``gym.make_vec``; must not exceed the scenario's episode length, which
+        truncates episodes.
+
+    Examples
+    --------
+    >>> import gymnasium as gym
+    >>> import dg_env
+    >>> envs = gym.make_vec("DirectionalGyro-v0", num_envs=4)
+    >>> obs, info = envs.reset(seed=0)
+    >>> obs.shape
+    (4, 25)
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str | Path | Scenario = "paper",
+        max_episode_steps: int | None = None,
+    ) -> None:
+        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.scenario = load_scenario(scenario)
+        self._core = scenario_core(self.scenario)
+        self.horizon = self._core.n_steps
+        if max_episode_steps is not None:
+            if not 1 <= max_episode_steps <= self._core.n_steps:
+                raise ValueError(
+                    f"max_episode_steps must be in [1, {self._core.n_steps}] for scenario "
+                    f"{self.scenario.name!r}, got {max_episode_steps}"
+                )
+            self.horizon = int(max_episode_steps)
+        self.num_envs = int(num_envs)
+        self.single_observation_space = observation_space()
+        self.single_action_space = action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        self._rngs: list[np.random.Generator] = []
+        self._state: BatchState | None = None
+        self._clipped_total = np.zeros(self.num_envs, dtype=np.int64)
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != self.num_envs:
+                raise ValueError(f"seed list must have {self.num_envs} entries, got {len(seed)}")
+            seeds: list[int | None] = list(seed)
+        elif seed is None:
+            seeds = [None] * self.num_envs
+        else:
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        if seed is not None or not self._rngs:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._state = reset_batch(self._core, self._rngs, self._state)
+        self._clipped_total[:] = 0
+        return observe(self._core, self._state), batch_info(self._core, self._state, None)
+
+    def step(
+        self, actions: Any
+    ) -> tuple[
+        NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict
+    ]:
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        tr = transition(self._core, self._state, check_action(actions, self.num_envs))
+        truncated = tr.truncated | ((self._state.k >= self.horizon) & ~tr.terminated)
+        self._clipped_total += tr.n_clipped
+        info = batch_info(self._core, self._state, tr)
+        info["n_clipped_total"] = self._clipped_total.copy()
+        obs = tr.obs
+        done = tr.terminated | truncated
+        if done.any():
+            info["final_obs"] = obs.copy()
+            info["_final_obs"] = done
+            info["final_info"] = {k: np.copy(v) for k, v in info.items() if k != "final_obs"}
+            info["_final_info"] = done
+            reset_batch(self._core, self._rngs, self._state, which=done)
+            self._clipped_total[done] = 0
+            obs = observe(self._core, self._state)
+            fresh = batch_info(self._core, self._state, None)
+            for key, value in fresh.items():
+                info[key] = np.where(_column(done, value), value, info[key])
+        return obs, tr.reward, tr.terminated, truncated, info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._state = None
+
+
+def _column(mask: NDArray[np.bool_], like: NDArray[Any]) -> NDArray[np.bool_]:
+    # broadcast an (N,) mask against an (N, …) array
+    return mask.reshape(mask.shape + (1,) * (np.ndim(like) - 1))
