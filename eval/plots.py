@@ -1,0 +1,121 @@
+"""All plotting of the eval/ scripts: Monte Carlo error histories and estimate-vs-truth panels.
+
+The functions take plain arrays (already in display units) and write one PNG each; they do not
+know about the simulator, so any script can reuse them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+
+def save_figure(fig: Figure, path: Path, title: str = "") -> Path:
+    """Give ``fig`` its title, write it to ``path`` (creating the folder) and close it."""
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_error_histories(
+    t_s: Array,
+    truth: Array,
+    filter_sigma: Array,
+    labels: Sequence[str],
+    path: Path,
+    title: str = "",
+    band: tuple[float, float] = (5.0, 95.0),
+    sample: int = 0,
+) -> Path:
+    """One panel per quantity: Monte Carlo RMS, a percentile band, the filter's ±σ, one run.
+
+    Parameters
+    ----------
+    t_s : (T,) times [s]
+    truth : (T, N, q) true values of q quantities over N runs, in display units
+    filter_sigma : (T, q) the filter's σ of the estimation error of each quantity
+    labels : q axis labels with units
+    path : PNG file to write
+    band : percentiles of the runs shaded
+    sample : index of the run drawn as a line
+    """
+    q = truth.shape[-1]
+    fig, axes = plt.subplots(q, 1, figsize=(8, 2.6 * q), sharex=True, squeeze=False)
+    lo, hi = np.percentile(truth, band, axis=1)
+    rms = np.sqrt(np.mean(truth**2, axis=1))
+    for j, ax in enumerate(axes[:, 0]):
+        ax.fill_between(
+            t_s,
+            lo[:, j],
+            hi[:, j],
+            color="tab:blue",
+            alpha=0.2,
+            label=f"runs, {band[0]:g}–{band[1]:g} %",
+        )
+        ax.plot(t_s, rms[:, j], color="tab:blue", label=f"RMS over {truth.shape[1]} runs")
+        ax.plot(t_s, filter_sigma[:, j], "k--", lw=1, label="filter ±σ")
+        ax.plot(t_s, -filter_sigma[:, j], "k--", lw=1)
+        ax.plot(t_s, truth[:, sample, j], color="tab:red", lw=1, label=f"run {sample}")
+        ax.set_ylabel(labels[j])
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("time [s]")
+    return save_figure(fig, path, title)
+
+
+def plot_estimates_vs_truth(
+    t_s: Array,
+    truth: Array,
+    estimate: Array,
+    filter_sigma: Array,
+    labels: Sequence[str],
+    path: Path,
+    title: str = "",
+    ncols: int = 2,
+) -> Path:
+    """One panel per state: the truth, the estimate and the estimate ± the filter's σ (one run).
+
+    Parameters
+    ----------
+    t_s : (T,) times [s]
+    truth, estimate : (T, q) one run's true and estimated states, display units
+    filter_sigma : (T, q) the filter's σ of each state
+    labels : q panel titles with units
+    path : PNG file to write
+    """
+    q = truth.shape[-1]
+    nrows = -(-q // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5 * ncols, 2.6 * nrows), squeeze=False)
+    for j, ax in enumerate(axes.flat):
+        if j >= q:
+            ax.set_visible(False)
+            continue
+        ax.plot(t_s, truth[:, j], color="k", lw=1.5, label="truth")
+        ax.plot(t_s, estimate[:, j], color="tab:orange", label="estimate")
+        ax.fill_between(
+            t_s,
+            estimate[:, j] - filter_sigma[:, j],
+            estimate[:, j] + filter_sigma[:, j],
+            color="tab:orange",
+            alpha=0.2,
+            label="estimate ± σ",
+        )
+        ax.set_title(labels[j], fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("time [s]")
+    axes.flat[0].legend(fontsize=8)
+    return save_figure(fig, path, title)
