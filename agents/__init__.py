@@ -1,0 +1,74 @@
+"""Controllers for ``DirectionalGyro``, all on SB3's ``predict(obs, state, episode_start,
+deterministic) -> (action, state)`` protocol, for one observation or a batch.
+
+==================  ==========================================================================
+name                controller
+==================  ==========================================================================
+``fixed-gain``      the paper's law u = [k1 β̂, k2 γ̂, k3 δV̂_N], k = (−0.2, −0.2, −0.1) 1/s
+``fixed-gain-zcomp`` the same, with the estimated systematic Z drift fed forward
+``lqg``             finite-horizon LQG optimum of the env's quadratic reward
+``zero``            no feedback
+``sb3:PATH``        a saved Stable-Baselines3 model (with ``vecnormalize.pkl`` beside it)
+==================  ==========================================================================
+
+Examples
+--------
+>>> import numpy as np
+>>> agent = make_agent("fixed-gain", "paper")
+>>> agent.predict(np.zeros((2, 25), dtype=np.float32))[0].shape
+(2, 3)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from agents.base import Agent, ZeroAgent
+from agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
+from agents.lqg import LQGAgent
+from dg_env.config import load_scenario
+from dg_env.params import Scenario
+
+SB3_PREFIX = "sb3:"
+AGENT_NAMES: tuple[str, ...] = ("fixed-gain", "fixed-gain-zcomp", "lqg", "zero", "sb3:PATH")
+"""Valid agent names (``sb3:PATH`` stands for any path to a saved SB3 model)."""
+
+__all__ = [
+    "AGENT_NAMES",
+    "PAPER_GAINS_PER_S",
+    "Agent",
+    "FixedGainAgent",
+    "LQGAgent",
+    "ZeroAgent",
+    "make_agent",
+]
+
+
+def make_agent(name: str, scenario: str | Path | Scenario) -> Agent:
+    """The agent called ``name`` for ``scenario`` (a Scenario, bundled name or YAML path).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name (the message lists the valid ones), an empty ``sb3:`` path, or a
+        saved model that does not fit the scenario's spaces.
+    FileNotFoundError
+        For an ``sb3:PATH`` that does not exist.
+    """
+    sc = load_scenario(scenario)
+    if name == "fixed-gain":
+        return FixedGainAgent(sc.limits)
+    if name == "fixed-gain-zcomp":
+        return FixedGainAgent(sc.limits, z_compensation=True)
+    if name == "lqg":
+        return LQGAgent(sc)
+    if name == "zero":
+        return ZeroAgent()
+    if name.startswith(SB3_PREFIX):
+        path = name[len(SB3_PREFIX) :]
+        if not path:
+            raise ValueError(f"agent {name!r}: give the model's path after 'sb3:'")
+        from agents.sb3_agent import SB3Agent  # torch is imported only when needed
+
+        return SB3Agent(path)
+    raise ValueError(f"unknown agent {name!r}; valid agents: {', '.join(AGENT_NAMES)}")

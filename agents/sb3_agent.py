@@ -1,0 +1,257 @@
+"""A saved Stable-Baselines3 model as an agent (``sb3:PATH``), with its VecNormalize statistics.
+
+The algorithm is read from the zip (the policy class's module and the saved hyperparameters),
+falling back to trying each known class. If a ``vecnormalize.pkl`` sits beside the model,
+observations are normalized with its statistics in eval mode, exactly as
+``VecNormalize.normalize_obs`` does:
+
+.. math::
+
+    \\tilde o = \\operatorname{clip}\\left(\\frac{o - \\mu}{\\sqrt{\\sigma^2 + \\epsilon}},
+    -c, c\\right) \\quad \\text{(float32)},
+
+with μ, σ² its ``obs_rms``, ε its ``epsilon`` and c its ``clip_obs`` (only if ``norm_obs``).
+Predictions are deterministic (the policy's mode).
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from stable_baselines3 import A2C, DDPG, DQN, PPO, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from agents.base import Agent, Array, Starts
+from dg_env.spaces import ACTION_DIM, OBS_DIM
+
+VECNORMALIZE_FILE = "vecnormalize.pkl"
+"""Name of the VecNormalize pickle looked for beside the model."""
+
+
+def _known_algorithms() -> dict[str, type[BaseAlgorithm]]:
+    algos: dict[str, type[BaseAlgorithm]] = {
+        "PPO": PPO,
+        "SAC": SAC,
+        "TD3": TD3,
+        "A2C": A2C,
+        "DDPG": DDPG,
+        "DQN": DQN,
+    }
+    try:  # sb3-contrib is optional
+        import sb3_contrib
+
+        for name in ("TQC", "TRPO", "ARS", "RecurrentPPO", "CrossQ", "QRDQN"):
+            if hasattr(sb3_contrib, name):
+                algos[name] = getattr(sb3_contrib, name)
+    except ImportError:  # pragma: no cover - depends on the environment
+        pass
+    return algos
+
+
+KNOWN_ALGORITHMS = _known_algorithms()
+"""Algorithm classes a saved model may be loaded with, by name."""
+
+
+def resolve_model_path(path: str | Path) -> Path:
+    """The model file: ``path`` itself, or ``path`` + ``.zip`` as SB3 saves it.
+
+    Raises
+    ------
+    FileNotFoundError
+        Naming both paths tried.
+    """
+    p = Path(path)
+    if p.is_file():
+        return p
+    zipped = p.with_name(p.name + ".zip")
+    if zipped.is_file():
+        return zipped
+    raise FileNotFoundError(f"SB3 model {p} not found (nor {zipped})")
+
+
+def detect_algorithm(path: Path) -> list[str]:
+    """Algorithm names to try for the zip at ``path``, the most likely first.
+
+    Raises
+    ------
+    ValueError
+        If the file is not an SB3 zip (corrupt, or no ``data`` entry).
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable SB3 model zip ({exc})") from exc
+    policy = data.get("policy_class", {})
+    module = policy.get("__module__", "") if isinstance(policy, dict) else ""
+    guess: list[str] = []
+    for key, names in (
+        (".sac.", ["SAC"]),
+        (".td3.", ["DDPG", "TD3"] if data.get("policy_delay") == 1 else ["TD3", "DDPG"]),
+        (".tqc.", ["TQC"]),
+        (".crossq.", ["CrossQ"]),
+        (".dqn.", ["DQN"]),
+        (".qrdqn.", ["QRDQN"]),
+        (".ppo_recurrent.", ["RecurrentPPO"]),
+        (".ars.", ["ARS"]),
+    ):
+        if key in module:
+            guess += names
+    if not guess and module.endswith("common.policies"):
+        # PPO, A2C and TRPO share ActorCriticPolicy; their saved hyperparameters differ
+        if "clip_range" in data:
+            guess = ["PPO"]
+        elif "cg_max_steps" in data:
+            guess = ["TRPO"]
+        else:
+            guess = ["A2C"]
+    return [n for n in guess if n in KNOWN_ALGORITHMS] + [
+        n for n in KNOWN_ALGORITHMS if n not in guess
+    ]
+
+
+def load_model(path: str | Path) -> tuple[BaseAlgorithm, str]:
+    """Load a saved SB3 model on the CPU; returns it and the algorithm's name.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        If it is not an SB3 zip, or no known algorithm class can load it.
+    """
+    p = resolve_model_path(path)
+    errors: list[str] = []
+    for name in detect_algorithm(p):
+        try:
+            return KNOWN_ALGORITHMS[name].load(p, device="cpu"), name
+        except Exception as exc:  # any loader failure: try the next class
+            errors.append(f"{name}: {type(exc).__name__}: {exc}")
+    raise ValueError(f"{p}: no known SB3 algorithm could load it; " + "; ".join(errors[:3]))
+
+
+class ObsNormalizer:
+    """VecNormalize's observation normalization in eval mode (statistics frozen).
+
+    Parameters
+    ----------
+    mean, var : ndarray, shape (25,)
+        ``obs_rms.mean`` and ``obs_rms.var``.
+    epsilon, clip_obs : float
+    """
+
+    def __init__(self, mean: Array, var: Array, epsilon: float, clip_obs: float) -> None:
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.var = np.asarray(var, dtype=np.float64)
+        self.epsilon = float(epsilon)
+        self.clip_obs = float(clip_obs)
+
+    @classmethod
+    def load(cls, path: Path) -> ObsNormalizer | None:
+        """From a pickled VecNormalize; None if it does not normalize observations.
+
+        Raises
+        ------
+        ValueError
+            If the file is not a readable VecNormalize pickle, or its statistics are not (25,).
+        """
+        try:
+            with path.open("rb") as f:
+                vecnorm = pickle.load(f)
+        except Exception as exc:  # pickle raises many types for a bad file
+            raise ValueError(f"{path}: not a readable VecNormalize pickle ({exc})") from exc
+        if not all(hasattr(vecnorm, a) for a in ("obs_rms", "epsilon", "clip_obs", "norm_obs")):
+            raise ValueError(
+                f"{path}: expected a pickled VecNormalize, got {type(vecnorm).__name__}"
+            )
+        if not vecnorm.norm_obs:
+            return None
+        rms = vecnorm.obs_rms
+        if np.shape(rms.mean) != (OBS_DIM,):
+            raise ValueError(
+                f"{path}: observation statistics have shape {np.shape(rms.mean)}, "
+                f"the scenario's observations ({OBS_DIM},)"
+            )
+        return cls(rms.mean, rms.var, vecnorm.epsilon, vecnorm.clip_obs)
+
+    def __call__(self, obs: Array) -> NDArray[np.float32]:
+        """Normalized observations, float32, shape of ``obs``."""
+        # õ = clip((o − μ) / √(σ² + ε), −c, c)
+        scaled = (obs - self.mean) / np.sqrt(self.var + self.epsilon)
+        return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+
+def check_spaces(path: Path, model: BaseAlgorithm) -> None:
+    """The model must take Box (25,) float32 observations and give Box (3,) actions.
+
+    Raises
+    ------
+    ValueError
+        Naming the path and both shapes.
+    """
+    obs_space = model.observation_space
+    if (
+        not isinstance(obs_space, spaces.Box)
+        or obs_space.shape != (OBS_DIM,)
+        or obs_space.dtype != np.float32
+    ):
+        got = f"{type(obs_space).__name__} shape {obs_space.shape} dtype {obs_space.dtype}"
+        raise ValueError(
+            f"{path}: the model's observation space is {got}; the scenario's is Box shape "
+            f"({OBS_DIM},) dtype float32"
+        )
+    act_space = model.action_space
+    if not isinstance(act_space, spaces.Box) or act_space.shape != (ACTION_DIM,):
+        raise ValueError(
+            f"{path}: the model's action space is {type(act_space).__name__} shape "
+            f"{act_space.shape}; the scenario's is Box shape ({ACTION_DIM},)"
+        )
+
+
+class SB3Agent(Agent):
+    """A saved SB3 model, deterministic, with VecNormalize observation statistics if present.
+
+    Parameters
+    ----------
+    path : str or Path
+        The model zip (``.zip`` may be left out). A ``vecnormalize.pkl`` in the same folder is
+        used for observation normalization.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the model file does not exist.
+    ValueError
+        If the file is not a loadable SB3 model, its spaces do not fit the env's, or the
+        VecNormalize pickle is unreadable.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+        self.path = resolve_model_path(path)
+        self.model, self.algorithm = load_model(self.path)
+        check_spaces(self.path, self.model)
+        stats = self.path.parent / VECNORMALIZE_FILE
+        self.normalizer = ObsNormalizer.load(stats) if stats.is_file() else None
+        self.name = f"sb3:{self.path}"
+
+    def act(self, obs: Array) -> Array:
+        """The policy's deterministic action for (normalized) observations, no recurrent state."""
+        return self.step(obs, None, None)[0]
+
+    def step(self, obs: Array, state: Any, episode_start: Starts) -> tuple[Array, Any]:
+        """The policy's deterministic action and next state (recurrent policies use both)."""
+        model_obs = obs.astype(np.float32) if self.normalizer is None else self.normalizer(obs)
+        action, next_state = self.model.predict(
+            model_obs, state=state, episode_start=episode_start, deterministic=True
+        )
+        return np.asarray(action, dtype=np.float64), next_state
