@@ -246,6 +246,15 @@ class Scenario:
         return (ins.gyro_x, ins.gyro_z, ins.accelerometer)
 
     @property
+    def filter_is_exact(self) -> bool:
+        """True when every initial state is drawn from the filter's own prior (``nominal``).
+
+        Then the Kalman filter is the exact conditional mean and KF + LQG is the proven
+        optimum of the quadratic cost; with fixed systematic values (``paper``) it is not.
+        """
+        return all(src.systematic_truth == "prior" for src in self.error_sources)
+
+    @property
     def time_invariant(self) -> bool:
         """True when the model matrices are the same at every step (no turn)."""
         return self.vehicle.turn_rate_radps == 0.0

@@ -1,0 +1,330 @@
+"""Paired Monte Carlo evaluation of agents on the native vector env, with bootstrap statistics.
+
+Every agent runs the same episodes: the vector env is reset with one seed, sub-env i gets
+seed + i, and each sub-env draws its initial state and noise from its own stream, so agent A's
+episode i and agent B's episode i share every random number. Differences between agents are
+then paired, and their confidence intervals are far tighter than those of the raw returns.
+
+Statistics follow Agarwal et al. (2021), *Deep RL at the edge of the statistical precipice*:
+percentile-bootstrap 95% confidence intervals over episodes, the interquartile mean (IQM),
+and the probability of improvement P(return_A > return_B) (ties count one half) over paired
+episodes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+from tqdm import tqdm
+
+from dg_env.params import Scenario
+from dg_env.vector_env import DirectionalGyroVectorEnv
+
+Array = NDArray[np.float64]
+SCHEMA = "dg-env/evaluation/v1"
+REFERENCE = "fixed-gain"
+"""Agent every other is compared with, paired."""
+OPTIMUM = "lqg"
+"""Agent whose expected cost defines the optimality gap."""
+CONFIDENCE = 0.95
+LAST_WINDOW_S = 50.0
+"""The paper's metric averages γ over the last 50 s of the run."""
+
+
+class Predictor(Protocol):
+    """SB3's ``predict`` protocol (every agent under ``agents/`` follows it)."""
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[Any, Any]: ...
+
+
+class Rollout(NamedTuple):
+    """Per-episode, per-step records of one agent on one scenario (E episodes, T steps)."""
+
+    rewards: Array
+    """(E, T) reward of each step; 0 after an episode ended early."""
+    gamma_arcmin: Array
+    """(E, T) true heading error after each step; NaN after an episode ended early."""
+    saturated: NDArray[np.bool_]
+    """(E, T) True where some action entry was at or beyond ±1 (clipped to the limit)."""
+    alive: NDArray[np.bool_]
+    """(E, T) True while the episode runs (False after a divergence)."""
+    dt_s: float
+
+
+def rollout(
+    agent: Predictor,
+    scenario: Scenario,
+    episodes: int,
+    seed: int,
+    progress: Callable[[int], None] | None = None,
+) -> Rollout:
+    """Run ``episodes`` seeded episodes (seeds seed, …, seed + E − 1) of ``agent`` in one batch."""
+    env = DirectionalGyroVectorEnv(num_envs=episodes, scenario=scenario)
+    n_steps = env.horizon
+    obs, _ = env.reset(seed=seed)
+    rewards = np.zeros((episodes, n_steps))
+    gamma = np.full((episodes, n_steps), np.nan)
+    saturated = np.zeros((episodes, n_steps), dtype=bool)
+    alive = np.zeros((episodes, n_steps), dtype=bool)
+    running = np.ones(episodes, dtype=bool)
+    policy_state = None
+    starts = np.ones(episodes, dtype=bool)
+    for k in range(n_steps):
+        action, policy_state = agent.predict(obs, policy_state, starts, deterministic=True)
+        action = np.asarray(action, dtype=np.float32).reshape(episodes, -1)
+        obs, reward, terminated, truncated, info = env.step(action)
+        alive[:, k] = running
+        rewards[running, k] = reward[running]
+        g = info["gamma_arcmin"].copy()
+        done = terminated | truncated
+        if done.any():  # SAME_STEP autoreset: the ended episodes' last values are in final_info
+            g[done] = info["final_info"]["gamma_arcmin"][done]
+        gamma[running, k] = g[running]
+        saturated[:, k] = running & (np.abs(action) >= 1.0).any(axis=1)
+        running &= ~terminated
+        starts = done
+        if progress is not None:
+            progress(1)
+    env.close()
+    return Rollout(rewards, gamma, saturated, alive, scenario.episode.dt_s)
+
+
+class Estimate(NamedTuple):
+    """A statistic with its percentile-bootstrap 95% confidence interval."""
+
+    value: float
+    lo: float
+    hi: float
+
+    def as_dict(self) -> dict[str, float]:
+        """``{"value", "ci_low", "ci_high"}`` for JSON."""
+        return {"value": self.value, "ci_low": self.lo, "ci_high": self.hi}
+
+
+def bootstrap(
+    statistic: Callable[..., Array],
+    *samples: Array,
+    rng: np.random.Generator,
+    n_boot: int = 2000,
+) -> Estimate:
+    """Percentile bootstrap of ``statistic`` over episodes (paired: one index for all samples).
+
+    ``statistic`` maps arrays of shape (B, E, …) to (B,), resampling the episode axis jointly
+    for every sample so paired comparisons stay paired.
+    """
+    n_episodes = samples[0].shape[0]
+    value = float(statistic(*(s[None] for s in samples))[0])
+    idx = rng.integers(0, n_episodes, size=(n_boot, n_episodes))
+    boots = statistic(*(s[idx] for s in samples))
+    alpha = (1 - CONFIDENCE) / 2
+    lo, hi = np.quantile(boots, [alpha, 1 - alpha])
+    return Estimate(value, float(lo), float(hi))
+
+
+def _mean(x: Array) -> Array:
+    return x.mean(axis=1)
+
+
+def _iqm(x: Array) -> Array:
+    return np.asarray(stats.trim_mean(x, 0.25, axis=1))
+
+
+def _rms(x: Array) -> Array:
+    return np.sqrt((x * x).mean(axis=1))
+
+
+def episode_metrics(r: Rollout) -> dict[str, Array]:
+    """Per-episode metrics (E,): return, heading RMS, the paper's metric, saturation."""
+    n_last = max(1, round(LAST_WINDOW_S / r.dt_s))
+    g = r.gamma_arcmin
+    return {
+        "return": r.rewards.sum(axis=1),
+        "heading_rms_arcmin": np.sqrt(np.nanmean(g * g, axis=1)),
+        "paper_metric_arcmin": np.abs(np.nanmean(g[:, -n_last:], axis=1)),
+        "final_gamma_arcmin": g[:, -1],
+        "saturated_fraction": r.saturated.sum(axis=1) / np.maximum(r.alive.sum(axis=1), 1),
+        "diverged": (~r.alive[:, -1]).astype(float),
+    }
+
+
+def summarize(
+    rollouts: Mapping[str, Rollout],
+    rng: np.random.Generator,
+    reference: str = "fixed-gain",
+    optimum: str = "lqg",
+    n_boot: int = 2000,
+) -> dict[str, dict[str, Any]]:
+    """Per-agent statistics of one scenario, paired against ``reference`` and ``optimum``.
+
+    Returns, per agent: mean and IQM return, heading RMS over the episode, the paper's metric
+    (|mean γ| over the last 50 s), the RMS of γ at the last step (over episodes), the fraction
+    of saturated steps, the optimality gap (J − J_opt)/|J_opt| with J = −E[return], the paired
+    return difference to the reference and the probability of improving on it. Each value is
+    an :class:`Estimate` with a 95% bootstrap interval.
+    """
+    metrics = {name: episode_metrics(r) for name, r in rollouts.items()}
+    out: dict[str, dict[str, Any]] = {}
+    for name, m in metrics.items():
+        finite_final = np.nan_to_num(m["final_gamma_arcmin"], nan=0.0)
+        row: dict[str, Any] = {
+            "return": bootstrap(_mean, m["return"], rng=rng, n_boot=n_boot),
+            "return_iqm": bootstrap(_iqm, m["return"], rng=rng, n_boot=n_boot),
+            "heading_rms_arcmin": bootstrap(_mean, m["heading_rms_arcmin"], rng=rng, n_boot=n_boot),
+            "paper_metric_arcmin": bootstrap(
+                _mean, m["paper_metric_arcmin"], rng=rng, n_boot=n_boot
+            ),
+            "final_rms_arcmin": bootstrap(_rms, finite_final, rng=rng, n_boot=n_boot),
+            "saturated_fraction": bootstrap(_mean, m["saturated_fraction"], rng=rng, n_boot=n_boot),
+            "diverged_fraction": float(m["diverged"].mean()),
+        }
+        if optimum in metrics:
+            opt = metrics[optimum]["return"]
+
+            def gap(ret: Array, ret_opt: Array) -> Array:
+                # (J − J_opt) / |J_opt| with J = −E[return]
+                j, j_opt = -ret.mean(axis=1), -ret_opt.mean(axis=1)
+                return (j - j_opt) / np.abs(j_opt)
+
+            row["optimality_gap"] = bootstrap(gap, m["return"], opt, rng=rng, n_boot=n_boot)
+        if reference in metrics:
+            ref = metrics[reference]["return"]
+            row["return_minus_reference"] = bootstrap(
+                lambda a, b: (a - b).mean(axis=1), m["return"], ref, rng=rng, n_boot=n_boot
+            )
+            row["prob_improvement"] = bootstrap(
+                lambda a, b: ((a > b) + 0.5 * (a == b)).mean(axis=1),
+                m["return"],
+                ref,
+                rng=rng,
+                n_boot=n_boot,
+            )
+        out[name] = row
+    return out
+
+
+def rms_curve(r: Rollout, rng: np.random.Generator, n_boot: int = 200) -> dict[str, list[float]]:
+    """RMS true heading error vs time [arcmin] with a 95% bootstrap band over episodes."""
+    g2 = np.nan_to_num(r.gamma_arcmin, nan=0.0) ** 2
+    n = np.maximum(r.alive.sum(axis=0), 1)
+    rms = np.sqrt(g2.sum(axis=0) / n)
+    idx = rng.integers(0, g2.shape[0], size=(n_boot, g2.shape[0]))
+    boots = np.stack(
+        [np.sqrt(g2[i].sum(axis=0) / np.maximum(r.alive[i].sum(axis=0), 1)) for i in idx]
+    )
+    alpha = (1 - CONFIDENCE) / 2
+    lo, hi = np.quantile(boots, [alpha, 1 - alpha], axis=0)
+    t = (np.arange(g2.shape[1]) + 1) * r.dt_s
+    return {"t_s": t.tolist(), "rms": rms.tolist(), "lo": lo.tolist(), "hi": hi.tolist()}
+
+
+def to_jsonable(summary: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Estimates as ``{"value", "ci_low", "ci_high"}`` dicts, everything else as is."""
+    return {
+        agent: {k: (v.as_dict() if isinstance(v, Estimate) else v) for k, v in row.items()}
+        for agent, row in summary.items()
+    }
+
+
+def evaluate(
+    make_agent: Callable[[str, Scenario], Predictor],
+    agent_names: list[str],
+    scenarios: list[Scenario],
+    episodes: int,
+    seed: int,
+    n_boot: int = 2000,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run every agent on every scenario (paired) and return the JSON-able results.
+
+    ``make_agent(name, scenario)`` builds each agent (``agents.make_agent``); ``lqg`` and
+    ``fixed-gain`` are also run as references when not listed, for the optimality gap and the
+    paired comparison. The result's layout is documented in the README ("Evaluation JSON").
+    """
+    names = list(dict.fromkeys(agent_names))
+    reference_only = [n for n in (OPTIMUM, REFERENCE) if n not in names]
+    total_steps = sum(sc.n_steps for sc in scenarios) * (len(names) + len(reference_only))
+    bar = tqdm(total=total_steps, desc="evaluate", unit="step", disable=not progress)
+    results: dict[str, Any] = {}
+    rng = np.random.default_rng(seed)
+    for sc in scenarios:
+        rollouts: dict[str, Rollout] = {}
+        for name in names + reference_only:
+            bar.set_postfix_str(f"{sc.name}: {name}")
+            rollouts[name] = rollout(make_agent(name, sc), sc, episodes, seed, bar.update)
+        summary = summarize(rollouts, rng, reference=REFERENCE, optimum=OPTIMUM, n_boot=n_boot)
+        results[sc.name] = {
+            "proven_optimum": sc.filter_is_exact,
+            "agents": {n: to_jsonable({n: summary[n]})[n] for n in names},
+            "reference_agents": {n: to_jsonable({n: summary[n]})[n] for n in reference_only},
+            "curves": {n: rms_curve(rollouts[n], rng) for n in names},
+        }
+    bar.close()
+    return {
+        "schema": SCHEMA,
+        "episodes": episodes,
+        "seed": seed,
+        "reference": REFERENCE,
+        "optimum": OPTIMUM,
+        "scenarios": results,
+    }
+
+
+def _fmt(est: dict[str, float] | None, digits: int = 2) -> str:
+    if est is None:
+        return "—"
+    v, lo, hi = est["value"], est["ci_low"], est["ci_high"]
+    return f"{v:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def markdown_table(results: dict[str, Any]) -> str:
+    """The results as Markdown: one table per scenario, values with 95% CIs."""
+    lines = [
+        f"# Evaluation ({results['episodes']} paired episodes per agent, seeds "
+        f"{results['seed']}..{results['seed'] + results['episodes'] - 1})",
+        "",
+        "Values are means with 95% percentile-bootstrap intervals over episodes. "
+        "Return differences and the probability of improvement are paired against "
+        f"`{results['reference']}`; the optimality gap is (J − J_lqg)/|J_lqg| with "
+        "J = −mean return.",
+        "",
+    ]
+    for sc_name, sc in results["scenarios"].items():
+        proven = (
+            "KF + LQG is the **proven optimum** here (truth drawn from the filter's prior)."
+            if sc["proven_optimum"]
+            else "**No proven optimum** here: the truth's systematic errors are fixed values, "
+            "not draws from the filter's prior, so a policy may learn them and beat `lqg`."
+        )
+        lines += [
+            f"## {sc_name}",
+            "",
+            proven,
+            "",
+            "| agent | return | return IQM | Δ return vs fixed-gain | P(improve) | "
+            "optimality gap | heading RMS [′] | paper metric [′] | final RMS [′] | "
+            "saturated | diverged |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for name, row in sc["agents"].items():
+            lines.append(
+                f"| {name} | {_fmt(row['return'])} | {_fmt(row['return_iqm'])} | "
+                f"{_fmt(row.get('return_minus_reference'))} | "
+                f"{_fmt(row.get('prob_improvement'))} | "
+                f"{_fmt(row.get('optimality_gap'), 4)} | {_fmt(row['heading_rms_arcmin'])} | "
+                f"{_fmt(row['paper_metric_arcmin'])} | {_fmt(row['final_rms_arcmin'])} | "
+                f"{_fmt(row['saturated_fraction'], 4)} | {row['diverged_fraction']:.3f} |"
+            )
+        if sc["reference_agents"]:
+            lines += ["", f"(also run as references: {', '.join(sc['reference_agents'])})"]
+        lines.append("")
+    return "\n".join(lines)

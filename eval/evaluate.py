@@ -1,0 +1,115 @@
+"""Paired Monte Carlo evaluation of any agents on any scenarios: a table, a JSON and a plot.
+
+Every agent sees the same seeds and hence the same initial errors and noise (sub-env i of the
+native vector env is seeded seed + i), so differences between agents are paired. Per agent ×
+scenario it reports the mean and IQM return, the RMS true heading error over the episode, the
+paper's metric (|mean γ| over the last 50 s), the RMS of γ at the last step, the optimality gap
+(J − J_lqg)/|J_lqg| (J = expected cost = −mean return), the fraction of saturated steps, and
+the paired return difference and probability of improvement over ``fixed-gain``; each with a
+95% bootstrap confidence interval.
+
+The optimality gap is against a proven optimum only on scenarios whose truth is drawn from the
+filter's own prior (``nominal``); elsewhere (``paper``: systematic errors fixed at one value
+every episode) a policy can learn those constants and beat ``lqg``, and the table says so.
+
+Usage::
+
+    python eval/evaluate.py --agents fixed-gain,lqg,sb3:runs/.../model.zip \\
+        --scenarios paper,paper-heading-1deg --episodes 200 --seed 1000
+
+Writes ``<out-dir>/evaluation.md``, ``evaluation.json`` (schema in the README) and
+``evaluation.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from _cli import parse_args
+from _plots_eval import plot_rms_curves
+
+from agents import AGENT_NAMES, make_agent
+from dg_env.config import ScenarioError, load_scenario
+from dg_env.evaluation import evaluate, markdown_table
+from dg_env.params import Scenario
+
+
+@dataclass
+class Args:
+    """Paired Monte Carlo evaluation of agents on scenarios."""
+
+    agents: str = "fixed-gain,fixed-gain-zcomp,lqg,zero"
+    """comma-separated agents: fixed-gain, fixed-gain-zcomp, lqg, zero, sb3:PATH"""
+    scenarios: str = "nominal,paper"
+    """comma-separated bundled scenario names or YAML paths"""
+    episodes: int = 200
+    """paired episodes per agent and scenario"""
+    seed: int = 1000
+    """seed of episode 0 (episode i uses seed + i)"""
+    n_boot: int = 2000
+    """bootstrap resamples for the confidence intervals"""
+    out_dir: Path = Path("docs/evaluation")
+    """folder for evaluation.md, evaluation.json and evaluation.png"""
+    progress: bool = True
+    """show a progress bar"""
+
+
+def parse_list(text: str, what: str) -> list[str]:
+    """Split a comma-separated list; an empty one is an error naming ``what``."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise SystemExit(f"--{what}: give at least one name")
+    return items
+
+
+def load_scenarios(names: list[str]) -> list[Scenario]:
+    """Load each scenario; exit with the loader's message (it lists the bundled names)."""
+    try:
+        return [load_scenario(n) for n in names]
+    except ScenarioError as exc:
+        raise SystemExit(f"--scenarios: {exc}") from exc
+
+
+def check_agents(names: list[str]) -> None:
+    """Exit naming the valid agents if a name is unknown."""
+    valid = [n for n in AGENT_NAMES if not n.startswith("sb3:")]
+    for n in names:
+        if n not in valid and not n.startswith("sb3:"):
+            raise SystemExit(
+                f"--agents: unknown agent {n!r}; valid agents: {', '.join(AGENT_NAMES)}"
+            )
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Parse arguments, evaluate, write the Markdown, JSON and PNG; return the results."""
+    args = parse_args(Args, argv)
+    names = parse_list(args.agents, "agents")
+    check_agents(names)
+    scenarios = load_scenarios(parse_list(args.scenarios, "scenarios"))
+    if args.episodes < 2:
+        raise SystemExit("--episodes: need at least 2 episodes for confidence intervals")
+    t0 = time.perf_counter()
+    try:
+        results = evaluate(
+            make_agent, names, scenarios, args.episodes, args.seed, args.n_boot, args.progress
+        )
+    except (ValueError, FileNotFoundError) as exc:
+        raise SystemExit(f"--agents: {exc}") from exc
+    results["wall_s"] = time.perf_counter() - t0
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    md = markdown_table(results)
+    (args.out_dir / "evaluation.md").write_text(md + "\n")
+    (args.out_dir / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
+    plot_rms_curves(results, args.out_dir / "evaluation.png")
+    print(md)
+    print(f"wrote {args.out_dir}/evaluation.{{md,json,png}} in {results['wall_s']:.1f} s")
+    return results
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
