@@ -5,7 +5,7 @@ and noise come from its own generator, :func:`dg_env.simulator.reset_batch`), so
 of two agents are paired and their difference has a small standard error.
 
 Run ``python -m agents.rollout --scenario nominal --episodes 200`` to print the mean return of
-every agent with paired 95 % intervals against ``lqg``.
+every agent with paired 95 % intervals against ``lqg`` and ``fixed-gain``.
 """
 
 from __future__ import annotations
@@ -89,20 +89,18 @@ def _main() -> None:
     seeds = range(args.seed, args.seed + args.episodes)
     names = [name for name in AGENT_NAMES if not name.startswith("sb3:")]
     results = {name: rollout(make_agent(name, scenario), scenario, seeds) for name in names}
-    ref = results["lqg"].returns
-    print(f"scenario {scenario.name}, {args.episodes} episodes, seeds {seeds.start}..")
-    print(
-        f"{'agent':18s} {'mean return':>12s} {'± 1.96 SE':>10s} {'vs lqg (paired)':>24s}"
-        f" {'saturated':>9s} {'diverged':>8s}"
-    )
+    lqg, fixed = results["lqg"].returns, results["fixed-gain"].returns
+    print(f"scenario {scenario.name}, {args.episodes} paired episodes, seeds {seeds.start}..")
+    print("mean return ± 1.96 SE; paired differences ± 1.96 SE; saturated action entries")
     for name, res in results.items():
         r = res.returns
         se = r.std(ddof=1) / np.sqrt(len(r))
-        d = paired_difference(r, ref)
+        vs_lqg, vs_fixed = paired_difference(r, lqg), paired_difference(r, fixed)
         print(
-            f"{name:18s} {r.mean():12.3f} {1.96 * se:10.3f} "
-            f"{d.mean:12.3f} ± {1.96 * d.se:9.3f} {res.saturated_fraction:9.4f} "
-            f"{int(res.terminated.sum()):8d}"
+            f"{name:17s} {r.mean():11.3f} ± {1.96 * se:8.3f}"
+            f"  vs lqg {vs_lqg.mean:11.3f} ± {1.96 * vs_lqg.se:8.3f}"
+            f"  vs fixed-gain {vs_fixed.mean:11.3f} ± {1.96 * vs_fixed.se:8.3f}"
+            f"  saturated {res.saturated_fraction:.5f}  diverged {int(res.terminated.sum())}"
         )
 
 

@@ -223,7 +223,7 @@ def test_lqg_expected_cost_matches_the_simulator() -> None:
 @pytest.fixture(scope="module")
 def nominal_returns() -> dict[str, Any]:
     seeds = range(200)
-    names = ("lqg", "fixed-gain", "fixed-gain-zcomp", "zero")
+    names = ("lqg", "fixed-gain", "zero")
     return {n: rollout(make_agent(n, NOMINAL), NOMINAL, seeds) for n in names}
 
 
@@ -359,7 +359,7 @@ def test_sb3_agent_loads_model_and_vecnormalize(tmp_path: Path) -> None:
 
     from agents.sb3_agent import SB3Agent
 
-    venv = VecNormalize(DummyVecEnv([_StubEnv]), clip_obs=2.0)
+    venv = VecNormalize(DummyVecEnv([_StubEnv]), clip_obs=2.0, epsilon=0.5)
     venv.seed(0)
     model = _tiny_ppo(venv)
     model.learn(64)
@@ -403,3 +403,21 @@ def test_sb3_agent_errors(tmp_path: Path) -> None:
     _tiny_ppo(_StubEnv(obs_dim=7)).save(wrong)
     with pytest.raises(ValueError, match=r"model\.zip.*shape \(7,\).*shape \(25,\)"):
         SB3Agent(wrong)
+
+
+# --------------------------------------------------------------------------- smoke
+
+
+def test_rollout_script_prints_every_agent() -> None:
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "agents.rollout", "--scenario", "paper", "--episodes", "4"],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=Path(__file__).resolve().parent.parent,
+    ).stdout
+    for name in ("fixed-gain", "fixed-gain-zcomp", "lqg", "zero"):
+        assert f"\n{name} " in out, out
