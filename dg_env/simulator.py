@@ -173,17 +173,18 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         sel: int | NDArray[np.int64] = k0
         z = state.noise[:, k0]
     else:
-        sel = k
+        sel = k.copy()  # k is advanced in place below
         z = state.noise[np.arange(len(k)), k]
     M = core.truth_M[0 if core.model.time_invariant else sel]
     # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e  (one product, truth.step_matrix)
     x_next, y = truth.propagate_and_measure(state.x, u, z, M)
     # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻;  x̂ = x̂⁻ + K ν  (kalman.gain_form_matrix)
     x_post, nu = kalman.gain_form_step(state.x_hat, u, y, core.filter_F[sel])
+    nis = kalman.nis(nu, core.cov.S_inv[sel])
     state.x[:] = x_next
     state.x_hat[:] = x_post
     state.k[:] += 1
-    return state, StepResult(y=y, innovation=nu, nis=kalman.nis(nu, core.cov.S_inv[sel]))
+    return state, StepResult(y=y, innovation=nu, nis=nis)
 
 
 def observe(core: ScenarioCore, state: BatchState) -> NDArray[np.float32]:
