@@ -1,0 +1,65 @@
+"""Shared fixtures: bundled scenarios, their cores, scenario files written in tmp_path."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dg_env.config import load_scenario
+from dg_env.params import Scenario
+from dg_env.simulator import ScenarioCore, scenario_core
+
+
+@pytest.fixture(scope="session")
+def paper() -> Scenario:
+    return load_scenario("paper")
+
+
+@pytest.fixture(scope="session")
+def paper_core(paper: Scenario) -> ScenarioCore:
+    return scenario_core(paper)
+
+
+@pytest.fixture(scope="session")
+def nominal_core() -> ScenarioCore:
+    return scenario_core(load_scenario("nominal"))
+
+
+@pytest.fixture
+def write_yaml(tmp_path: Path) -> Callable[[str, str], Path]:
+    """Write ``text`` to ``tmp_path / name`` and return the path."""
+
+    def write(text: str, name: str = "scenario.yaml") -> Path:
+        path = tmp_path / name
+        path.write_text(text)
+        return path
+
+    return write
+
+
+@pytest.fixture
+def turn_scenario(write_yaml: Callable[[str, str], Path]) -> Scenario:
+    """The paper scenario turning at 1 deg/s: V_E changes in time."""
+    return load_scenario(
+        write_yaml("extends: paper\nvehicle:\n  turn_rate_dps: 1.0\n", "turn.yaml")
+    )
+
+
+def seeded_rngs(seed: int, n: int) -> list[np.random.Generator]:
+    """n independent generators, children of SeedSequence(seed)."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+def scaled_cov(P: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """D⁻¹ P D⁻¹ for P (..., n, n): P's entries span 1e-13..1e-3, so compare it scaled."""
+    return P / np.multiply.outer(scale, scale)
+
+
+def prior_scale(scenario: Scenario) -> np.ndarray:
+    """D: the prior σ of each state (all nonzero in the bundled scenarios)."""
+    from dg_env.truth import initial_law
+
+    return np.sqrt(np.diag(initial_law(scenario).P0))

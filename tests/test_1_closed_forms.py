@@ -1,0 +1,234 @@
+"""Closed forms: results known exactly, checked to rounding.
+
+Riccati fixed point of a scalar random walk; zero-noise discretization = expm and ∫ expm;
+Van Loan's identities (semigroup, Lyapunov ODE, the defining integral); Gauss-Markov states;
+the model matrices entry by entry against MODEL.md; the trihedron-rate formulas.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+from conftest import prior_scale, scaled_cov
+
+from dg_env import kalman
+from dg_env.discretize import model_sequence, van_loan
+from dg_env.model import (
+    EARTH_RADIUS_M,
+    EARTH_RATE_RADPS,
+    GRAVITY_MPS2,
+    RANDOM_STATES,
+    S,
+    continuous_model,
+    trihedron_rates,
+)
+from dg_env.params import DEG, Scenario
+
+# ---------------------------------------------------------------- scalar Riccati fixed point
+
+
+@pytest.mark.parametrize(("q", "r"), [(1.0, 1.0), (1e-4, 0.1), (3.0, 1e-3)])
+def test_scalar_random_walk_riccati_fixed_point(q: float, r: float) -> None:
+    # x_{k+1} = x_k + w, w ~ N(0, q);  y = x + v, v ~ N(0, r).  The DARE P = P − P²/(P + r) + q
+    # gives P²  − q P − q r = 0, so P⁻ = (q + sqrt(q² + 4 q r)) / 2, K = P⁻/(P⁻ + r),
+    # P⁺ = r P⁻ / (P⁻ + r).
+    p_prior = (q + math.sqrt(q * q + 4 * q * r)) / 2
+    # the error contracts by (1 − K) per step, K ≈ 0.03 at the slowest case: 3000 steps suffice
+    T = 3000
+    one = np.ones((T, 1, 1))
+    cov = kalman.covariance_sequence(
+        np.array([[10.0]]), one, q * one, one[:, :, :1], np.array([[r]]), time_invariant=True
+    )
+    np.testing.assert_allclose(cov.P_prior[-1, 0, 0], p_prior, rtol=1e-12)
+    np.testing.assert_allclose(cov.K[-1, 0, 0], p_prior / (p_prior + r), rtol=1e-12)
+    np.testing.assert_allclose(cov.P_post[-1, 0, 0], r * p_prior / (p_prior + r), rtol=1e-12)
+    np.testing.assert_allclose(cov.S[-1, 0, 0], p_prior + r, rtol=1e-12)
+
+
+def test_scalar_gain_one_step() -> None:
+    # one update from P⁻ = 4, R = 1: S = 5, K = 4/5, P = (1 − K)² 4 + K² 1 = 4/5 (Joseph form)
+    g = kalman.gain(np.array([[4.0]]), np.array([[1.0]]), np.array([[1.0]]))
+    np.testing.assert_allclose([g.S[0, 0], g.K[0, 0], g.P[0, 0]], [5.0, 0.8, 0.8], rtol=1e-15)
+
+
+# ------------------------------------------------------------ zero-noise discretization
+
+
+def _paper_A_B(paper: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    cm = continuous_model(paper)
+    return cm.A, cm.B
+
+
+def test_zero_noise_phi_is_expm(paper: Scenario) -> None:
+    A, B = _paper_A_B(paper)
+    h = paper.episode.dt_s
+    d = van_loan(A, B, np.zeros((9, 3)), h)
+    # atol: scipy's expm leaves ~1e-15 where Φ has a structural zero (Φ entries are O(1))
+    np.testing.assert_allclose(d.Phi, scipy.linalg.expm(A * h), rtol=1e-12, atol=1e-14)
+    assert np.all(d.Qd == 0.0)
+
+
+def test_gamma_is_integral_of_expm_closed_form() -> None:
+    # for an invertible A: Γ = ∫₀ʰ e^{As} ds B = A⁻¹ (e^{Ah} − I) B
+    rng = np.random.default_rng(11)
+    A = rng.standard_normal((5, 5)) - 2.0 * np.eye(5)
+    B = rng.standard_normal((5, 2))
+    h = 0.7
+    d = van_loan(A, B, np.zeros((5, 1)), h)
+    expected = np.linalg.solve(A, (scipy.linalg.expm(A * h) - np.eye(5)) @ B)
+    np.testing.assert_allclose(d.Gamma, expected, rtol=1e-11, atol=1e-13)
+
+
+def test_gamma_is_integral_of_expm_quadrature(paper: Scenario) -> None:
+    # the paper's A is singular (constant states): Γ = ∫₀ʰ e^{As} ds B by adaptive quadrature
+    A, B = _paper_A_B(paper)
+    h = paper.episode.dt_s
+    integral, _ = scipy.integrate.quad_vec(
+        lambda s: scipy.linalg.expm(A * s), 0.0, h, epsabs=0, epsrel=1e-13
+    )
+    d = van_loan(A, B, np.zeros((9, 3)), h)
+    np.testing.assert_allclose(d.Gamma, integral @ B, rtol=1e-11, atol=1e-15)
+
+
+# --------------------------------------------------------------- Van Loan's identities
+
+
+def _qd(paper: Scenario, h: float) -> tuple[np.ndarray, np.ndarray]:
+    cm = continuous_model(paper)
+    d = van_loan(cm.A, cm.B, cm.G, h)
+    return d.Phi, d.Qd
+
+
+def test_van_loan_semigroup(paper: Scenario) -> None:
+    # Q_d(2h) = Φ(h) Q_d(h) Φ(h)ᵀ + Q_d(h)   (noise over [0,h] carried to 2h, plus [h,2h])
+    D = prior_scale(paper)
+    for h in (0.1, 1.0, 10.0):
+        Phi, Qd = _qd(paper, h)
+        _, Qd2 = _qd(paper, 2 * h)
+        rhs = Phi @ Qd @ Phi.T + Qd
+        big = np.abs(scaled_cov(Qd2, D)).max()
+        np.testing.assert_allclose(scaled_cov(Qd2, D), scaled_cov(rhs, D), rtol=0, atol=1e-12 * big)
+
+
+def test_van_loan_lyapunov_derivative(paper: Scenario) -> None:
+    # d/dh Q_d = A Q_d + Q_d Aᵀ + G Gᵀ, by a central difference (error O(δ²) ≈ 1e-10 relative)
+    cm = continuous_model(paper)
+    D = prior_scale(paper)
+    h, delta = 1.0, 1e-4
+    _, Qd = _qd(paper, h)
+    deriv = (_qd(paper, h + delta)[1] - _qd(paper, h - delta)[1]) / (2 * delta)
+    rhs = cm.A @ Qd + Qd @ cm.A.T + cm.G @ cm.G.T
+    big = np.abs(scaled_cov(rhs, D)).max()
+    np.testing.assert_allclose(scaled_cov(deriv, D), scaled_cov(rhs, D), rtol=0, atol=1e-7 * big)
+
+
+def test_van_loan_defining_integral(paper: Scenario) -> None:
+    # Q_d = ∫₀ʰ e^{As} G Gᵀ e^{Aᵀs} ds by adaptive quadrature
+    cm = continuous_model(paper)
+    D = prior_scale(paper)
+    h = paper.episode.dt_s
+    GGt = cm.G @ cm.G.T
+
+    def integrand(s: float) -> np.ndarray:
+        E = scipy.linalg.expm(cm.A * s)
+        return E @ GGt @ E.T
+
+    integral, _ = scipy.integrate.quad_vec(integrand, 0.0, h, epsabs=0, epsrel=1e-13)
+    _, Qd = _qd(paper, h)
+    big = np.abs(scaled_cov(integral, D)).max()
+    np.testing.assert_allclose(scaled_cov(Qd, D), scaled_cov(integral, D), rtol=0, atol=1e-11 * big)
+
+
+@pytest.mark.parametrize("h", [0.1, 1.0, 50.0])
+def test_gauss_markov_states_exact(paper: Scenario, h: float) -> None:
+    # Φ_ii = e^{−μh}, Q_d,ii = σ² (1 − e^{−2μh}) for each Gauss-Markov state
+    Phi, Qd = _qd(paper, h)
+    for src, i in zip(paper.error_sources, RANDOM_STATES, strict=True):
+        mu, sigma = src.random_mu_per_s, src.random_rms
+        np.testing.assert_allclose(Phi[i, i], math.exp(-mu * h), rtol=1e-13)
+        np.testing.assert_allclose(Qd[i, i], sigma**2 * -math.expm1(-2 * mu * h), rtol=1e-11)
+
+
+# ------------------------------------------------------------ model matrices vs MODEL.md
+
+
+def test_model_matrices_match_model_md(paper: Scenario) -> None:
+    veh = paper.vehicle
+    v_east = veh.speed_mps * math.sin(veh.heading_rad)
+    omega_eta = EARTH_RATE_RADPS * math.cos(veh.latitude_rad) + v_east / EARTH_RADIUS_M
+    g = GRAVITY_MPS2
+    mu = [s.random_mu_per_s for s in paper.error_sources]
+    sig = [s.random_rms for s in paper.error_sources]
+    b, c, v, xs, xr, zs, zr, a_s, a_r = range(9)
+    A = np.zeros((9, 9))
+    A[b, c], A[b, v], A[b, xs], A[b, xr] = -omega_eta, -1 / EARTH_RADIUS_M, 1, 1
+    A[c, b], A[c, zs], A[c, zr] = omega_eta, 1, 1
+    A[v, b], A[v, a_s], A[v, a_r] = g, 1, 1
+    A[xr, xr], A[zr, zr], A[a_r, a_r] = -mu[0], -mu[1], -mu[2]
+    G = np.zeros((9, 3))
+    G[xr, 0], G[zr, 1], G[a_r, 2] = (math.sqrt(2 * s**2 * m) for s, m in zip(sig, mu, strict=True))
+    H = np.array([[g, 0, 0, 0, 0, 0, 0, 1, 1], [0, -v_east, 1, 0, 0, 0, 0, 0, 0]])
+    # the paper's B (9×4) on [β̂, γ̂, δV̂_N, ω̂_z^s] with the Z compensation is B_u · K_gain
+    B_paper = np.zeros((9, 4))
+    B_paper[b, 0], B_paper[c, 1], B_paper[v, 2], B_paper[c, 3] = -0.2, -0.2, -0.1, -1.0
+    gains = np.array([[-0.2, 0, 0, 0], [0, -0.2, 0, -1.0], [0, 0, -0.1, 0]])
+    cm = continuous_model(paper)
+    for i in range(9):
+        for j in range(9):
+            assert cm.A[i, j] == pytest.approx(A[i, j], rel=1e-14, abs=0), (i, j)
+    np.testing.assert_array_equal(cm.G, G)
+    np.testing.assert_allclose(cm.H, H, rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(cm.B @ gains, B_paper)
+    assert cm.A[S.BETA, S.GAMMA] == -cm.A[S.GAMMA, S.BETA]
+
+
+def test_time_varying_model_follows_heading(turn_scenario: Scenario) -> None:
+    # V_E(t) = V sin(ψ0 + ψ̇ t) enters A[β,γ] = −ω_η, A[γ,β] = ω_η and H[1,γ] = −V_E
+    seq = model_sequence(turn_scenario)
+    veh = turn_scenario.vehicle
+    t = np.arange(turn_scenario.n_steps + 1) * seq.dt_s
+    v_east = veh.speed_mps * np.sin(veh.heading_rad + veh.turn_rate_radps * t)
+    np.testing.assert_allclose(seq.v_east_mps, v_east, rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(seq.H[:, 1, S.GAMMA], -v_east[1:], rtol=1e-14, atol=1e-12)
+    cm = continuous_model(turn_scenario, t)
+    omega_eta = EARTH_RATE_RADPS * math.cos(veh.latitude_rad) + v_east / EARTH_RADIUS_M
+    np.testing.assert_allclose(cm.A[:, S.GAMMA, S.BETA], omega_eta, rtol=1e-14)
+
+
+# ------------------------------------------------------------------ trihedron rates
+
+
+@pytest.mark.parametrize("lat_deg", [-70.0, 0.0, 30.0, 60.0, 88.0])
+def test_trihedron_rates_both_forms(lat_deg: float) -> None:
+    lat = lat_deg * DEG
+    v_north, v_east = np.array([20.0, -5.0, 0.0]), np.array([3.0, 30.0, -12.0])
+    r = trihedron_rates(lat, v_north, v_east)
+    lam_dot = v_east / (EARTH_RADIUS_M * math.cos(lat))
+    U, R = EARTH_RATE_RADPS, EARTH_RADIUS_M
+    # ω_ξ = −V_N / R
+    np.testing.assert_allclose(r.omega_xi, -v_north / R, rtol=1e-15)
+    # ω_η = U cos φ + V_E / R = (U + λ̇) cos φ
+    np.testing.assert_allclose(r.omega_eta, U * math.cos(lat) + v_east / R, rtol=1e-13)
+    np.testing.assert_allclose(r.omega_eta, (U + lam_dot) * math.cos(lat), rtol=1e-13)
+    # ω_ζ = U sin φ + (V_E / R) tan φ = (U + λ̇) sin φ
+    np.testing.assert_allclose(r.omega_zeta, (U + lam_dot) * math.sin(lat), rtol=1e-13, atol=1e-30)
+    np.testing.assert_allclose(
+        r.omega_zeta, U * math.sin(lat) + v_east / R * math.tan(lat), rtol=1e-12, atol=1e-30
+    )
+    np.testing.assert_allclose(r.lambda_dot, lam_dot, rtol=1e-15)
+
+
+def test_trihedron_rates_at_rest_on_equator_and_pole() -> None:
+    # at rest: (0, U cos φ, U sin φ); on the equator ω_ζ = 0, at 90° − ε ω_η → U cos φ
+    r0 = trihedron_rates(0.0, 0.0, 0.0)
+    assert (float(r0.omega_xi), float(r0.omega_eta), float(r0.omega_zeta)) == (
+        0.0,
+        EARTH_RATE_RADPS,
+        0.0,
+    )
+    r = trihedron_rates(45 * DEG, 0.0, 0.0)
+    np.testing.assert_allclose(r.omega_eta, r.omega_zeta, rtol=1e-15)
