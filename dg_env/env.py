@@ -155,7 +155,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError(
                 f"episode is over (its {self._core.n_steps} steps are done): call reset()"
             )
-        tr = transition(self._core, self._state, check_action(action, 1))
+        tr = transition(self._core, self._state, check_action(action, 1, single=True))
         self._clipped_total += int(tr.n_clipped[0])
         info = single_info(self._core, self._state, tr)
         info["n_clipped_total"] = self._clipped_total

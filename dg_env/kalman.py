@@ -186,8 +186,8 @@ def gain_form_step(x: Array, u: Array, y: Array, F: Array) -> tuple[Array, Array
 
 def nis(nu: Array, S_inv: Array) -> Array:
     """Normalized innovation squared νᵀ S⁻¹ ν."""
-    # NIS = νᵀ S⁻¹ ν
-    return np.einsum("...i,...ij,...j->...", nu, S_inv, nu)
+    # NIS = νᵀ (S⁻¹ ν); two-operand einsums keep rows independent of the batch size
+    return np.einsum("...i,...i->...", nu, _matvec(S_inv, nu))
 
 
 class CovarianceSequence(NamedTuple):

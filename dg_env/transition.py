@@ -29,13 +29,13 @@ from dg_env.spaces import ACTION_DIM
 Array = NDArray[np.float64]
 
 
-def check_action(action: Any, n_envs: int) -> Array:
+def check_action(action: Any, n_envs: int, single: bool = False) -> Array:
     """The action as a float64 (N, 3) array; raises ValueError for a wrong shape, NaN or inf.
 
-    A single env passes shape (3,); a vector env (N, 3).
+    A single env (``single``) takes shape (3,); a vector env (N, 3).
     """
     a = np.asarray(action, dtype=np.float64)
-    expected = (ACTION_DIM,) if n_envs == 1 and a.ndim == 1 else (n_envs, ACTION_DIM)
+    expected = (ACTION_DIM,) if single else (n_envs, ACTION_DIM)
     if a.shape != expected:
         raise ValueError(f"action must have shape {expected}, got {a.shape}")
     bad = ~np.isfinite(a)

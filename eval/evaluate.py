@@ -30,10 +30,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from _cli import parse_args
-from _plots_eval import plot_rms_curves
+from plots import plot_rms_curves
 
 from agents import AGENT_NAMES, make_agent
+from dg_env.cli import parse_args
 from dg_env.config import ScenarioError, load_scenario
 from dg_env.evaluation import evaluate, markdown_table
 from dg_env.params import Scenario

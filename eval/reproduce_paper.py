@@ -23,11 +23,11 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-from _cli import parse_args
 from numpy.typing import NDArray
 from plots import plot_error_histories, plot_estimates_vs_truth
 from tqdm import tqdm
 
+from dg_env.cli import parse_args
 from dg_env.config import load_scenario
 from dg_env.model import EARTH_RADIUS_M, STATE_SYMBOLS, S, continuous_model
 from dg_env.observability import gramian_report, prior_floor, rank_report

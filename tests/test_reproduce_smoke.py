@@ -16,9 +16,9 @@ ROOT = Path(__file__).resolve().parent.parent
 EVAL = ROOT / "eval"
 sys.path.insert(0, str(EVAL))
 
-import _cli  # noqa: E402
 import reproduce_paper  # noqa: E402
 
+from dg_env import cli as _cli  # noqa: E402
 from dg_env.model import S  # noqa: E402
 
 # ---------------------------------------------------------------- API

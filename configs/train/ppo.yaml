@@ -1,0 +1,30 @@
+# PPO hyperparameters for train/ppo.py (rl-zoo3's layout, without its eval'd strings).
+# Every key is a keyword argument of stable_baselines3.PPO, except rl-zoo3's four:
+#   n_envs       envs of the native batched vector env
+#   n_timesteps  training budget in env steps
+#   policy       SB3 policy name
+#   normalize    VecNormalize: false, true, or a mapping of VecNormalize keyword arguments
+# policy_kwargs.activation_fn is a name: tanh, relu, elu, leaky_relu, gelu, silu.
+n_envs: 64
+n_timesteps: 1.2e7
+policy: MlpPolicy
+normalize:
+  norm_obs: true
+  norm_reward: true
+  gamma: 0.95
+learning_rate: 3.0e-4
+n_steps: 256
+batch_size: 2048
+n_epochs: 10
+gamma: 0.95          # the heading correction acts within a few steps; 0.95 ≈ a 20 s horizon
+gae_lambda: 0.9
+clip_range: 0.2
+ent_coef: 0.0
+vf_coef: 0.5
+max_grad_norm: 0.5
+policy_kwargs:
+  log_std_init: -1.0  # σ ≈ 0.37 of the action range: exploration without diverging episodes
+  net_arch:
+    pi: [64, 64]
+    vf: [64, 64]
+  activation_fn: tanh

@@ -1,0 +1,111 @@
+"""Dataclass → argparse for the flat scripts under eval/ and train/ (CleanRL's ``tyro`` style).
+
+Each field of an ``Args`` dataclass becomes ``--field-name`` with its type, its default, and the
+one-line docstring written under it as the help text::
+
+    @dataclass
+    class Args:
+        runs: int = 200
+        \"\"\"number of Monte Carlo runs\"\"\"
+
+    args = parse_args(Args)
+
+Supported field types: ``int``, ``float``, ``str``, ``pathlib.Path``, ``bool`` (as
+``--flag/--no-flag``) and ``tuple[float, ...]``/``tuple[int, ...]`` (several values).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import textwrap
+import typing
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+def field_docstrings(cls: type) -> dict[str, str]:
+    """The string literal written right under each annotated field, base classes included
+    (a subclass's docstring wins)."""
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__[:-1]):
+        docs.update(_own_field_docstrings(klass))
+    return docs
+
+
+def _own_field_docstrings(cls: type) -> dict[str, str]:
+    try:
+        source = textwrap.dedent(inspect.getsource(cls))
+    except (OSError, TypeError):
+        return {}
+    body = ast.parse(source).body[0]
+    if not isinstance(body, ast.ClassDef):
+        return {}
+    docs: dict[str, str] = {}
+    for node, nxt in zip(body.body, body.body[1:], strict=False):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(nxt, ast.Expr)
+            and isinstance(nxt.value, ast.Constant)
+            and isinstance(nxt.value.value, str)
+        ):
+            docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+def build_parser(cls: type, description: str | None = None) -> argparse.ArgumentParser:
+    """An ``ArgumentParser`` with one option per field of the dataclass ``cls``.
+
+    Raises
+    ------
+    TypeError
+        If ``cls`` is not a dataclass, or a field has no default or an unsupported type.
+    """
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"{cls!r} is not a dataclass")
+    doc = description if description is not None else inspect.getdoc(cls)
+    parser = argparse.ArgumentParser(
+        description=doc, formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
+    hints = typing.get_type_hints(cls)
+    helps = field_docstrings(cls)
+    for fld in dataclasses.fields(cls):
+        if fld.default is not dataclasses.MISSING:
+            default: Any = fld.default
+        elif fld.default_factory is not dataclasses.MISSING:
+            default = fld.default_factory()
+        else:
+            raise TypeError(f"{cls.__name__}.{fld.name}: every Args field needs a default")
+        flag = "--" + fld.name.replace("_", "-")
+        kind = hints[fld.name]
+        kwargs: dict[str, Any] = {"default": default, "help": helps.get(fld.name, " ")}
+        if kind is bool:
+            kwargs["action"] = argparse.BooleanOptionalAction
+        elif kind in (int, float, str, Path):
+            kwargs["type"] = kind
+        elif typing.get_origin(kind) is tuple:
+            item = typing.get_args(kind)[0]
+            if item not in (int, float, str):
+                raise TypeError(f"{cls.__name__}.{fld.name}: unsupported tuple type {kind}")
+            kwargs.update(type=item, nargs="+")
+        else:
+            raise TypeError(f"{cls.__name__}.{fld.name}: unsupported field type {kind}")
+        parser.add_argument(flag, dest=fld.name, **kwargs)
+    return parser
+
+
+def parse_args(cls: type[T], argv: Sequence[str] | None = None) -> T:
+    """Parse ``argv`` (default: ``sys.argv[1:]``) into an instance of the dataclass ``cls``."""
+    namespace = build_parser(cls).parse_args(argv)
+    values = vars(namespace)
+    hints = typing.get_type_hints(cls)
+    for name, kind in hints.items():
+        if typing.get_origin(kind) is tuple and name in values:
+            values[name] = tuple(values[name])
+    return cls(**values)
