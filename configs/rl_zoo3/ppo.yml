@@ -6,8 +6,10 @@
 #
 # Not tuned: a starting point. Episodes are 300 steps of 1 s (scenario "paper"); the paper's
 # gains need |a| < 0.6 of the default limits, so the Gaussian policy starts narrow
-# (log_std_init -2: σ ≈ 0.14 in action units). policy_kwargs is a YAML mapping, not a string,
-# so rl-zoo3 passes it to SB3 as is (no eval).
+# (log_std_init -2: σ ≈ 0.14 in action units). One check, seed 0, 1e5 steps with this file:
+# ep_rew_mean went from -5.1e4 to -1.1e3 (zero action scores about -1.1e4 per episode, the
+# paper's fixed gains about -3.2e2); with log_std_init -3 it first fell, then was at -1.7e4.
+# policy_kwargs is a YAML mapping, not a string, so rl-zoo3 passes it to SB3 as is (no eval).
 DirectionalGyro-v0:
   n_envs: 8
   n_timesteps: !!float 1e6

@@ -1,0 +1,374 @@
+"""Benchmark: env-steps per second of DirectionalGyro-v0, single, vectorized and native.
+
+Measured in one run, on random actions drawn beforehand from a seeded Generator (drawing is not
+timed), each figure the best of ``--repeats`` timed runs after one untimed warm-up:
+
+- the single env through ``gym.make`` (with the wrappers it adds: TimeLimit, OrderEnforcing,
+  PassiveEnvChecker), reset by hand when an episode ends, and the same env unwrapped;
+- Gymnasium's ``SyncVectorEnv`` of ``--sync-envs`` such single envs;
+- the native vector env :class:`dg_env.vector_env.DirectionalGyroVectorEnv` at each of
+  ``--native-envs`` (one episode length of steps per timed run, autoresets included);
+- a reference loop stepping the same model env by env with one ``filterpy`` ``KalmanFilter``
+  each (:func:`dg_env.kalman.make_filterpy`), the truth propagated with Φ, Γ, L, H of
+  :func:`dg_env.discretize.model_sequence` and the episode noise of :mod:`dg_env.truth`.
+  Before timing, the script checks that this reference reproduces the native env's
+  observations and rewards for the same seeds and actions (to rounding).
+
+Prints a table (env-steps/s and the ratio to the reference) and writes it, with the machine
+(CPU, cores, numpy and its BLAS, date), to ``--output`` (default ``docs/performance.md``).
+
+Usage: ``python eval/bench_env.py`` (``--help`` for all options).
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+from _cli import parse_args
+from filterpy.kalman import KalmanFilter
+from gymnasium.utils import seeding
+from numpy.typing import NDArray
+
+import dg_env
+from dg_env import ENV_ID, kalman, truth
+from dg_env.config import load_scenario
+from dg_env.simulator import ScenarioCore, diverged, reward_terms, scenario_core
+from dg_env.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE
+from dg_env.vector_env import DirectionalGyroVectorEnv
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Args:
+    """Benchmark env-steps per second of the single, vectorized and native envs."""
+
+    scenario: str = "paper"
+    """scenario every env runs (bundled name or YAML path)"""
+    seed: int = 0
+    """seed of the action Generator and of the envs"""
+    action_scale: float = 1.0
+    """actions are uniform in [−scale, scale]; at 1 many episodes diverge and end early"""
+    repeats: int = 5
+    """timed runs per figure (the best is reported), after one untimed warm-up"""
+    single_steps: int = 3000
+    """steps of the single env per timed run"""
+    sync_envs: int = 16
+    """sub-envs of the SyncVectorEnv"""
+    native_envs: tuple[int, ...] = (1, 64, 1024, 4096)
+    """batch sizes N of the native vector env"""
+    min_env_steps: int = 3000
+    """a native run is as many whole episode lengths as make at least this many env-steps"""
+    in_step_scale: float = 0.01
+    """action scale of the extra N = max(native_envs) row whose envs never diverge, so the
+    batch stays in step (every env at the same k, sharing that step's matrices)"""
+    reference_envs: int = 8
+    """envs of the filterpy reference loop (stepped one after the other)"""
+    output: Path = Path("docs/performance.md")
+    """markdown file the table and the machine description are written to"""
+
+
+class Figure(NamedTuple):
+    """One measured configuration."""
+
+    name: str
+    steps_per_s: float
+    env_steps: int
+    """env-steps per timed run"""
+
+
+def best_rate(run: Callable[[], int], repeats: int) -> tuple[float, int]:
+    """Best env-steps/s of ``repeats`` timed calls of ``run`` (which returns its env-steps)."""
+    run()  # warm-up: caches, allocation, first-touch of the noise buffers
+    best = 0.0
+    n = 0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        n = run()
+        elapsed = time.perf_counter() - start
+        best = max(best, n / elapsed)
+    return best, n
+
+
+# ------------------------------------------------------------------ the envs under test
+
+
+def single_env_run(
+    scenario: str, seed: int, actions: NDArray[np.float32], unwrapped: bool = False
+) -> Callable[[], int]:
+    """Steps the gym.make env (or the env under its wrappers) through ``actions`` (steps, 3),
+    resetting when an episode ends."""
+    made = gym.make(ENV_ID, scenario=scenario)
+    env = made.unwrapped if unwrapped else made
+
+    def run() -> int:
+        env.reset(seed=seed)
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        return len(actions)
+
+    return run
+
+
+def sync_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> Callable[[], int]:
+    """Steps a SyncVectorEnv of single envs through ``actions`` (steps, N, 3)."""
+    n_envs = actions.shape[1]
+    envs = gym.vector.SyncVectorEnv(
+        [lambda: gym.make(ENV_ID, scenario=scenario) for _ in range(n_envs)]
+    )
+
+    def run() -> int:
+        envs.reset(seed=seed)
+        for a in actions:
+            envs.step(a)
+        return actions.shape[0] * n_envs
+
+    return run
+
+
+def native_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> Callable[[], int]:
+    """Steps the native vector env through ``actions`` (steps, N, 3)."""
+    venv = DirectionalGyroVectorEnv(num_envs=actions.shape[1], scenario=scenario)
+
+    def run() -> int:
+        venv.reset(seed=seed)
+        for a in actions:
+            venv.step(a)
+        return actions.shape[0] * actions.shape[1]
+
+    return run
+
+
+# ------------------------------------------------------------------ the filterpy reference
+
+
+class ReferenceEnv:
+    """One env stepped the textbook way: truth with Φ, Γ, L, H; a filterpy KalmanFilter.
+
+    Draws its episodes exactly as the env does (:func:`dg_env.truth.draw_episode` on a
+    generator seeded like ``env.reset(seed=...)``), so it is comparable step for step.
+    """
+
+    def __init__(self, core: ScenarioCore, seed: int) -> None:
+        self.core = core
+        self.rng = seeding.np_random(seed)[0]
+        self.noise = np.empty((core.n_steps, truth.NOISE_PER_STEP))
+        self.reset()
+
+    def reset(self) -> None:
+        core, m = self.core, self.core.model
+        self.x = truth.draw_episode(self.rng, core.law, self.noise)
+        self.k = 0
+        self.kf: KalmanFilter = kalman.make_filterpy(
+            core.law.x0_filter, core.law.P0, m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
+        )
+
+    def step(self, action: Array) -> tuple[Array, float, bool]:
+        """Observation estimates (9,), reward and episode end for a raw action (3,)."""
+        core, m, k = self.core, self.core.model, self.k
+        a = np.clip(action, -1.0, 1.0)
+        u = a * core.u_max
+        z, e = self.noise[k, :9], self.noise[k, 9:]
+        # x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y ∘ e
+        self.x = m.Phi[k] @ self.x + m.Gamma[k] @ u + m.L[k] @ z
+        y = m.H[k] @ self.x + m.R_sqrt * e
+        self.kf.F, self.kf.B, self.kf.Q, self.kf.H = m.Phi[k], m.Gamma[k], m.Qd[k], m.H[k]
+        kalman.filterpy_step(self.kf, u, y)
+        self.k += 1
+        est = np.clip(self.kf.x[:, 0] * OBS_STATE_SCALE, -ESTIMATE_BOUND, ESTIMATE_BOUND)
+        reward = float(reward_terms(core, self.x[None], a[None]).reward[0])
+        done = bool(diverged(core, self.x[None])[0]) or self.k >= core.n_steps
+        if done:
+            self.reset()
+        return est, reward, done
+
+
+def reference_run(core: ScenarioCore, seed: int, actions: Array) -> Callable[[], int]:
+    """Steps ``N`` reference envs through ``actions`` (steps, N, 3), env by env per step."""
+    n_envs = actions.shape[1]
+
+    def run() -> int:
+        envs = [ReferenceEnv(core, seed + i) for i in range(n_envs)]
+        for a in actions:
+            for i, env in enumerate(envs):
+                env.step(a[i])
+        return actions.shape[0] * n_envs
+
+    return run
+
+
+def check_reference(
+    core: ScenarioCore, scenario: str, seed: int, actions: NDArray[np.float32]
+) -> float:
+    """Largest relative difference between the reference and the native env's estimates and
+    rewards over ``actions`` (steps, N, 3), both seeded seed + i; raises if they disagree."""
+    n_envs = actions.shape[1]
+    refs = [ReferenceEnv(core, seed + i) for i in range(n_envs)]
+    venv = DirectionalGyroVectorEnv(num_envs=n_envs, scenario=scenario)
+    venv.reset(seed=seed)
+    worst = 0.0
+    for a in actions:
+        obs, reward, terminated, truncated, info = venv.step(a)
+        if "final_obs" in info:  # an episode ended: compare its last obs, not the new first
+            done = terminated | truncated
+            obs = np.where(done[:, None], info["final_obs"], obs)
+        for i, ref in enumerate(refs):
+            est, r, _ = ref.step(a[i].astype(np.float64))
+            scale_est = np.abs(obs[i, :9]).max() + 1e-6
+            worst = max(worst, float(np.abs(est - obs[i, :9]).max() / scale_est))
+            worst = max(worst, abs(r - reward[i]) / (abs(reward[i]) + 1e-12))
+    if worst > 1e-4:
+        raise RuntimeError(f"the filterpy reference disagrees with the env: rel. diff {worst:.2e}")
+    return worst
+
+
+# ------------------------------------------------------------------ report
+
+
+def machine() -> dict[str, str]:
+    """CPU, cores, Python, numpy and its BLAS, Gymnasium, date."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    blas: Any = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+    return {
+        "CPU": cpu,
+        "cores (os.cpu_count)": str(os.cpu_count()),
+        "usable cores (sched_getaffinity)": str(len(os.sched_getaffinity(0))),
+        "Python": platform.python_version(),
+        "numpy": f"{np.__version__} ({blas.get('name')} {blas.get('version')})",
+        "gymnasium": gym.__version__,
+        "dg_env": dg_env.__version__,
+        "load average (1, 5, 15 min) at the end": ", ".join(f"{v:.2f}" for v in os.getloadavg()),
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+
+
+def table(figures: list[Figure], reference: float) -> str:
+    """Markdown table of the figures with their ratio to the reference."""
+    lines = [
+        "| configuration | env-steps/s | × reference | env-steps per timed run |",
+        "|---|---:|---:|---:|",
+    ]
+    for f in figures:
+        lines.append(
+            f"| {f.name} | {f.steps_per_s:,.0f} | {f.steps_per_s / reference:,.1f} "
+            f"| {f.env_steps:,} |"
+        )
+    return "\n".join(lines)
+
+
+def targets(figures: dict[str, Figure]) -> list[str]:
+    """The issue's targets, met or not, against each measured figure they apply to."""
+    goals = (
+        ("single env, gym.make", "single env ≥ 20 000 steps/s", 20_000),
+        ("native vector env, N = 4096", "native vector env at N = 4096 ≥ 1 500 000", 1_500_000),
+    )
+    out = []
+    for prefix, goal, threshold in goals:
+        for name, fig in figures.items():
+            if name.startswith(prefix):
+                verdict = "met" if fig.steps_per_s >= threshold else "NOT met"
+                out.append(f"- {goal}: {fig.steps_per_s:,.0f} ({name}) — {verdict}")
+    return out
+
+
+def main(args: Args) -> None:
+    sc = load_scenario(args.scenario)
+    core = scenario_core(sc)
+    horizon = core.n_steps
+    rng = np.random.default_rng(args.seed)
+
+    def draw(*shape: int, scale: float = args.action_scale) -> NDArray[np.float32]:
+        return (rng.uniform(-1.0, 1.0, size=shape) * scale).astype(np.float32)
+
+    worst = check_reference(core, args.scenario, args.seed, draw(horizon, 4, 3))
+    print(f"reference check: filterpy loop ≡ native env to rel. {worst:.1e}")
+
+    runs: list[tuple[str, Callable[[], int]]] = [
+        (
+            f"filterpy reference loop ({args.reference_envs} envs, one KalmanFilter each)",
+            reference_run(
+                core, args.seed, draw(horizon, args.reference_envs, 3).astype(np.float64)
+            ),
+        ),
+        (
+            "single env, gym.make",
+            single_env_run(args.scenario, args.seed, draw(args.single_steps, 3)),
+        ),
+        (
+            "single env, unwrapped (no TimeLimit/OrderEnforcing/checker)",
+            single_env_run(args.scenario, args.seed, draw(args.single_steps, 3), unwrapped=True),
+        ),
+        (
+            f"SyncVectorEnv of {args.sync_envs} gym.make envs",
+            sync_vector_run(args.scenario, args.seed, draw(horizon, args.sync_envs, 3)),
+        ),
+    ]
+
+    def native(n: int, scale: float) -> Callable[[], int]:
+        episodes = max(1, -(-args.min_env_steps // (n * horizon)))
+        actions = draw(episodes * horizon, n, 3, scale=scale)
+        return native_vector_run(args.scenario, args.seed, actions)
+
+    for n in args.native_envs:
+        runs.append((f"native vector env, N = {n}", native(n, args.action_scale)))
+    n_max = max(args.native_envs)
+    runs.append(
+        (
+            f"native vector env, N = {n_max}, actions ±{args.in_step_scale:g} (envs in step)",
+            native(n_max, args.in_step_scale),
+        )
+    )
+    figures: dict[str, Figure] = {}
+    for name, run in runs:
+        rate, n_steps = best_rate(run, args.repeats)
+        figures[name] = Figure(name, rate, n_steps)
+        print(f"{name:<60s} {rate:>14,.0f} env-steps/s")
+    reference = figures[runs[0][0]].steps_per_s
+    text = table(list(figures.values()), reference)
+    verdicts = targets(figures)
+    print()
+    print(text)
+    print("\n".join(verdicts))
+    env_lines = "\n".join(f"- {k}: {v}" for k, v in machine().items())
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(
+        "# Performance\n\n"
+        f"Written by `python eval/bench_env.py` (scenario `{args.scenario}`, seed {args.seed}, "
+        f"actions uniform in ±{args.action_scale:g}, best of {args.repeats} timed runs after a "
+        "warm-up, `time.perf_counter`). Actions are drawn before timing. A SyncVectorEnv run "
+        f"is one episode length ({horizon} steps) of every env, a native run as many episode "
+        f"lengths as make ≥ {args.min_env_steps} env-steps, autoresets included; "
+        "with full-range random actions many episodes diverge and end early, so the "
+        "envs of a batch fall out of step and each gathers its own step's matrices (the "
+        "simulator's slower path); the last row keeps the actions small enough that no episode "
+        "diverges, so the batch stays in step and shares each step's matrices. Figures are "
+        "wall-clock on a shared machine (see the load average below) and vary from run to "
+        "run.\n\n"
+        f"The reference steps the same model env by env with one filterpy `KalmanFilter` each; "
+        f"before timing it was checked to reproduce the native env (rel. diff {worst:.1e}).\n\n"
+        f"{text}\n\n## Targets (issue #3)\n\n" + "\n".join(verdicts) + "\n\n"
+        f"## Machine\n\n{env_lines}\n"
+    )
+    print(f"wrote {args.output}")
+
+
+if __name__ == "__main__":
+    main(parse_args(Args))
