@@ -33,13 +33,13 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
-from _cli import parse_args
 from filterpy.kalman import KalmanFilter
 from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 import dg_env
 from dg_env import ENV_ID, kalman, truth
+from dg_env.cli import parse_args
 from dg_env.config import load_scenario
 from dg_env.simulator import ScenarioCore, diverged, reward_terms, scenario_core
 from dg_env.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE

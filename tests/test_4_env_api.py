@@ -314,9 +314,8 @@ def _assert_vector_equals_singles(
                 obs_i, info_i = env.reset()
             assert np.array_equal(obs[i], obs_i), where
             assert np.array_equal(info["true_state"][i], info_i["true_state"]), where
-            # NIS is a 2-term quadratic form: equal to rounding, not asserted bit for bit
             if "nis" in info_i:
-                assert info["nis"][i] == pytest.approx(info_i["nis"], rel=1e-12), where
+                assert info["nis"][i] == info_i["nis"], where
     return ends[0], ends[1]
 
 
@@ -443,7 +442,7 @@ def test_non_finite_actions_are_named(started: gym.Env) -> None:
         venv.step(bad)
 
 
-@pytest.mark.parametrize("shape", [(4,), (2, 3), ()])
+@pytest.mark.parametrize("shape", [(4,), (1, 3), (2, 3), ()])
 def test_wrong_action_shape(started: gym.Env, shape: tuple[int, ...]) -> None:
     with pytest.raises(ValueError, match=r"action must have shape \(3,\)"):
         started.step(np.zeros(shape, np.float32))
