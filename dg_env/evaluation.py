@@ -99,6 +99,28 @@ def rollout(
     return Rollout(rewards, gamma, saturated, alive, scenario.episode.dt_s)
 
 
+class PairedDifference(NamedTuple):
+    """Mean and standard error of the paired difference a − b of two per-episode samples."""
+
+    mean: float
+    se: float
+
+
+def paired_difference(a: Array, b: Array) -> PairedDifference:
+    """Mean of d = a − b over episodes and its standard error s_d / √E (ddof 1).
+
+    The normal-theory companion of the bootstrap intervals: mean / se is the paired t
+    statistic (``scipy.stats.ttest_rel``).
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.ndim != 1 or a.shape != b.shape or len(a) < 2:
+        raise ValueError(
+            f"paired_difference: a and b must be 1-D of one length >= 2, got {a.shape}, {b.shape}"
+        )
+    d = a - b
+    return PairedDifference(float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))))
+
+
 class Estimate(NamedTuple):
     """A statistic with its percentile-bootstrap 95% confidence interval."""
 
@@ -144,14 +166,24 @@ def _rms(x: Array) -> Array:
 
 
 def episode_metrics(r: Rollout) -> dict[str, Array]:
-    """Per-episode metrics (E,): return, heading RMS, the paper's metric, saturation."""
+    """Per-episode metrics (E,): return, heading RMS, the paper's metric, saturation.
+
+    An episode that diverged at step e is scored on the steps it ran: its paper metric
+    averages γ over its last 50 s before e, and its final γ is the one at e (beyond the
+    divergence limit), so a diverged episode never counts as ending with a small error.
+    """
     n_last = max(1, round(LAST_WINDOW_S / r.dt_s))
     g = r.gamma_arcmin
+    g0 = np.nan_to_num(g, nan=0.0)
+    # alive is True on a prefix of each row: the episode ran n_run[i] steps
+    n_run = np.maximum(r.alive.sum(axis=1), 1)
+    steps = np.arange(g.shape[1])
+    window = (steps >= (n_run - n_last)[:, None]) & (steps < n_run[:, None])
     return {
         "return": r.rewards.sum(axis=1),
-        "heading_rms_arcmin": np.sqrt(np.nanmean(g * g, axis=1)),
-        "paper_metric_arcmin": np.abs(np.nanmean(g[:, -n_last:], axis=1)),
-        "final_gamma_arcmin": g[:, -1],
+        "heading_rms_arcmin": np.sqrt((g0 * g0).sum(axis=1) / n_run),
+        "paper_metric_arcmin": np.abs((g0 * window).sum(axis=1) / window.sum(axis=1)),
+        "final_gamma_arcmin": g0[np.arange(len(g)), n_run - 1],
         "saturated_fraction": r.saturated.sum(axis=1) / np.maximum(r.alive.sum(axis=1), 1),
         "diverged": (~r.alive[:, -1]).astype(float),
     }
@@ -175,7 +207,6 @@ def summarize(
     metrics = {name: episode_metrics(r) for name, r in rollouts.items()}
     out: dict[str, dict[str, Any]] = {}
     for name, m in metrics.items():
-        finite_final = np.nan_to_num(m["final_gamma_arcmin"], nan=0.0)
         row: dict[str, Any] = {
             "return": bootstrap(_mean, m["return"], rng=rng, n_boot=n_boot),
             "return_iqm": bootstrap(_iqm, m["return"], rng=rng, n_boot=n_boot),
@@ -183,7 +214,7 @@ def summarize(
             "paper_metric_arcmin": bootstrap(
                 _mean, m["paper_metric_arcmin"], rng=rng, n_boot=n_boot
             ),
-            "final_rms_arcmin": bootstrap(_rms, finite_final, rng=rng, n_boot=n_boot),
+            "final_rms_arcmin": bootstrap(_rms, m["final_gamma_arcmin"], rng=rng, n_boot=n_boot),
             "saturated_fraction": bootstrap(_mean, m["saturated_fraction"], rng=rng, n_boot=n_boot),
             "diverged_fraction": float(m["diverged"].mean()),
         }

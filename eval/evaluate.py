@@ -93,6 +93,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     scenarios = load_scenarios(parse_list(args.scenarios, "scenarios"))
     if args.episodes < 2:
         raise SystemExit("--episodes: need at least 2 episodes for confidence intervals")
+    try:  # load saved models once up front, so a bad path fails before any rollout
+        for n in names:
+            if n.startswith("sb3:"):
+                make_agent(n, scenarios[0])
+    except (ValueError, FileNotFoundError) as exc:
+        raise SystemExit(f"--agents: {exc}") from exc
     t0 = time.perf_counter()
     try:
         results = evaluate(

@@ -7,6 +7,7 @@ fresh seeds.
 
 from __future__ import annotations
 
+import os
 import pickle
 from pathlib import Path
 from typing import Any
@@ -26,9 +27,9 @@ from agents.lqg import (
     lqg_solution,
     riccati_recursion,
 )
-from agents.rollout import paired_difference, rollout
 from dg_env.config import load_scenario
 from dg_env.discretize import model_sequence
+from dg_env.evaluation import Rollout, episode_metrics, paired_difference, rollout
 from dg_env.model import S
 from dg_env.params import ARCMIN, DEG_PER_H
 from dg_env.simulator import observe, reset_batch, reward_terms, scenario_core, step_batch
@@ -221,13 +222,13 @@ def test_lqg_expected_cost_matches_the_simulator() -> None:
 
 
 @pytest.fixture(scope="module")
-def nominal_returns() -> dict[str, Any]:
-    seeds = range(200)
+def nominal_rollouts() -> dict[str, Rollout]:
+    """200 paired episodes through the native vector env (episode i uses seed 0 + i)."""
     names = ("lqg", "fixed-gain", "zero")
-    return {n: rollout(make_agent(n, NOMINAL), NOMINAL, seeds) for n in names}
+    return {n: rollout(make_agent(n, NOMINAL), NOMINAL, episodes=200, seed=0) for n in names}
 
 
-def test_closed_loop_ordering_lqg_fixed_gain_zero(nominal_returns: dict[str, Any]) -> None:
+def test_closed_loop_ordering_lqg_fixed_gain_zero(nominal_rollouts: dict[str, Rollout]) -> None:
     """Mean return lqg > fixed-gain > zero on ``nominal``, 200 paired episodes (same seeds).
 
     Each paired mean difference must exceed 3 of its standard errors (one-sided z test). Were
@@ -235,13 +236,15 @@ def test_closed_loop_ordering_lqg_fixed_gain_zero(nominal_returns: dict[str, Any
     measured here (about 9 SE each) the false-alarm rate, failing although the ordering
     holds by that margin, is P(Z < 3 − 9) < 1e-8.
     """
-    ret = {n: r.returns for n, r in nominal_returns.items()}
+    metrics = {n: episode_metrics(r) for n, r in nominal_rollouts.items()}
+    ret = {n: m["return"] for n, m in metrics.items()}
     for better, worse in (("lqg", "fixed-gain"), ("fixed-gain", "zero")):
         d = paired_difference(ret[better], ret[worse])
         assert d.mean > 3.0 * d.se, (better, worse, d)
-    assert not any(r.terminated.any() for r in nominal_returns.values())
-    # clipping rarely binds for the LQG law on nominal (it would no longer be optimal)
-    assert nominal_returns["lqg"].saturated_fraction < 0.01
+    assert not any(m["diverged"].any() for m in metrics.values())
+    # clipping rarely binds for the LQG law on nominal (it would no longer be optimal): under
+    # 1 % of its steps have an action entry at ±1
+    assert metrics["lqg"]["saturated_fraction"].mean() < 0.01
 
 
 # --------------------------------------------------------------------------- API
@@ -408,16 +411,65 @@ def test_sb3_agent_errors(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- smoke
 
 
-def test_rollout_script_prints_every_agent() -> None:
+def test_evaluate_script_writes_its_documented_outputs(tmp_path: Path) -> None:
+    """``eval/evaluate.py`` on a tiny budget writes the Markdown, JSON (README layout), PNG."""
+    import json
     import subprocess
     import sys
 
-    out = subprocess.run(
-        [sys.executable, "-m", "agents.rollout", "--scenario", "paper", "--episodes", "4"],
+    root = Path(__file__).resolve().parent.parent
+    agents = ["fixed-gain", "zero"]  # lqg is added as the optimum's reference
+    subprocess.run(
+        [
+            sys.executable,
+            str(root / "eval" / "evaluate.py"),
+            "--agents",
+            ",".join(agents),
+            "--scenarios",
+            "nominal,paper",
+            "--episodes",
+            "3",
+            "--n-boot",
+            "20",
+            "--out-dir",
+            str(tmp_path),
+            "--no-progress",
+        ],
         capture_output=True,
         text=True,
         check=True,
-        cwd=Path(__file__).resolve().parent.parent,
-    ).stdout
-    for name in ("fixed-gain", "fixed-gain-zcomp", "lqg", "zero"):
-        assert f"\n{name} " in out, out
+        cwd=root,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
+    for suffix in ("md", "json", "png"):
+        assert (tmp_path / f"evaluation.{suffix}").stat().st_size > 0
+    doc = json.loads((tmp_path / "evaluation.json").read_text())
+    assert doc["schema"] == "dg-env/evaluation/v1"
+    assert (doc["episodes"], doc["seed"]) == (3, 1000)
+    assert (doc["reference"], doc["optimum"]) == ("fixed-gain", "lqg")
+    assert list(doc["scenarios"]) == ["nominal", "paper"]
+    estimates = (
+        "return",
+        "return_iqm",
+        "heading_rms_arcmin",
+        "paper_metric_arcmin",
+        "final_rms_arcmin",
+        "saturated_fraction",
+        "optimality_gap",
+        "return_minus_reference",
+        "prob_improvement",
+    )
+    for name, proven in (("nominal", True), ("paper", False)):
+        sc = doc["scenarios"][name]
+        assert sc["proven_optimum"] is proven
+        assert list(sc["agents"]) == agents and list(sc["reference_agents"]) == ["lqg"]
+        for row in sc["agents"].values():
+            for key in estimates:
+                est = row[key]
+                assert set(est) == {"value", "ci_low", "ci_high"}, key
+                assert all(np.isfinite(v) for v in est.values()), (key, est)
+            assert 0.0 <= row["diverged_fraction"] <= 1.0
+        for curve in (sc["curves"][a] for a in agents):
+            assert set(curve) == {"t_s", "rms", "lo", "hi"}
+            assert len(curve["t_s"]) == len(curve["rms"]) == 300
+    assert "## paper" in (tmp_path / "evaluation.md").read_text()

@@ -1,0 +1,305 @@
+"""Tests of the paired Monte Carlo evaluation: closed forms → oracles → seeded statistics → API.
+
+The engine is :mod:`dg_env.evaluation`, the CLI ``eval/evaluate.py``; the paper's own closed
+loop (``eval/reproduce_paper.py``) is the oracle the evaluation must agree with. All
+randomness comes from explicit Generators with fixed seeds; each statistical test states the
+false-alarm rate its bound would have over fresh seeds.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy import stats
+
+import dg_env.vector_env  # importing dg_env registers DirectionalGyro-v0
+from agents import AGENT_NAMES, make_agent
+from dg_env.config import bundled_scenarios, load_scenario
+from dg_env.evaluation import (
+    Rollout,
+    bootstrap,
+    episode_metrics,
+    paired_difference,
+    rollout,
+    summarize,
+)
+from dg_env.model import S
+from dg_env.params import ARCMIN
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "eval"))
+import evaluate as evaluate_cli  # noqa: E402
+import reproduce_paper  # noqa: E402
+
+EPISODES = 200
+AGENTS = ("lqg", "fixed-gain", "fixed-gain-zcomp", "zero")
+
+
+def _rollout_of_returns(returns: np.ndarray) -> Rollout:
+    """A one-step Rollout whose episode returns are ``returns`` (no divergence)."""
+    n = len(returns)
+    return Rollout(
+        rewards=np.asarray(returns, dtype=float)[:, None],
+        gamma_arcmin=np.ones((n, 1)),
+        saturated=np.zeros((n, 1), dtype=bool),
+        alive=np.ones((n, 1), dtype=bool),
+        dt_s=1.0,
+    )
+
+
+# --------------------------------------------------------------------------- closed forms
+
+
+def test_iqm_of_one_to_eight_is_the_mean_of_the_middle_half() -> None:
+    x = np.arange(1.0, 9.0)
+    rng = np.random.default_rng(0)
+    row = summarize({"a": _rollout_of_returns(rng.permutation(x))}, rng, n_boot=50)["a"]
+    # IQM(1..8) = mean(3, 4, 5, 6) = 4.5; the mean is 4.5 too, so check a skewed sample
+    assert row["return_iqm"].value == 4.5
+    x[-1] = 100.0  # the outlier moves the mean to 128/8 = 16, not the IQM
+    row = summarize({"a": _rollout_of_returns(x)}, rng, n_boot=50)["a"]
+    assert row["return_iqm"].value == 4.5 and row["return"].value == 16.0
+
+
+def test_probability_of_improvement_of_identical_samples_is_one_half() -> None:
+    """Every pair ties and ties count one half: P = 0.5 exactly, in every bootstrap resample."""
+    rng = np.random.default_rng(1)
+    same = rng.normal(size=EPISODES)
+    better = same + 1.0
+    rollouts = {
+        "fixed-gain": _rollout_of_returns(same),
+        "copy": _rollout_of_returns(same.copy()),
+        "better": _rollout_of_returns(better),
+    }
+    out = summarize(rollouts, rng, reference="fixed-gain", optimum="better", n_boot=200)
+    for name in ("fixed-gain", "copy"):
+        assert tuple(out[name]["prob_improvement"]) == (0.5, 0.5, 0.5)
+        assert tuple(out[name]["return_minus_reference"]) == (0.0, 0.0, 0.0)
+    assert tuple(out["better"]["prob_improvement"]) == (1.0, 1.0, 1.0)
+    # the optimum's own gap is (J − J)/|J| = 0 in every resample
+    assert tuple(out["better"]["optimality_gap"]) == (0.0, 0.0, 0.0)
+
+
+def test_diverged_episode_is_scored_on_the_steps_it_ran() -> None:
+    """Episode 1 diverges at step 2 (of 4): its final γ is the one at divergence, not 0."""
+    nan = np.nan
+    r = Rollout(
+        rewards=np.array([[-1.0, -1, -1, -1], [-1, -2, -9, 0]]),
+        gamma_arcmin=np.array([[1.0, 2, 3, 4], [1, 3, 600, nan]]),
+        saturated=np.array([[0, 0, 1, 1], [0, 1, 1, 0]], dtype=bool),
+        alive=np.array([[1, 1, 1, 1], [1, 1, 1, 0]], dtype=bool),
+        dt_s=25.0,  # the paper's 50 s window is the last 2 steps
+    )
+    m = episode_metrics(r)
+    np.testing.assert_array_equal(m["return"], [-4.0, -12.0])
+    np.testing.assert_array_equal(m["final_gamma_arcmin"], [4.0, 600.0])
+    np.testing.assert_array_equal(m["paper_metric_arcmin"], [3.5, 301.5])
+    np.testing.assert_allclose(m["heading_rms_arcmin"], np.sqrt([30 / 4, 360010 / 3]))
+    np.testing.assert_array_equal(m["saturated_fraction"], [0.5, 2 / 3])
+    np.testing.assert_array_equal(m["diverged"], [0.0, 1.0])
+
+
+# --------------------------------------------------------------------------- reference oracles
+
+
+def test_iqm_equals_scipy_trim_mean() -> None:
+    rng = np.random.default_rng(2)
+    x = rng.standard_exponential(EPISODES)
+    row = summarize({"a": _rollout_of_returns(x)}, rng, n_boot=50)["a"]
+    assert row["return_iqm"].value == pytest.approx(stats.trim_mean(x, 0.25), rel=1e-12)
+
+
+def test_paired_difference_is_scipys_paired_t() -> None:
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=50)
+    b = a + rng.normal(0.3, 0.5, size=50)
+    d = paired_difference(a, b)
+    assert d.mean == pytest.approx(np.mean(a - b), rel=1e-12)
+    assert d.mean / d.se == pytest.approx(stats.ttest_rel(a, b).statistic, rel=1e-12)
+
+
+def test_evaluation_and_reproduction_agree_run_by_run_on_common_streams(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Given the same random streams, both paths compute the same closed loop.
+
+    The paths seed differently (episode i: ``SeedSequence(seed + i)`` through the vector env;
+    run i: ``SeedSequence(seed).spawn(N)[i]`` in the reproduction), so the vector env is given
+    the reproduction's streams here. What remains is the float32 observation the agent reads
+    its estimates from (relative rounding 6e-8): measured max |Δγ| = 1.0e-8 of max |γ|; the
+    bound is 1e-6. Fixed-gain never saturates on ``paper`` (checked), where the reproduction's
+    unclipped law and the env's clipped action would part.
+    """
+    sc = load_scenario("paper")
+    n, root, first = 64, 7, 5000
+    children = np.random.SeedSequence(root).spawn(n)
+
+    def np_random(seed: int | None = None) -> tuple[np.random.Generator, Any]:
+        assert seed is not None and first <= seed < first + n, seed
+        return np.random.default_rng(children[seed - first]), seed
+
+    monkeypatch.setattr(dg_env.vector_env, "seeding", SimpleNamespace(np_random=np_random))
+    r = rollout(make_agent("fixed-gain", sc), sc, n, first)
+    run = reproduce_paper.run_paper_closed_loop(sc, runs=n, seed=root)
+    m = episode_metrics(r)
+    assert not m["saturated_fraction"].any() and not m["diverged"].any()
+    gamma_run = run.x[1:, :, S.GAMMA].T / ARCMIN  # (N, T): γ after each step
+    scale = np.abs(gamma_run).max()
+    np.testing.assert_allclose(r.gamma_arcmin, gamma_run, rtol=0, atol=1e-6 * scale)
+    paper_metric = np.abs(reproduce_paper.tail_mean_heading(run)) / ARCMIN
+    np.testing.assert_allclose(m["paper_metric_arcmin"], paper_metric, rtol=0, atol=1e-6 * scale)
+
+
+# --------------------------------------------------------------------------- seeded statistics
+
+
+def test_bootstrap_interval_covers_the_true_mean_95_percent_of_the_time() -> None:
+    """400 seeded N(3, 2²) samples of 200: the interval holds μ = 3 in 367..393 of them.
+
+    367..393 is 95 % ± 3 binomial SDs (SD = √(400·0.95·0.05) = 4.4). The percentile interval
+    of a mean of n = 200 normal values covers with P(|t₁₉₉| < 1.96·√(199/200)) ≈ 0.9485, so
+    the false-alarm rate is P(X ∉ [367, 393]) ≈ 0.25 % for X ~ Binomial(400, 0.9485).
+    """
+    rng = np.random.default_rng(20240605)
+    covered = 0
+    for _ in range(400):
+        x = rng.normal(3.0, 2.0, size=EPISODES)
+        est = bootstrap(lambda s: s.mean(axis=1), x, rng=rng)
+        covered += est.lo <= 3.0 <= est.hi
+    assert 367 <= covered <= 393, covered
+
+
+@pytest.fixture(scope="module")
+def paired_rollouts() -> dict[str, dict[str, Rollout]]:
+    """200 paired episodes (seeds 0..199) of every built-in agent on nominal and paper."""
+    out = {}
+    for name in ("nominal", "paper"):
+        sc = load_scenario(name)
+        out[name] = {a: rollout(make_agent(a, sc), sc, EPISODES, seed=0) for a in AGENTS}
+    return out
+
+
+def test_no_agent_beats_lqg_on_nominal(paired_rollouts: dict[str, dict[str, Rollout]]) -> None:
+    """On ``nominal`` KF + LQG is the optimum: no agent's return is above lqg's beyond MC error.
+
+    For each agent, mean(r_agent − r_lqg) < 3 SE (paired, 200 episodes). For an agent exactly
+    as good as lqg the one-sided false-alarm rate is 0.13 % (≤ 0.4 % over the three agents);
+    measured here all three are about 9 SE below lqg.
+    """
+    ret = {a: episode_metrics(r)["return"] for a, r in paired_rollouts["nominal"].items()}
+    for agent in ("fixed-gain", "fixed-gain-zcomp", "zero"):
+        d = paired_difference(ret[agent], ret["lqg"])
+        assert d.mean < 3.0 * d.se, (agent, d)
+
+
+@pytest.mark.parametrize("scenario", ["nominal", "paper"])
+def test_table_orders_lqg_over_fixed_gain_over_zero(
+    paired_rollouts: dict[str, dict[str, Rollout]], scenario: str
+) -> None:
+    """lqg ≥ fixed-gain ≥ zero, as the table's "Δ return vs fixed-gain" column states it.
+
+    That column is ``return_minus_reference``: the paired bootstrap 95 % interval of
+    mean(r_agent − r_fixed-gain). lqg's lies above 0 and zero's below 0. Both margins are
+    about 9 SE here, so the chance of an interval reaching 0 on fresh seeds is below 1e-10.
+    """
+    table = summarize(paired_rollouts[scenario], np.random.default_rng(4))
+    assert table["lqg"]["return_minus_reference"].lo > 0.0, table["lqg"]
+    assert table["zero"]["return_minus_reference"].hi < 0.0, table["zero"]
+    assert table["lqg"]["return"].value >= table["fixed-gain"]["return"].value
+    assert table["fixed-gain"]["return"].value >= table["zero"]["return"].value
+
+
+def test_evaluation_and_reproduction_agree_within_monte_carlo_error() -> None:
+    """Fixed-gain on ``paper`` by each path on its own seeds: the same heading figures.
+
+    The evaluation (episodes 1000..1199) and ``run_paper_closed_loop`` (runs from
+    SeedSequence(0)) draw independent samples; the paper's metric (|mean γ| over the last
+    50 s) and the heading RMS differ by less than 4 SE of the two-sample difference. The
+    two-sided false-alarm rate is 6.3e-5 per figure.
+    """
+    sc = load_scenario("paper")
+    ours = episode_metrics(rollout(make_agent("fixed-gain", sc), sc, EPISODES, seed=1000))
+    run = reproduce_paper.run_paper_closed_loop(sc, runs=EPISODES, seed=0)
+    summary = reproduce_paper.heading_summary(run, paper_arcmin=6.7)
+    gamma = run.x[1:, :, S.GAMMA] / ARCMIN
+    theirs = {
+        "paper_metric_arcmin": np.abs(reproduce_paper.tail_mean_heading(run)) / ARCMIN,
+        "heading_rms_arcmin": np.sqrt(np.mean(gamma**2, axis=0)),
+    }
+    assert summary["mean_arcmin"] == pytest.approx(theirs["paper_metric_arcmin"].mean())
+    for key, b in theirs.items():
+        a = ours[key]
+        se = np.hypot(a.std(ddof=1), b.std(ddof=1)) / np.sqrt(EPISODES)
+        assert abs(a.mean() - b.mean()) < 4.0 * se, (key, a.mean(), b.mean(), se)
+
+
+# --------------------------------------------------------------------------- API: bad input
+
+
+def _run_cli(tmp_path: Path, agents: str, scenarios: str = "nominal") -> dict[str, Any]:
+    argv = ["--agents", agents, "--scenarios", scenarios, "--episodes", "2", "--n-boot", "10"]
+    return evaluate_cli.main([*argv, "--out-dir", str(tmp_path / "out"), "--no-progress"])
+
+
+def test_unknown_agent_lists_the_valid_ones(tmp_path: Path) -> None:
+    with pytest.raises(SystemExit, match="unknown agent 'pid'") as info:
+        _run_cli(tmp_path, "fixed-gain,pid")
+    for name in AGENT_NAMES:
+        assert name in str(info.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_unknown_scenario_lists_the_bundled_ones(tmp_path: Path) -> None:
+    with pytest.raises(SystemExit, match="--scenarios: unknown scenario 'moon'") as info:
+        _run_cli(tmp_path, "fixed-gain", "nominal,moon")
+    for name in bundled_scenarios():
+        assert name in str(info.value)
+
+
+def _tiny_ppo(env_id: str) -> Any:
+    """An untrained PPO on ``env_id`` (saving it needs no learning)."""
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    return PPO("MlpPolicy", gym.make(env_id), n_steps=16, batch_size=16, seed=0, device="cpu")
+
+
+def test_bad_model_files_are_clear_errors_naming_the_path(tmp_path: Path) -> None:
+    missing = tmp_path / "missing.zip"
+    with pytest.raises(SystemExit, match=rf"--agents: SB3 model {missing} not found"):
+        _run_cli(tmp_path, f"fixed-gain,sb3:{missing}")
+
+    corrupt = tmp_path / "corrupt.zip"
+    corrupt.write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(SystemExit, match=rf"{corrupt}: not a readable SB3 model zip"):
+        _run_cli(tmp_path, f"sb3:{corrupt}")
+
+    wrong = tmp_path / "pendulum.zip"
+    _tiny_ppo("Pendulum-v1").save(wrong)
+    with pytest.raises(
+        SystemExit, match=rf"{wrong}: the model's observation space is Box shape \(3,\)"
+    ) as info:
+        _run_cli(tmp_path, f"sb3:{wrong}", "paper")
+    assert "(25,)" in str(info.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_saved_model_is_evaluated_like_any_agent(tmp_path: Path) -> None:
+    model = tmp_path / "ppo.zip"
+    _tiny_ppo("DirectionalGyro-v0").save(model)
+    results = _run_cli(tmp_path, f"sb3:{model}")
+    row = results["scenarios"]["nominal"]["agents"][f"sb3:{model}"]
+    assert np.isfinite(row["return"]["value"])
+    assert (tmp_path / "out" / "evaluation.json").is_file()
+
+
+def test_paired_difference_rejects_unpaired_samples() -> None:
+    with pytest.raises(ValueError, match=r"a and b must be 1-D of one length >= 2.*\(3,\), \(2,\)"):
+        paired_difference(np.zeros(3), np.zeros(2))
