@@ -14,8 +14,15 @@ timed), each figure the best of ``--repeats`` timed runs after one untimed warm-
   Before timing, the script checks that this reference reproduces the native env's
   observations and rewards for the same seeds and actions (to rounding).
 
-Prints a table (env-steps/s and the ratio to the reference) and writes it, with the machine
-(CPU, cores, numpy and its BLAS, date), to ``--output`` (default ``docs/performance.md``).
+Then, from the same run, training throughput: PPO with ``configs/train/ppo.yaml``'s
+hyperparameters (``--train-steps`` env steps) on the native batched env through its SB3
+adapter, and on SB3's ``DummyVecEnv`` of as many single ``gym.make`` envs; each reported as
+PPO fps (env steps per second of ``learn``, updates included) beside the env-only steps/s of
+the same vectorization.
+
+Prints the tables (env-steps/s and the ratio to the reference) and writes them, with the
+machine (CPU, cores, numpy and its BLAS, date), to ``--output`` (default
+``docs/performance.md``).
 
 Usage: ``python eval/bench_env.py`` (``--help`` for all options).
 """
@@ -73,6 +80,10 @@ class Args:
     batch stays in step (every env at the same k, sharing that step's matrices)"""
     reference_envs: int = 8
     """envs of the filterpy reference loop (stepped one after the other)"""
+    train_steps: int = 65_536
+    """env steps of each PPO training-throughput run (0 skips the training section)"""
+    hyperparameters: Path = Path("configs/train/ppo.yaml")
+    """PPO hyperparameters of the training-throughput runs"""
     output: Path = Path("docs/performance.md")
     """markdown file the table and the machine description are written to"""
 
@@ -289,6 +300,63 @@ def targets(figures: dict[str, Figure]) -> list[str]:
     return out
 
 
+def training_throughput(args: Args) -> tuple[str, list[str]]:
+    """PPO fps and env-only steps/s, native batched env vs DummyVecEnv of single envs."""
+    import sys
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
+
+    from dg_env.sb3 import DirectionalGyroSB3VecEnv
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "train"))
+    from common import load_hyperparameters
+
+    torch.set_num_threads(1)
+    hyper = load_hyperparameters(args.hyperparameters, PPO)
+    n = hyper.n_envs
+    rng = np.random.default_rng(args.seed)
+    kinds: dict[str, Callable[[], VecEnv]] = {
+        f"native batched env ({n} envs, SB3 adapter)": lambda: DirectionalGyroSB3VecEnv(
+            num_envs=n, scenario=args.scenario
+        ),
+        f"DummyVecEnv of {n} gym.make envs": lambda: DummyVecEnv(
+            [lambda: gym.make(ENV_ID, scenario=args.scenario) for _ in range(n)]
+        ),
+    }
+    rows = [
+        "| vectorization | env-only steps/s | PPO fps (learn, updates included) |",
+        "|---|---:|---:|",
+    ]
+    fps: dict[str, float] = {}
+    for name, make in kinds.items():
+        venv = make()
+        venv.seed(args.seed)
+        venv.reset()
+        actions = rng.uniform(-0.01, 0.01, size=(600, n, 3)).astype(np.float32)
+        t0 = time.perf_counter()
+        for a in actions:
+            venv.step(a)
+        env_rate = len(actions) * n / (time.perf_counter() - t0)
+        wrapped: VecEnv = VecMonitor(venv)
+        if hyper.normalize is not None:
+            wrapped = VecNormalize(wrapped, **hyper.normalize)
+        model = PPO(hyper.policy, wrapped, seed=args.seed, device="cpu", **hyper.algo_kwargs)
+        t0 = time.perf_counter()
+        model.learn(args.train_steps)
+        fps[name] = model.num_timesteps / (time.perf_counter() - t0)
+        rows.append(f"| {name} | {env_rate:,.0f} | {fps[name]:,.0f} |")
+        print(f"{name:<60s} env {env_rate:>12,.0f} steps/s   PPO {fps[name]:>10,.0f} fps")
+    native, dummy = list(fps.values())
+    note = [
+        f"PPO trains {native / dummy:.1f}× faster on the native batched env than on the "
+        f"DummyVecEnv of single envs ({args.train_steps} env steps each, "
+        f"`{args.hyperparameters}`, torch threads 1)."
+    ]
+    return "\n".join(rows), note
+
+
 def main(args: Args) -> None:
     sc = load_scenario(args.scenario)
     core = scenario_core(sc)
@@ -347,6 +415,14 @@ def main(args: Args) -> None:
     print()
     print(text)
     print("\n".join(verdicts))
+    training = ""
+    if args.train_steps > 0:
+        train_table, train_note = training_throughput(args)
+        training = (
+            f"## Training throughput (issue #5)\n\n{train_table}\n\n"
+            + "\n".join(train_note)
+            + "\n\n"
+        )
     env_lines = "\n".join(f"- {k}: {v}" for k, v in machine().items())
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(
@@ -364,8 +440,11 @@ def main(args: Args) -> None:
         "run.\n\n"
         f"The reference steps the same model env by env with one filterpy `KalmanFilter` each; "
         f"before timing it was checked to reproduce the native env (rel. diff {worst:.1e}).\n\n"
-        f"{text}\n\n## Targets (issue #3)\n\n" + "\n".join(verdicts) + "\n\n"
-        f"## Machine\n\n{env_lines}\n"
+        f"{text}\n\n## Targets (issue #3)\n\n"
+        + "\n".join(verdicts)
+        + "\n\n"
+        + training
+        + f"## Machine\n\n{env_lines}\n"
     )
     print(f"wrote {args.output}")
 

@@ -143,3 +143,33 @@ def plot_rms_curves(results: dict[str, Any], path: Path) -> Path:
         ax.legend(fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path, f"{results['episodes']} paired episodes, 95% bootstrap bands")
+
+
+def plot_learning_curves(curves: dict[str, dict[str, Any]], path: Path) -> Path:
+    """Evaluation return vs env steps per training run (a panel per algorithm), with the
+    ``fixed-gain`` and ``lqg`` returns on the same held-out episodes as horizontal lines.
+
+    ``curves`` maps ``<algo>-s<seed>`` to a run's ``learning_curve.json`` content.
+    """
+    algos = sorted({name.split("-s")[0] for name in curves})
+    fig, axes = plt.subplots(1, len(algos), figsize=(6 * len(algos), 4), squeeze=False)
+    for ax, algo in zip(axes[0], algos, strict=True):
+        runs = {n: c for n, c in curves.items() if n.split("-s")[0] == algo}
+        for i, (name, c) in enumerate(sorted(runs.items())):
+            pts = c["points"]
+            t = [p["timesteps"] for p in pts]
+            ret = np.array([p["return"] for p in pts])
+            se = np.array([p["return_se"] for p in pts])
+            ax.plot(t, ret, color=f"C{i}", marker=".", label=name)
+            ax.fill_between(t, ret - 1.96 * se, ret + 1.96 * se, color=f"C{i}", alpha=0.15)
+        first = next(iter(runs.values()))["points"][0]
+        ax.axhline(first["fixed_gain_return"], color="k", ls="--", label="fixed-gain (paper)")
+        ax.axhline(first["lqg_return"], color="k", ls=":", label="lqg (optimum)")
+        low = 3 * first["fixed_gain_return"] - 2 * first["lqg_return"]
+        ax.set_ylim(low, first["lqg_return"] + 0.3 * (first["lqg_return"] - low))
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("mean return on held-out episodes")
+        ax.set_title(f"{algo} on {next(iter(runs.values()))['scenario']}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    return save_figure(fig, path, "evaluation return vs environment steps (±1.96 SE)")
