@@ -14,21 +14,23 @@ Examples
 >>> sc = load_scenario("paper")
 >>> round(sc.vehicle.latitude_rad / DEG, 6), sc.n_steps
 (60.0, 300)
->>> sorted(bundled_scenarios())[:2]
-['nominal', 'paper']
+>>> {"nominal", "paper", "urban"} <= set(bundled_scenarios())
+True
 """
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import math
+import types
 import typing
 from pathlib import Path
 from typing import Any, get_args, get_origin
 
 import yaml
 
-from dg_env.params import DEG, Scenario
+from dg_env.params import DEG, Episode, Scenario, Vehicle
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
 """Folder of the bundled scenario files."""
@@ -93,6 +95,7 @@ def _raw_with_bases(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     if path in seen:
         raise ScenarioError(f"{path}: circular 'extends'")
     data = _read_yaml(path)
+    _anchor_csv(data, path)
     base_ref = data.pop("extends", None)
     if base_ref is None:
         return data
@@ -101,6 +104,85 @@ def _raw_with_bases(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     candidate = path.parent / base_ref
     base_path = candidate if candidate.is_file() else resolve_scenario_path(base_ref)
     return _merge(_raw_with_bases(base_path, (*seen, path)), data)
+
+
+def _anchor_csv(data: dict[str, Any], path: Path) -> None:
+    # a trajectory CSV is named relative to the file that names it, whatever extends it
+    traj = data.get("trajectory")
+    if isinstance(traj, dict) and isinstance(traj.get("csv"), str) and traj["csv"]:
+        traj["csv"] = str((path.parent / traj["csv"]).resolve())
+
+
+CSV_COLUMNS = ("time_s", "heading_deg", "speed_mps", "latitude_deg")
+"""Columns of a trajectory CSV; the last is optional."""
+
+
+def read_trajectory_csv(
+    path: Path, latitude_rad: float, duration_s: float, where: str
+) -> tuple[tuple[float, float, float, float], ...]:
+    """Rows (t [s], heading [rad], speed [m/s], latitude [rad]) of a trajectory CSV, in SI.
+
+    The header must be ``time_s,heading_deg,speed_mps`` or that plus ``,latitude_deg``; times
+    start at 0, increase strictly and reach the episode's end; speeds are ≥ 0; |latitude| <
+    89 deg. Without a latitude column, ``latitude_rad`` is held.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file, the line and the column.
+    """
+    if not path.is_file():
+        raise ScenarioError(f"{where}.csv: trajectory file {path} does not exist")
+    with path.open(newline="") as fh:
+        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise ScenarioError(f"{path}: empty trajectory file")
+    header = tuple(c.strip() for c in rows[0])
+    if header not in (CSV_COLUMNS[:3], CSV_COLUMNS):
+        raise ScenarioError(
+            f"{path} line 1: header must be {','.join(CSV_COLUMNS[:3])}[,latitude_deg], "
+            f"got {','.join(header)}"
+        )
+    table: list[tuple[float, float, float, float]] = []
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ScenarioError(
+                f"{path} line {line}: expected {len(header)} values, got {len(row)}"
+            )
+        vals = [
+            _number(v.strip(), f"{path} line {line}, column {c}")
+            for v, c in zip(row, header, strict=True)
+        ]
+        for v, c in zip(vals, header, strict=True):
+            if not math.isfinite(v):
+                raise ScenarioError(f"{path} line {line}, column {c}: must be finite, got {v}")
+        t, heading, speed = vals[0], vals[1] * DEG, vals[2]
+        lat = vals[3] * DEG if len(vals) == 4 else latitude_rad
+        if speed < 0:
+            raise ScenarioError(f"{path} line {line}, column speed_mps: must be >= 0, got {speed}")
+        if len(vals) == 4 and not abs(vals[3]) < 89.0:
+            raise ScenarioError(
+                f"{path} line {line}, column latitude_deg: |value| must be < 89, got {vals[3]}"
+            )
+        if table and not t > table[-1][0]:
+            raise ScenarioError(
+                f"{path} line {line}, column time_s: times must increase, got {t} after "
+                f"{table[-1][0]}"
+            )
+        if not table and t != 0.0:
+            raise ScenarioError(f"{path} line {line}, column time_s: must start at 0, got {t}")
+        table.append((t, heading, speed, lat))
+    if len(table) < 2 or table[-1][0] < duration_s:
+        end = table[-1][0] if table else None
+        raise ScenarioError(
+            f"{path}: the table must reach the episode's end ({duration_s} s); last time {end}"
+        )
+    return tuple(table)
+
+
+def _is_optional_number(hint: Any) -> bool:
+    args = get_args(hint)
+    return get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args
 
 
 def _number(value: Any, where: str) -> float:
@@ -152,6 +234,21 @@ def _build(cls: type, raw: Any, where: str, unit: tuple[str, float] | None = Non
         hint = hints[fld.name]
         if dataclasses.is_dataclass(hint):
             kwargs[fld.name] = _build(typing.cast(type, hint), value, here, meta.get("unit"))
+        elif get_origin(hint) is tuple and dataclasses.is_dataclass(get_args(hint)[0]):
+            if not isinstance(value, list):
+                raise ScenarioError(f"{here}: expected a list, got {type(value).__name__}")
+            item = typing.cast(type, get_args(hint)[0])
+            kwargs[fld.name] = tuple(_build(item, v, f"{here}[{i}]") for i, v in enumerate(value))
+        elif hint is str:
+            if not isinstance(value, str):
+                raise ScenarioError(f"{here}: expected a string, got {type(value).__name__}")
+            kwargs[fld.name] = value
+        elif hint is bool:
+            if not isinstance(value, bool):
+                raise ScenarioError(f"{here}: expected true or false, got {value!r}")
+            kwargs[fld.name] = value
+        elif _is_optional_number(hint) and value is None:
+            continue
         elif get_origin(hint) is typing.Literal:
             choices = get_args(hint)
             if value not in choices:
@@ -167,7 +264,10 @@ def _build(cls: type, raw: Any, where: str, unit: tuple[str, float] | None = Non
         raise ScenarioError(
             f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(known))}"
         )
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # cross-field checks in the dataclasses' __post_init__
+        raise ScenarioError(f"{where}: {exc}") from exc
 
 
 def load_scenario(name_or_path: str | Path | Scenario) -> Scenario:
@@ -189,7 +289,16 @@ def load_scenario(name_or_path: str | Path | Scenario) -> Scenario:
         if not isinstance(value, str):
             raise ScenarioError(f"{path}: key {key!r} must be a string, got {value!r}")
     body = _build_scenario_body(raw, f"{path}:")
-    return Scenario(name=name, description=description, **body)
+    traj = body.get("trajectory")
+    if traj is not None and traj.csv:
+        lat = body.get("vehicle", Vehicle()).latitude_rad
+        duration = body.get("episode", Episode()).duration_s
+        table = read_trajectory_csv(Path(traj.csv), lat, duration, f"{path}: trajectory")
+        body["trajectory"] = dataclasses.replace(traj, table=table)
+    try:
+        return Scenario(name=name, description=description, **body)
+    except ValueError as exc:  # cross-section checks in Scenario.__post_init__
+        raise ScenarioError(f"{path}: {exc}") from exc
 
 
 def _build_scenario_body(raw: dict[str, Any], where: str) -> dict[str, Any]:

@@ -34,6 +34,7 @@ MILLI_G = 1e-3 * G0
 """One milli-g [m/s²]."""
 
 SystematicTruth = Literal["fixed", "prior"]
+LegKind = Literal["straight", "turn", "speed", "stop"]
 
 
 def _f(
@@ -81,6 +82,65 @@ class Vehicle:
     turn_rate_radps: float = _f(
         "turn_rate_dps", DEG_PER_S, default=0.0, doc="constant heading rate (0: straight run)"
     )
+
+
+@dataclass(frozen=True)
+class Leg:
+    """One leg of a trajectory, flown from where the previous leg ended.
+
+    ``straight``: constant heading and speed. ``turn``: constant rate ``turn_rate_dps`` at
+    constant speed. ``speed``: straight, speed ramped linearly to ``speed_mps`` over the leg.
+    ``stop``: standing still (V = 0); the speed entering it must already be 0 (end the leg
+    before with ``kind: speed, speed_mps: 0``).
+    """
+
+    kind: LegKind = _f("kind", doc="straight, turn, speed or stop")
+    duration_s: float = _f("duration_s", lo=0.0, lo_open=True, hi_open=False, doc="leg length")
+    turn_rate_radps: float = _f(
+        "turn_rate_dps", DEG_PER_S, default=0.0, doc="heading rate of a 'turn' leg (only)"
+    )
+    speed_mps: float | None = _f(
+        "speed_mps", default=None, lo=0.0, hi_open=False, doc="speed at the end of a 'speed' leg"
+    )
+
+    def __post_init__(self) -> None:
+        if (self.kind == "turn") != (self.turn_rate_radps != 0.0):
+            raise ValueError(
+                "turn_rate_dps: a 'turn' leg needs a nonzero rate and only a 'turn' leg has one"
+                f" (kind {self.kind!r}, turn_rate {self.turn_rate_radps / DEG_PER_S} deg/s)"
+            )
+        if (self.kind == "speed") != (self.speed_mps is not None):
+            raise ValueError(
+                "speed_mps: a 'speed' leg needs its final speed and only a 'speed' leg has one"
+                f" (kind {self.kind!r})"
+            )
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A deterministic trajectory: legs from the vehicle's initial state, or a CSV table.
+
+    Without legs and table the vehicle section alone defines the run (straight, or one
+    constant-rate turn). With legs, latitude follows φ̇ = V_N / R in closed form; after the
+    last leg the vehicle goes straight on. A CSV (columns ``time_s, heading_deg, speed_mps``
+    and optionally ``latitude_deg``, times increasing from 0) is interpolated linearly; without
+    a latitude column the vehicle's latitude is held.
+    """
+
+    legs: tuple[Leg, ...] = _f("legs", default=(), doc="list of legs")
+    csv: str = _f("csv", default="", doc="CSV file, relative to the scenario file")
+    table: tuple[tuple[float, float, float, float], ...] = field(default=())
+    """Rows (t [s], heading [rad], speed [m/s], latitude [rad] or NaN), read from ``csv`` by
+    the loader (SI)."""
+
+    def __post_init__(self) -> None:
+        if self.legs and self.csv:
+            raise ValueError("legs, csv: give one of them, not both")
+
+    @property
+    def is_set(self) -> bool:
+        """True when legs or a table define the run (the vehicle gives the initial state)."""
+        return bool(self.legs) or bool(self.table)
 
 
 @dataclass(frozen=True)
@@ -224,6 +284,7 @@ class Scenario:
     description: str
     instrument: Instrument = field(metadata={"yaml": "instrument"})
     vehicle: Vehicle = field(default_factory=Vehicle, metadata={"yaml": "vehicle"})
+    trajectory: Trajectory = field(default_factory=Trajectory, metadata={"yaml": "trajectory"})
     gnss: Gnss = field(default_factory=Gnss, metadata={"yaml": "gnss"})
     initial: InitialErrors = field(
         default_factory=InitialErrors, metadata={"yaml": "initial_errors"}
@@ -233,6 +294,22 @@ class Scenario:
     )
     reward: Reward = field(default_factory=Reward, metadata={"yaml": "reward"})
     episode: Episode = field(default_factory=Episode, metadata={"yaml": "episode"})
+
+    def __post_init__(self) -> None:
+        traj = self.trajectory
+        if traj.is_set and self.vehicle.turn_rate_radps != 0.0:
+            raise ValueError(
+                "vehicle.turn_rate_dps: must be 0 when a trajectory is given (turn in a leg)"
+            )
+        speed = self.vehicle.speed_mps
+        for i, leg in enumerate(traj.legs):
+            if leg.kind == "stop" and speed != 0.0:
+                raise ValueError(
+                    f"trajectory.legs[{i}]: a 'stop' leg entered at {speed} m/s; end the leg "
+                    "before it with kind: speed, speed_mps: 0"
+                )
+            if leg.speed_mps is not None:
+                speed = leg.speed_mps
 
     @property
     def n_steps(self) -> int:
@@ -256,8 +333,8 @@ class Scenario:
 
     @property
     def time_invariant(self) -> bool:
-        """True when the model matrices are the same at every step (no turn)."""
-        return self.vehicle.turn_rate_radps == 0.0
+        """True when the model matrices are the same at every step (no turn, no trajectory)."""
+        return self.vehicle.turn_rate_radps == 0.0 and not self.trajectory.is_set
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with top-level sections replaced (``dataclasses.replace``)."""

@@ -1,0 +1,296 @@
+"""The scenario suite (issue #6): trajectories, GNSS outages, model mismatch, and their loader.
+
+Ordered as the rest of the suite: closed forms (leg kinematics against quadrature and finite
+differences, a CSV table against the legs it samples), then seeded statistics (NEES/NIS in
+chi-square bands where the filter's model is right; the measured inconsistency where it is
+not), then the acceptance figure (σ_γ of ``urban`` after its turns below the straight
+``paper`` run's), the strict loader's errors for each new section, and the API of every
+bundled scenario.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import seeded_rngs
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from scipy import integrate, stats
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import dg_env
+from dg_env import ENV_ID
+from dg_env.config import ScenarioError, load_scenario
+from dg_env.model import EARTH_RADIUS_M, kinematics, vehicle_acceleration
+from dg_env.params import DEG, Scenario
+from dg_env.simulator import ScenarioCore, reset_batch, scenario_core, step_batch
+
+WriteYaml = Callable[..., Path]
+NEW_SCENARIOS = ("urban", "highway", "aircraft", "high-latitude", "torquer-limited")
+
+
+# ------------------------------------------------------------------ closed forms
+
+
+def test_leg_kinematics_match_quadrature_and_finite_differences() -> None:
+    sc = load_scenario("urban")
+    t = np.linspace(0.0, 300.0, 30_001)
+    kin = kinematics(sc, t)
+    # ψ after the legs: +90 −90 −90 +90 deg of turns, back to the initial 45 deg
+    assert kin.heading_rad[-1] == pytest.approx(45 * DEG, abs=1e-12)
+    assert kinematics(sc, 50.0).heading_rad == pytest.approx(135 * DEG, abs=1e-12)
+    # the stop (t in [86, 106] s): V = 0
+    stop = (t > 86.0) & (t < 106.0)
+    assert np.all(np.hypot(kin.v_north_mps, kin.v_east_mps)[stop] == 0.0)
+    # φ(t) = φ0 + ∫ V_N / R, closed form against the trapezoid rule on a 10 ms grid, whose
+    # error is ≤ T h² max|f''| / 12 = 300 · 1e-4 · (12 m/s · (9 deg/s)² / R) / 12 ≈ 1.2e-10 rad
+    # (the latitude moves by 1.5e-4 rad: a wrong closed form errs by far more)
+    lat_quad = sc.vehicle.latitude_rad + integrate.cumulative_trapezoid(
+        kin.v_north_mps / EARTH_RADIUS_M, t, initial=0.0
+    )
+    np.testing.assert_allclose(kin.latitude_rad, lat_quad, rtol=0, atol=2e-10)
+    # dV/dt against central differences of the velocity, away from the leg boundaries
+    acc = vehicle_acceleration(sc, t)
+    dvn = np.gradient(kin.v_north_mps, t)
+    dve = np.gradient(kin.v_east_mps, t)
+    bounds = np.cumsum([0.0] + [leg.duration_s for leg in sc.trajectory.legs])
+    inner = np.min(np.abs(t[:, None] - bounds[None, :]), axis=1) > 0.02
+    np.testing.assert_allclose(acc.a_north_mps2[inner], dvn[inner], atol=1e-5)
+    np.testing.assert_allclose(acc.a_east_mps2[inner], dve[inner], atol=1e-5)
+    # a 9 deg/s turn at 12 m/s: centripetal V ψ̇ = 1.885 m/s²
+    a_turn = np.hypot(*vehicle_acceleration(sc, 45.0))
+    assert a_turn == pytest.approx(12.0 * 9 * DEG, rel=1e-12)
+
+
+def test_existing_scenarios_keep_their_kinematics(turn_scenario: Scenario) -> None:
+    paper = load_scenario("paper")
+    assert paper.time_invariant and not paper.trajectory.is_set
+    t = np.arange(301.0)
+    kin = kinematics(turn_scenario, t)
+    # ψ(t) = ψ0 + ψ̇ t, V_N = V cos ψ, latitude held (the core issue's model, unchanged)
+    heading = turn_scenario.vehicle.heading_rad + turn_scenario.vehicle.turn_rate_radps * t
+    assert np.array_equal(kin.heading_rad, heading)
+    assert np.array_equal(kin.v_north_mps, 20.0 * np.cos(heading))
+    assert np.all(kin.latitude_rad == turn_scenario.vehicle.latitude_rad)
+
+
+def test_csv_table_reproduces_the_legs_it_samples(write_yaml: WriteYaml) -> None:
+    legs = load_scenario("aircraft")
+    t = np.arange(0.0, 301.0, 0.5)
+    kin = kinematics(legs, t)
+    speed = np.hypot(kin.v_north_mps, kin.v_east_mps)
+    rows = [
+        f"{ti},{np.degrees(h) % 360.0},{v},{np.degrees(lat)}"
+        for ti, h, v, lat in zip(t, kin.heading_rad, speed, kin.latitude_rad, strict=True)
+    ]
+    write_yaml("time_s,heading_deg,speed_mps,latitude_deg\n" + "\n".join(rows) + "\n", "a.csv")
+    table = load_scenario(write_yaml("extends: paper\ntrajectory:\n  csv: a.csv\n", "csv.yaml"))
+    assert not table.time_invariant
+    # at the samples the interpolant is the table (heading unwrapped across 360 deg)
+    got = kinematics(table, t)
+    np.testing.assert_allclose(got.v_north_mps, kin.v_north_mps, atol=1e-9)
+    np.testing.assert_allclose(got.v_east_mps, kin.v_east_mps, atol=1e-9)
+    np.testing.assert_allclose(got.latitude_rad, kin.latitude_rad, atol=1e-13)
+    # between samples, linear interpolation of a 3 deg/s turn errs by < V (ψ̇ Δt)² / 8
+    mid = kinematics(table, t[:-1] + 0.25)
+    exact = kinematics(legs, t[:-1] + 0.25)
+    bound = 250.0 * (3 * DEG * 0.5) ** 2 / 8 + 1e-9
+    assert np.abs(mid.v_east_mps - exact.v_east_mps).max() < bound
+
+
+# ------------------------------------------------------------------ seeded statistics
+
+N_RUNS = 300
+ALPHA = 0.01
+"""Family-wise false-alarm rate per quantity and scenario; split over the checked steps."""
+
+
+def _band(dof: float, n_runs: int, n_checks: int) -> tuple[float, float]:
+    """Two-sided band of the mean of n_runs χ²(dof) draws at 1 − ALPHA / n_checks."""
+    a = ALPHA / n_checks
+    return (
+        stats.chi2.ppf(a / 2, dof * n_runs) / n_runs,
+        stats.chi2.ppf(1 - a / 2, dof * n_runs) / n_runs,
+    )
+
+
+def _nees(e: np.ndarray, P: np.ndarray, D: np.ndarray) -> np.ndarray:
+    # eᵀ P⁻¹ e in prior-scaled coordinates (P spans 1e-13..1e-3), via Cholesky
+    L = np.linalg.cholesky(P / np.outer(D, D))
+    z = np.linalg.solve(L, (e / D).T)
+    return np.sum(z * z, axis=0)
+
+
+def _monte_carlo(
+    core: ScenarioCore, seed: int, steps: tuple[int, ...]
+) -> dict[str, dict[int, np.ndarray]]:
+    """NEES (against the filter's P) and NIS at ``steps``, closed loop with the paper's gains."""
+    state = reset_batch(core, seeded_rngs(seed, N_RUNS))
+    D = np.sqrt(np.diag(core.law.P0))
+    gains = np.array([-0.2, -0.2, -0.1])
+    out: dict[str, dict[int, np.ndarray]] = {"nees": {}, "nis": {}}
+    for k in range(1, max(steps) + 1):
+        state, res = step_batch(core, state, gains * state.x_hat[:, :3])
+        if k in steps:
+            out["nees"][k] = _nees(state.x - state.x_hat, core.cov.P_post[k], D)
+            out["nis"][k] = res.nis.copy()
+    return out
+
+
+def _exact(write_yaml: WriteYaml, base: str, extra: str = "") -> Scenario:
+    """``base`` with every systematic state drawn from the filter's prior: the filter is exact."""
+    text = f"extends: {base}\ninstrument:\n" + "".join(
+        f"  {src}:\n    systematic_truth: prior\n" for src in ("gyro_x", "gyro_z", "accelerometer")
+    )
+    return load_scenario(write_yaml(text + extra, f"{base}-exact.yaml"))
+
+
+URBAN_STEPS = (5, 45, 95, 150, 300)
+"""Straight, mid-turn, during the stop (V = 0), after the stop, the end."""
+
+
+@pytest.mark.parametrize(("quantity", "dof"), [("nees", 9), ("nis", 2)])
+def test_urban_filter_is_consistent(write_yaml: WriteYaml, quantity: str, dof: int) -> None:
+    # truth and filter share the time-varying model and the prior: NEES ~ χ²(9), NIS ~ χ²(2)
+    # at every step; false-alarm rate 1 % (Bonferroni over the 5 steps)
+    core = scenario_core(_exact(write_yaml, "urban"))
+    mc = _monte_carlo(core, 6006, URBAN_STEPS)
+    lo, hi = _band(dof, N_RUNS, len(URBAN_STEPS))
+    for k in URBAN_STEPS:
+        mean = float(mc[quantity][k].mean())
+        assert lo < mean < hi, f"step {k}: mean {quantity} {mean:.3f} outside [{lo:.3f}, {hi:.3f}]"
+
+
+# ------------------------------------------------------------------ acceptance
+
+
+def test_urban_turns_bring_sigma_gamma_below_the_straight_paper_run() -> None:
+    # On a straight run γ is set by the prior along (γ, δV_N, ω_x^s) ∝ (1/ω', V_E/ω', 1)
+    # (MODEL.md, notes); the turns change V_E and so that direction: σ_γ falls below it.
+    urban = scenario_core(load_scenario("urban"))
+    paper = scenario_core(load_scenario("paper"))
+    last_turn_end = int(sum(leg.duration_s for leg in urban.scenario.trajectory.legs))
+    after = slice(last_turn_end, urban.n_steps + 1)
+    ratio = urban.sigma_info[after, 1] / paper.sigma_info[after, 1]
+    print(
+        f"σ_γ at t = {last_turn_end}..300 s: urban {urban.sigma_info[after, 1].max():.2f} "
+        f"arcmin, paper {paper.sigma_info[after, 1].min():.2f} arcmin; largest ratio "
+        f"{ratio.max():.3f}"
+    )
+    assert np.all(ratio < 1.0)
+    # and before the first turn (slower: 12 vs 20 m/s) urban is not better: the gain is the turns'
+    assert urban.sigma_info[40, 1] > paper.sigma_info[40, 1]
+
+
+# ------------------------------------------------------------------ loader errors
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("trajectory:\n  legs: {kind: turn}\n", r"trajectory\.legs: expected a list"),
+        ("trajectory:\n  legs:\n    - {kind: loop, duration_s: 3}\n", r"legs\[0\]\.kind"),
+        ("trajectory:\n  legs:\n    - {kind: turn}\n", r"legs\[0\]\.duration_s: required"),
+        (
+            "trajectory:\n  legs:\n    - {kind: turn, duration_s: 3}\n",
+            r"legs\[0\]: turn_rate_dps: a 'turn' leg needs a nonzero rate",
+        ),
+        (
+            "trajectory:\n  legs:\n    - {kind: straight, duration_s: 3, turn_rate_dps: 1}\n",
+            r"legs\[0\]: turn_rate_dps",
+        ),
+        (
+            "trajectory:\n  legs:\n    - {kind: speed, duration_s: 3}\n",
+            r"legs\[0\]: speed_mps: a 'speed' leg needs its final speed",
+        ),
+        (
+            "trajectory:\n  legs:\n    - {kind: speed, duration_s: 3, speed_mps: -1}\n",
+            r"legs\[0\]\.speed_mps: must be >= 0",
+        ),
+        (
+            "trajectory:\n  legs:\n    - {kind: stop, duration_s: 3}\n",
+            r"trajectory\.legs\[0\]: a 'stop' leg entered at 20.0 m/s",
+        ),
+        (
+            "trajectory:\n  legs:\n    - {kind: straight, duration_s: 0}\n",
+            r"legs\[0\]\.duration_s: must be > 0",
+        ),
+        ("trajectory:\n  legs:\n    - {kind: straight, duration_s: 1, x: 2}\n", "unknown key 'x'"),
+        ("trajectory:\n  lgs: []\n", "unknown key 'lgs'"),
+        (
+            "vehicle:\n  turn_rate_dps: 1\ntrajectory:\n  legs:\n"
+            "    - {kind: straight, duration_s: 1}\n",
+            r"vehicle\.turn_rate_dps: must be 0 when a trajectory is given",
+        ),
+        ("trajectory:\n  csv: 3\n", r"trajectory\.csv: expected a string"),
+        ("trajectory:\n  csv: nowhere.csv\n", r"trajectory\.csv: trajectory file .* not exist"),
+    ],
+)
+def test_trajectory_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
+    path = write_yaml("extends: paper\n" + body)
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ("t,heading_deg,speed_mps\n0,1,2\n", "line 1: header must be"),
+        ("time_s,heading_deg,speed_mps\n0,1,2\n400,1\n", "line 3: expected 3 values"),
+        ("time_s,heading_deg,speed_mps\n0,1,2\n400,x,2\n", "line 3, column heading_deg"),
+        ("time_s,heading_deg,speed_mps\n1,1,2\n400,1,2\n", "line 2, column time_s: must start"),
+        ("time_s,heading_deg,speed_mps\n0,1,2\n0,1,2\n", "line 3, column time_s: times must"),
+        ("time_s,heading_deg,speed_mps\n0,1,-2\n400,1,2\n", "line 2, column speed_mps"),
+        ("time_s,heading_deg,speed_mps,latitude_deg\n0,1,2,89\n400,1,2,0\n", "latitude_deg"),
+        ("time_s,heading_deg,speed_mps\n0,1,2\n100,1,2\n", r"must reach the episode's end"),
+    ],
+)
+def test_trajectory_csv_errors(write_yaml: WriteYaml, table: str, message: str) -> None:
+    csv_path = write_yaml(table, "t.csv")
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario(write_yaml("extends: paper\ntrajectory:\n  csv: t.csv\n"))
+    assert str(csv_path) in str(err.value)
+
+
+def test_legs_and_csv_together_is_an_error(write_yaml: WriteYaml) -> None:
+    write_yaml("time_s,heading_deg,speed_mps\n0,1,2\n400,1,2\n", "t.csv")
+    legs = "  legs:\n    - {kind: straight, duration_s: 1}\n"
+    text = "extends: paper\ntrajectory:\n  csv: t.csv\n" + legs
+    with pytest.raises(ScenarioError, match="legs, csv: give one of them"):
+        load_scenario(write_yaml(text))
+
+
+# ------------------------------------------------------------------ API
+
+
+@pytest.mark.parametrize("name", NEW_SCENARIOS)
+def test_new_scenarios_pass_both_checkers(name: str) -> None:
+    assert name in dg_env.bundled_scenarios()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check_env(gym.make(ENV_ID, scenario=name).unwrapped)
+        sb3_check_env(gym.make(ENV_ID, scenario=name).unwrapped, warn=True)
+
+
+def test_torquer_limits_bind_for_the_paper_gains() -> None:
+    # 1 deg/min on the Z torquer: k2 γ̂ = 0.2/s · γ̂ passes it while |γ̂| > 5 arcmin
+    from agents import make_agent
+
+    venv = gym.make_vec(ENV_ID, num_envs=64, scenario="torquer-limited")
+    agent = make_agent("fixed-gain", "torquer-limited")
+    obs, _ = venv.reset(seed=1)
+    saturated = []
+    for _ in range(60):
+        action, _ = agent.predict(obs, deterministic=True)  # the agent clips to ±1 itself
+        saturated.append(np.abs(action[:, 1]) >= 1.0)
+        obs, *_ = venv.step(action)
+    fraction = np.mean(saturated, axis=1)
+    print(f"Z action at its limit: most {fraction.max():.2f} of envs, {fraction[-1]:.2f} at 60 s")
+    # once the filter has found γ (|γ̂| ~ 1 deg ≫ 5 arcmin) most envs are held at the limit
+    assert fraction[0] == 0.0  # x̂0 = 0
+    assert fraction.max() > 0.5
