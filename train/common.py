@@ -462,7 +462,7 @@ class TrainArgs:
     """override the file's n_timesteps (0: use the file's)"""
     n_envs: int = 0
     """override the file's n_envs (0: use the file's)"""
-    eval_freq: int = 500_000
+    eval_freq: int = 250_000
     """env steps between paired evaluations on held-out seeds"""
     eval_episodes: int = 100
     """held-out episodes per evaluation during training"""

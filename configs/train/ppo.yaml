@@ -6,17 +6,17 @@
 #   normalize    VecNormalize: false, true, or a mapping of VecNormalize keyword arguments
 # policy_kwargs.activation_fn is a name: tanh, relu, elu, leaky_relu, gelu, silu.
 n_envs: 64
-n_timesteps: 1.2e7
+n_timesteps: 3.0e6
 policy: MlpPolicy
 normalize:
   norm_obs: true
   norm_reward: true
-  gamma: 0.95
+  gamma: 0.6
 learning_rate: 3.0e-4
 n_steps: 256
 batch_size: 2048
 n_epochs: 10
-gamma: 0.95          # the heading correction acts within a few steps; 0.95 ≈ a 20 s horizon
+gamma: 0.6           # a correction acts on the next step's error: a short horizon suffices
 gae_lambda: 0.9
 clip_range: 0.2
 ent_coef: 0.0

@@ -11,7 +11,7 @@ learning_rate: 1.0e-3
 buffer_size: 300000
 learning_starts: 5000
 batch_size: 256
-gamma: 0.95
+gamma: 0.6
 tau: 0.02
 train_freq: 1
 gradient_steps: 2
