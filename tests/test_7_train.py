@@ -1,0 +1,582 @@
+"""train/ppo.py, train/sac.py and train/common.py: the strict hyperparameter loader, clear
+errors for bad input, a smoke run of each script, and Ctrl-C followed by ``--resume``.
+
+Order as in STYLE.md: exact (the loader) → API (bad input) → smoke (the real scripts in a
+subprocess on a tiny budget, then what they saved is loaded and evaluated). Nothing here
+asserts on wall-clock time; the subprocess timeouts only stop a hung script.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import stable_baselines3
+import torch
+import yaml
+from stable_baselines3 import PPO, SAC
+
+from agents import make_agent
+from dg_env.config import load_scenario
+from dg_env.evaluation import rollout
+from dg_env.spaces import OBS_DIM
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "train"))
+from common import (  # noqa: E402
+    ACTIVATIONS,
+    EVAL_SEED,
+    FINAL_EVAL_SEED,
+    TRAIN_SEED_STRIDE,
+    ZOO_KEYS,
+    TrainingError,
+    load_hyperparameters,
+    make_vec_env,
+)
+
+torch.set_num_threads(1)
+
+PPO_YAML = ROOT / "configs/train/ppo.yaml"
+SAC_YAML = ROOT / "configs/train/sac.yaml"
+ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
+TINY = [
+    "--n-envs",
+    "4",
+    "--eval-freq",
+    "512",
+    "--eval-episodes",
+    "4",
+    "--final-episodes",
+    "4",
+    "--checkpoint-freq",
+    "512",
+]
+"""A tiny budget for every script run here (the total steps are given per test)."""
+RUN_FILES = (
+    "scenario.yaml",
+    "hyperparameters.yaml",
+    "run.json",
+    "model.zip",
+    "vecnormalize.pkl",
+    "learning_curve.json",
+    "evaluation.json",
+    "evaluation.md",
+)
+
+
+def script(*argv: str, timeout: float = 180) -> subprocess.CompletedProcess[str]:
+    """Run ``python argv…`` in the repository root, capturing its output."""
+    return subprocess.run(
+        [sys.executable, *argv],
+        cwd=ROOT,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def only_run(runs_dir: Path) -> Path:
+    """The single run folder under ``runs_dir``."""
+    found = [p for p in runs_dir.iterdir() if p.is_dir()]
+    assert len(found) == 1, found
+    return found[0]
+
+
+def write(path: Path, data: dict[str, Any]) -> Path:
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+# --------------------------------------------------------------------------- exact: the loader
+
+
+def test_numeric_strings_are_coerced(tmp_path: Path) -> None:
+    # PyYAML 1.1 reads 3e-4 and 1e5 (no dot or no exponent sign) as strings
+    path = tmp_path / "hp.yaml"
+    path.write_text("learning_rate: 3e-4\nn_timesteps: 1e5\nn_envs: 8\ngamma: 0.9\n")
+    assert yaml.safe_load(path.read_text())["learning_rate"] == "3e-4"
+    hyper = load_hyperparameters(path, PPO)
+    assert hyper.algo_kwargs["learning_rate"] == 3e-4
+    assert isinstance(hyper.algo_kwargs["learning_rate"], float)
+    assert hyper.algo_kwargs["gamma"] == 0.9
+    assert (hyper.n_envs, hyper.n_timesteps) == (8, 100_000)
+    assert isinstance(hyper.n_timesteps, int)
+    assert hyper.raw["learning_rate"] == "3e-4"  # the file as written is kept
+
+
+def test_non_numeric_strings_are_kept(tmp_path: Path) -> None:
+    # SAC's ent_coef default is the string "auto"; PPO's clip_range a float: a string that
+    # is not a number stays a string for SB3 to judge
+    hyper = load_hyperparameters(write(tmp_path / "s.yaml", {"ent_coef": "auto_0.1"}), SAC)
+    assert hyper.algo_kwargs["ent_coef"] == "auto_0.1"
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="train/common.py _coerce (line 83) returns float('1e5') for integer arguments: "
+    "buffer_size: 1e5 becomes 100000.0 and SAC's ReplayBuffer raises TypeError",
+)
+def test_integer_arguments_written_as_exponents_stay_integers(tmp_path: Path) -> None:
+    path = tmp_path / "sac.yaml"
+    path.write_text("buffer_size: 1e5\nlearning_starts: 1e2\n")
+    kwargs = load_hyperparameters(path, SAC).algo_kwargs
+    assert kwargs["buffer_size"] == 100_000 and isinstance(kwargs["buffer_size"], int)
+    assert kwargs["learning_starts"] == 100 and isinstance(kwargs["learning_starts"], int)
+
+
+def test_defaults_when_zoo_keys_absent(tmp_path: Path) -> None:
+    hyper = load_hyperparameters(write(tmp_path / "empty.yaml", {"gamma": 0.9}), PPO)
+    assert (hyper.n_envs, hyper.n_timesteps, hyper.policy) == (16, 1_000_000, "MlpPolicy")
+    assert hyper.normalize is None
+    assert hyper.algo_kwargs == {"gamma": 0.9}
+
+
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [
+        (True, {}),
+        (False, None),
+        (None, None),
+        ({"norm_obs": True, "norm_reward": False, "gamma": 0.9}, None),
+    ],
+    ids=["true", "false", "null", "mapping"],
+)
+def test_normalize(tmp_path: Path, value: Any, expected: Any) -> None:
+    hyper = load_hyperparameters(write(tmp_path / "n.yaml", {"normalize": value}), PPO)
+    assert hyper.normalize == (value if isinstance(value, dict) else expected)
+    assert "normalize" not in hyper.algo_kwargs
+
+
+def test_activation_names_become_classes(tmp_path: Path) -> None:
+    for name, cls in ACTIVATIONS.items():
+        path = write(tmp_path / f"{name}.yaml", {"policy_kwargs": {"activation_fn": name}})
+        assert load_hyperparameters(path, PPO).algo_kwargs["policy_kwargs"]["activation_fn"] is cls
+
+
+@pytest.mark.parametrize(
+    ("text", "needles"),
+    [
+        ("learning_rat: 3e-4\n", ["'learning_rat'", "valid keys", "learning_rate", "n_envs"]),
+        ("policy_kwargs:\n  activation_fn: swish\n", ["'swish'", "tanh", "relu"]),
+        ("normalize:\n  norm_obz: true\n", ["normalize.norm_obz", "norm_obs", "clip_obs"]),
+        ("normalize: sometimes\n", ["normalize must be true, false or a mapping"]),
+        ("n_envs: many\n", ["n_envs and n_timesteps must be numbers"]),
+        ("- a\n- list\n", ["expected a mapping"]),
+        ("gamma: [0.9\n", ["malformed YAML"]),
+    ],
+    ids=[
+        "unknown-key",
+        "activation",
+        "vecnormalize-key",
+        "normalize-type",
+        "n_envs",
+        "list",
+        "yaml",
+    ],
+)
+def test_loader_errors_name_file_and_key(tmp_path: Path, text: str, needles: list[str]) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(TrainingError) as info:
+        load_hyperparameters(path, PPO)
+    message = str(info.value)
+    for needle in [str(path), *needles]:
+        assert needle in message, message
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(TrainingError, match="does not exist"):
+        load_hyperparameters(tmp_path / "nope.yaml", PPO)
+
+
+@pytest.mark.parametrize(("path", "algo"), [(PPO_YAML, PPO), (SAC_YAML, SAC)], ids=["ppo", "sac"])
+def test_bundled_configs_are_accepted_by_sb3(path: Path, algo: type[PPO] | type[SAC]) -> None:
+    raw = yaml.safe_load(path.read_text())
+    hyper = load_hyperparameters(path, algo)
+    # every key of the file is used: an SB3 argument or one of rl-zoo3's four
+    assert set(hyper.algo_kwargs) | (set(raw) & set(ZOO_KEYS)) == set(raw)
+    assert hyper.n_envs == raw["n_envs"]
+    assert hyper.n_timesteps == int(float(raw["n_timesteps"]))
+    assert hyper.normalize == raw["normalize"]
+    activation = raw["policy_kwargs"]["activation_fn"]
+    assert hyper.algo_kwargs["policy_kwargs"]["activation_fn"] is ACTIVATIONS[activation]
+    # and SB3 itself takes every value (8 envs: a whole PPO minibatch; no training)
+    venv = make_vec_env(load_scenario("nominal"), 8, 0, hyper.normalize)
+    model = algo(hyper.policy, venv, device="cpu", **hyper.algo_kwargs)
+    for key, value in hyper.algo_kwargs.items():
+        if key not in ("policy_kwargs", "learning_rate", "clip_range", "ent_coef", "train_freq"):
+            assert getattr(model, key) == value, key
+    venv.close()
+
+
+# --------------------------------------------------------------------------- API: bad input
+
+
+class SevenObsEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A stub with observations of shape (7,) and the benchmark's (3,) actions."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        return np.zeros(7, dtype=np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        return np.zeros(7, dtype=np.float32), 0.0, False, True, {}
+
+
+def _unknown_key(tmp: Path) -> tuple[list[str], list[str]]:
+    path = tmp / "typo.yaml"
+    path.write_text(PPO_YAML.read_text() + "learning_rat: 3e-4\n")
+    return ["train/ppo.py", "--hyperparameters", str(path)], [
+        str(path),
+        "'learning_rat'",
+        "valid keys",
+        "learning_rate",
+    ]
+
+
+def _unknown_activation(tmp: Path) -> tuple[list[str], list[str]]:
+    path = tmp / "act.yaml"
+    path.write_text(SAC_YAML.read_text().replace("activation_fn: relu", "activation_fn: swish"))
+    return ["train/sac.py", "--hyperparameters", str(path)], [str(path), "'swish'", "tanh"]
+
+
+def _resume_missing(tmp: Path) -> tuple[list[str], list[str]]:
+    return ["train/ppo.py", "--resume", str(tmp / "nope")], [str(tmp / "nope"), "does not exist"]
+
+
+def _resume_without_run_json(tmp: Path) -> tuple[list[str], list[str]]:
+    (tmp / "run" / "checkpoints").mkdir(parents=True)
+    return ["train/ppo.py", "--resume", str(tmp / "run")], [str(tmp / "run"), "no run.json"]
+
+
+def _resume_without_checkpoint(tmp: Path) -> tuple[list[str], list[str]]:
+    (tmp / "run" / "checkpoints").mkdir(parents=True)
+    (tmp / "run" / "run.json").write_text(json.dumps({"algo": "ppo", "args": {}}))
+    return ["train/ppo.py", "--resume", str(tmp / "run")], [str(tmp / "run"), "no checkpoint"]
+
+
+def _resume_corrupt_checkpoint(tmp: Path) -> tuple[list[str], list[str]]:
+    (tmp / "run" / "checkpoints").mkdir(parents=True)
+    args = {"hyperparameters": "configs/train/ppo.yaml", "n_envs": 4, "total_timesteps": 4096}
+    (tmp / "run" / "run.json").write_text(json.dumps({"algo": "ppo", "args": args}))
+    ckpt = tmp / "run" / "checkpoints" / "model_2048_steps.zip"
+    ckpt.write_bytes(b"PK\x03\x04 this is not a zip file")
+    return ["train/ppo.py", "--resume", str(tmp / "run")], [str(ckpt), "unreadable"]
+
+
+def _seed_out_of_range(tmp: Path) -> tuple[list[str], list[str]]:
+    return ["train/ppo.py", "--seed", "100", "--runs-dir", str(tmp)], ["--seed", "100"]
+
+
+def _model_for_other_obs_shape(tmp: Path) -> tuple[list[str], list[str]]:
+    path = tmp / "seven.zip"
+    PPO("MlpPolicy", SevenObsEnv(), n_steps=64, batch_size=64, device="cpu").save(path)
+    argv = ["eval/evaluate.py", "--agents", f"sb3:{path}", "--scenarios", "nominal"]
+    argv += ["--episodes", "2", "--out-dir", str(tmp / "out"), "--no-progress"]
+    return argv, [str(path), "(7,)", f"({OBS_DIM},)"]
+
+
+BAD_INPUT: dict[str, Callable[[Path], tuple[list[str], list[str]]]] = {
+    "unknown-hyperparameter": _unknown_key,
+    "unknown-activation": _unknown_activation,
+    "resume-missing-folder": _resume_missing,
+    "resume-no-run-json": _resume_without_run_json,
+    "resume-no-checkpoint": _resume_without_checkpoint,
+    "resume-corrupt-checkpoint": _resume_corrupt_checkpoint,
+    "seed-out-of-range": _seed_out_of_range,
+    "model-obs-shape": _model_for_other_obs_shape,
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUT))
+def test_bad_input_is_a_clear_error(tmp_path: Path, case: str) -> None:
+    argv, needles = BAD_INPUT[case](tmp_path)
+    proc = script(*argv)
+    assert proc.returncode != 0, proc.stdout
+    assert "Traceback" not in proc.stderr, proc.stderr  # an error message, not a crash
+    for needle in needles:
+        assert needle in proc.stderr, proc.stderr
+    assert not (tmp_path / "out").exists()  # nothing written by a run that could not start
+
+
+# --------------------------------------------------------------------------- smoke: the scripts
+
+
+_SMOKE_RUNS: dict[str, Path] = {}
+
+
+def smoke_run(algo: str, factory: pytest.TempPathFactory) -> Path:
+    """A run folder of train/<algo>.py on 1024 steps of nominal with 4 envs (made once)."""
+    if algo in _SMOKE_RUNS:
+        return _SMOKE_RUNS[algo]
+    tmp = factory.mktemp(f"smoke_{algo}")
+    if algo == "sac":
+        # the bundled file's learning_starts (5000) exceeds the budget: start learning at 256
+        # so the smoke run takes gradient steps; a 10 000-step buffer keeps it small
+        raw = yaml.safe_load(SAC_YAML.read_text())
+        raw.update(learning_starts=256, buffer_size=10_000)
+        hyper = write(tmp / "sac.yaml", raw)
+    else:
+        hyper = PPO_YAML
+    proc = script(
+        f"train/{algo}.py",
+        "--hyperparameters",
+        str(hyper),
+        "--total-timesteps",
+        "1024",
+        *TINY,
+        "--runs-dir",
+        str(tmp / "runs"),
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    run = only_run(tmp / "runs")
+    assert f"saved {run / 'model.zip'}" in proc.stdout
+    _SMOKE_RUNS[algo] = run
+    return run
+
+
+@pytest.fixture(scope="module", params=["ppo", "sac"])
+def trained(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return smoke_run(request.param, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def ppo_trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return smoke_run("ppo", tmp_path_factory)
+
+
+def test_smoke_run_folder(trained: Path) -> None:
+    algo = trained.name.split("__")[1]
+    assert trained.name.startswith(f"nominal__{algo}__0__")
+    for name in RUN_FILES:
+        assert (trained / name).is_file(), name
+    ckpts = sorted((trained / "checkpoints").glob("model_*_steps.zip"))
+    assert ckpts, "no periodic checkpoint"
+    for ckpt in ckpts:
+        pkl = ckpt.with_name(ckpt.name.replace("model_", "model_vecnormalize_"))
+        assert pkl.with_suffix(".pkl").is_file(), pkl
+    # the resolved scenario and the hyperparameters as written
+    assert yaml.safe_load((trained / "scenario.yaml").read_text())["name"] == "nominal"
+    saved = yaml.safe_load((trained / "hyperparameters.yaml").read_text())
+    source = yaml.safe_load(
+        Path(json.loads((trained / "run.json").read_text())["args"]["hyperparameters"]).read_text()
+    )
+    for key in set(source) | set(saved):
+        if key not in ("n_envs", "n_timesteps"):
+            assert saved.get(key) == source.get(key), key
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="train/common.py write_run_files() (line 212) dumps hyper.raw, the file as written: "
+    "--n-envs/--total-timesteps overrides are missing from the run's hyperparameters.yaml",
+)
+def test_smoke_hyperparameters_yaml_is_resolved(trained: Path) -> None:
+    saved = yaml.safe_load((trained / "hyperparameters.yaml").read_text())
+    assert (saved["n_envs"], int(float(saved["n_timesteps"]))) == (4, 1024)
+
+
+def test_smoke_run_json(trained: Path) -> None:
+    meta = json.loads((trained / "run.json").read_text())
+    algo = meta["algo"]
+    assert trained.name.split("__")[1] == algo
+    assert meta["seeds"] == {
+        "train_env_seeds": [0, 3],  # seed 0 · 10 000 + (0 … n_envs − 1)
+        "algorithm_seed": 0,
+        "eval_seed": EVAL_SEED,
+        "final_eval_seed": FINAL_EVAL_SEED,
+    }
+    assert TRAIN_SEED_STRIDE == 10_000
+    versions = meta["versions"]
+    assert versions["stable_baselines3"] == stable_baselines3.__version__
+    assert versions["torch"] == torch.__version__
+    assert versions["numpy"] == np.__version__
+    assert versions["gymnasium"] == gym.__version__
+    assert {"python", "scipy", "filterpy", "dg_env"} <= set(versions)
+    assert meta["args"]["total_timesteps"] == 1024 and meta["args"]["n_envs"] == 4
+    model = PPO if algo == "ppo" else SAC
+    assert meta["training"]["timesteps"] == model.load(trained / "model.zip").num_timesteps
+    assert meta["training"]["timesteps"] >= 1024
+
+
+def test_smoke_learning_curve(trained: Path) -> None:
+    curve = json.loads((trained / "learning_curve.json").read_text())
+    assert (curve["scenario"], curve["episodes"], curve["seed"]) == ("nominal", 4, EVAL_SEED)
+    points = curve["points"]
+    assert len(points) >= 2  # at the start, every 512 steps, and at the end
+    steps = [p["timesteps"] for p in points]
+    assert steps == sorted(steps)
+    for p in points:
+        assert all(np.isfinite(v) for v in p.values()), p
+    # the baselines are evaluated once, on the same held-out seeds each time
+    assert len({p["fixed_gain_return"] for p in points}) == 1
+    assert len({p["lqg_return"] for p in points}) == 1
+
+
+def test_smoke_evaluation_and_reload(trained: Path) -> None:
+    algo = trained.name.split("__")[1]
+    results = json.loads((trained / "evaluation.json").read_text())
+    assert (results["episodes"], results["seed"]) == (4, FINAL_EVAL_SEED)
+    assert results["model"] == str(trained / "model.zip")
+    assert set(results["scenarios"]) == {"nominal", "paper"}
+    for sc in results["scenarios"].values():
+        assert set(sc["agents"]) == {algo, "fixed-gain", "lqg"}
+        for row in sc["agents"].values():
+            assert np.isfinite(row["return"]["value"])
+    # the saved model (and the vecnormalize.pkl beside it) as an agent: its rollout on the same
+    # held-out seeds reproduces the script's own final evaluation
+    agent = make_agent(f"sb3:{trained / 'model.zip'}", "nominal")
+    assert getattr(agent, "normalizer", None) is not None
+    returns = rollout(agent, load_scenario("nominal"), 4, FINAL_EVAL_SEED).rewards.sum(axis=1)
+    assert returns.shape == (4,) and np.all(np.isfinite(returns))
+    recorded = results["scenarios"]["nominal"]["agents"][algo]["return"]["value"]
+    np.testing.assert_allclose(returns.mean(), recorded, rtol=1e-9)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="train/common.py run() line 546: when the budget is already reached (remaining <= 0) "
+    "learn() is never called, so PairedEvalCallback.evaluate_now() has no .model: AttributeError",
+)
+def test_resume_of_a_finished_run_evaluates_without_training(
+    ppo_trained: Path, tmp_path: Path
+) -> None:
+    run = Path(shutil.copytree(ppo_trained, tmp_path / ppo_trained.name))
+    steps = json.loads((run / "run.json").read_text())["training"]["timesteps"]
+    (run / "model.zip").unlink()
+    proc = script(
+        "train/ppo.py",
+        "--resume",
+        str(run),
+        "--final-episodes",
+        "4",
+        "--final-scenarios",
+        "nominal",
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert PPO.load(run / "model.zip").num_timesteps == steps
+
+
+# --------------------------------------------------------------------------- smoke: Ctrl-C, resume
+
+
+@pytest.fixture(scope="module")
+def interrupted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """train/ppo.py on a budget it cannot finish, sent SIGINT once it has saved a checkpoint."""
+    tmp = tmp_path_factory.mktemp("interrupt")
+    runs, log = tmp / "runs", tmp / "log.txt"
+    argv = ["train/ppo.py", "--total-timesteps", "200000", "--n-envs", "8"]
+    argv += ["--checkpoint-freq", "2048", "--eval-freq", "100000"]
+    argv += ["--eval-episodes", "4", "--final-episodes", "4", "--runs-dir", str(runs)]
+    with log.open("w") as out:
+        proc = subprocess.Popen(
+            [sys.executable, *argv], cwd=ROOT, env=ENV, stdout=out, stderr=subprocess.STDOUT
+        )
+        try:
+            # the VecNormalize pickle is written after the model zip: the checkpoint is complete
+            deadline = time.monotonic() + 240  # only stops a hung script; nothing timed
+            while not list(runs.glob("*/checkpoints/model_vecnormalize_*_steps.pkl")):
+                assert proc.poll() is None, log.read_text()[-3000:]
+                assert time.monotonic() < deadline, "no checkpoint: " + log.read_text()[-3000:]
+                time.sleep(0.2)
+            proc.send_signal(signal.SIGINT)
+            returncode = proc.wait(timeout=120)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return {"run": only_run(runs), "returncode": returncode, "output": log.read_text()}
+
+
+def interrupted_checkpoint(run: Path) -> tuple[Path, int]:
+    (ckpt,) = (run / "checkpoints").glob("model_interrupted_*_steps.zip")
+    return ckpt, int(ckpt.name.split("_")[2])
+
+
+def test_sigint_saves_a_checkpoint_and_exits_130(interrupted: dict[str, Any]) -> None:
+    run, output = interrupted["run"], interrupted["output"]
+    assert interrupted["returncode"] == 130, output[-3000:]
+    ckpt, steps = interrupted_checkpoint(run)
+    pkl = ckpt.with_name(f"model_vecnormalize_interrupted_{steps}_steps.pkl")
+    assert pkl.is_file()
+    periodic = [int(p.name.split("_")[1]) for p in (run / "checkpoints").glob("model_[0-9]*.zip")]
+    assert periodic and steps >= max(periodic)
+    assert PPO.load(ckpt).num_timesteps == steps
+    assert f"interrupted at {steps} steps; checkpoint {ckpt}" in output
+    assert f"resume with: python train/ppo.py --resume {run}" in output
+    assert not (run / "model.zip").exists()  # no final model for an interrupted run
+
+
+@pytest.fixture(scope="module")
+def resumed(
+    interrupted: dict[str, Any], tmp_path_factory: pytest.TempPathFactory
+) -> dict[str, Any]:
+    """The interrupted run, copied, resumed with ``--total-timesteps steps + 4096``.
+
+    ``--resume`` re-reads total_timesteps from run.json (train/common.py, run(), line 500),
+    so run.json's budget is first lowered to steps + 2048: resuming with the saved 200 000
+    would train for minutes, and the command line cannot lower it (see the xfail below).
+    """
+    src = interrupted["run"]
+    run = Path(shutil.copytree(src, tmp_path_factory.mktemp("resume") / src.name))
+    _, steps = interrupted_checkpoint(run)
+    meta = json.loads((run / "run.json").read_text())
+    meta["args"]["total_timesteps"] = steps + 2048
+    (run / "run.json").write_text(json.dumps(meta))
+    curve_before = len(json.loads((run / "learning_curve.json").read_text())["points"])
+    proc = script(
+        "train/ppo.py",
+        "--resume",
+        str(run),
+        "--total-timesteps",
+        str(steps + 4096),
+        "--final-episodes",
+        "4",
+        "--final-scenarios",
+        "nominal",
+    )
+    return {"run": run, "steps": steps, "proc": proc, "curve_before": curve_before}
+
+
+def test_resume_continues_from_the_interrupted_checkpoint(resumed: dict[str, Any]) -> None:
+    run, steps, proc = resumed["run"], resumed["steps"], resumed["proc"]
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert f"resuming {run} from model_interrupted_{steps}_steps.zip ({steps} steps)" in proc.stdout
+    model = PPO.load(run / "model.zip")
+    assert model.num_timesteps >= steps + 2048  # at least run.json's budget
+    assert (run / "vecnormalize.pkl").is_file()
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["training"]["timesteps"] == model.num_timesteps
+    curve = json.loads((run / "learning_curve.json").read_text())["points"]
+    assert len(curve) > resumed["curve_before"]  # appended to, not restarted
+    assert curve[-1]["timesteps"] == model.num_timesteps
+    evaluation = json.loads((run / "evaluation.json").read_text())
+    assert set(evaluation["scenarios"]) == {"nominal"}
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="train/common.py run() lines 500-502: --resume overwrites --total-timesteps (and "
+    "--eval-freq, --eval-episodes) given on the command line with run.json's values",
+)
+def test_resume_honours_total_timesteps_on_the_command_line(resumed: dict[str, Any]) -> None:
+    assert resumed["proc"].returncode == 0
+    model = PPO.load(resumed["run"] / "model.zip")
+    assert model.num_timesteps >= resumed["steps"] + 4096
