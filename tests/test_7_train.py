@@ -123,11 +123,6 @@ def test_non_numeric_strings_are_kept(tmp_path: Path) -> None:
     assert hyper.algo_kwargs["ent_coef"] == "auto_0.1"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="train/common.py _coerce (line 83) returns float('1e5') for integer arguments: "
-    "buffer_size: 1e5 becomes 100000.0 and SAC's ReplayBuffer raises TypeError",
-)
 def test_integer_arguments_written_as_exponents_stay_integers(tmp_path: Path) -> None:
     path = tmp_path / "sac.yaml"
     path.write_text("buffer_size: 1e5\nlearning_starts: 1e2\n")
@@ -383,11 +378,6 @@ def test_smoke_run_folder(trained: Path) -> None:
             assert saved.get(key) == source.get(key), key
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="train/common.py write_run_files() (line 212) dumps hyper.raw, the file as written: "
-    "--n-envs/--total-timesteps overrides are missing from the run's hyperparameters.yaml",
-)
 def test_smoke_hyperparameters_yaml_is_resolved(trained: Path) -> None:
     saved = yaml.safe_load((trained / "hyperparameters.yaml").read_text())
     assert (saved["n_envs"], int(float(saved["n_timesteps"]))) == (4, 1024)
@@ -450,11 +440,6 @@ def test_smoke_evaluation_and_reload(trained: Path) -> None:
     np.testing.assert_allclose(returns.mean(), recorded, rtol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="train/common.py run() line 546: when the budget is already reached (remaining <= 0) "
-    "learn() is never called, so PairedEvalCallback.evaluate_now() has no .model: AttributeError",
-)
 def test_resume_of_a_finished_run_evaluates_without_training(
     ppo_trained: Path, tmp_path: Path
 ) -> None:
@@ -528,12 +513,9 @@ def test_sigint_saves_a_checkpoint_and_exits_130(interrupted: dict[str, Any]) ->
 def resumed(
     interrupted: dict[str, Any], tmp_path_factory: pytest.TempPathFactory
 ) -> dict[str, Any]:
-    """The interrupted run, copied, resumed with ``--total-timesteps steps + 4096``.
-
-    ``--resume`` re-reads total_timesteps from run.json (train/common.py, run(), line 500),
-    so run.json's budget is first lowered to steps + 2048: resuming with the saved 200 000
-    would train for minutes, and the command line cannot lower it (see the xfail below).
-    """
+    """The interrupted run, copied, resumed with run.json's budget lowered to steps + 2048
+    (resuming with the saved 200 000 would train for minutes). That ``--total-timesteps`` on
+    the command line also lowers it is tested separately below."""
     src = interrupted["run"]
     run = Path(shutil.copytree(src, tmp_path_factory.mktemp("resume") / src.name))
     _, steps = interrupted_checkpoint(run)
@@ -571,11 +553,6 @@ def test_resume_continues_from_the_interrupted_checkpoint(resumed: dict[str, Any
     assert set(evaluation["scenarios"]) == {"nominal"}
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="train/common.py run() lines 500-502: --resume overwrites --total-timesteps (and "
-    "--eval-freq, --eval-episodes) given on the command line with run.json's values",
-)
 def test_resume_honours_total_timesteps_on_the_command_line(resumed: dict[str, Any]) -> None:
     assert resumed["proc"].returncode == 0
     model = PPO.load(resumed["run"] / "model.zip")

@@ -22,6 +22,7 @@ import torch
 import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.logger import configure as configure_logger
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from agents import make_agent
@@ -72,17 +73,20 @@ class Hyperparameters:
     """The file's content, as written."""
 
 
-def _coerce(value: Any, default: Any) -> Any:
-    # PyYAML reads 3e-4 as a string; numbers are numbers where the algorithm's default is one
-    if (
-        isinstance(value, str)
-        and isinstance(default, (int, float))
-        and not isinstance(default, bool)
-    ):
+def _coerce(value: Any, default: Any, where: str) -> Any:
+    # PyYAML reads 3e-4 and 1e5 as strings: numbers where the algorithm's default is one,
+    # integers where it is an integer (buffer_size: 1e5 must reach SB3 as 100000)
+    if isinstance(default, bool) or not isinstance(default, (int, float)):
+        return value
+    if isinstance(value, str):
         try:
-            return float(value)
+            value = float(value)
         except ValueError:
             return value
+    if isinstance(default, int) and isinstance(value, float):
+        if not value.is_integer():
+            raise TrainingError(f"{where}: expected an integer, got {value}")
+        return int(value)
     return value
 
 
@@ -114,7 +118,7 @@ def load_hyperparameters(path: Path, algo: type[BaseAlgorithm]) -> Hyperparamete
                 f"{path}: unknown hyperparameter {key!r} for {algo.__name__}; valid keys: "
                 f"{', '.join([*ZOO_KEYS, *valid])}"
             )
-        kwargs[key] = _coerce(value, params[key].default)
+        kwargs[key] = _coerce(value, params[key].default, f"{path}: {key}")
     if "policy_kwargs" in kwargs:
         pk = dict(kwargs["policy_kwargs"] or {})
         if "activation_fn" in pk:
@@ -209,10 +213,14 @@ def write_run_files(
         "# resolved scenario, SI units (rad, rad/s, m/s, m/s², s)\n"
         + yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False, allow_unicode=True)
     )
-    (run / "hyperparameters.yaml").write_text(yaml.safe_dump(hyper.raw, sort_keys=False))
+    resolved = {**hyper.raw, "n_envs": hyper.n_envs, "n_timesteps": hyper.n_timesteps}
+    (run / "hyperparameters.yaml").write_text(
+        f"# resolved from {args.hyperparameters} and the command line\n"
+        + yaml.safe_dump(resolved, sort_keys=False)
+    )
     meta = {
         "algo": algo,
-        "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
+        "args": {k: str(v.resolve()) if isinstance(v, Path) else v for k, v in vars(args).items()},
         "seeds": {
             "train_env_seeds": [
                 args.seed * TRAIN_SEED_STRIDE,
@@ -497,9 +505,15 @@ def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str)
         saved = read_run_json(run_dir)["args"]
         if saved.get("hyperparameters"):
             args.hyperparameters = Path(saved["hyperparameters"])
-        for key in ("scenario", "seed", "total_timesteps", "n_envs", "eval_freq", "eval_episodes"):
-            if key in saved:
-                setattr(args, key, type(getattr(args, key))(saved[key]))
+        defaults = type(args)()
+        for key, value in saved.items():
+            if key in ("resume", "hyperparameters") or not hasattr(args, key):
+                continue
+            # the model depends on these: always the run's own
+            fixed = key in ("scenario", "seed", "n_envs")
+            # the rest: the command line wins where it was given (differs from the default)
+            if fixed or getattr(args, key) == getattr(defaults, key):
+                setattr(args, key, type(getattr(defaults, key))(value))
     scenario = load_scenario(args.scenario)
     hyper = load_hyperparameters(args.hyperparameters, algo)
     n_envs = args.n_envs or hyper.n_envs
@@ -543,6 +557,9 @@ def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str)
     if not done:
         raise SystemExit(130)
     elapsed = time.perf_counter() - t0
+    if remaining <= 0:  # nothing was learned, so the callbacks were never bound to the model
+        model.set_logger(configure_logger(None, []))
+        callback.init_callback(model)
     callback.callbacks[0].evaluate_now()  # type: ignore[attr-defined]
     model.save(run_dir / MODEL_FILE)
     norm = find_normalizer(venv)
