@@ -137,6 +137,9 @@ class ModelSequence(NamedTuple):
     """(T + 1,)"""
     dt_s: float
     time_invariant: bool
+    """True when Φ, Γ, Q_d, H are the same at every step (the GNSS schedule may still vary)."""
+    gnss_available: NDArray[np.bool_]
+    """(T + 1,) True where the GNSS gives y2 at t_0..t_T; step k's update uses entry k + 1."""
 
 
 def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -167,6 +170,8 @@ def model_sequence(scenario: Scenario) -> ModelSequence:
         d = van_loan(cm_mid.A, cm_mid.B, cm_mid.G, h)
         Phi, Gamma, Qd, Ls = d.Phi, d.Gamma, d.Qd, noise_factor(d.Qd)
         H = continuous_model(scenario, t_nodes[1:]).H
+    available = np.asarray(scenario.gnss.available(t_nodes), dtype=bool)
+    available.setflags(write=False)
     ins = scenario.instrument
     r_sqrt = np.array([ins.accel_noise_rms_mps2, scenario.gnss.velocity_noise_rms_mps])
     assert Phi.shape == (T, N_STATES, N_STATES) and Gamma.shape == (T, N_STATES, N_CONTROLS)
@@ -184,4 +189,5 @@ def model_sequence(scenario: Scenario) -> ModelSequence:
         v_east_mps=_readonly(kin.v_east_mps),
         dt_s=h,
         time_invariant=scenario.time_invariant,
+        gnss_available=available,
     )

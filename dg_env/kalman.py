@@ -208,7 +208,13 @@ class CovarianceSequence(NamedTuple):
 
 
 def covariance_sequence(
-    P0: Array, Phi: Array, Qd: Array, H: Array, R: Array, time_invariant: bool = False
+    P0: Array,
+    Phi: Array,
+    Qd: Array,
+    H: Array,
+    R: Array,
+    time_invariant: bool = False,
+    available: Array | None = None,
 ) -> CovarianceSequence:
     """Run P⁻ = Φ P Φᵀ + Q_d and the Joseph update over T steps.
 
@@ -220,6 +226,11 @@ def covariance_sequence(
     R : (m, m)
     time_invariant : bool
         If True, step 0's matrices are used for every step (faster, same result).
+    available : (T, m) bool, optional
+        Which measurements step k's update has (all, if None). A step missing some updates
+        with the rows it has; its K has zero columns for the others, and its S⁻¹ zero rows
+        and columns, so the NIS νᵀ S⁻¹ ν counts only the measurements taken (χ² with that
+        many degrees of freedom); the S entries of a missing measurement hold its R.
     """
     T, n = Phi.shape[0], Phi.shape[-1]
     m = H.shape[-2]
@@ -228,14 +239,35 @@ def covariance_sequence(
     K = np.empty((T, n, m))
     S = np.empty((T, m, m))
     P_post[0] = P0
+    partial: list[tuple[int, Array]] = []
     for k in range(T):
         j = 0 if time_invariant else k
         P_prior[k] = predict_covariance(P_post[k], Phi[j], Qd[j])
-        g = gain(P_prior[k], H[j], R)
-        P_post[k + 1], K[k], S[k] = g.P, g.K, g.S
+        if available is None or available[k].all():
+            g = gain(P_prior[k], H[j], R)
+            P_post[k + 1], K[k], S[k] = g.P, g.K, g.S
+            continue
+        # update with the measurements taken only: rows `have` of H and R
+        have = np.flatnonzero(available[k])
+        K[k] = 0.0
+        S[k] = R
+        if len(have):
+            g = gain(P_prior[k], H[j][have], R[np.ix_(have, have)])
+            P_post[k + 1] = g.P
+            K[k][:, have] = g.K
+            S[k][np.ix_(have, have)] = g.S
+        else:
+            P_post[k + 1] = P_prior[k]
+        partial.append((k, have))
     sigma = np.sqrt(np.einsum("tii->ti", P_post))
+    S_inv = spd_inverse(S)
+    for k, have in partial:
+        # S⁻¹ of the measurements taken, zero rows and columns for the missing ones
+        S_inv[k] = 0.0
+        if len(have):
+            S_inv[k][np.ix_(have, have)] = spd_inverse(S[k][np.ix_(have, have)])
     return CovarianceSequence(
-        P_post=P_post, P_prior=P_prior, K=K, S=S, S_inv=spd_inverse(S), sigma_post=sigma
+        P_post=P_post, P_prior=P_prior, K=K, S=S, S_inv=S_inv, sigma_post=sigma
     )
 
 

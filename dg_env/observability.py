@@ -321,6 +321,8 @@ def gramian_report(scenario: Scenario, window_s: float | None = None) -> Gramian
         Phi_D = seq.Phi[k] @ Phi_D
         # row block of O_s: R^{-1/2} H_{k+1} Φ(k+1, 0) D
         blocks[k] = r_inv_sqrt[:, None] * (seq.H[k] @ Phi_D)
+        # no GNSS at t_{k+1}: no y2 row
+        blocks[k, 1] *= seq.gnss_available[k + 1]
     O_s = blocks.reshape(-1, N_STATES)
     _, s, Vt = np.linalg.svd(O_s, full_matrices=False)
     tol = s[0] * max(O_s.shape) * np.finfo(float).eps

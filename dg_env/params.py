@@ -18,6 +18,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
+
 DEG = math.pi / 180.0
 """One degree [rad]."""
 ARCMIN = DEG / 60.0
@@ -183,8 +185,16 @@ class Instrument:
 
 
 @dataclass(frozen=True)
+class Outage:
+    """A GNSS outage on a fixed schedule: no velocity (no y2 update) for t in [start, end)."""
+
+    start_s: float = _f("start_s", lo=0.0, hi_open=False, doc="outage start")
+    duration_s: float = _f("duration_s", lo=0.0, lo_open=True, hi_open=False, doc="its length")
+
+
+@dataclass(frozen=True)
 class Gnss:
-    """GNSS receiver velocity error."""
+    """GNSS receiver velocity error, and the outage schedule."""
 
     velocity_noise_rms_mps: float = _f(
         "velocity_noise_rms_mps",
@@ -194,6 +204,15 @@ class Gnss:
         hi_open=False,
         doc="white noise of the GNSS north velocity (measurement y2), RMS per sample",
     )
+    outages: tuple[Outage, ...] = _f("outages", default=(), doc="list of outages")
+
+    def available(self, t_s: Any) -> Any:
+        """True where the GNSS gives a velocity at times ``t_s`` (outside every outage)."""
+        t = np.asarray(t_s, dtype=float)
+        out = np.zeros(t.shape, dtype=bool)
+        for o in self.outages:
+            out |= (t >= o.start_s) & (t < o.start_s + o.duration_s)
+        return ~out
 
 
 @dataclass(frozen=True)

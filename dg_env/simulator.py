@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from dg_env import kalman, truth
 from dg_env.discretize import ModelSequence, model_sequence
-from dg_env.model import S
+from dg_env.model import N_STATES, S
 from dg_env.params import ARCMIN, Scenario
 from dg_env.spaces import (
     ESTIMATE_BOUND,
@@ -60,6 +60,8 @@ class ScenarioCore(NamedTuple):
     """(2,) weights of β², γ² in the cost: w_β/β_ref², 1/γ_ref²."""
     sigma_info: Array
     """(T + 1, 2) filter σ of β and γ [arcmin] at each step (for ``info``)."""
+    nis_dof: NDArray[np.int64]
+    """(T,) measurements in step k's update (2; 1 during a GNSS outage): the NIS's χ² dof."""
 
 
 @functools.lru_cache(maxsize=64)
@@ -67,10 +69,19 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
     """Model sequence, initial law, covariance recursion and static observations of a scenario."""
     model = model_sequence(scenario)
     law = truth.initial_law(scenario)
-    cov = kalman.covariance_sequence(
-        law.P0, model.Phi, model.Qd, model.H, model.R, time_invariant=model.time_invariant
-    )
     T = scenario.n_steps
+    gnss = model.gnss_available
+    # step k's update at t_{k+1}: y1 always, y2 when the GNSS is available
+    available = None if gnss.all() else np.stack([np.ones(T, dtype=bool), gnss[1:]], axis=-1)
+    cov = kalman.covariance_sequence(
+        law.P0,
+        model.Phi,
+        model.Qd,
+        model.H,
+        model.R,
+        time_invariant=model.time_invariant,
+        available=available,
+    )
     static = np.empty((T + 1, OBS_DIM - 9))
     # log10 σ in observation units
     static[:, 0:9] = np.log10(cov.sigma_post * OBS_STATE_SCALE)
@@ -79,7 +90,7 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
     static[:, 11] = model.latitude_rad
     static[:, 12] = np.sin(model.heading_rad)
     static[:, 13] = np.cos(model.heading_rad)
-    static[:, 14] = 1.0  # GNSS available at every step in these scenarios
+    static[:, 14] = gnss  # GNSS available at t_k
     static[:, 15] = np.arange(T + 1) / T
     static32 = static.astype(np.float32)
     n_mat = 1 if model.time_invariant else T
@@ -87,10 +98,15 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         model.Phi[:n_mat], model.Gamma[:n_mat], model.L[:n_mat], model.H[:n_mat], model.R_sqrt
     )
     filter_F = kalman.gain_form_matrix(model.Phi, model.Gamma, model.H, cov.K)
+    nis_dof = np.full(T, 2)
+    if available is not None:
+        # no GNSS: K's y2 column is 0 (kalman.covariance_sequence) and ν2 is reported as 0
+        filter_F[~available[:, 1], N_STATES + 1, :] = 0.0
+        nis_dof = available.sum(axis=-1)
     rw = scenario.reward
     state_cost = np.array([rw.tilt_weight / rw.tilt_ref_rad**2, 1.0 / rw.heading_ref_rad**2])
     sigma_info = cov.sigma_post[:, : S.GAMMA + 1] / ARCMIN
-    arrays = (static32, truth_M, filter_F, state_cost, sigma_info)
+    arrays = (static32, truth_M, filter_F, state_cost, sigma_info, nis_dof)
     for a in arrays:
         a.setflags(write=False)
     return ScenarioCore(
@@ -105,6 +121,7 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         u_max=control_limits_vector(scenario.limits),
         state_cost=state_cost,
         sigma_info=sigma_info,
+        nis_dof=nis_dof,
     )
 
 

@@ -102,6 +102,53 @@ def test_csv_table_reproduces_the_legs_it_samples(write_yaml: WriteYaml) -> None
     assert np.abs(mid.v_east_mps - exact.v_east_mps).max() < bound
 
 
+# ------------------------------------------------------------------ oracles
+
+
+def test_outage_steps_equal_filterpy_with_y1_only() -> None:
+    # urban: time-varying Φ, H and a 30 s outage. filterpy, given H and R of the measurements
+    # taken at each step (y1 only in the outage), must give our estimates and covariances
+    from dg_env import kalman
+
+    core = scenario_core(load_scenario("urban"))
+    m = core.model
+    state = reset_batch(core, seeded_rngs(66, 1))
+    kf = kalman.make_filterpy(
+        core.law.x0_filter, core.law.P0, m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
+    )
+    rng = np.random.default_rng(5)
+    for k in range(core.n_steps):
+        u = rng.uniform(-1, 1, (1, 3)) * 1e-4
+        state, res = step_batch(core, state, u)
+        kf.F, kf.B, kf.Q = m.Phi[k], m.Gamma[k], m.Qd[k]
+        kf.predict(u=u.reshape(3, 1))
+        kf.P = kalman.symmetrize(kf.P)
+        have = [0, 1] if m.gnss_available[k + 1] else [0]
+        kf.update(res.y[0, have].reshape(-1, 1), R=m.R[np.ix_(have, have)], H=m.H[k][have])
+        kf.P = kalman.symmetrize(kf.P)
+        D = np.sqrt(np.diag(core.law.P0))
+        np.testing.assert_allclose(state.x_hat[0] / D, kf.x[:, 0] / D, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            core.cov.P_post[k + 1] / np.outer(D, D), kf.P / np.outer(D, D), rtol=0, atol=1e-10
+        )
+        if len(have) == 1:
+            # no GNSS: no y2 gain, ν2 reported as 0, NIS = ν1² / S11
+            assert np.all(core.cov.K[k][:, 1] == 0.0) and res.innovation[0, 1] == 0.0
+            assert res.nis[0] == pytest.approx(res.innovation[0, 0] ** 2 / core.cov.S[k][0, 0])
+
+
+def test_gnss_flag_in_the_observation_follows_the_schedule() -> None:
+    env = gym.make(ENV_ID, scenario="urban")
+    obs, _ = env.reset(seed=0)
+    flags = [obs[23]]
+    for _ in range(300):
+        obs, *_ = env.step(np.zeros(3, np.float32))
+        flags.append(obs[23])
+    t = np.arange(301.0)
+    np.testing.assert_array_equal(flags, ((t < 160) | (t >= 190)).astype(np.float32))
+    assert load_scenario("paper").gnss.available(t).all()
+
+
 # ------------------------------------------------------------------ seeded statistics
 
 N_RUNS = 300
@@ -149,18 +196,22 @@ def _exact(write_yaml: WriteYaml, base: str, extra: str = "") -> Scenario:
     return load_scenario(write_yaml(text + extra, f"{base}-exact.yaml"))
 
 
-URBAN_STEPS = (5, 45, 95, 150, 300)
-"""Straight, mid-turn, during the stop (V = 0), after the stop, the end."""
+URBAN_STEPS = (5, 45, 95, 150, 175, 195, 300)
+"""Straight, mid-turn, during the stop (V = 0), after the stop, in the GNSS outage, just after
+it, the end."""
 
 
-@pytest.mark.parametrize(("quantity", "dof"), [("nees", 9), ("nis", 2)])
-def test_urban_filter_is_consistent(write_yaml: WriteYaml, quantity: str, dof: int) -> None:
-    # truth and filter share the time-varying model and the prior: NEES ~ χ²(9), NIS ~ χ²(2)
-    # at every step; false-alarm rate 1 % (Bonferroni over the 5 steps)
+@pytest.mark.parametrize("quantity", ["nees", "nis"])
+def test_urban_filter_is_consistent(write_yaml: WriteYaml, quantity: str) -> None:
+    # truth and filter share the time-varying model and the prior: NEES ~ χ²(9) and NIS ~
+    # χ²(measurements taken: 2, or 1 in the outage) at every step; false-alarm rate 1 %
+    # (Bonferroni over the 7 steps)
     core = scenario_core(_exact(write_yaml, "urban"))
+    assert core.nis_dof[175 - 1] == 1 and core.nis_dof[195 - 1] == 2
     mc = _monte_carlo(core, 6006, URBAN_STEPS)
-    lo, hi = _band(dof, N_RUNS, len(URBAN_STEPS))
     for k in URBAN_STEPS:
+        dof = 9 if quantity == "nees" else int(core.nis_dof[k - 1])
+        lo, hi = _band(dof, N_RUNS, len(URBAN_STEPS))
         mean = float(mc[quantity][k].mean())
         assert lo < mean < hi, f"step {k}: mean {quantity} {mean:.3f} outside [{lo:.3f}, {hi:.3f}]"
 
@@ -231,6 +282,28 @@ def test_urban_turns_bring_sigma_gamma_below_the_straight_paper_run() -> None:
     ],
 )
 def test_trajectory_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
+    path = write_yaml("extends: paper\n" + body)
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("gnss:\n  outages: {start_s: 3}\n", r"gnss\.outages: expected a list"),
+        ("gnss:\n  outages:\n    - {start_s: 3}\n", r"outages\[0\]\.duration_s: required"),
+        (
+            "gnss:\n  outages:\n    - {start_s: -1, duration_s: 3}\n",
+            r"outages\[0\]\.start_s: must be >= 0",
+        ),
+        (
+            "gnss:\n  outages:\n    - {start_s: 1, duration_s: 3, end_s: 4}\n",
+            r"outages\[0\]: unknown key 'end_s'",
+        ),
+    ],
+)
+def test_outage_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
     path = write_yaml("extends: paper\n" + body)
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(path)

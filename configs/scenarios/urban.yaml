@@ -4,7 +4,7 @@
 extends: paper
 description: >-
   Urban drive, 300 s: 10-14 m/s, four 90 deg turns at 9 deg/s, a 20 s stop at a red light,
-  speed changes; otherwise the paper's instrument.
+  speed changes, a 30 s GNSS outage in a tunnel; otherwise the paper's instrument.
 vehicle:
   heading_deg: 45.0
   speed_mps: 12.0
@@ -24,3 +24,6 @@ trajectory:
     - {kind: straight, duration_s: 40}
     - {kind: turn, duration_s: 10, turn_rate_dps: 9.0}
     # then straight on to the end of the episode
+gnss:
+  outages:
+    - {start_s: 160, duration_s: 30}                     # tunnel: no y2 update, obs[23] = 0
