@@ -296,6 +296,42 @@ class Episode:
 
 
 @dataclass(frozen=True)
+class Mismatch:
+    """How the truth differs from the filter's model (:mod:`dg_env.mismatch`); none by default."""
+
+    drift_factor: float = _f(
+        "drift_factor",
+        default=1.0,
+        lo=0.0,
+        hi_open=False,
+        doc="truth's gyro drifts (systematic and random, X and Z) = this × the filter's",
+    )
+    gyro_scale_factor: float = _f(
+        "gyro_scale_factor_ppm",
+        1e-6,
+        default=0.0,
+        lo=-1e5,
+        hi=1e5,
+        hi_open=False,
+        doc="torquer scale-factor error ε on the compensated trihedron rates ω_ξ, ω_ζ",
+    )
+    vehicle_acceleration_sensed: bool = _f(
+        "vehicle_acceleration_sensed",
+        default=False,
+        doc="the truth's accelerometer signal y1 contains a_N − a_E γ (the filter's does not)",
+    )
+
+    @property
+    def is_set(self) -> bool:
+        """True when the truth's model differs from the filter's."""
+        return (
+            self.drift_factor != 1.0
+            or self.gyro_scale_factor != 0.0
+            or self.vehicle_acceleration_sensed
+        )
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete scenario: trajectory, instrument errors, GNSS, prior, limits, reward, episode."""
 
@@ -313,6 +349,7 @@ class Scenario:
     )
     reward: Reward = field(default_factory=Reward, metadata={"yaml": "reward"})
     episode: Episode = field(default_factory=Episode, metadata={"yaml": "episode"})
+    mismatch: Mismatch = field(default_factory=Mismatch, metadata={"yaml": "mismatch"})
 
     def __post_init__(self) -> None:
         traj = self.trajectory
@@ -348,7 +385,9 @@ class Scenario:
         Then the Kalman filter is the exact conditional mean and KF + LQG is the proven
         optimum of the quadratic cost; with fixed systematic values (``paper``) it is not.
         """
-        return all(src.systematic_truth == "prior" for src in self.error_sources)
+        return not self.mismatch.is_set and all(
+            src.systematic_truth == "prior" for src in self.error_sources
+        )
 
     @property
     def time_invariant(self) -> bool:

@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env import kalman, truth
+from dg_env import kalman, mismatch, truth
 from dg_env.discretize import ModelSequence, model_sequence
 from dg_env.model import N_STATES, S
 from dg_env.params import ARCMIN, Scenario
@@ -62,13 +62,17 @@ class ScenarioCore(NamedTuple):
     """(T + 1, 2) filter σ of β and γ [arcmin] at each step (for ``info``)."""
     nis_dof: NDArray[np.int64]
     """(T,) measurements in step k's update (2; 1 during a GNSS outage): the NIS's χ² dof."""
+    truth_offset: Array | None
+    """(T, 11) deterministic input added to the truth's [x_{k+1}; y_{k+1}] (mismatch), or None."""
 
 
 @functools.lru_cache(maxsize=64)
 def scenario_core(scenario: Scenario) -> ScenarioCore:
     """Model sequence, initial law, covariance recursion and static observations of a scenario."""
     model = model_sequence(scenario)
-    law = truth.initial_law(scenario)
+    # the truth's model: the filter's own object unless the scenario has a mismatch section
+    truth_side = mismatch.truth_model(scenario)
+    law = truth_side.law
     T = scenario.n_steps
     gnss = model.gnss_available
     # step k's update at t_{k+1}: y1 always, y2 when the GNSS is available
@@ -93,9 +97,10 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
     static[:, 14] = gnss  # GNSS available at t_k
     static[:, 15] = np.arange(T + 1) / T
     static32 = static.astype(np.float32)
-    n_mat = 1 if model.time_invariant else T
+    tm = truth_side.model
+    n_mat = 1 if tm.time_invariant else T
     truth_M = truth.step_matrix(
-        model.Phi[:n_mat], model.Gamma[:n_mat], model.L[:n_mat], model.H[:n_mat], model.R_sqrt
+        tm.Phi[:n_mat], tm.Gamma[:n_mat], tm.L[:n_mat], tm.H[:n_mat], tm.R_sqrt
     )
     filter_F = kalman.gain_form_matrix(model.Phi, model.Gamma, model.H, cov.K)
     nis_dof = np.full(T, 2)
@@ -122,6 +127,7 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         state_cost=state_cost,
         sigma_info=sigma_info,
         nis_dof=nis_dof,
+        truth_offset=truth_side.offset,
     )
 
 
@@ -192,9 +198,14 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
     else:
         sel = k.copy()  # k is advanced in place below
         z = state.noise[np.arange(len(k)), k]
-    M = core.truth_M[0 if core.model.time_invariant else sel]
+    M = core.truth_M[0 if len(core.truth_M) == 1 else sel]
     # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e  (one product, truth.step_matrix)
     x_next, y = truth.propagate_and_measure(state.x, u, z, M)
+    if core.truth_offset is not None:
+        # model mismatch: the truth's deterministic input (dg_env.mismatch)
+        offset = core.truth_offset[sel]
+        x_next = x_next + offset[..., :N_STATES]
+        y = y + offset[..., N_STATES:]
     # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻;  x̂ = x̂⁻ + K ν  (kalman.gain_form_matrix)
     x_post, nu = kalman.gain_form_step(state.x_hat, u, y, core.filter_F[sel])
     nis = kalman.nis(nu, core.cov.S_inv[sel])

@@ -30,7 +30,7 @@ from dg_env.params import DEG, Scenario
 from dg_env.simulator import ScenarioCore, reset_batch, scenario_core, step_batch
 
 WriteYaml = Callable[..., Path]
-NEW_SCENARIOS = ("urban", "highway", "aircraft", "high-latitude", "torquer-limited")
+NEW_SCENARIOS = ("urban", "highway", "aircraft", "high-latitude", "torquer-limited", "mismatch")
 
 
 # ------------------------------------------------------------------ closed forms
@@ -173,10 +173,10 @@ def _nees(e: np.ndarray, P: np.ndarray, D: np.ndarray) -> np.ndarray:
 
 
 def _monte_carlo(
-    core: ScenarioCore, seed: int, steps: tuple[int, ...]
+    core: ScenarioCore, seed: int, steps: tuple[int, ...], n_runs: int = N_RUNS
 ) -> dict[str, dict[int, np.ndarray]]:
     """NEES (against the filter's P) and NIS at ``steps``, closed loop with the paper's gains."""
-    state = reset_batch(core, seeded_rngs(seed, N_RUNS))
+    state = reset_batch(core, seeded_rngs(seed, n_runs))
     D = np.sqrt(np.diag(core.law.P0))
     gains = np.array([-0.2, -0.2, -0.1])
     out: dict[str, dict[int, np.ndarray]] = {"nees": {}, "nis": {}}
@@ -214,6 +214,58 @@ def test_urban_filter_is_consistent(write_yaml: WriteYaml, quantity: str) -> Non
         lo, hi = _band(dof, N_RUNS, len(URBAN_STEPS))
         mean = float(mc[quantity][k].mean())
         assert lo < mean < hi, f"step {k}: mean {quantity} {mean:.3f} outside [{lo:.3f}, {hi:.3f}]"
+
+
+MISMATCH_STEPS = (50, 100, 200)
+MISMATCH_RUNS = 100
+
+
+def _mismatch_figures(core: ScenarioCore) -> dict[str, list[float]]:
+    """Mean NEES (against the filter's P) and NIS at MISMATCH_STEPS, the paper's gains."""
+    mc = _monte_carlo(core, 7007, MISMATCH_STEPS, MISMATCH_RUNS)
+    return {q: [float(mc[q][k].mean()) for k in MISMATCH_STEPS] for q in ("nees", "nis")}
+
+
+def test_no_mismatch_means_the_same_model_object() -> None:
+    from dg_env.mismatch import truth_model
+
+    for name in ("paper", "urban", "highway"):
+        sc = load_scenario(name)
+        tm = truth_model(sc)
+        assert tm.model is scenario_core(sc).model and tm.offset is None
+    assert not load_scenario("mismatch").filter_is_exact
+
+
+def test_mismatch_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
+    # The filter's model is wrong, so its NEES leaves the χ²(9) band; each mismatch measured
+    # alone on the highway (fixed systematic values, the paper's gains). Printed figures are
+    # the record; the asserts are only what the physics makes true.
+    base = load_scenario("highway")
+    lo, hi = _band(9, MISMATCH_RUNS, len(MISMATCH_STEPS))
+    cases = {
+        "none": "",
+        "drift_factor 2": "  drift_factor: 2.0\n",
+        "scale factor 5000 ppm": "  gyro_scale_factor_ppm: 5000\n",
+        "acceleration sensed": "  vehicle_acceleration_sensed: true\n",
+    }
+    figures = {}
+    for label, body in cases.items():
+        text = "extends: highway\n" + (f"mismatch:\n{body}" if body else "")
+        sc = load_scenario(write_yaml(text, "mm.yaml"))
+        figures[label] = _mismatch_figures(scenario_core(sc))
+    figures["bundled mismatch"] = _mismatch_figures(scenario_core(load_scenario("mismatch")))
+    print(f"\nmean NEES at steps {MISMATCH_STEPS} (χ²(9) band [{lo:.2f}, {hi:.2f}]):")
+    for label, f in figures.items():
+        print(f"  {label:>22s}: NEES {np.round(f['nees'], 2)}  NIS {np.round(f['nis'], 2)}")
+    assert base.mismatch.is_set is False
+    # twice the drifts: the filter underestimates its error (NEES above the band at every step)
+    assert min(figures["drift_factor 2"]["nees"]) > hi
+    assert min(figures["bundled mismatch"]["nees"]) > hi
+    # acceleration in y1 read as tilt: the innovations explode once the curves start (t > 60 s)
+    assert min(figures["acceleration sensed"]["nis"][1:]) > 100 * 2
+    # a constant 0.065 deg/h on γ̇ is absorbed by the ω_z^s prior (σ 0.2 deg/h): within 10 %
+    no, sf = np.array(figures["none"]["nees"]), np.array(figures["scale factor 5000 ppm"]["nees"])
+    assert np.all(np.abs(sf / no - 1.0) < 0.1)
 
 
 # ------------------------------------------------------------------ acceptance
@@ -304,6 +356,25 @@ def test_trajectory_loader_errors(write_yaml: WriteYaml, body: str, message: str
     ],
 )
 def test_outage_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
+    path = write_yaml("extends: paper\n" + body)
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("mismatch:\n  drift_factor: -1\n", r"mismatch\.drift_factor: must be >= 0"),
+        ("mismatch:\n  drift: 2\n", r"mismatch: unknown key 'drift'"),
+        (
+            "mismatch:\n  vehicle_acceleration_sensed: 1\n",
+            r"mismatch\.vehicle_acceleration_sensed: expected true or false",
+        ),
+        ("mismatch:\n  gyro_scale_factor_ppm: yes\n", r"gyro_scale_factor_ppm: expected a number"),
+    ],
+)
+def test_mismatch_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
     path = write_yaml("extends: paper\n" + body)
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(path)
