@@ -295,6 +295,7 @@ def test_urban_turns_bring_sigma_gamma_below_the_straight_paper_run() -> None:
 @pytest.mark.parametrize(
     ("body", "message"),
     [
+        # trajectory
         ("trajectory:\n  legs: {kind: turn}\n", r"trajectory\.legs: expected a list"),
         ("trajectory:\n  legs:\n    - {kind: loop, duration_s: 3}\n", r"legs\[0\]\.kind"),
         ("trajectory:\n  legs:\n    - {kind: turn}\n", r"legs\[0\]\.duration_s: required"),
@@ -331,18 +332,7 @@ def test_urban_turns_bring_sigma_gamma_below_the_straight_paper_run() -> None:
         ),
         ("trajectory:\n  csv: 3\n", r"trajectory\.csv: expected a string"),
         ("trajectory:\n  csv: nowhere.csv\n", r"trajectory\.csv: trajectory file .* not exist"),
-    ],
-)
-def test_trajectory_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
-    path = write_yaml("extends: paper\n" + body)
-    with pytest.raises(ScenarioError, match=message) as err:
-        load_scenario(path)
-    assert str(path) in str(err.value)
-
-
-@pytest.mark.parametrize(
-    ("body", "message"),
-    [
+        # gnss.outages
         ("gnss:\n  outages: {start_s: 3}\n", r"gnss\.outages: expected a list"),
         ("gnss:\n  outages:\n    - {start_s: 3}\n", r"outages\[0\]\.duration_s: required"),
         (
@@ -353,18 +343,7 @@ def test_trajectory_loader_errors(write_yaml: WriteYaml, body: str, message: str
             "gnss:\n  outages:\n    - {start_s: 1, duration_s: 3, end_s: 4}\n",
             r"outages\[0\]: unknown key 'end_s'",
         ),
-    ],
-)
-def test_outage_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
-    path = write_yaml("extends: paper\n" + body)
-    with pytest.raises(ScenarioError, match=message) as err:
-        load_scenario(path)
-    assert str(path) in str(err.value)
-
-
-@pytest.mark.parametrize(
-    ("body", "message"),
-    [
+        # mismatch
         ("mismatch:\n  drift_factor: -1\n", r"mismatch\.drift_factor: must be >= 0"),
         ("mismatch:\n  drift: 2\n", r"mismatch: unknown key 'drift'"),
         (
@@ -374,7 +353,7 @@ def test_outage_loader_errors(write_yaml: WriteYaml, body: str, message: str) ->
         ("mismatch:\n  gyro_scale_factor_ppm: yes\n", r"gyro_scale_factor_ppm: expected a number"),
     ],
 )
-def test_mismatch_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
+def test_new_section_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
     path = write_yaml("extends: paper\n" + body)
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(path)
