@@ -39,8 +39,8 @@ from dg_env.cli import parse_args
 from dg_env.config import bundled_scenarios, load_scenario
 from dg_env.evaluation import evaluate, markdown_table
 from dg_env.params import Scenario
-from dg_env.simulator import observe, reset_batch, scenario_core
 from dg_env.spaces import OBS_STATE_SCALE, control_limits_vector
+from dg_env.vector_env import DirectionalGyroVectorEnv
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS_SEED = 3_000_000
@@ -91,26 +91,41 @@ def train(algo: str, seed: int, runs_dir: Path) -> Path:
     return run
 
 
-def effective_gains(agent: Any, scenario: Scenario) -> dict[str, float]:
-    """−∂u/∂x̂ [1/s] of the policy's Z and X corrections at step 0, by central differences.
+GAIN_STEPS = (1, 10, 100)
+"""Steps at which the policies' effective gains are measured."""
 
-    The observation is the env's at reset (x̂ = 0, the prior's σ, the context), with ±1 arcmin
-    on γ̂ or β̂; ``u = a ∘ u_max``. For a linear law u = −G x̂ these are the entries of G.
+
+def effective_gains(
+    agents: dict[str, Any], scenario: Scenario, episodes: int = 64
+) -> dict[str, dict[int, tuple[float, float]]]:
+    """−∂u_z/∂γ̂ and −∂u_x/∂β̂ [1/s] of each agent at the steps in :data:`GAIN_STEPS`.
+
+    The observations are those of ``episodes`` held-out episodes driven by ``lqg`` (so the
+    states are the ones a good policy meets); each is perturbed by ±1 arcmin on γ̂ or β̂ and the
+    agent's deterministic correction u = a ∘ u_max differenced; the mean over episodes is
+    reported. For a linear law u = −G x̂ these are the entries of G.
     """
-    core = scenario_core(scenario)
-    state = reset_batch(core, [np.random.default_rng(0)])
-    obs0 = observe(core, state)[0].astype(np.float64)
+    env = DirectionalGyroVectorEnv(num_envs=episodes, scenario=scenario)
+    obs, _ = env.reset(seed=RESULTS_SEED)
+    driver = make_agent("lqg", scenario)
     u_max = control_limits_vector(scenario.limits)
-    out = {}
-    for name, idx, ctrl in (("k_gamma", 1, 1), ("k_beta", 0, 0)):
-        d = 1.0  # 1 arcmin in observation units
-        batch = np.repeat(obs0[None], 2, axis=0)
-        batch[0, idx] += d
-        batch[1, idx] -= d
-        a, _ = agent.predict(batch.astype(np.float32), deterministic=True)
-        du = (a[0, ctrl] - a[1, ctrl]) * u_max[ctrl]
-        dx = 2 * d / OBS_STATE_SCALE[idx]
-        out[name] = float(-du / dx)
+    out: dict[str, dict[int, tuple[float, float]]] = {name: {} for name in agents}
+    for k in range(max(GAIN_STEPS) + 1):
+        if k in GAIN_STEPS:
+            for name, agent in agents.items():
+                slopes = []
+                for idx, ctrl in ((1, 1), (0, 0)):  # γ̂ → Z correction, β̂ → X correction
+                    plus, minus = obs.copy(), obs.copy()
+                    plus[:, idx] += 1.0  # +1 arcmin in observation units
+                    minus[:, idx] -= 1.0
+                    a_p, _ = agent.predict(plus, deterministic=True)
+                    a_m, _ = agent.predict(minus, deterministic=True)
+                    du = (np.asarray(a_p)[:, ctrl] - np.asarray(a_m)[:, ctrl]) * u_max[ctrl]
+                    slopes.append(float(np.mean(-du / (2.0 / OBS_STATE_SCALE[idx]))))
+                out[name][k] = (slopes[0], slopes[1])
+        action, _ = driver.predict(obs, deterministic=True)
+        obs, *_ = env.step(action)
+    env.close()
     return out
 
 
@@ -125,7 +140,7 @@ def write_page(
     args: Args,
     runs: dict[str, dict[int, Path]],
     results: dict[str, Any],
-    gains: dict[str, dict[str, float]],
+    gains: dict[str, dict[int, tuple[float, float]]],
     wall_s: float,
 ) -> str:
     """The Markdown of docs/results.md."""
@@ -199,17 +214,21 @@ def write_page(
         "",
         "## What the policies learned",
         "",
-        "Effective feedback gains at the start of an episode, −∂u/∂x̂ by central differences "
-        "(±1 arcmin) of the deterministic policy at the env's reset observation, next to the "
-        "LQG gains of step 0 and the paper's. u is the physical correction rate, so the "
-        "gains are in 1/s; the LQG law at h = 1 s is almost dead-beat (gain ≈ 1/h) because "
-        "the torquers' default limit (1 deg/s) makes the action penalty negligible.",
+        "Effective feedback gains −∂u/∂x̂ [1/s] of each deterministic policy: the Z correction's "
+        "response to γ̂ and the X correction's to β̂, by central differences (±1 arcmin) on the "
+        f"observations of 64 held-out episodes driven by `lqg`, at steps {GAIN_STEPS}; "
+        "the mean over episodes. For a linear law u = −G x̂ these are G's entries: the paper's "
+        "are 0.2, and the LQG law at h = 1 s is almost dead-beat (≈ 1/h) because the default "
+        "torquer limit (1 deg/s) makes the action penalty negligible.",
         "",
-        "| agent | gain on γ̂ (Z correction) [1/s] | gain on β̂ (X correction) [1/s] |",
-        "|---|---|---|",
+        "| agent | "
+        + " | ".join(f"γ̂ gain, step {k} | β̂ gain, step {k}" for k in GAIN_STEPS)
+        + " |",
+        "|---|" + "---|---|" * len(GAIN_STEPS),
     ]
-    for name, g in gains.items():
-        lines.append(f"| {name} | {g['k_gamma']:.3f} | {g['k_beta']:.3f} |")
+    for name, per_k in gains.items():
+        cells = " | ".join(f"{per_k[k][0]:.3f} | {per_k[k][1]:.3f}" for k in GAIN_STEPS)
+        lines.append(f"| {name} | {cells} |")
     lines += ["", "## Full tables", "", markdown_table(results)]
     return "\n".join(lines) + "\n"
 
@@ -247,10 +266,14 @@ def main(args: Args) -> None:
         factory, [*models, *BASELINES], scenarios, args.episodes, RESULTS_SEED, progress=True
     )
     nominal = load_scenario("nominal")
-    lqg = LQGAgent(nominal).control_gains_si(0)
-    gains = {name: effective_gains(factory(name, nominal), nominal) for name in models}
-    gains["lqg (step 0)"] = {"k_gamma": float(lqg[1, 1]), "k_beta": float(lqg[0, 0])}
-    gains["paper (fixed-gain)"] = {"k_gamma": 0.2, "k_beta": 0.2}
+    gains = effective_gains(
+        {name: factory(name, nominal) for name in [*models, "fixed-gain", "lqg"]}, nominal
+    )
+    lqg = LQGAgent(nominal)
+    gains["lqg (Riccati gains)"] = {
+        k: (float(lqg.control_gains_si(k)[1, 1]), float(lqg.control_gains_si(k)[0, 0]))
+        for k in GAIN_STEPS
+    }
     run_of = {f"{a}-s{s}": p for a in algos for s, p in runs[a].items()}
     curves = {
         name: json.loads((run_of[name] / "learning_curve.json").read_text()) for name in models
@@ -258,7 +281,10 @@ def main(args: Args) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     plot_learning_curves(curves, args.out.with_name("results_curves.png"))
     results["runs"] = {name: str(path) for name, path in run_of.items()}
-    results["effective_gains"] = gains
+    results["effective_gains"] = {
+        name: {str(k): {"gamma": g[0], "beta": g[1]} for k, g in per_k.items()}
+        for name, per_k in gains.items()
+    }
     args.out.with_name("results.json").write_text(json.dumps(results, indent=1) + "\n")
     args.out.write_text(write_page(args, runs, results, gains, time.perf_counter() - t0))
     print(f"wrote {args.out}")
