@@ -127,8 +127,16 @@ def innovation_stats(y: Array, x_prior: Array, H: Array, S_inv: Array) -> tuple[
 
 
 def correct_state(x_prior: Array, nu: Array, K: Array) -> Array:
-    """x̂ = x̂⁻ + K ν."""
-    return x_prior + _matvec(K, nu)
+    """x̂ = x̂⁻ + K ν, for K shared (n, p) or per row (N, n, p).
+
+    Summed column by column with elementwise products: each row's arithmetic is the same
+    whether K is shared or gathered per env, and for p = 2 this is faster than an einsum.
+    """
+    # x̂ = x̂⁻ + Σ_j K[:, j] ν_j
+    out = x_prior + K[..., :, 0] * nu[..., 0:1]
+    for j in range(1, nu.shape[-1]):
+        out += K[..., :, j] * nu[..., j : j + 1]
+    return out
 
 
 def spd_inverse(S: Array) -> Array:
@@ -143,43 +151,40 @@ def update(x_prior: Array, P_prior: Array, y: Array, H: Array, R: Array) -> Upda
     return Update(x=correct_state(x_prior, nu, g.K), P=g.P, innovation=nu, S=g.S, K=g.K, nis=nis)
 
 
-def gain_form_matrix(Phi: Array, Gamma: Array, H: Array, K: Array) -> Array:
-    r"""The (…, n + m, n + p + m) matrix mapping [x̂_k; u_k; y_{k+1}] to [x̂_{k+1}; ν_{k+1}].
+def innovation_matrix(Phi: Array, Gamma: Array, H: Array) -> Array:
+    r"""The (…, n + p, n + m + p) matrix mapping [x̂_k; u_k; y_{k+1}] to [x̂⁻_{k+1}; ν_{k+1}].
 
-    For a precomputed gain K the whole predict-update is one linear map.
+    The data part of a predict and the innovation, as one linear map; it holds no gain, so a
+    time-invariant model has one such matrix for the whole episode and every env.
 
     Notes
     -----
-    With :math:`\hat x^- = \Phi\hat x + \Gamma u` and :math:`\nu = y - H\hat x^-`,
-    :math:`\hat x^+ = \hat x^- + K\nu = (I - KH)\hat x^- + K y`, so
-
     .. math::
 
-        \begin{bmatrix} \hat x_{k+1} \\ \nu_{k+1} \end{bmatrix} =
-        \begin{bmatrix} (I-KH)\Phi & (I-KH)\Gamma & K \\
-                         -H\Phi & -H\Gamma & I \end{bmatrix}
-        \begin{bmatrix} \hat x_k \\ u_k \\ y_{k+1} \end{bmatrix}.
+        \begin{bmatrix} \hat x^-_{k+1} \\ \nu_{k+1} \end{bmatrix} =
+        \begin{bmatrix} \Phi & \Gamma & 0 \\ -H\Phi & -H\Gamma & I \end{bmatrix}
+        \begin{bmatrix} \hat x_k \\ u_k \\ y_{k+1} \end{bmatrix},
+
+    since :math:`\hat x^- = \Phi\hat x + \Gamma u` and :math:`\nu = y - H\hat x^-`; then
+    :math:`\hat x_{k+1} = \hat x^-_{k+1} + K_k \nu_{k+1}` (:func:`correct_state`).
     """
     n, m = Gamma.shape[-2:]
     p = H.shape[-2]
-    batch = np.broadcast_shapes(Phi.shape[:-2], Gamma.shape[:-2], H.shape[:-2], K.shape[:-2])
-    F = np.zeros((*batch, n + p, n + m + p))
-    F[..., :n, :n] = Phi
-    F[..., :n, n : n + m] = Gamma
-    prior = F[..., :n, : n + m].copy()
+    batch = np.broadcast_shapes(Phi.shape[:-2], Gamma.shape[:-2], H.shape[:-2])
+    G = np.zeros((*batch, n + p, n + m + p))
+    # x̂⁻ rows: [Φ | Γ | 0]
+    G[..., :n, :n] = Phi
+    G[..., :n, n : n + m] = Gamma
     # ν rows: −H [Φ | Γ] and I on y
-    F[..., n:, : n + m] = -(H @ prior)
-    F[..., n:, n + m :] = np.eye(p)
-    # x̂⁺ rows: (I − K H) [Φ | Γ] and K on y
-    F[..., :n, : n + m] = prior - K @ (H @ prior)
-    F[..., :n, n + m :] = K
-    return F
+    G[..., n:, : n + m] = -(H @ G[..., :n, : n + m])
+    G[..., n:, n + m :] = np.eye(p)
+    return G
 
 
-def gain_form_step(x: Array, u: Array, y: Array, F: Array) -> tuple[Array, Array]:
-    """x̂_{k+1} and ν_{k+1} from x̂_k, u_k, y_{k+1} with :func:`gain_form_matrix` F."""
-    # [x̂⁺; ν] = F [x̂; u; y]
-    out = _matvec(F, np.concatenate([x, u, y], axis=-1))
+def innovation_step(x: Array, u: Array, y: Array, G: Array) -> tuple[Array, Array]:
+    """x̂⁻_{k+1} and ν_{k+1} from x̂_k, u_k, y_{k+1} with :func:`innovation_matrix` G."""
+    # [x̂⁻; ν] = G [x̂; u; y]
+    out = _matvec(G, np.concatenate([x, u, y], axis=-1))
     n = x.shape[-1]
     return out[..., :n], out[..., n:]
 

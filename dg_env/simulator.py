@@ -14,6 +14,12 @@ One step k → k+1, for the correction u_k held over the step:
 
 1. truth: x_{k+1} = Φ x_k + Γ u_k + L z_k;   y_{k+1} = H x_{k+1} + σ_y e_{k+1}
 2. filter: x̂⁻ = Φ x̂_k + Γ u_k;   ν = y_{k+1} − H x̂⁻;   x̂_{k+1} = x̂⁻ + K_k ν
+
+Each is one matrix product on the stacked vectors (:func:`dg_env.truth.step_matrix`,
+:func:`dg_env.kalman.innovation_matrix`), the same for every env of a time-invariant scenario;
+only the gain K_k depends on the step, so envs that fall out of step (an episode ended early
+and restarted) gather just K_k. Each env draws its noise in a few blocks per episode, one
+generator call each.
 """
 
 from __future__ import annotations
@@ -52,8 +58,14 @@ class ScenarioCore(NamedTuple):
     n_steps: int
     truth_M: Array
     """(T or 1, 11, 23) :func:`dg_env.truth.step_matrix` of each step (1 if time-invariant)."""
-    filter_F: Array
-    """(T, 11, 14) :func:`dg_env.kalman.gain_form_matrix` of each step."""
+    filter_G: Array
+    """(T or 1, 11, 14) :func:`dg_env.kalman.innovation_matrix` of each step (1 if
+    time-invariant); the gains are ``cov.K``."""
+    nu_mask: Array | None
+    """(T, 2) 1 where a measurement is taken at step k's update, 0 in a GNSS outage (ν is
+    reported as 0 there); None when every measurement is always taken."""
+    noise_block: int
+    """Steps of noise an env draws per generator call (the episode in a few blocks)."""
     u_max: Array
     """(3,) correction limits: action ±1 ↦ ±u_max."""
     state_cost: Array
@@ -102,16 +114,18 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
     truth_M = truth.step_matrix(
         tm.Phi[:n_mat], tm.Gamma[:n_mat], tm.L[:n_mat], tm.H[:n_mat], tm.R_sqrt
     )
-    filter_F = kalman.gain_form_matrix(model.Phi, model.Gamma, model.H, cov.K)
+    n_f = n_mat_filter(model)
+    filter_G = kalman.innovation_matrix(model.Phi[:n_f], model.Gamma[:n_f], model.H[:n_f])
     nis_dof = np.full(T, 2)
+    nu_mask = None
     if available is not None:
         # no GNSS: K's y2 column is 0 (kalman.covariance_sequence) and ν2 is reported as 0
-        filter_F[~available[:, 1], N_STATES + 1, :] = 0.0
+        nu_mask = available.astype(float)
         nis_dof = available.sum(axis=-1)
     rw = scenario.reward
     state_cost = np.array([rw.tilt_weight / rw.tilt_ref_rad**2, 1.0 / rw.heading_ref_rad**2])
     sigma_info = cov.sigma_post[:, : S.GAMMA + 1] / ARCMIN
-    arrays = (static32, truth_M, filter_F, state_cost, sigma_info, nis_dof)
+    arrays = (static32, truth_M, filter_G, state_cost, sigma_info, nis_dof)
     for a in arrays:
         a.setflags(write=False)
     return ScenarioCore(
@@ -122,13 +136,25 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         static_obs=static32,
         n_steps=T,
         truth_M=truth_M,
-        filter_F=filter_F,
+        filter_G=filter_G,
+        nu_mask=nu_mask,
+        noise_block=-(-T // -(-T // NOISE_BLOCK_MAX)),
         u_max=control_limits_vector(scenario.limits),
         state_cost=state_cost,
         sigma_info=sigma_info,
         nis_dof=nis_dof,
         truth_offset=truth_side.offset,
     )
+
+
+NOISE_BLOCK_MAX = 64
+"""Largest block of steps drawn per call: the episode is split into ⌈T/64⌉ equal blocks, so an
+episode that ends early (a divergence) has not drawn noise for the steps it never runs."""
+
+
+def n_mat_filter(model: ModelSequence) -> int:
+    """How many steps' filter matrices differ: 1 for a time-invariant model, else T."""
+    return 1 if model.time_invariant else len(model.Phi)
 
 
 class BatchState(NamedTuple):
@@ -141,7 +167,10 @@ class BatchState(NamedTuple):
     x_hat: Array
     """(N, 9) filter estimate [SI]."""
     noise: Array
-    """(N, T, 11) the episodes' standard normals (9 process, 2 measurement per step)."""
+    """(N, B, 11) the current block of each episode's standard normals (9 process, 2
+    measurement per step); step k uses row k mod B, and a new block is drawn at k = B, 2B, …"""
+    rngs: list[np.random.Generator]
+    """Each env's generator (initial state, then its noise blocks, in order)."""
 
 
 class StepResult(NamedTuple):
@@ -166,18 +195,22 @@ def reset_batch(
     Each env draws from its own generator: its initial state, then its episode's noise.
     """
     N = len(rngs)
-    T = core.n_steps
     if state is None:
         state = BatchState(
             k=np.zeros(N, dtype=np.int64),
             x=np.empty((N, 9)),
             x_hat=np.empty((N, 9)),
-            noise=np.empty((N, T, truth.NOISE_PER_STEP)),
+            noise=np.empty((N, core.noise_block, truth.NOISE_PER_STEP)),
+            rngs=list(rngs),
         )
+    else:
+        state.rngs[:] = rngs
     if which is None:
         which = np.ones(N, dtype=bool)
     for i in np.flatnonzero(which):
-        state.x[i] = truth.draw_episode(rngs[int(i)], core.law, state.noise[i])
+        rng = rngs[int(i)]
+        state.x[i] = truth.draw_initial(rng, core.law)
+        truth.draw_noise(rng, state.noise[i])
     state.x_hat[which] = core.law.x0_filter
     state.k[which] = 0
     return state
@@ -192,12 +225,22 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
     """
     k = state.k
     k0 = int(k[0])
-    if len(k) == 1 or bool((k == k0).all()):
+    B = core.noise_block
+    in_step = len(k) == 1 or bool((k == k0).all())
+    # a new block of noise where an episode enters it (k = B, 2B, …), from the env's own stream
+    due: Sequence[int] | NDArray[np.int64]
+    if in_step:
+        due = range(len(k)) if k0 > 0 and k0 % B == 0 else range(0)
+    else:
+        due = np.flatnonzero((k > 0) & (k % B == 0))
+    for i in due:
+        truth.draw_noise(state.rngs[int(i)], state.noise[i])
+    if in_step:
         sel: int | NDArray[np.int64] = k0
-        z = state.noise[:, k0]
+        z = state.noise[:, k0 % B]
     else:
         sel = k.copy()  # k is advanced in place below
-        z = state.noise[np.arange(len(k)), k]
+        z = state.noise[np.arange(len(k)), k % B]
     M = core.truth_M[0 if len(core.truth_M) == 1 else sel]
     # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e  (one product, truth.step_matrix)
     x_next, y = truth.propagate_and_measure(state.x, u, z, M)
@@ -206,8 +249,13 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         offset = core.truth_offset[sel]
         x_next = x_next + offset[..., :N_STATES]
         y = y + offset[..., N_STATES:]
-    # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻;  x̂ = x̂⁻ + K ν  (kalman.gain_form_matrix)
-    x_post, nu = kalman.gain_form_step(state.x_hat, u, y, core.filter_F[sel])
+    # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻  (one product, kalman.innovation_matrix)
+    G = core.filter_G[0 if len(core.filter_G) == 1 else sel]
+    x_prior, nu = kalman.innovation_step(state.x_hat, u, y, G)
+    if core.nu_mask is not None:
+        nu = nu * core.nu_mask[sel]
+    #    x̂ = x̂⁻ + K_k ν: only the gain differs between steps, so only it is gathered
+    x_post = kalman.correct_state(x_prior, nu, core.cov.K[sel])
     nis = kalman.nis(nu, core.cov.S_inv[sel])
     state.x[:] = x_next
     state.x_hat[:] = x_post

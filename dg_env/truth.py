@@ -79,13 +79,24 @@ def initial_law(scenario: Scenario) -> InitialLaw:
     )
 
 
-def draw_episode(rng: np.random.Generator, law: InitialLaw, noise_out: Array) -> Array:
-    """Draw an episode: returns the initial truth (9,) and fills ``noise_out`` (T, 11).
+def draw_initial(rng: np.random.Generator, law: InitialLaw) -> Array:
+    """The true initial state (9,): one call of ``rng`` for 9 standard normals."""
+    return law.truth_mean + law.truth_std * rng.standard_normal(N_STATES)
 
-    Two calls of ``rng``: 9 standard normals for x0, then the whole episode's noise in place.
+
+def draw_noise(rng: np.random.Generator, noise_out: Array) -> None:
+    """Fill ``noise_out`` (steps, 11) with the next standard normals of ``rng``, in one call.
+
+    A Generator's normals form one stream however the calls split it, so drawing an episode
+    block by block gives the same numbers as drawing it whole.
     """
-    x0 = law.truth_mean + law.truth_std * rng.standard_normal(N_STATES)
     rng.standard_normal(out=noise_out)
+
+
+def draw_episode(rng: np.random.Generator, law: InitialLaw, noise_out: Array) -> Array:
+    """Draw a whole episode: returns the initial truth (9,) and fills ``noise_out`` (T, 11)."""
+    x0 = draw_initial(rng, law)
+    draw_noise(rng, noise_out)
     return x0
 
 
