@@ -155,21 +155,28 @@ def plot_learning_curves(curves: dict[str, dict[str, Any]], path: Path) -> Path:
     fig, axes = plt.subplots(1, len(algos), figsize=(6 * len(algos), 4), squeeze=False)
     for ax, algo in zip(axes[0], algos, strict=True):
         runs = {n: c for n, c in curves.items() if n.split("-s")[0] == algo}
+        lowest = np.inf
         for i, (name, c) in enumerate(sorted(runs.items())):
             pts = c["points"]
             t = [p["timesteps"] for p in pts]
             ret = np.array([p["return"] for p in pts])
-            se = np.array([p["return_se"] for p in pts])
+            # paired with fixed-gain on the same episodes: the uncertainty that matters here
+            se = np.array([p["minus_fixed_gain_se"] for p in pts])
             ax.plot(t, ret, color=f"C{i}", marker=".", label=name)
             ax.fill_between(t, ret - 1.96 * se, ret + 1.96 * se, color=f"C{i}", alpha=0.15)
+            lowest = min(lowest, float(ret[1:].min())) if len(ret) > 1 else lowest
         first = next(iter(runs.values()))["points"][0]
-        ax.axhline(first["fixed_gain_return"], color="k", ls="--", label="fixed-gain (paper)")
-        ax.axhline(first["lqg_return"], color="k", ls=":", label="lqg (optimum)")
-        low = 3 * first["fixed_gain_return"] - 2 * first["lqg_return"]
-        ax.set_ylim(low, first["lqg_return"] + 0.3 * (first["lqg_return"] - low))
+        fixed, lqg = first["fixed_gain_return"], first["lqg_return"]
+        ax.axhline(fixed, color="k", ls="--", label="fixed-gain (paper)")
+        ax.axhline(lqg, color="k", ls=":", label="lqg (optimum)")
+        # from the worst return after the first evaluation (the untrained one is off scale)
+        low = min(3 * fixed - 2 * lqg, lowest - 0.05 * abs(lowest))
+        ax.set_ylim(low, lqg + 0.3 * (lqg - fixed))
         ax.set_xlabel("environment steps")
         ax.set_ylabel("mean return on held-out episodes")
         ax.set_title(f"{algo} on {next(iter(runs.values()))['scenario']}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
-    return save_figure(fig, path, "evaluation return vs environment steps (±1.96 SE)")
+    return save_figure(
+        fig, path, "evaluation return vs environment steps (bands: ±1.96 SE paired with fixed-gain)"
+    )

@@ -145,10 +145,21 @@ def write_page(
 ) -> str:
     """The Markdown of docs/results.md."""
     algos = list(runs)
+    train_min = (
+        sum(
+            json.loads((p / "run.json").read_text())
+            .get("training", {})
+            .get("wall_s_this_session", 0)
+            for per_seed in runs.values()
+            for p in per_seed.values()
+        )
+        / 60
+    )
     lines = [
         "# Results: learned correction control against the paper's gains and the LQG optimum",
         "",
-        f"Produced by `python eval/results.py` ({wall_s / 60:.0f} min on this 2-core machine). "
+        f"Produced by `python eval/results.py` (training {train_min:.0f} min of wall time over "
+        f"the runs, two at a time, on this 2-core machine; evaluation {wall_s / 60:.1f} min). "
         f"Training: {', '.join(f'`train/{a}.py`' for a in algos)} with their default "
         f"hyperparameters (`configs/train/`), training seeds {args.seeds}, on `nominal`. "
         f"Evaluation: {results['episodes']} paired episodes per agent and scenario on held-out "
@@ -229,8 +240,43 @@ def write_page(
     for name, per_k in gains.items():
         cells = " | ".join(f"{per_k[k][0]:.3f} | {per_k[k][1]:.3f}" for k in GAIN_STEPS)
         lines.append(f"| {name} | {cells} |")
+    lines += ["", "## Reading the results", "", *reading(runs, results)]
     lines += ["", "## Full tables", "", markdown_table(results)]
     return "\n".join(lines) + "\n"
+
+
+def reading(runs: dict[str, dict[int, Path]], results: dict[str, Any]) -> list[str]:
+    """Plain statements computed from the tables: where each algorithm meets or misses the
+    acceptance figures, and on which scenarios it falls below the paper's gains."""
+    out = []
+    sc = results["scenarios"]
+    for algo, per_seed in runs.items():
+        names = [f"{algo}-s{s}" for s in per_seed]
+        if "nominal" in sc:
+            rows = [sc["nominal"]["agents"][n] for n in names]
+            gaps = [100 * r["optimality_gap"]["value"] for r in rows]
+            above = sum(r["return_minus_reference"]["ci_low"] >= 0 for r in rows)
+            out.append(
+                f"- **{algo}** on `nominal`: gap to lqg {min(gaps):.1f}–{max(gaps):.1f} % over "
+                f"{len(names)} seeds (mean {np.mean(gaps):.1f} %); {above} of {len(names)} seeds "
+                "beat fixed-gain with a paired 95% interval above 0."
+            )
+        worse = [
+            s
+            for s, v in sc.items()
+            if np.mean([v["agents"][n]["return"]["value"] for n in names])
+            < v["agents"]["fixed-gain"]["return"]["value"]
+        ]
+        if worse:
+            out.append(
+                f"- **{algo}**, trained on `nominal` only, falls below fixed-gain on: "
+                + ", ".join(f"`{w}`" for w in worse)
+                + ". These scenarios put the observation outside what training saw (another V_E,"
+                " drift level, manoeuvres, outages or torquer limits): the policy does not "
+                "extrapolate, while the linear laws do. Training on them, or on a randomized "
+                "mix, is what would close this."
+            )
+    return out
 
 
 def main(args: Args) -> None:
