@@ -261,16 +261,26 @@ def reading(runs: dict[str, dict[int, Path]], results: dict[str, Any]) -> list[s
                 f"{len(names)} seeds (mean {np.mean(gaps):.1f} %); {above} of {len(names)} seeds "
                 "beat fixed-gain with a paired 95% interval above 0."
             )
-        worse = [
-            s
+        mean_ret = {
+            s: float(np.mean([v["agents"][n]["return"]["value"] for n in names]))
             for s, v in sc.items()
-            if np.mean([v["agents"][n]["return"]["value"] for n in names])
-            < v["agents"]["fixed-gain"]["return"]["value"]
-        ]
-        if worse:
+        }
+        worse = [s for s in sc if mean_ret[s] < sc[s]["agents"]["fixed-gain"]["return"]["value"]]
+        if "nominal" in worse:
+            fixed = sc["nominal"]["agents"]["fixed-gain"]["return"]["value"]
+            out.append(
+                f"- **{algo}** falls short of fixed-gain even on `nominal`, where it was trained: "
+                f"mean return {mean_ret['nominal']:.1f} against {fixed:.1f}. Its evaluation "
+                "curves (figure) peak early and then drift; the settings tried are listed in "
+                f"`configs/train/{algo}.yaml`. Closing it would take more tuning of the critic's "
+                "scale (reward normalization, learning rate, target entropy), more gradient "
+                "steps per env step, or longer training."
+            )
+        off = [w for w in worse if w not in ("nominal", "paper")]
+        if off:
             out.append(
                 f"- **{algo}**, trained on `nominal` only, falls below fixed-gain on: "
-                + ", ".join(f"`{w}`" for w in worse)
+                + ", ".join(f"`{w}`" for w in off)
                 + ". These scenarios put the observation outside what training saw (another V_E,"
                 " drift level, manoeuvres, outages or torquer limits): the policy does not "
                 "extrapolate, while the linear laws do. Training on them, or on a randomized "
