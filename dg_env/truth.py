@@ -1,9 +1,10 @@
 """Truth simulation: initial error draws, propagation with process noise, and measurements.
 
 Randomness comes only from explicit ``numpy.random.Generator`` arguments. Each episode draws
-its initial state (9 standard normals) and then one block of standard normals for all its
-steps (11 a step: 9 process, 2 measurement) in one call per generator, so a batch of envs with
-per-env generators stays fast and each env's stream is independent of the batch it runs in.
+its initial state (9 standard normals), then its standard normals (11 a step: 9 process, 2
+measurement) in a few blocks of steps, one generator call each, as it reaches them
+(:mod:`dg_env.simulator`); so a batch of envs with per-env generators stays fast and each env's
+stream is independent of the batch it runs in.
 
 Notes
 -----
@@ -91,13 +92,6 @@ def draw_noise(rng: np.random.Generator, noise_out: Array) -> None:
     block by block gives the same numbers as drawing it whole.
     """
     rng.standard_normal(out=noise_out)
-
-
-def draw_episode(rng: np.random.Generator, law: InitialLaw, noise_out: Array) -> Array:
-    """Draw a whole episode: returns the initial truth (9,) and fills ``noise_out`` (T, 11)."""
-    x0 = draw_initial(rng, law)
-    draw_noise(rng, noise_out)
-    return x0
 
 
 def step_matrix(Phi: Array, Gamma: Array, L: Array, H: Array, R_sqrt: Array) -> Array:

@@ -167,19 +167,22 @@ def native_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) ->
 class ReferenceEnv:
     """One env stepped the textbook way: truth with Φ, Γ, L, H; a filterpy KalmanFilter.
 
-    Draws its episodes exactly as the env does (:func:`dg_env.truth.draw_episode` on a
-    generator seeded like ``env.reset(seed=...)``), so it is comparable step for step.
+    Draws its episodes exactly as the env does, on a generator seeded like
+    ``env.reset(seed=...)``: the initial state (:func:`dg_env.truth.draw_initial`), then the
+    noise in blocks of ``core.noise_block`` steps as the episode reaches them
+    (:func:`dg_env.truth.draw_noise`), so it is comparable step for step.
     """
 
     def __init__(self, core: ScenarioCore, seed: int) -> None:
         self.core = core
         self.rng = seeding.np_random(seed)[0]
-        self.noise = np.empty((core.n_steps, truth.NOISE_PER_STEP))
+        self.noise = np.empty((core.noise_block, truth.NOISE_PER_STEP))
         self.reset()
 
     def reset(self) -> None:
         core, m = self.core, self.core.model
-        self.x = truth.draw_episode(self.rng, core.law, self.noise)
+        self.x = truth.draw_initial(self.rng, core.law)
+        truth.draw_noise(self.rng, self.noise)
         self.k = 0
         self.kf: KalmanFilter = kalman.make_filterpy(
             core.law.x0_filter, core.law.P0, m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
@@ -190,7 +193,9 @@ class ReferenceEnv:
         core, m, k = self.core, self.core.model, self.k
         a = np.clip(action, -1.0, 1.0)
         u = a * core.u_max
-        z, e = self.noise[k, :9], self.noise[k, 9:]
+        if k > 0 and k % core.noise_block == 0:
+            truth.draw_noise(self.rng, self.noise)
+        z, e = self.noise[k % core.noise_block, :9], self.noise[k % core.noise_block, 9:]
         # x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y ∘ e
         self.x = m.Phi[k] @ self.x + m.Gamma[k] @ u + m.L[k] @ z
         y = m.H[k] @ self.x + m.R_sqrt * e
