@@ -151,6 +151,75 @@ def update(x_prior: Array, P_prior: Array, y: Array, H: Array, R: Array) -> Upda
     return Update(x=correct_state(x_prior, nu, g.K), P=g.P, innovation=nu, S=g.S, K=g.K, nis=nis)
 
 
+class GatedUpdate(NamedTuple):
+    """Result of :func:`gated_update` (every array with the batch's leading axes)."""
+
+    x: Array
+    """(..., n) posterior estimate (the prior where the update was rejected)."""
+    P: Array
+    """(..., n, n) posterior covariance (the prior where rejected)."""
+    nis: Array
+    """(...,) νᵀ S⁻¹ ν of the measurements taken, before the gate's decision."""
+    rejected: Array
+    """(...,) bool, True where the NIS exceeded the threshold."""
+
+
+def gated_update(
+    x_prior: Array,
+    P_prior: Array,
+    nu: Array,
+    H: Array,
+    R: Array,
+    taken: Array,
+    threshold: Array,
+) -> GatedUpdate:
+    r"""Joseph-form update of a batch of filters, each with its own P, behind an innovation gate.
+
+    Parameters
+    ----------
+    x_prior : (..., n)
+    P_prior : (..., n, n)
+        Each filter's prior; P depends on the data once updates can be rejected.
+    nu : (..., m)
+        Innovations ν = y − H x̂⁻ (0 for a measurement not taken).
+    H : (..., m, n)
+    R : (m, m)
+    taken : (..., m)
+        1.0 for a measurement taken, 0.0 for one missing (a GNSS outage).
+    threshold : (...,)
+        Reject the update where NIS > threshold (``inf``: never).
+
+    Notes
+    -----
+    A missing measurement's row of H is zeroed and its R entry set to 1, so S is
+    block-diagonal with 1 there, K's column for it is 0 and its S⁻¹ entry does not enter the
+    NIS (ν is 0 there): the update with the rows taken, as :func:`covariance_sequence` does.
+
+    .. math::
+
+        \text{NIS} = \nu^T S^{-1} \nu, \qquad
+        (\hat x, P) = \begin{cases} (\hat x^- + K\nu,\ P_{\text{Joseph}}) &
+        \text{NIS} \le \text{threshold} \\ (\hat x^-,\ P^-) & \text{otherwise.} \end{cases}
+
+    The whole update (y1 and y2) is rejected: the gate tests the joint NIS.
+    """
+    # H with the missing rows zeroed; R with 1 on a missing measurement's diagonal
+    H_taken = H * taken[..., :, None]
+    R_taken = R * (taken[..., :, None] * taken[..., None, :]) + _diag(1.0 - taken)
+    g = gain(P_prior, H_taken, R_taken)
+    nis_value = nis(nu, spd_inverse(g.S))
+    rejected = nis_value > threshold
+    x_post = correct_state(x_prior, nu, g.K)
+    x = np.where(rejected[..., None], x_prior, x_post)
+    P = np.where(rejected[..., None, None], P_prior, g.P)
+    return GatedUpdate(x=x, P=P, nis=nis_value, rejected=rejected)
+
+
+def _diag(v: Array) -> Array:
+    # (..., m) → (..., m, m) diagonal
+    return v[..., :, None] * np.eye(v.shape[-1])
+
+
 def innovation_matrix(Phi: Array, Gamma: Array, H: Array) -> Array:
     r"""The (…, n + p, n + m + p) matrix mapping [x̂_k; u_k; y_{k+1}] to [x̂⁻_{k+1}; ν_{k+1}].
 

@@ -205,6 +205,40 @@ class Gnss:
         doc="white noise of the GNSS north velocity (measurement y2), RMS per sample",
     )
     outages: tuple[Outage, ...] = _f("outages", default=(), doc="list of outages")
+    markov_rms_mps: float = _f(
+        "markov_rms_mps",
+        default=0.0,
+        lo=0.0,
+        hi_open=False,
+        doc="stationary RMS of a first-order Gauss-Markov GNSS velocity error in y2 (truth "
+        "only: the filter does not model it)",
+    )
+    markov_tau_s: float = _f(
+        "markov_tau_s",
+        default=60.0,
+        lo=0.0,
+        lo_open=True,
+        hi_open=False,
+        doc="correlation time τ of that error",
+    )
+    outlier_probability: float = _f(
+        "outlier_probability",
+        default=0.0,
+        lo=0.0,
+        hi=1.0,
+        hi_open=False,
+        doc="probability per sample of a spike on the GNSS velocity (y2)",
+    )
+    outlier_mps: float = _f(
+        "outlier_mps", default=0.0, lo=0.0, hi_open=False, doc="spike magnitude (sign random)"
+    )
+
+    @property
+    def has_faults(self) -> bool:
+        """True when the truth's y2 carries Gauss-Markov errors or outliers."""
+        return self.markov_rms_mps > 0.0 or (
+            self.outlier_probability > 0.0 and self.outlier_mps > 0.0
+        )
 
     def available(self, t_s: Any) -> Any:
         """True where the GNSS gives a velocity at times ``t_s`` (outside every outage)."""
@@ -332,6 +366,44 @@ class Mismatch:
 
 
 @dataclass(frozen=True)
+class FilterOptions:
+    """Options of the Kalman filter beyond its model (the ``filter`` section)."""
+
+    gate_probability: float | None = _f(
+        "gate_probability",
+        default=None,
+        lo=0.0,
+        hi=1.0,
+        lo_open=True,
+        hi_open=False,
+        doc="innovation gate: an update whose NIS exceeds the χ²(measurements taken) quantile "
+        "at this probability is rejected (None: no gate; 1: a gate that never rejects)",
+    )
+
+    gate_max_consecutive: float | None = _f(
+        "gate_max_consecutive",
+        default=None,
+        lo=1.0,
+        hi_open=False,
+        doc="after this many rejections in a row the next update is accepted whatever its NIS "
+        "(a hard gate otherwise locks out: a genuine large error keeps the NIS above the "
+        "threshold, and the filter coasts for the rest of the episode); None: never forced",
+    )
+
+    def __post_init__(self) -> None:
+        n = self.gate_max_consecutive
+        if n is not None and n != int(n):
+            raise ValueError(f"gate_max_consecutive: must be a whole number, got {n}")
+        if n is not None and self.gate_probability is None:
+            raise ValueError("gate_max_consecutive: needs gate_probability (there is no gate)")
+
+    @property
+    def gating(self) -> bool:
+        """True when updates pass an innovation gate (the per-env covariance path)."""
+        return self.gate_probability is not None
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete scenario: trajectory, instrument errors, GNSS, prior, limits, reward, episode."""
 
@@ -350,6 +422,9 @@ class Scenario:
     reward: Reward = field(default_factory=Reward, metadata={"yaml": "reward"})
     episode: Episode = field(default_factory=Episode, metadata={"yaml": "episode"})
     mismatch: Mismatch = field(default_factory=Mismatch, metadata={"yaml": "mismatch"})
+    filter_options: FilterOptions = field(
+        default_factory=FilterOptions, metadata={"yaml": "filter"}
+    )
 
     def __post_init__(self) -> None:
         traj = self.trajectory
@@ -383,10 +458,14 @@ class Scenario:
         """True when every initial state is drawn from the filter's own prior (``nominal``).
 
         Then the Kalman filter is the exact conditional mean and KF + LQG is the proven
-        optimum of the quadratic cost; with fixed systematic values (``paper``) it is not.
+        optimum of the quadratic cost; with fixed systematic values (``paper``) it is not, nor
+        with GNSS faults the filter does not model or an innovation gate (a nonlinear filter).
         """
-        return not self.mismatch.is_set and all(
-            src.systematic_truth == "prior" for src in self.error_sources
+        return (
+            not self.mismatch.is_set
+            and not self.gnss.has_faults
+            and not self.filter_options.gating
+            and all(src.systematic_truth == "prior" for src in self.error_sources)
         )
 
     @property

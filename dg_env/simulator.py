@@ -20,6 +20,16 @@ Each is one matrix product on the stacked vectors (:func:`dg_env.truth.step_matr
 only the gain K_k depends on the step, so envs that fall out of step (an episode ended early
 and restarted) gather just K_k. Each env draws its noise in a few blocks per episode, one
 generator call each.
+
+Scenarios with an innovation gate (``filter.gate_probability``) leave this fast path for the
+filter: a rejected update makes P depend on the data, so each env carries its own P (N, 9, 9)
+and steps it with :func:`dg_env.kalman.predict_covariance` and
+:func:`dg_env.kalman.gated_update` (Joseph form). GNSS faults (a Gauss-Markov velocity error
+and outliers on y2, ``gnss.markov_rms_mps``, ``gnss.outlier_probability``) are the truth's:
+they add two standard normals a step, drawn from a child generator that each episode spawns
+from the env's generator (``Generator.spawn``, which does not advance the parent's stream): a
+scenario without faults draws exactly what it drew before, and one with faults has the same
+truth and y1 noise as the same scenario without them (common random numbers).
 """
 
 from __future__ import annotations
@@ -30,6 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import stats
 
 from dg_env import kalman, mismatch, truth
 from dg_env.discretize import ModelSequence, model_sequence
@@ -76,6 +87,61 @@ class ScenarioCore(NamedTuple):
     """(T,) measurements in step k's update (2; 1 during a GNSS outage): the NIS's χ² dof."""
     truth_offset: Array | None
     """(T, 11) deterministic input added to the truth's [x_{k+1}; y_{k+1}] (mismatch), or None."""
+    faults: GnssFaults | None = None
+    """The truth's GNSS velocity faults in y2, or None."""
+    gate: Array | None = None
+    """(T,) NIS threshold of step k's update (χ² quantile at ``filter.gate_probability`` with
+    ``nis_dof[k]`` degrees of freedom), or None: no gate, the shared covariance path."""
+
+
+class GnssFaults(NamedTuple):
+    r"""The truth's GNSS velocity error beyond white noise, per step (``gnss`` section).
+
+    Notes
+    -----
+    The Gauss-Markov error b (RMS σ_m, correlation time τ) discretized exactly, and a spike s
+    of magnitude A with probability p, from two standard normals w₀, w₁ a step:
+
+    .. math::
+
+        b_{k+1} = a\,b_k + \sigma_m\sqrt{1 - a^2}\,w_0, \quad a = e^{-h/\tau}, \quad
+        b_0 \sim N(0, \sigma_m^2); \qquad
+        s_{k+1} = A\,\operatorname{sign}(w_1)\,[\,|w_1| > c\,], \quad
+        P(|w_1| > c) = p;
+
+    both are part of δV^GNSS, so y2 = δV_N − V_E γ − σ_y2 e − b − s.
+    """
+
+    a: float
+    """e^{−h/τ}."""
+    q: float
+    """σ_m √(1 − a²) [m/s]."""
+    sigma: float
+    """σ_m [m/s], the stationary RMS (law of b_0)."""
+    outlier_c: float
+    """c with P(|w| > c) = p (inf: no outliers)."""
+    outlier_mps: float
+    """Spike magnitude A [m/s]."""
+
+
+FAULT_NORMALS_PER_STEP = 2
+"""Extra standard normals per step in a scenario with GNSS faults (Gauss-Markov, outlier)."""
+
+
+def gnss_faults(scenario: Scenario) -> GnssFaults | None:
+    """The per-step constants of the scenario's GNSS faults, or None if it has none."""
+    g = scenario.gnss
+    if not g.has_faults:
+        return None
+    a = float(np.exp(-scenario.episode.dt_s / g.markov_tau_s))
+    spikes = g.outlier_probability > 0.0 and g.outlier_mps > 0.0
+    return GnssFaults(
+        a=a,
+        q=g.markov_rms_mps * float(np.sqrt(1.0 - a * a)),
+        sigma=g.markov_rms_mps,
+        outlier_c=float(stats.norm.isf(g.outlier_probability / 2)) if spikes else np.inf,
+        outlier_mps=g.outlier_mps,
+    )
 
 
 @functools.lru_cache(maxsize=64)
@@ -125,6 +191,11 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
     rw = scenario.reward
     state_cost = np.array([rw.tilt_weight / rw.tilt_ref_rad**2, 1.0 / rw.heading_ref_rad**2])
     sigma_info = cov.sigma_post[:, : S.GAMMA + 1] / ARCMIN
+    gate = None
+    if scenario.filter_options.gating:
+        # threshold of the NIS: χ²(measurements taken) quantile; probability 1 gives inf
+        gate = stats.chi2.ppf(scenario.filter_options.gate_probability, nis_dof).astype(float)
+        gate.setflags(write=False)
     arrays = (static32, truth_M, filter_G, state_cost, sigma_info, nis_dof)
     for a in arrays:
         a.setflags(write=False)
@@ -144,6 +215,8 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         sigma_info=sigma_info,
         nis_dof=nis_dof,
         truth_offset=truth_side.offset,
+        faults=gnss_faults(scenario),
+        gate=gate,
     )
 
 
@@ -171,6 +244,18 @@ class BatchState(NamedTuple):
     measurement per step); step k uses row k mod B, and a new block is drawn at k = B, 2B, …"""
     rngs: list[np.random.Generator]
     """Each env's generator (initial state, then its noise blocks, in order)."""
+    P: Array | None = None
+    """(N, 9, 9) each env's filter covariance (scenarios with a gate), else None: ``cov``."""
+    n_rejected: NDArray[np.int64] | None = None
+    """(N,) updates rejected by the gate in the current episode (scenarios with a gate)."""
+    n_consecutive: NDArray[np.int64] | None = None
+    """(N,) rejections in a row up to now (scenarios with a gate)."""
+    gnss_error: Array | None = None
+    """(N,) the truth's Gauss-Markov GNSS velocity error b_k [m/s] (scenarios with faults)."""
+    fault_noise: Array | None = None
+    """(N, B, 2) the current block of the fault normals (w₀, w₁ of :class:`GnssFaults`)."""
+    fault_rngs: list[np.random.Generator] | None = None
+    """Each env's generator of the fault normals, spawned from its own at every reset."""
 
 
 class StepResult(NamedTuple):
@@ -182,6 +267,10 @@ class StepResult(NamedTuple):
     """(N, 2) ν = y − H x̂⁻."""
     nis: Array
     """(N,) νᵀ S⁻¹ ν."""
+    rejected: NDArray[np.bool_] | None = None
+    """(N,) True where the gate rejected the update (scenarios with a gate), else None."""
+    outlier: NDArray[np.bool_] | None = None
+    """(N,) True where the truth's y2 carries a spike (scenarios with outliers), else None."""
 
 
 def reset_batch(
@@ -195,13 +284,25 @@ def reset_batch(
     Each env draws from its own generator: its initial state, then its episode's noise.
     """
     N = len(rngs)
+    faults = core.faults
     if state is None:
+        gated = core.gate is not None
         state = BatchState(
             k=np.zeros(N, dtype=np.int64),
             x=np.empty((N, 9)),
             x_hat=np.empty((N, 9)),
             noise=np.empty((N, core.noise_block, truth.NOISE_PER_STEP)),
             rngs=list(rngs),
+            P=np.empty((N, N_STATES, N_STATES)) if gated else None,
+            n_rejected=np.zeros(N, dtype=np.int64) if gated else None,
+            n_consecutive=np.zeros(N, dtype=np.int64) if gated else None,
+            gnss_error=np.empty(N) if faults is not None else None,
+            fault_noise=(
+                np.empty((N, core.noise_block, FAULT_NORMALS_PER_STEP))
+                if faults is not None
+                else None
+            ),
+            fault_rngs=list(rngs) if faults is not None else None,
         )
     else:
         state.rngs[:] = rngs
@@ -211,8 +312,19 @@ def reset_batch(
         rng = rngs[int(i)]
         state.x[i] = truth.draw_initial(rng, core.law)
         truth.draw_noise(rng, state.noise[i])
+        if faults is not None and state.fault_rngs is not None:
+            # a child stream: the parent's (initial state, 11-normal blocks) is not advanced
+            assert state.gnss_error is not None and state.fault_noise is not None
+            child = rng.spawn(1)[0]
+            state.fault_rngs[int(i)] = child
+            state.gnss_error[i] = faults.sigma * child.standard_normal()
+            child.standard_normal(out=state.fault_noise[i])
     state.x_hat[which] = core.law.x0_filter
     state.k[which] = 0
+    if state.P is not None and state.n_rejected is not None and state.n_consecutive is not None:
+        state.P[which] = core.law.P0
+        state.n_rejected[which] = 0
+        state.n_consecutive[which] = 0
     return state
 
 
@@ -235,6 +347,8 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         due = np.flatnonzero((k > 0) & (k % B == 0))
     for i in due:
         truth.draw_noise(state.rngs[int(i)], state.noise[i])
+        if state.fault_noise is not None and state.fault_rngs is not None:
+            state.fault_rngs[int(i)].standard_normal(out=state.fault_noise[i])
     if in_step:
         sel: int | NDArray[np.int64] = k0
         z = state.noise[:, k0 % B]
@@ -249,18 +363,65 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         offset = core.truth_offset[sel]
         x_next = x_next + offset[..., :N_STATES]
         y = y + offset[..., N_STATES:]
+    outlier = None
+    if core.faults is not None and state.gnss_error is not None:
+        y, outlier = _gnss_faults(core.faults, state, y, k0 % B if in_step else k % B)
     # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻  (one product, kalman.innovation_matrix)
     G = core.filter_G[0 if len(core.filter_G) == 1 else sel]
     x_prior, nu = kalman.innovation_step(state.x_hat, u, y, G)
     if core.nu_mask is not None:
         nu = nu * core.nu_mask[sel]
-    #    x̂ = x̂⁻ + K_k ν: only the gain differs between steps, so only it is gathered
-    x_post = kalman.correct_state(x_prior, nu, core.cov.K[sel])
-    nis = kalman.nis(nu, core.cov.S_inv[sel])
+    rejected = None
+    if (
+        core.gate is None
+        or state.P is None
+        or state.n_rejected is None
+        or state.n_consecutive is None
+    ):
+        #    x̂ = x̂⁻ + K_k ν: only the gain differs between steps, so only it is gathered
+        x_post = kalman.correct_state(x_prior, nu, core.cov.K[sel])
+        nis = kalman.nis(nu, core.cov.S_inv[sel])
+    else:
+        # per-env covariance: P⁻ = Φ P Φᵀ + Q_d, then the Joseph update behind the gate
+        m = core.model
+        P_prior = kalman.predict_covariance(state.P, m.Phi[sel], m.Qd[sel])
+        taken = np.ones(2) if core.nu_mask is None else core.nu_mask[sel]
+        taken = np.broadcast_to(taken, nu.shape)
+        threshold = core.gate[sel]
+        max_run = core.scenario.filter_options.gate_max_consecutive
+        if max_run is not None:
+            # after max_run rejections in a row the update is taken whatever its NIS
+            threshold = np.where(state.n_consecutive >= max_run, np.inf, threshold)
+        g = kalman.gated_update(x_prior, P_prior, nu, m.H[sel], m.R, taken, threshold)
+        x_post, nis, rejected = g.x, g.nis, g.rejected
+        state.P[:] = g.P
+        state.n_rejected[:] += rejected
+        state.n_consecutive[:] = np.where(rejected, state.n_consecutive + 1, 0)
     state.x[:] = x_next
     state.x_hat[:] = x_post
     state.k[:] += 1
-    return state, StepResult(y=y, innovation=nu, nis=nis)
+    return state, StepResult(y=y, innovation=nu, nis=nis, rejected=rejected, outlier=outlier)
+
+
+def _gnss_faults(
+    faults: GnssFaults, state: BatchState, y: Array, row: int | NDArray[np.int64]
+) -> tuple[Array, NDArray[np.bool_]]:
+    # the step's two fault normals of each env (its current block, row k mod B)
+    assert state.gnss_error is not None and state.fault_noise is not None
+    if isinstance(row, int):
+        w = state.fault_noise[:, row]
+    else:
+        w = state.fault_noise[np.arange(len(row)), row]
+    # b_{k+1} = a b_k + σ_m √(1 − a²) w₀
+    b = faults.a * state.gnss_error + faults.q * w[:, 0]
+    state.gnss_error[:] = b
+    # s = A sign(w₁) where |w₁| > c (probability p)
+    outlier = np.abs(w[:, 1]) > faults.outlier_c
+    spike = np.where(outlier, np.copysign(faults.outlier_mps, w[:, 1]), 0.0)
+    # y2 = δV_N − V_E γ − δV^GNSS, with b and s part of δV^GNSS
+    y = y.copy()
+    y[:, 1] -= b + spike
+    return y, outlier
 
 
 def observe(core: ScenarioCore, state: BatchState) -> NDArray[np.float32]:
@@ -269,7 +430,17 @@ def observe(core: ScenarioCore, state: BatchState) -> NDArray[np.float32]:
     est = np.multiply(state.x_hat, OBS_STATE_SCALE, out=obs[:, :9], casting="same_kind")
     np.minimum(np.maximum(est, -ESTIMATE_BOUND, out=est), ESTIMATE_BOUND, out=est)
     obs[:, 9:] = core.static_obs[state.k]
+    if state.P is not None:
+        # log10 σ from each env's own P (a gate makes it data-dependent)
+        obs[:, 9:18] = np.log10(filter_sigma(core, state) * OBS_STATE_SCALE)
     return obs
+
+
+def filter_sigma(core: ScenarioCore, state: BatchState) -> Array:
+    """(N, 9) the filter's posterior σ of each env: √diag of its own P, or the shared one."""
+    if state.P is None:
+        return core.cov.sigma_post[state.k]
+    return np.sqrt(np.einsum("nii->ni", state.P))
 
 
 class RewardTerms(NamedTuple):

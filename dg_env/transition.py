@@ -20,6 +20,7 @@ from dg_env.simulator import (
     ScenarioCore,
     StepResult,
     diverged,
+    filter_sigma,
     observe,
     reward_terms,
     step_batch,
@@ -98,7 +99,9 @@ SCALAR_INFO = (
 )
 """Scalar info keys present after reset and after every step."""
 STEP_SCALAR_INFO = ("nis", "n_clipped", "cost_heading", "cost_tilt", "cost_action")
-"""Scalar info keys present after a step only."""
+"""Scalar info keys present after a step only. Scenarios with an innovation gate add
+``n_rejected`` (updates rejected this episode, also after reset) and ``rejected`` (this step);
+scenarios with GNSS outliers add ``gnss_outlier`` (the truth's y2 had a spike this step)."""
 _INFO_SCALE = np.array([1 / ARCMIN, 1 / ARCMIN, 1.0])
 
 
@@ -110,7 +113,11 @@ def _scalar_table(
     table = np.empty((len(state.k), len(keys)))
     # β, γ [arcmin], δV_N [m/s]: the first three states
     np.multiply(state.x[:, : S.DV_N + 1], _INFO_SCALE, out=table[:, 0:3])
-    table[:, 3:5] = core.sigma_info[state.k]
+    if state.P is None:
+        table[:, 3:5] = core.sigma_info[state.k]
+    else:
+        # σ_β, σ_γ [arcmin] of each env's own P (a gated scenario)
+        table[:, 3:5] = filter_sigma(core, state)[:, : S.GAMMA + 1] / ARCMIN
     table[:, 5] = state.k
     if tr is not None:
         t = tr.terms
@@ -129,6 +136,18 @@ def _vector_info(state: BatchState, tr: Transition | None) -> dict[str, Array]:
     return info
 
 
+def _fault_info(state: BatchState, tr: Transition | None) -> dict[str, NDArray[Any]]:
+    # gate and GNSS-fault diagnostics, only in scenarios that have them
+    info: dict[str, NDArray[Any]] = {}
+    if state.n_rejected is not None:
+        info["n_rejected"] = state.n_rejected.copy()
+    if tr is not None and tr.result.rejected is not None:
+        info["rejected"] = tr.result.rejected
+    if tr is not None and tr.result.outlier is not None:
+        info["gnss_outlier"] = tr.result.outlier
+    return info
+
+
 def batch_info(core: ScenarioCore, state: BatchState, tr: Transition | None) -> dict[str, Any]:
     """Per-step diagnostics as arrays (N, …): true errors, filter σ, innovation, corrections.
 
@@ -140,6 +159,7 @@ def batch_info(core: ScenarioCore, state: BatchState, tr: Transition | None) -> 
     if tr is not None:
         info["n_clipped"] = tr.n_clipped
     info.update(_vector_info(state, tr))
+    info.update(_fault_info(state, tr))
     return info
 
 
@@ -151,4 +171,5 @@ def single_info(core: ScenarioCore, state: BatchState, tr: Transition | None) ->
     if tr is not None:
         info["n_clipped"] = int(info["n_clipped"])
     info.update({key: value[0] for key, value in _vector_info(state, tr).items()})
+    info.update({key: value[0].item() for key, value in _fault_info(state, tr).items()})
     return info

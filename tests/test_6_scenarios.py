@@ -30,7 +30,15 @@ from dg_env.params import DEG, Scenario
 from dg_env.simulator import ScenarioCore, reset_batch, scenario_core, step_batch
 
 WriteYaml = Callable[..., Path]
-NEW_SCENARIOS = ("urban", "highway", "aircraft", "high-latitude", "torquer-limited", "mismatch")
+NEW_SCENARIOS = (
+    "urban",
+    "highway",
+    "aircraft",
+    "high-latitude",
+    "torquer-limited",
+    "mismatch",
+    "gnss-faults",
+)
 
 
 # ------------------------------------------------------------------ closed forms

@@ -1,0 +1,289 @@
+"""GNSS faults and the innovation gate (issue #6, deliverable 2): exact, statistical, API.
+
+- A gate that never rejects (probability 1, threshold inf) runs the per-env covariance path;
+  it equals the shared fast path (``scenario_core``'s recursion) to 1e-10, outage included.
+- Faults draw their normals from a child generator: the truth's states and y1 are
+  bit-identical to the same scenario without faults (the other scenarios' streams unchanged).
+- With outliers and a 99.9 % gate, every spike is rejected and the clean updates are rejected
+  at the gate's false-alarm rate; with the filter's model right, NEES and NIS stay in their
+  bands behind the gate. The Gauss-Markov error the filter does not model is measured, not
+  hidden (NEES about 2.5× its χ²(9) mean on ``gnss-faults``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import seeded_rngs
+from scipy import stats
+
+from dg_env import ENV_ID
+from dg_env.config import ScenarioError, load_scenario
+from dg_env.params import Scenario
+from dg_env.simulator import ScenarioCore, reset_batch, scenario_core, step_batch
+
+WriteYaml = Callable[..., Path]
+GAINS = np.array([-0.2, -0.2, -0.1])
+EXACT = "instrument:\n" + "".join(
+    f"  {src}:\n    systematic_truth: prior\n" for src in ("gyro_x", "gyro_z", "accelerometer")
+)
+"""Every systematic state drawn from the filter's prior: the filter's model is right."""
+
+
+def _scenario(write_yaml: WriteYaml, base: str, body: str, name: str) -> Scenario:
+    return load_scenario(write_yaml(f"extends: {base}\n{EXACT}{body}", f"{name}.yaml"))
+
+
+def _nees(e: np.ndarray, P: np.ndarray, D: np.ndarray) -> np.ndarray:
+    # eᵀ P⁻¹ e per env, in prior-scaled coordinates (P spans 1e-13..1e-3), via Cholesky
+    L = np.linalg.cholesky(P / np.outer(D, D))
+    z = np.linalg.solve(L, (e / D)[..., None])[..., 0]
+    return np.sum(z * z, axis=-1)
+
+
+def _band(dof: float, n: int, alpha: float) -> tuple[float, float]:
+    """Two-sided band of the mean of n χ²(dof) draws at false-alarm rate alpha."""
+    return stats.chi2.ppf(alpha / 2, dof * n) / n, stats.chi2.ppf(1 - alpha / 2, dof * n) / n
+
+
+# ------------------------------------------------------------------ exact
+
+
+def test_gate_that_never_rejects_equals_the_shared_path(write_yaml: WriteYaml) -> None:
+    # urban has turns, a stop and a GNSS outage (updates with y1 only): the per-env P path
+    # (kalman.gated_update) against the shared recursion (kalman.covariance_sequence)
+    shared = scenario_core(_scenario(write_yaml, "urban", "", "shared"))
+    gated_sc = _scenario(write_yaml, "urban", "filter:\n  gate_probability: 1.0\n", "gated")
+    gated = scenario_core(gated_sc)
+    assert shared.gate is None and gated.gate is not None and np.all(np.isinf(gated.gate))
+    n = 16
+    a = reset_batch(shared, seeded_rngs(61, n))
+    b = reset_batch(gated, seeded_rngs(61, n))
+    assert b.P is not None and b.n_rejected is not None
+    D = np.sqrt(np.diag(shared.law.P0))
+    worst = 0.0
+    for k in range(shared.n_steps):
+        a, res_a = step_batch(shared, a, GAINS * a.x_hat[:, :3])
+        b, res_b = step_batch(gated, b, GAINS * b.x_hat[:, :3])
+        np.testing.assert_allclose(b.x_hat / D, a.x_hat / D, rtol=0, atol=1e-10, err_msg=f"{k}")
+        P_err = np.abs(b.P - shared.cov.P_post[k + 1]) / np.outer(D, D)
+        worst = max(worst, float(P_err.max()))
+        np.testing.assert_allclose(res_b.nis, res_a.nis, rtol=1e-8, atol=1e-12)
+    print(f"largest scaled |P_env − P_shared| over the run: {worst:.2e}")
+    assert worst < 1e-10
+    assert not b.n_rejected.any()
+
+
+def test_fault_normals_leave_the_other_streams_unchanged(write_yaml: WriteYaml) -> None:
+    # zero correction: the truth's states do not depend on y, so with the faults' normals from
+    # a spawned child generator they are bit-identical to the same scenario without faults
+    plain = scenario_core(load_scenario("highway"))
+    faulty = scenario_core(load_scenario("gnss-faults"))
+    assert faulty.faults is not None and plain.faults is None
+    a = reset_batch(plain, seeded_rngs(62, 8))
+    b = reset_batch(faulty, seeded_rngs(62, 8))
+    for _ in range(plain.n_steps):
+        a, res_a = step_batch(plain, a, np.zeros((8, 3)))
+        b, res_b = step_batch(faulty, b, np.zeros((8, 3)))
+        assert np.array_equal(a.x, b.x)
+        assert np.array_equal(res_a.y[:, 0], res_b.y[:, 0])  # y1 untouched
+    assert not np.array_equal(res_a.y[:, 1], res_b.y[:, 1])
+
+
+# ------------------------------------------------------------------ seeded statistics
+
+N_RUNS = 200
+
+
+def _run(core: ScenarioCore, seed: int, steps: tuple[int, ...]) -> dict[str, object]:
+    """Closed loop with the paper's gains; NEES (against each env's P) and NIS at ``steps``,
+    and the counts of outliers, rejections and false alarms over the whole run."""
+    state = reset_batch(core, seeded_rngs(seed, N_RUNS))
+    D = np.sqrt(np.diag(core.law.P0))
+    out: dict[str, object] = {"nees": {}, "nis": {}}
+    counts = {"samples": 0, "outliers": 0, "rejected_outliers": 0, "onsets": 0, "eligible": 0}
+    counts["longest_run"] = 0
+    previous = np.zeros(N_RUNS, dtype=bool)
+    run = np.zeros(N_RUNS, dtype=int)
+    for k in range(1, core.n_steps + 1):
+        state, res = step_batch(core, state, GAINS * state.x_hat[:, :3])
+        spike = res.outlier if res.outlier is not None else np.zeros(N_RUNS, dtype=bool)
+        rejected = res.rejected if res.rejected is not None else np.zeros(N_RUNS, dtype=bool)
+        counts["samples"] += N_RUNS
+        counts["outliers"] += int(spike.sum())
+        counts["rejected_outliers"] += int((spike & rejected).sum())
+        # a false alarm's onset: a clean update rejected after an accepted one (after a
+        # rejection the next innovation carries the same uncorrected error: not independent)
+        eligible = ~spike & ~previous
+        counts["eligible"] += int(eligible.sum())
+        counts["onsets"] += int((rejected & eligible).sum())
+        run = np.where(rejected, run + 1, 0)
+        counts["longest_run"] = max(counts["longest_run"], int(run.max()))
+        previous = rejected
+        if k in steps:
+            P = state.P if state.P is not None else core.cov.P_post[k]
+            out["nees"][k] = float(_nees(state.x - state.x_hat, P, D).mean())  # type: ignore[index]
+            out["nis"][k] = float(res.nis[~spike].mean())  # type: ignore[index]
+    out["counts"] = counts
+    if state.n_rejected is not None:
+        out["n_rejected"] = int(state.n_rejected.sum())
+        out["most_rejected"] = int(state.n_rejected.max())
+    return out
+
+
+STEPS = (5, 50, 100, 200, 300)
+
+
+def test_gate_rejects_injected_outliers(write_yaml: WriteYaml) -> None:
+    # 3 m/s spikes on 5 % of the GNSS samples, no Gauss-Markov error: a spike's NIS is of
+    # order (3 / 0.1)² ≈ 900 ≫ 13.8 (χ²(2) at 99.9 %), so every spike is rejected; a clean
+    # update after an accepted one is rejected with probability 0.001 (the filter is right).
+    # Bands: binomial, two-sided, false-alarm rate 1 % each
+    p = 0.05
+    body = (
+        f"gnss:\n  outlier_probability: {p}\n  outlier_mps: 3.0\nfilter:\n"
+        "  gate_probability: 0.999\n"
+    )
+    core = scenario_core(_scenario(write_yaml, "highway", body, "outliers"))
+    r = _run(core, 63, STEPS)
+    c = r["counts"]
+    assert isinstance(c, dict)
+    print(c, "most rejections in one episode:", r["most_rejected"])
+    lo, hi = stats.binom.ppf([0.005, 0.995], c["samples"], p)
+    assert lo <= c["outliers"] <= hi, (c["outliers"], lo, hi)
+    assert c["rejected_outliers"] == c["outliers"]
+    lo, hi = stats.binom.ppf([0.005, 0.995], c["eligible"], 0.001)
+    assert lo <= c["onsets"] <= hi, (c["onsets"], lo, hi)
+    # a hard gate locks out: measured on this seed, one episode of 200 rejects 224 of its
+    # 300 updates (a genuine 3.7σ error keeps its NIS above 13.8 while the filter coasts);
+    # its P grows meanwhile, so the NEES below stays in its band
+    assert r["most_rejected"] > 100
+    # behind the gate the filter stays consistent: NEES ~ χ²(9), clean NIS ~ χ²(2)
+    # (1 % family-wise over the steps)
+    for k in STEPS:
+        nees, nis = r["nees"][k], r["nis"][k]  # type: ignore[index]
+        lo, hi = _band(9, N_RUNS, 0.01 / len(STEPS))
+        assert lo < nees < hi, f"step {k}: NEES {nees:.2f} outside [{lo:.2f}, {hi:.2f}]"
+        lo, hi = _band(2, N_RUNS, 0.01 / len(STEPS))
+        assert lo < nis < hi, f"step {k}: NIS {nis:.2f} outside [{lo:.2f}, {hi:.2f}]"
+
+
+def test_gate_max_consecutive_ends_the_lock_out(write_yaml: WriteYaml) -> None:
+    # the same run with gate_max_consecutive: 5: no run of rejections is longer than 5, and
+    # the locked-out episode of the test above recovers (measured: at most 27 rejections in
+    # one episode, about its 5 % of spikes plus false alarms)
+    body = (
+        "gnss:\n  outlier_probability: 0.05\n  outlier_mps: 3.0\nfilter:\n"
+        "  gate_probability: 0.999\n  gate_max_consecutive: 5\n"
+    )
+    core = scenario_core(_scenario(write_yaml, "highway", body, "outliers-max5"))
+    r = _run(core, 63, STEPS)
+    c = r["counts"]
+    assert isinstance(c, dict)
+    print(c, "most rejections in one episode:", r["most_rejected"])
+    assert c["longest_run"] <= 5
+    assert r["most_rejected"] < 50
+
+
+def test_without_the_gate_outliers_break_the_filter(write_yaml: WriteYaml) -> None:
+    # the same spikes with the fixed gains of the shared path: measured, the NEES leaves its
+    # band by far (this is what the gate is for)
+    body = "gnss:\n  outlier_probability: 0.05\n  outlier_mps: 3.0\n"
+    core = scenario_core(_scenario(write_yaml, "highway", body, "outliers-ungated"))
+    assert core.gate is None
+    r = _run(core, 63, STEPS)
+    print({k: round(v, 1) for k, v in r["nees"].items()})  # type: ignore[attr-defined]
+    hi = _band(9, N_RUNS, 0.01)[1]
+    assert min(r["nees"][k] for k in STEPS[1:]) > hi  # type: ignore[index]
+
+
+def test_gnss_faults_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
+    # gnss-faults with the systematic states from the prior: the only modelling error left is
+    # the 0.05 m/s, τ = 30 s Gauss-Markov error, which the filter takes for white noise.
+    # Measured (seed 64, 200 runs): NEES ≈ 17-24 against χ²(9)'s 9, clean NIS ≈ 1.8-2.4, and
+    # the gate rejects about 0.2 % of the clean updates instead of 0.1 %
+    core = scenario_core(_scenario(write_yaml, "gnss-faults", "", "faults-exact"))
+    r = _run(core, 64, STEPS)
+    c = r["counts"]
+    assert isinstance(c, dict)
+    nees = r["nees"]
+    print(
+        "gnss-faults: mean NEES",
+        {k: round(v, 1) for k, v in nees.items()},  # type: ignore[attr-defined]
+        "NIS",
+        {k: round(v, 2) for k, v in r["nis"].items()},  # type: ignore[attr-defined]
+        f"false-alarm onset rate {c['onsets'] / c['eligible']:.4f}",
+    )
+    # the inconsistency: the NEES is above its band after the first minute
+    hi = _band(9, N_RUNS, 0.01)[1]
+    assert min(nees[k] for k in STEPS[2:]) > hi  # type: ignore[index]
+    # and more clean updates are rejected than the gate's 0.1 %
+    assert c["onsets"] > stats.binom.ppf(0.995, c["eligible"], 0.001)
+
+
+# ------------------------------------------------------------------ API and loader
+
+
+def test_info_counts_rejections_per_episode() -> None:
+    env = gym.make(ENV_ID, scenario="gnss-faults")
+    _, info = env.reset(seed=5)
+    assert info["n_rejected"] == 0
+    total, spikes = 0, 0
+    for _ in range(300):
+        _, _, terminated, truncated, info = env.step(np.zeros(3, np.float32))
+        total += int(info["rejected"])
+        spikes += int(info["gnss_outlier"])
+        assert info["n_rejected"] == total
+        assert isinstance(info["n_rejected"], int) and isinstance(info["rejected"], bool)
+    assert truncated and not terminated
+    assert total >= spikes > 0
+    _, info = env.reset()
+    assert info["n_rejected"] == 0
+
+
+def test_vector_env_counts_rejections_per_env() -> None:
+    venv = gym.make_vec(ENV_ID, num_envs=4, scenario="gnss-faults")
+    venv.reset(seed=9)
+    total = np.zeros(4, dtype=int)
+    for _ in range(50):
+        *_, info = venv.step(np.zeros((4, 3), np.float32))
+        total += info["rejected"]
+    assert np.array_equal(info["n_rejected"], total) and total.sum() > 0
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("gnss:\n  markov_rms_mps: -0.1\n", r"gnss\.markov_rms_mps: must be >= 0"),
+        ("gnss:\n  markov_tau_s: 0\n", r"gnss\.markov_tau_s: must be > 0"),
+        ("gnss:\n  outlier_probability: 1.5\n", r"gnss\.outlier_probability: must be <= 1"),
+        ("gnss:\n  outlier_mps: x\n", r"gnss\.outlier_mps: expected a number"),
+        ("filter:\n  gate_probability: 0\n", r"filter\.gate_probability: must be > 0"),
+        ("filter:\n  gate_probability: 1.01\n", r"filter\.gate_probability: must be <= 1"),
+        ("filter:\n  gate_chi2: 10\n", r"filter: unknown key 'gate_chi2'"),
+        ("filter: 3\n", r"filter: expected a mapping"),
+        (
+            "filter:\n  gate_probability: 0.99\n  gate_max_consecutive: 2.5\n",
+            r"filter: gate_max_consecutive: must be a whole number",
+        ),
+        (
+            "filter:\n  gate_max_consecutive: 3\n",
+            r"filter: gate_max_consecutive: needs gate_probability",
+        ),
+    ],
+)
+def test_fault_and_gate_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
+    path = write_yaml("extends: paper\n" + body)
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value)
+
+
+def test_bundled_gnss_faults_is_not_exact() -> None:
+    sc = load_scenario("gnss-faults")
+    assert sc.gnss.has_faults and sc.filter_options.gating and not sc.filter_is_exact
+    assert not load_scenario("highway").gnss.has_faults
