@@ -180,6 +180,22 @@ def read_trajectory_csv(
     return tuple(table)
 
 
+def _is_range(hint: Any) -> bool:
+    # tuple[float, float] | None: a [low, high] list in YAML
+    return any(get_origin(a) is tuple and get_args(a) == (float, float) for a in get_args(hint))
+
+
+def _range(value: Any, meta: dict[str, Any], where: str) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise ScenarioError(f"{where}: expected a list [low, high], got {value!r}")
+    low, high = (_number(v, where) for v in value)
+    for v in (low, high):
+        _check_range(v, meta, where)
+    if low > high:
+        raise ScenarioError(f"{where}: low must be <= high, got [{low}, {high}]")
+    return low * meta["scale"], high * meta["scale"]
+
+
 def _is_optional_number(hint: Any) -> bool:
     args = get_args(hint)
     return get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args
@@ -249,6 +265,8 @@ def _build(cls: type, raw: Any, where: str, unit: tuple[str, float] | None = Non
             kwargs[fld.name] = value
         elif _is_optional_number(hint) and value is None:
             continue
+        elif _is_range(hint):
+            kwargs[fld.name] = _range(value, meta, here)
         elif get_origin(hint) is typing.Literal:
             choices = get_args(hint)
             if value not in choices:

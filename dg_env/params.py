@@ -403,6 +403,52 @@ class FilterOptions:
         return self.gate_probability is not None
 
 
+Range = tuple[float, float]
+"""A closed interval (low, high), low ≤ high, drawn from uniformly."""
+
+
+@dataclass(frozen=True)
+class Randomize:
+    """Per-episode domain randomization: each set range is drawn uniformly every episode.
+
+    Straight constant-speed runs only (no trajectory, no turn rate): the drawn latitude,
+    heading and speed replace the vehicle's. ``drift_scale`` multiplies both gyro drifts
+    (systematic values and Gauss-Markov RMS, X and Z); ``noise_scale`` multiplies the white
+    noises of y1 and y2. The filter always knows the drawn latitude, heading and speed (the
+    GNSS and the map give them); it knows the drawn drift and noise levels when
+    ``filter_knows_levels`` is true, and otherwise keeps the scenario's nominal levels.
+    """
+
+    latitude_rad: Range | None = _f(
+        "latitude_deg", DEG, default=None, lo=-89.0, hi=89.0, lo_open=True, hi_open=True
+    )
+    heading_rad: Range | None = _f("heading_deg", DEG, default=None)
+    speed_mps: Range | None = _f("speed_mps", default=None, lo=0.0, hi_open=False)
+    drift_scale: Range | None = _f("drift_scale", default=None, lo=0.0, hi_open=False)
+    noise_scale: Range | None = _f("noise_scale", default=None, lo=0.0, lo_open=True, hi_open=False)
+    filter_knows_levels: bool = _f(
+        "filter_knows_levels",
+        default=True,
+        doc="the filter uses the drawn drift and noise levels (else the nominal ones)",
+    )
+
+    @property
+    def ranges(self) -> tuple[Range | None, ...]:
+        """The five ranges in draw order: latitude, heading, speed, drift, noise scale."""
+        return (
+            self.latitude_rad,
+            self.heading_rad,
+            self.speed_mps,
+            self.drift_scale,
+            self.noise_scale,
+        )
+
+    @property
+    def is_set(self) -> bool:
+        """True when any range is given."""
+        return any(r is not None for r in self.ranges)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A complete scenario: trajectory, instrument errors, GNSS, prior, limits, reward, episode."""
@@ -425,6 +471,7 @@ class Scenario:
     filter_options: FilterOptions = field(
         default_factory=FilterOptions, metadata={"yaml": "filter"}
     )
+    randomize: Randomize = field(default_factory=Randomize, metadata={"yaml": "randomize"})
 
     def __post_init__(self) -> None:
         traj = self.trajectory
@@ -441,6 +488,17 @@ class Scenario:
                 )
             if leg.speed_mps is not None:
                 speed = leg.speed_mps
+        if self.randomize.is_set:
+            for ok, what in (
+                (
+                    not traj.is_set and self.vehicle.turn_rate_radps == 0.0,
+                    "straight runs only (no trajectory, vehicle.turn_rate_dps 0)",
+                ),
+                (not self.mismatch.is_set, "not with a mismatch section"),
+                (not self.filter_options.gating, "not with an innovation gate"),
+            ):
+                if not ok:
+                    raise ValueError(f"randomize: {what}")
 
     @property
     def n_steps(self) -> int:
@@ -464,6 +522,7 @@ class Scenario:
         return (
             not self.mismatch.is_set
             and not self.gnss.has_faults
+            and not (self.randomize.is_set and not self.randomize.filter_knows_levels)
             and not self.filter_options.gating
             and all(src.systematic_truth == "prior" for src in self.error_sources)
         )

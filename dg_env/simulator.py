@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 
-from dg_env import kalman, mismatch, truth
+from dg_env import kalman, mismatch, randomize, truth
 from dg_env.discretize import ModelSequence, model_sequence
 from dg_env.model import N_STATES, S
 from dg_env.params import ARCMIN, Scenario
@@ -256,6 +256,8 @@ class BatchState(NamedTuple):
     """(N, B, 2) the current block of the fault normals (w₀, w₁ of :class:`GnssFaults`)."""
     fault_rngs: list[np.random.Generator] | None = None
     """Each env's generator of the fault normals, spawned from its own at every reset."""
+    episode: randomize.EpisodeModels | None = None
+    """(N, …) each env's own matrices in a randomized scenario (drawn at its reset), else None."""
 
 
 class StepResult(NamedTuple):
@@ -285,15 +287,17 @@ def reset_batch(
     """
     N = len(rngs)
     faults = core.faults
+    randomized = core.scenario.randomize.is_set
     if state is None:
         gated = core.gate is not None
+        per_env_P = gated or randomized
         state = BatchState(
             k=np.zeros(N, dtype=np.int64),
             x=np.empty((N, 9)),
             x_hat=np.empty((N, 9)),
             noise=np.empty((N, core.noise_block, truth.NOISE_PER_STEP)),
             rngs=list(rngs),
-            P=np.empty((N, N_STATES, N_STATES)) if gated else None,
+            P=np.empty((N, N_STATES, N_STATES)) if per_env_P else None,
             n_rejected=np.zeros(N, dtype=np.int64) if gated else None,
             n_consecutive=np.zeros(N, dtype=np.int64) if gated else None,
             gnss_error=np.empty(N) if faults is not None else None,
@@ -303,14 +307,28 @@ def reset_batch(
                 else None
             ),
             fault_rngs=list(rngs) if faults is not None else None,
+            episode=_empty_episode_models(N) if randomized else None,
         )
     else:
         state.rngs[:] = rngs
     if which is None:
         which = np.ones(N, dtype=bool)
-    for i in np.flatnonzero(which):
+    reset = np.flatnonzero(which)
+    laws = [core.law] * len(reset)
+    if state.episode is not None and len(reset):
+        # each episode's values first (one uniform call on its own stream), then its matrices,
+        # built for all the envs reset here at once
+        values = np.stack([randomize.draw_values(rngs[int(i)], core.scenario) for i in reset])
+        em = randomize.episode_models(core.scenario, values)
+        for name in randomize.EpisodeModels._fields:
+            getattr(state.episode, name)[reset] = getattr(em, name)
+        laws = [
+            core.law._replace(truth_mean=em.truth_mean[j], truth_std=em.truth_std[j])
+            for j in range(len(reset))
+        ]
+    for i, law in zip(reset, laws, strict=True):
         rng = rngs[int(i)]
-        state.x[i] = truth.draw_initial(rng, core.law)
+        state.x[i] = truth.draw_initial(rng, law)
         truth.draw_noise(rng, state.noise[i])
         if faults is not None and state.fault_rngs is not None:
             # a child stream: the parent's (initial state, 11-normal blocks) is not advanced
@@ -321,11 +339,23 @@ def reset_batch(
             child.standard_normal(out=state.fault_noise[i])
     state.x_hat[which] = core.law.x0_filter
     state.k[which] = 0
-    if state.P is not None and state.n_rejected is not None and state.n_consecutive is not None:
-        state.P[which] = core.law.P0
+    if state.P is not None:
+        state.P[which] = core.law.P0 if state.episode is None else state.episode.P0[which]
+    if state.n_rejected is not None and state.n_consecutive is not None:
         state.n_rejected[which] = 0
         state.n_consecutive[which] = 0
     return state
+
+
+def _empty_episode_models(N: int) -> randomize.EpisodeModels:
+    # buffers for N envs' randomized matrices, filled at each env's reset
+    shapes = randomize.EPISODE_MODEL_SHAPES
+    return randomize.EpisodeModels(
+        *(
+            np.empty((N, *shape), dtype=np.float32 if name == "context" else np.float64)
+            for name, shape in shapes.items()
+        )
+    )
 
 
 def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchState, StepResult]:
@@ -355,7 +385,8 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
     else:
         sel = k.copy()  # k is advanced in place below
         z = state.noise[np.arange(len(k)), k % B]
-    M = core.truth_M[0 if len(core.truth_M) == 1 else sel]
+    em = state.episode
+    M = core.truth_M[0 if len(core.truth_M) == 1 else sel] if em is None else em.truth_M
     # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e  (one product, truth.step_matrix)
     x_next, y = truth.propagate_and_measure(state.x, u, z, M)
     if core.truth_offset is not None:
@@ -367,21 +398,33 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
     if core.faults is not None and state.gnss_error is not None:
         y, outlier = _gnss_faults(core.faults, state, y, k0 % B if in_step else k % B)
     # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻  (one product, kalman.innovation_matrix)
-    G = core.filter_G[0 if len(core.filter_G) == 1 else sel]
+    G = core.filter_G[0 if len(core.filter_G) == 1 else sel] if em is None else em.filter_G
     x_prior, nu = kalman.innovation_step(state.x_hat, u, y, G)
     if core.nu_mask is not None:
         nu = nu * core.nu_mask[sel]
     rejected = None
-    if (
-        core.gate is None
-        or state.P is None
-        or state.n_rejected is None
-        or state.n_consecutive is None
-    ):
+    if state.P is None:
         #    x̂ = x̂⁻ + K_k ν: only the gain differs between steps, so only it is gathered
         x_post = kalman.correct_state(x_prior, nu, core.cov.K[sel])
         nis = kalman.nis(nu, core.cov.S_inv[sel])
+    elif em is not None:
+        # randomized: each env's own matrices and P (no gate: the scenario forbids one)
+        #    P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
+        P_prior = kalman.predict_covariance(state.P, em.Phi, em.Qd)
+        if core.nu_mask is None:
+            gk = kalman.gain(P_prior, em.H, em.R)
+            nis = kalman.nis(nu, kalman.spd_inverse(gk.S))
+            x_post = kalman.correct_state(x_prior, nu, gk.K)
+            state.P[:] = gk.P
+        else:
+            taken = np.broadcast_to(core.nu_mask[sel], nu.shape)
+            never = np.full(len(nu), np.inf)
+            gu = kalman.gated_update(x_prior, P_prior, nu, em.H, em.R, taken, never)
+            x_post, nis = gu.x, gu.nis
+            state.P[:] = gu.P
     else:
+        assert state.n_rejected is not None and state.n_consecutive is not None
+        assert core.gate is not None
         # per-env covariance: P⁻ = Φ P Φᵀ + Q_d, then the Joseph update behind the gate
         m = core.model
         P_prior = kalman.predict_covariance(state.P, m.Phi[sel], m.Qd[sel])
@@ -433,6 +476,9 @@ def observe(core: ScenarioCore, state: BatchState) -> NDArray[np.float32]:
     if state.P is not None:
         # log10 σ from each env's own P (a gate makes it data-dependent)
         obs[:, 9:18] = np.log10(filter_sigma(core, state) * OBS_STATE_SCALE)
+    if state.episode is not None:
+        # each env's own V_N, V_E, φ, sin ψ, cos ψ (a randomized straight run)
+        obs[:, 18:23] = state.episode.context
     return obs
 
 

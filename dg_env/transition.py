@@ -101,7 +101,9 @@ SCALAR_INFO = (
 STEP_SCALAR_INFO = ("nis", "n_clipped", "cost_heading", "cost_tilt", "cost_action")
 """Scalar info keys present after a step only. Scenarios with an innovation gate add
 ``n_rejected`` (updates rejected this episode, also after reset) and ``rejected`` (this step);
-scenarios with GNSS outliers add ``gnss_outlier`` (the truth's y2 had a spike this step)."""
+scenarios with GNSS outliers add ``gnss_outlier`` (the truth's y2 had a spike this step);
+randomized scenarios add ``randomized``: the episode's (latitude [rad], heading [rad], speed
+[m/s], drift scale, noise scale)."""
 _INFO_SCALE = np.array([1 / ARCMIN, 1 / ARCMIN, 1.0])
 
 
@@ -145,6 +147,8 @@ def _fault_info(state: BatchState, tr: Transition | None) -> dict[str, NDArray[A
         info["rejected"] = tr.result.rejected
     if tr is not None and tr.result.outlier is not None:
         info["gnss_outlier"] = tr.result.outlier
+    if state.episode is not None:
+        info["randomized"] = state.episode.values.copy()
     return info
 
 
@@ -171,5 +175,6 @@ def single_info(core: ScenarioCore, state: BatchState, tr: Transition | None) ->
     if tr is not None:
         info["n_clipped"] = int(info["n_clipped"])
     info.update({key: value[0] for key, value in _vector_info(state, tr).items()})
-    info.update({key: value[0].item() for key, value in _fault_info(state, tr).items()})
+    for key, value in _fault_info(state, tr).items():
+        info[key] = value[0].item() if value.ndim == 1 else value[0]
     return info

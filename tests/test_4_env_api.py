@@ -119,8 +119,12 @@ def test_same_seed_same_rollout_different_seed_differs(scenario: str) -> None:
     again = Rollout(gym.make(ENV_ID, scenario=scenario), 7, actions)
     other = Rollout(gym.make(ENV_ID, scenario=scenario), 8, actions)
     assert first.same_as(again)
-    # the first obs is the seed-free prior x̂0 = 0; the truth and every later obs differ
-    assert np.array_equal(first.obs[0], other.obs[0])
+    # the first obs's estimates are the seed-free prior x̂0 = 0 (its σ and context are too,
+    # except in a randomized scenario, whose episode values follow the seed); the truth and
+    # every later obs differ
+    assert np.array_equal(first.obs[0][:9], other.obs[0][:9])
+    if not load_scenario(scenario).randomize.is_set:
+        assert np.array_equal(first.obs[0], other.obs[0])
     assert not np.array_equal(first.true_state[0], other.true_state[0])
     assert not any(np.array_equal(a, b) for a, b in zip(first.obs[1:], other.obs[1:], strict=True))
 

@@ -38,6 +38,7 @@ NEW_SCENARIOS = (
     "torquer-limited",
     "mismatch",
     "gnss-faults",
+    "randomized",
 )
 
 
