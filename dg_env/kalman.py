@@ -119,6 +119,51 @@ def gain(P_prior: Array, H: Array, R: Array) -> Gain:
     return Gain(P=P, S=S, K=K)
 
 
+class Gain2(NamedTuple):
+    """:func:`gain_2` of a batch of filters with two measurements."""
+
+    P: Array
+    """(..., n, n) Joseph-form posterior covariance."""
+    S_inv: Array
+    """(..., 2, 2) inverse innovation covariance."""
+    K: Array
+    """(..., n, 2) gain."""
+
+
+def gain_2(P_prior: Array, H: Array, R: Array) -> Gain2:
+    r""":func:`gain` for m = 2 measurements, with S⁻¹ in closed form (no LAPACK call).
+
+    For many filters with their own P (a randomized batch) the batched ``solve`` of 2×2
+    systems costs more than the rest of the update; the adjugate formula is exact algebra
+    and S is SPD (R > 0), so its determinant is positive.
+
+    Notes
+    -----
+    .. math::
+
+        S^{-1} = rac{1}{S_{00}S_{11} - S_{01}^2}
+        egin{bmatrix} S_{11} & -S_{01} \ -S_{01} & S_{00} \end{bmatrix}, \qquad
+        K = P^- H^T S^{-1},
+
+    and the Joseph form :math:`P = (I - KH) P^- (I - KH)^T + K R K^T`, symmetrized.
+    """
+    PHt = P_prior @ _t(H)
+    # S = H P⁻ Hᵀ + R, symmetrized
+    S = symmetrize(H @ PHt + R)
+    a, b, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
+    det = a * d - b * b
+    S_inv = np.empty_like(S)
+    S_inv[..., 0, 0] = d / det
+    S_inv[..., 1, 1] = a / det
+    S_inv[..., 0, 1] = S_inv[..., 1, 0] = -b / det
+    # K = P⁻ Hᵀ S⁻¹
+    K = PHt @ S_inv
+    IKH = np.eye(P_prior.shape[-1]) - K @ H
+    # P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ
+    P = symmetrize(IKH @ P_prior @ _t(IKH) + K @ R @ _t(K))
+    return Gain2(P=P, S_inv=S_inv, K=K)
+
+
 def innovation_stats(y: Array, x_prior: Array, H: Array, S_inv: Array) -> tuple[Array, Array]:
     """Innovation ν = y − H x̂⁻ and NIS = νᵀ S⁻¹ ν, for a precomputed S⁻¹."""
     # ν = y − H x̂⁻

@@ -412,8 +412,8 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         #    P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
         P_prior = kalman.predict_covariance(state.P, em.Phi, em.Qd)
         if core.nu_mask is None:
-            gk = kalman.gain(P_prior, em.H, em.R)
-            nis = kalman.nis(nu, kalman.spd_inverse(gk.S))
+            gk = kalman.gain_2(P_prior, em.H, em.R)
+            nis = kalman.nis(nu, gk.S_inv)
             x_post = kalman.correct_state(x_prior, nu, gk.K)
             state.P[:] = gk.P
         else:

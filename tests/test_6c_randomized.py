@@ -211,3 +211,23 @@ def test_ranges_convert_to_si() -> None:
     sc = load_scenario("randomized")
     assert sc.randomize.latitude_rad == pytest.approx((0.0, 75 * DEG))
     assert sc.randomize.speed_mps == (5.0, 40.0)
+
+
+def test_gain_2_equals_the_general_gain() -> None:
+    # the closed-form 2×2 inverse against kalman.gain's LAPACK solve, on the randomized
+    # episodes' own P⁻, H, R (P spans 1e-13..1e-3: compared in prior-scaled units)
+    from dg_env import kalman
+
+    sc = load_scenario("randomized")
+    values = np.stack([draw_values(rng, sc) for rng in seeded_rngs(73, 64)])
+    em = episode_models(sc, values)
+    P = kalman.predict_covariance(em.P0, em.Phi, em.Qd)
+    for _ in range(20):
+        fast = kalman.gain_2(P, em.H, em.R)
+        ref = kalman.gain(P, em.H, em.R)
+        D = np.sqrt(np.einsum("nii->ni", em.P0))
+        scale = D[:, :, None] * D[:, None, :]
+        np.testing.assert_allclose(fast.P / scale, ref.P / scale, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fast.K, ref.K, rtol=1e-9, atol=1e-18)
+        np.testing.assert_allclose(fast.S_inv, kalman.spd_inverse(ref.S), rtol=1e-9)
+        P = kalman.predict_covariance(fast.P, em.Phi, em.Qd)
