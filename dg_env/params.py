@@ -518,11 +518,13 @@ class Scenario:
         Then the Kalman filter is the exact conditional mean and KF + LQG is the proven
         optimum of the quadratic cost; with fixed systematic values (``paper``) it is not, nor
         with GNSS faults the filter does not model or an innovation gate (a nonlinear filter).
+        A randomized scenario is not either: even where its filter knows the drawn values, the
+        ``lqg`` agent is built on the nominal run, so there is no proven optimum to compare to.
         """
         return (
             not self.mismatch.is_set
             and not self.gnss.has_faults
-            and not (self.randomize.is_set and not self.randomize.filter_knows_levels)
+            and not self.randomize.is_set
             and not self.filter_options.gating
             and all(src.systematic_truth == "prior" for src in self.error_sources)
         )

@@ -30,6 +30,11 @@ they add two standard normals a step, drawn from a child generator that each epi
 from the env's generator (``Generator.spawn``, which does not advance the parent's stream): a
 scenario without faults draws exactly what it drew before, and one with faults has the same
 truth and y1 noise as the same scenario without them (common random numbers).
+
+Randomized scenarios (a ``randomize`` section, :mod:`dg_env.randomize`) have matrices of their
+own per env: at a reset each env draws its values, the envs reset together are discretized in
+one batch (``BatchState.episode``), and each env's P is stepped online with
+:func:`dg_env.kalman.predict_covariance` and :func:`dg_env.kalman.gain_2` (Joseph form).
 """
 
 from __future__ import annotations

@@ -99,21 +99,25 @@ def test_fault_normals_leave_the_other_streams_unchanged(write_yaml: WriteYaml) 
 N_RUNS = 200
 
 
-def _run(core: ScenarioCore, seed: int, steps: tuple[int, ...]) -> dict[str, object]:
+def _run(
+    core: ScenarioCore, seed: int, steps: tuple[int, ...], n_runs: int = N_RUNS
+) -> dict[str, object]:
     """Closed loop with the paper's gains; NEES (against each env's P) and NIS at ``steps``,
     and the counts of outliers, rejections and false alarms over the whole run."""
-    state = reset_batch(core, seeded_rngs(seed, N_RUNS))
+    N = n_runs
+    state = reset_batch(core, seeded_rngs(seed, N))
     D = np.sqrt(np.diag(core.law.P0))
     out: dict[str, object] = {"nees": {}, "nis": {}}
     counts = {"samples": 0, "outliers": 0, "rejected_outliers": 0, "onsets": 0, "eligible": 0}
     counts["longest_run"] = 0
-    previous = np.zeros(N_RUNS, dtype=bool)
-    run = np.zeros(N_RUNS, dtype=int)
+    previous = np.zeros(N, dtype=bool)
+    run = np.zeros(N, dtype=int)
+    false_alarm = np.zeros(N, dtype=bool)
     for k in range(1, core.n_steps + 1):
         state, res = step_batch(core, state, GAINS * state.x_hat[:, :3])
-        spike = res.outlier if res.outlier is not None else np.zeros(N_RUNS, dtype=bool)
-        rejected = res.rejected if res.rejected is not None else np.zeros(N_RUNS, dtype=bool)
-        counts["samples"] += N_RUNS
+        spike = res.outlier if res.outlier is not None else np.zeros(N, dtype=bool)
+        rejected = res.rejected if res.rejected is not None else np.zeros(N, dtype=bool)
+        counts["samples"] += N
         counts["outliers"] += int(spike.sum())
         counts["rejected_outliers"] += int((spike & rejected).sum())
         # a false alarm's onset: a clean update rejected after an accepted one (after a
@@ -121,6 +125,7 @@ def _run(core: ScenarioCore, seed: int, steps: tuple[int, ...]) -> dict[str, obj
         eligible = ~spike & ~previous
         counts["eligible"] += int(eligible.sum())
         counts["onsets"] += int((rejected & eligible).sum())
+        false_alarm |= rejected & ~spike
         run = np.where(rejected, run + 1, 0)
         counts["longest_run"] = max(counts["longest_run"], int(run.max()))
         previous = rejected
@@ -128,6 +133,7 @@ def _run(core: ScenarioCore, seed: int, steps: tuple[int, ...]) -> dict[str, obj
             P = state.P if state.P is not None else core.cov.P_post[k]
             out["nees"][k] = float(_nees(state.x - state.x_hat, P, D).mean())  # type: ignore[index]
             out["nis"][k] = float(res.nis[~spike].mean())  # type: ignore[index]
+    counts["episodes_with_false_alarm"] = int(false_alarm.sum())
     out["counts"] = counts
     if state.n_rejected is not None:
         out["n_rejected"] = int(state.n_rejected.sum())
@@ -141,7 +147,7 @@ STEPS = (5, 50, 100, 200, 300)
 def test_gate_rejects_injected_outliers(write_yaml: WriteYaml) -> None:
     # 3 m/s spikes on 5 % of the GNSS samples, no Gauss-Markov error: a spike's NIS is of
     # order (3 / 0.1)² ≈ 900 ≫ 13.8 (χ²(2) at 99.9 %), so every spike is rejected; a clean
-    # update after an accepted one is rejected with probability 0.001 (the filter is right).
+    # update is rejected with probability 0.001 while the filter is right.
     # Bands: binomial, two-sided, false-alarm rate 1 % each
     p = 0.05
     body = (
@@ -156,8 +162,12 @@ def test_gate_rejects_injected_outliers(write_yaml: WriteYaml) -> None:
     lo, hi = stats.binom.ppf([0.005, 0.995], c["samples"], p)
     assert lo <= c["outliers"] <= hi, (c["outliers"], lo, hi)
     assert c["rejected_outliers"] == c["outliers"]
-    lo, hi = stats.binom.ppf([0.005, 0.995], c["eligible"], 0.001)
-    assert lo <= c["onsets"] <= hi, (c["onsets"], lo, hi)
+    # episodes with a false alarm (a clean update rejected): until the first one the filter
+    # is exact (the spikes, rejected always, are independent of the state), so with ~285
+    # clean updates an episode has one with probability 1 − 0.999^285 (binomial band, 1 %)
+    q = 1.0 - 0.999 ** round(core.n_steps * (1 - p))
+    lo, hi = stats.binom.ppf([0.005, 0.995], N_RUNS, q)
+    assert lo <= c["episodes_with_false_alarm"] <= hi, (c["episodes_with_false_alarm"], lo, hi)
     # a hard gate locks out: measured on this seed, one episode of 200 rejects 224 of its
     # 300 updates (a genuine 3.7σ error keeps its NIS above 13.8 while the filter coasts);
     # its P grows meanwhile, so the NEES below stays in its band
@@ -170,6 +180,32 @@ def test_gate_rejects_injected_outliers(write_yaml: WriteYaml) -> None:
         assert lo < nees < hi, f"step {k}: NEES {nees:.2f} outside [{lo:.2f}, {hi:.2f}]"
         lo, hi = _band(2, N_RUNS, 0.01 / len(STEPS))
         assert lo < nis < hi, f"step {k}: NIS {nis:.2f} outside [{lo:.2f}, {hi:.2f}]"
+
+
+def test_gated_filter_without_faults_is_consistent(write_yaml: WriteYaml) -> None:
+    # no outliers, no Gauss-Markov error, a 99.9 % gate: the filter's model is right, so
+    # NEES ~ χ²(9) and NIS ~ χ²(2) (computed before the gate's decision) at every step (1 %
+    # family-wise over the steps and quantities). Until its first rejection an episode's
+    # filter is exact and its NIS independent χ²(2), so P(an episode has a rejection) =
+    # 1 − 0.999³⁰⁰ = 0.259 exactly (binomial band, 1 %). After a rejection the next NIS are
+    # not independent of it (the discarded error stays), so later rejections are not counted
+    body = "filter:\n  gate_probability: 0.999\n"
+    core = scenario_core(_scenario(write_yaml, "highway", body, "gated-clean"))
+    assert core.faults is None and core.gate is not None
+    n_runs = 1000
+    r = _run(core, 65, STEPS, n_runs)
+    c = r["counts"]
+    assert isinstance(c, dict)
+    print(r)
+    for k in STEPS:
+        nees, nis = r["nees"][k], r["nis"][k]  # type: ignore[index]
+        lo, hi = _band(9, n_runs, 0.01 / (2 * len(STEPS)))
+        assert lo < nees < hi, f"step {k}: NEES {nees:.2f} outside [{lo:.2f}, {hi:.2f}]"
+        lo, hi = _band(2, n_runs, 0.01 / (2 * len(STEPS)))
+        assert lo < nis < hi, f"step {k}: NIS {nis:.2f} outside [{lo:.2f}, {hi:.2f}]"
+    q = 1.0 - 0.999**core.n_steps
+    lo, hi = stats.binom.ppf([0.005, 0.995], n_runs, q)
+    assert lo <= c["episodes_with_false_alarm"] <= hi, (c["episodes_with_false_alarm"], lo, hi)
 
 
 def test_gate_max_consecutive_ends_the_lock_out(write_yaml: WriteYaml) -> None:
