@@ -99,11 +99,17 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     ``info`` holds the true errors (``true_state`` in SI, ``gamma_arcmin``, ``beta_arcmin``,
     ``dv_n_mps``), the filter's σ, ``nis`` and ``innovation``, the applied ``control``, the
     clipped-entry counts (``n_clipped`` this step, ``n_clipped_total`` this episode) and each
-    reward term (``cost_heading``, ``cost_tilt``, ``cost_action``).
+    reward term (``cost_heading``, ``cost_tilt``, ``cost_action``). Scenarios with an
+    innovation gate add ``n_rejected`` (updates rejected this episode) and ``rejected`` (this
+    step), with GNSS outliers ``gnss_outlier`` (the truth's y2 had a spike), and randomized
+    scenarios ``randomized`` (the episode's latitude [rad], heading [rad], speed [m/s], drift
+    and noise scale; :mod:`dg_env.randomize`).
 
     ## Version History
 
-    - v0: initial release (the paper's model, exact discretization, Kalman filter).
+    - v0: initial release (the paper's model, exact discretization, Kalman filter). Later
+      scenario sections (trajectories, GNSS outages and faults, an innovation gate, model
+      mismatch, domain randomization) left the bundled scenarios' trajectories bit-identical.
 
     ## Example
 
