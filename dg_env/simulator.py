@@ -472,18 +472,27 @@ def _gnss_faults(
     return y, outlier
 
 
-def observe(core: ScenarioCore, state: BatchState) -> NDArray[np.float32]:
-    """Observations (N, 25) float32: scaled estimates, then log σ and context at step k."""
-    obs = np.empty((len(state.k), OBS_DIM), dtype=np.float32)
-    est = np.multiply(state.x_hat, OBS_STATE_SCALE, out=obs[:, :9], casting="same_kind")
+def observe(
+    core: ScenarioCore, state: BatchState, rows: NDArray[np.int64] | None = None
+) -> NDArray[np.float32]:
+    """Observations (N, 25) float32: scaled estimates, then log σ and context at step k.
+
+    With ``rows``, only those envs' observations (len(rows), 25).
+    """
+    k = state.k if rows is None else state.k[rows]
+    x_hat = state.x_hat if rows is None else state.x_hat[rows]
+    obs = np.empty((len(k), OBS_DIM), dtype=np.float32)
+    est = np.multiply(x_hat, OBS_STATE_SCALE, out=obs[:, :9], casting="same_kind")
     np.minimum(np.maximum(est, -ESTIMATE_BOUND, out=est), ESTIMATE_BOUND, out=est)
-    obs[:, 9:] = core.static_obs[state.k]
+    obs[:, 9:] = core.static_obs[k]
     if state.P is not None:
         # log10 σ from each env's own P (a gate makes it data-dependent)
-        obs[:, 9:18] = np.log10(filter_sigma(core, state) * OBS_STATE_SCALE)
+        P = state.P if rows is None else state.P[rows]
+        obs[:, 9:18] = np.log10(np.sqrt(np.einsum("nii->ni", P)) * OBS_STATE_SCALE)
     if state.episode is not None:
         # each env's own V_N, V_E, φ, sin ψ, cos ψ (a randomized straight run)
-        obs[:, 18:23] = state.episode.context
+        context = state.episode.context
+        obs[:, 18:23] = context if rows is None else context[rows]
     return obs
 
 

@@ -112,13 +112,17 @@ class DirectionalGyroVectorEnv(VectorEnv):
         obs = tr.obs
         done = tr.terminated | truncated
         if done.any():
-            info["final_obs"] = obs.copy()
-            info["_final_obs"] = done
-            info["final_info"] = {k: np.copy(v) for k, v in info.items() if k != "final_obs"}
+            # the step's arrays are fresh and are replaced below, never written into, so the
+            # final observation and info can keep them as they are
+            info["final_info"] = dict(info)
             info["_final_info"] = done
+            info["final_obs"] = obs
+            info["_final_obs"] = done
             reset_batch(self._core, self._rngs, self._state, which=done)
             self._clipped_total[done] = 0
-            obs = observe(self._core, self._state)
+            rows = np.flatnonzero(done)
+            obs = obs.copy()
+            obs[rows] = observe(self._core, self._state, rows)
             fresh = batch_info(self._core, self._state, None)
             for key, value in fresh.items():
                 info[key] = np.where(_column(done, value), value, info[key])
