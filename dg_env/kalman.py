@@ -305,12 +305,6 @@ def innovation_step(x: Array, u: Array, y: Array, G: Array) -> tuple[Array, Arra
 
 def nis(nu: Array, S_inv: Array) -> Array:
     """Normalized innovation squared νᵀ S⁻¹ ν, S⁻¹ shared (m, m) or per row (N, m, m)."""
-    if nu.shape[-1] == 2:
-        # νᵀ S⁻¹ ν = s₀₀ ν₀² + 2 s₀₁ ν₀ ν₁ + s₁₁ ν₁² (S⁻¹ symmetric): elementwise, so the same
-        # arithmetic per row whether S⁻¹ is shared or gathered, without einsum's overhead
-        n0, n1 = nu[..., 0], nu[..., 1]
-        s00, s01, s11 = S_inv[..., 0, 0], S_inv[..., 0, 1], S_inv[..., 1, 1]
-        return s00 * n0 * n0 + 2.0 * s01 * n0 * n1 + s11 * n1 * n1
     # NIS = νᵀ (S⁻¹ ν); two-operand einsums keep rows independent of the batch size
     return np.einsum("...i,...i->...", nu, _matvec(S_inv, nu))
 

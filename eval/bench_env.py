@@ -80,6 +80,8 @@ class Args:
     batch stays in step (every env at the same k, sharing that step's matrices)"""
     reference_envs: int = 8
     """envs of the filterpy reference loop (stepped one after the other)"""
+    randomized_envs: int = 4096
+    """N of the randomized-scenario run (per-env matrices; 0 skips it)"""
     train_steps: int = 65_536
     """env steps of each PPO training-throughput run (0 skips the training section)"""
     hyperparameters: Path = Path("configs/train/ppo.yaml")
@@ -420,6 +422,22 @@ def main(args: Args) -> None:
     print()
     print(text)
     print("\n".join(verdicts))
+    randomized = ""
+    if args.randomized_envs > 0:
+        from bench_randomized import bench_randomized
+
+        bench_randomized(min(args.randomized_envs, 256), horizon)  # warm-up
+        rate = max(bench_randomized(args.randomized_envs, 2 * horizon) for _ in range(args.repeats))
+        verdict = "met" if rate >= 300_000 else "NOT met"
+        print(f"randomized scenario, N = {args.randomized_envs}: {rate:,.0f} env-steps/s")
+        randomized = (
+            "## Per-env randomized matrices (issue #6)\n\n"
+            f"Scenario `randomized` (each episode draws its latitude, heading, speed, drift and "
+            "noise levels; each env discretizes its own matrices at reset and steps its own P), "
+            f"N = {args.randomized_envs}, actions uniform in ±0.05, resets included, best of "
+            f"{args.repeats} runs of {2 * horizon} steps (`eval/bench_randomized.py`): "
+            f"**{rate:,.0f} env-steps/s** — target ≥ 300 000: {verdict}.\n\n"
+        )
     training = ""
     if args.train_steps > 0:
         train_table, train_note = training_throughput(args)
@@ -448,6 +466,7 @@ def main(args: Args) -> None:
         f"{text}\n\n## Targets (issue #3)\n\n"
         + "\n".join(verdicts)
         + "\n\n"
+        + randomized
         + training
         + f"## Machine\n\n{env_lines}\n"
     )
