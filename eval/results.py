@@ -281,8 +281,9 @@ def reading(runs: dict[str, dict[int, Path]], results: dict[str, Any]) -> list[s
             out.append(
                 f"- **{algo}**, trained on `nominal` only, falls below fixed-gain on: "
                 + ", ".join(f"`{w}`" for w in off)
-                + ". These scenarios put the observation outside what training saw (another latitude or V_E,"
-                " drift level, manoeuvres, outages or torquer limits): the policy does not "
+                + ". These scenarios put the observation outside what training saw (another "
+                "latitude or V_E, drift level, manoeuvres, outages or torquer limits): the "
+                "policy does not "
                 "extrapolate, while the linear laws do. Training on them, or on a randomized "
                 "mix, is what would close this."
             )
