@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -363,6 +363,16 @@ def _empty_episode_models(N: int) -> randomize.EpisodeModels:
     )
 
 
+def _at(a: NDArray[Any], sel: int | NDArray[np.int64]) -> NDArray[Any]:
+    # a[sel] for one step or one index per env; np.take gathers rows ~3× faster than indexing
+    return a[sel] if isinstance(sel, int) else np.take(a, sel, axis=0)
+
+
+def _block_rows(k: NDArray[np.int64], B: int) -> NDArray[np.int64]:
+    # flat row of env i's noise for its step k_i: i·B + k_i mod B
+    return np.arange(len(k)) * B + k % B
+
+
 def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchState, StepResult]:
     """Advance every env one step under corrections ``u`` (N, 3) [SI]; updates ``state`` in place.
 
@@ -389,14 +399,15 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         z = state.noise[:, k0 % B]
     else:
         sel = k.copy()  # k is advanced in place below
-        z = state.noise[np.arange(len(k)), k % B]
+        # row k mod B of each env's block, gathered from the flat (N·B, 11) view
+        z = np.take(state.noise.reshape(-1, state.noise.shape[-1]), _block_rows(k, B), axis=0)
     em = state.episode
     M = core.truth_M[0 if len(core.truth_M) == 1 else sel] if em is None else em.truth_M
     # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e  (one product, truth.step_matrix)
     x_next, y = truth.propagate_and_measure(state.x, u, z, M)
     if core.truth_offset is not None:
         # model mismatch: the truth's deterministic input (dg_env.mismatch)
-        offset = core.truth_offset[sel]
+        offset = _at(core.truth_offset, sel)
         x_next = x_next + offset[..., :N_STATES]
         y = y + offset[..., N_STATES:]
     outlier = None
@@ -406,12 +417,12 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
     G = core.filter_G[0 if len(core.filter_G) == 1 else sel] if em is None else em.filter_G
     x_prior, nu = kalman.innovation_step(state.x_hat, u, y, G)
     if core.nu_mask is not None:
-        nu = nu * core.nu_mask[sel]
+        nu = nu * _at(core.nu_mask, sel)
     rejected = None
     if state.P is None:
         #    x̂ = x̂⁻ + K_k ν: only the gain differs between steps, so only it is gathered
-        x_post = kalman.correct_state(x_prior, nu, core.cov.K[sel])
-        nis = kalman.nis(nu, core.cov.S_inv[sel])
+        x_post = kalman.correct_state(x_prior, nu, _at(core.cov.K, sel))
+        nis = kalman.nis(nu, _at(core.cov.S_inv, sel))
     elif em is not None:
         # randomized: each env's own matrices and P (no gate: the scenario forbids one)
         #    P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
@@ -484,7 +495,7 @@ def observe(
     obs = np.empty((len(k), OBS_DIM), dtype=np.float32)
     est = np.multiply(x_hat, OBS_STATE_SCALE, out=obs[:, :9], casting="same_kind")
     np.minimum(np.maximum(est, -ESTIMATE_BOUND, out=est), ESTIMATE_BOUND, out=est)
-    obs[:, 9:] = core.static_obs[k]
+    obs[:, 9:] = _at(core.static_obs, k)
     if state.P is not None:
         # log10 σ from each env's own P (a gate makes it data-dependent)
         P = state.P if rows is None else state.P[rows]
@@ -499,7 +510,7 @@ def observe(
 def filter_sigma(core: ScenarioCore, state: BatchState) -> Array:
     """(N, 9) the filter's posterior σ of each env: √diag of its own P, or the shared one."""
     if state.P is None:
-        return core.cov.sigma_post[state.k]
+        return _at(core.cov.sigma_post, state.k)
     return np.sqrt(np.einsum("nii->ni", state.P))
 
 

@@ -116,7 +116,7 @@ def _scalar_table(
     # β, γ [arcmin], δV_N [m/s]: the first three states
     np.multiply(state.x[:, : S.DV_N + 1], _INFO_SCALE, out=table[:, 0:3])
     if state.P is None:
-        table[:, 3:5] = core.sigma_info[state.k]
+        table[:, 3:5] = np.take(core.sigma_info, state.k, axis=0)
     else:
         # σ_β, σ_γ [arcmin] of each env's own P (a gated scenario)
         table[:, 3:5] = filter_sigma(core, state)[:, : S.GAMMA + 1] / ARCMIN
