@@ -174,13 +174,31 @@ def innovation_stats(y: Array, x_prior: Array, H: Array, S_inv: Array) -> tuple[
 def correct_state(x_prior: Array, nu: Array, K: Array) -> Array:
     """x̂ = x̂⁻ + K ν, for K shared (n, p) or per row (N, n, p).
 
-    Summed column by column with elementwise products: each row's arithmetic is the same
-    whether K is shared or gathered per env, and for p = 2 this is faster than an einsum.
+    The same arithmetic, row by row, as :func:`correct_state_rows` (to which it hands K as
+    :func:`gain_rows`), so a shared gain and gains gathered per env give the same bits.
     """
-    # x̂ = x̂⁻ + Σ_j K[:, j] ν_j
-    out = x_prior + K[..., :, 0] * nu[..., 0:1]
+    return correct_state_rows(x_prior, nu, gain_rows(K))
+
+
+def gain_rows(K: Array) -> Array:
+    """K (..., n, p) laid out as rows (..., p·n): column j of K at [j·n, (j + 1)·n)."""
+    return np.ascontiguousarray(np.swapaxes(K, -1, -2)).reshape(*K.shape[:-2], -1)
+
+
+def correct_state_rows(x_prior: Array, nu: Array, K_rows: Array) -> Array:
+    """x̂ = x̂⁻ + K ν, with K as :func:`gain_rows`: shared (p·n,) or per row (N, p·n).
+
+    Summed column by column with elementwise products on whole rows: each row's arithmetic
+    is the same whether K is shared or gathered per env. ν_j is repeated n times first,
+    because numpy broadcasts along a short last axis several times slower than it multiplies
+    equal shapes.
+    """
+    n = x_prior.shape[-1]
+    # [K_0 ν_0 | K_1 ν_1 | …], then x̂ = (x̂⁻ + K_0 ν_0) + K_1 ν_1 + …
+    terms = K_rows * np.repeat(nu, n, axis=-1)
+    out = x_prior + terms[..., :n]
     for j in range(1, nu.shape[-1]):
-        out += K[..., :, j] * nu[..., j : j + 1]
+        out += terms[..., j * n : (j + 1) * n]
     return out
 
 
@@ -304,7 +322,14 @@ def innovation_step(x: Array, u: Array, y: Array, G: Array) -> tuple[Array, Arra
 
 
 def nis(nu: Array, S_inv: Array) -> Array:
-    """Normalized innovation squared νᵀ S⁻¹ ν, S⁻¹ shared (m, m) or per row (N, m, m)."""
+    """Normalized innovation squared νᵀ S⁻¹ ν, S⁻¹ (symmetric) shared (m, m) or per row (N, m, m).
+
+    For m = 2 it is written out, s₀₀ν₀² + 2 s₀₁ν₀ν₁ + s₁₁ν₁²: elementwise, so each row's
+    arithmetic does not depend on the batch, and faster than a reduction over a 2-long axis.
+    """
+    if nu.shape[-1] == 2:
+        a, b = nu[..., 0], nu[..., 1]
+        return (S_inv[..., 0, 0] * a + 2.0 * S_inv[..., 0, 1] * b) * a + S_inv[..., 1, 1] * (b * b)
     # NIS = νᵀ (S⁻¹ ν); two-operand einsums keep rows independent of the batch size
     return np.einsum("...i,...i->...", nu, _matvec(S_inv, nu))
 

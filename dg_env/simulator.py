@@ -47,9 +47,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 
-from dg_env import kalman, mismatch, randomize, truth
+from dg_env import kalman, mismatch, randomize, rows, truth
 from dg_env.discretize import ModelSequence, model_sequence
-from dg_env.model import N_STATES, S
+from dg_env.model import N_CONTROLS, N_STATES, S
 from dg_env.params import ARCMIN, Scenario
 from dg_env.spaces import (
     ESTIMATE_BOUND,
@@ -77,6 +77,8 @@ class ScenarioCore(NamedTuple):
     filter_G: Array
     """(T or 1, 11, 14) :func:`dg_env.kalman.innovation_matrix` of each step (1 if
     time-invariant); the gains are ``cov.K``."""
+    gain_rows: Array
+    """(T, 18) ``cov.K`` as :func:`dg_env.kalman.gain_rows` (for the shared-covariance path)."""
     nu_mask: Array | None
     """(T, 2) 1 where a measurement is taken at step k's update, 0 in a GNSS outage (ν is
     reported as 0 there); None when every measurement is always taken."""
@@ -97,6 +99,11 @@ class ScenarioCore(NamedTuple):
     gate: Array | None = None
     """(T,) NIS threshold of step k's update (χ² quantile at ``filter.gate_probability`` with
     ``nis_dof[k]`` degrees of freedom), or None: no gate, the shared covariance path."""
+    truth_MT: Array | None = None
+    """(23, 11) ``truth_M[0]`` transposed, for :func:`dg_env.rows.block_matvec`, if the truth
+    model is time-invariant (else None: the per-step matrices go through ``einsum``)."""
+    filter_GT: Array | None = None
+    """(14, 11) ``filter_G[0]`` transposed, likewise, if the filter model is time-invariant."""
 
 
 class GnssFaults(NamedTuple):
@@ -201,7 +208,12 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         # threshold of the NIS: χ²(measurements taken) quantile; probability 1 gives inf
         gate = stats.chi2.ppf(scenario.filter_options.gate_probability, nis_dof).astype(float)
         gate.setflags(write=False)
-    arrays = (static32, truth_M, filter_G, state_cost, sigma_info, nis_dof)
+    # a time-invariant model's one matrix, transposed for the blocked BLAS product
+    truth_MT = np.ascontiguousarray(truth_M[0].T) if n_mat == 1 else None
+    filter_GT = np.ascontiguousarray(filter_G[0].T) if n_f == 1 else None
+    gain_rows = kalman.gain_rows(cov.K)
+    arrays: list[NDArray[Any]] = [static32, truth_M, filter_G, state_cost, sigma_info, nis_dof]
+    arrays += [gain_rows] + [a for a in (truth_MT, filter_GT) if a is not None]
     for a in arrays:
         a.setflags(write=False)
     return ScenarioCore(
@@ -213,6 +225,7 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         n_steps=T,
         truth_M=truth_M,
         filter_G=filter_G,
+        gain_rows=gain_rows,
         nu_mask=nu_mask,
         noise_block=-(-T // -(-T // NOISE_BLOCK_MAX)),
         u_max=control_limits_vector(scenario.limits),
@@ -222,6 +235,8 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         truth_offset=truth_side.offset,
         faults=gnss_faults(scenario),
         gate=gate,
+        truth_MT=truth_MT,
+        filter_GT=filter_GT,
     )
 
 
@@ -263,6 +278,11 @@ class BatchState(NamedTuple):
     """Each env's generator of the fault normals, spawned from its own at every reset."""
     episode: randomize.EpisodeModels | None = None
     """(N, …) each env's own matrices in a randomized scenario (drawn at its reset), else None."""
+    truth_in: Array | None = None
+    """(N_pad, 23) scratch rows [x; u; z; e] of the blocked truth product (time-invariant truth
+    shared by all envs, :mod:`dg_env.rows`), zero-padded; else None. Rewritten every step."""
+    filter_in: Array | None = None
+    """(N_pad, 14) scratch rows [x̂; u; y] of the blocked filter product, likewise."""
 
 
 class StepResult(NamedTuple):
@@ -313,13 +333,16 @@ def reset_batch(
             ),
             fault_rngs=list(rngs) if faults is not None else None,
             episode=_empty_episode_models(N) if randomized else None,
+            truth_in=_scratch(N, core.truth_MT, randomized),
+            filter_in=_scratch(N, core.filter_GT, randomized),
         )
     else:
         state.rngs[:] = rngs
     if which is None:
         which = np.ones(N, dtype=bool)
     reset = np.flatnonzero(which)
-    laws = [core.law] * len(reset)
+    # law of x0 for each env reset here: the scenario's, or its episode's own (randomized)
+    mean, std = core.law.truth_mean, core.law.truth_std
     if state.episode is not None and len(reset):
         # each episode's values first (one uniform call on its own stream), then its matrices,
         # built for all the envs reset here at once
@@ -327,13 +350,12 @@ def reset_batch(
         em = randomize.episode_models(core.scenario, values)
         for name in randomize.EpisodeModels._fields:
             getattr(state.episode, name)[reset] = getattr(em, name)
-        laws = [
-            core.law._replace(truth_mean=em.truth_mean[j], truth_std=em.truth_std[j])
-            for j in range(len(reset))
-        ]
-    for i, law in zip(reset, laws, strict=True):
+        mean, std = em.truth_mean, em.truth_std
+    z0 = np.empty((len(reset), N_STATES))
+    for j, i in enumerate(reset):
         rng = rngs[int(i)]
-        state.x[i] = truth.draw_initial(rng, law)
+        # x0's 9 normals, then the episode's first block of noise
+        rng.standard_normal(out=z0[j])
         truth.draw_noise(rng, state.noise[i])
         if faults is not None and state.fault_rngs is not None:
             # a child stream: the parent's (initial state, 11-normal blocks) is not advanced
@@ -342,6 +364,7 @@ def reset_batch(
             state.fault_rngs[int(i)] = child
             state.gnss_error[i] = faults.sigma * child.standard_normal()
             child.standard_normal(out=state.fault_noise[i])
+    state.x[reset] = truth.initial_state(mean, std, z0)
     state.x_hat[which] = core.law.x0_filter
     state.k[which] = 0
     if state.P is not None:
@@ -350,6 +373,13 @@ def reset_batch(
         state.n_rejected[which] = 0
         state.n_consecutive[which] = 0
     return state
+
+
+def _scratch(N: int, shared_T: Array | None, randomized: bool) -> Array | None:
+    # zero-padded input rows of a blocked product with a shared matrix, if there is one
+    if shared_T is None or randomized:
+        return None
+    return np.zeros((rows.padded_rows(N), shared_T.shape[0]))
 
 
 def _empty_episode_models(N: int) -> randomize.EpisodeModels:
@@ -366,6 +396,10 @@ def _empty_episode_models(N: int) -> randomize.EpisodeModels:
 def _at(a: NDArray[Any], sel: int | NDArray[np.int64]) -> NDArray[Any]:
     # a[sel] for one step or one index per env; np.take gathers rows ~3× faster than indexing
     return a[sel] if isinstance(sel, int) else np.take(a, sel, axis=0)
+
+
+_XU = N_STATES + N_CONTROLS
+"""Columns [x; u] that open the input rows of both products (then z, e or y)."""
 
 
 def _block_rows(k: NDArray[np.int64], B: int) -> NDArray[np.int64]:
@@ -394,17 +428,27 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         truth.draw_noise(state.rngs[int(i)], state.noise[i])
         if state.fault_noise is not None and state.fault_rngs is not None:
             state.fault_rngs[int(i)].standard_normal(out=state.fault_noise[i])
-    if in_step:
-        sel: int | NDArray[np.int64] = k0
-        z = state.noise[:, k0 % B]
-    else:
-        sel = k.copy()  # k is advanced in place below
-        # row k mod B of each env's block, gathered from the flat (N·B, 11) view
-        z = np.take(state.noise.reshape(-1, state.noise.shape[-1]), _block_rows(k, B), axis=0)
+    N = len(k)
+    flat_noise = state.noise.reshape(-1, state.noise.shape[-1])
+    sel: int | NDArray[np.int64] = k0 if in_step else k.copy()  # k is advanced in place below
     em = state.episode
-    M = core.truth_M[0 if len(core.truth_M) == 1 else sel] if em is None else em.truth_M
     # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e  (one product, truth.step_matrix)
-    x_next, y = truth.propagate_and_measure(state.x, u, z, M)
+    if state.truth_in is not None and core.truth_MT is not None:
+        # one matrix for all: the blocked BLAS product on the rows [x; u; z; e] (dg_env.rows)
+        v = state.truth_in
+        v[:N, :N_STATES] = state.x
+        v[:N, N_STATES:_XU] = u
+        if in_step:
+            v[:N, _XU:] = state.noise[:, k0 % B]
+        else:
+            # row k mod B of each env's block, gathered from the flat (N·B, 11) view
+            v[:N, _XU:] = np.take(flat_noise, _block_rows(k, B), axis=0)
+        out = rows.block_matvec(v, core.truth_MT)[:N]
+        x_next, y = out[:, :N_STATES], out[:, N_STATES:]
+    else:
+        z = state.noise[:, k0 % B] if in_step else np.take(flat_noise, _block_rows(k, B), axis=0)
+        M = core.truth_M[0 if len(core.truth_M) == 1 else sel] if em is None else em.truth_M
+        x_next, y = truth.propagate_and_measure(state.x, u, z, M)
     if core.truth_offset is not None:
         # model mismatch: the truth's deterministic input (dg_env.mismatch)
         offset = _at(core.truth_offset, sel)
@@ -414,14 +458,22 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
     if core.faults is not None and state.gnss_error is not None:
         y, outlier = _gnss_faults(core.faults, state, y, k0 % B if in_step else k % B)
     # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻  (one product, kalman.innovation_matrix)
-    G = core.filter_G[0 if len(core.filter_G) == 1 else sel] if em is None else em.filter_G
-    x_prior, nu = kalman.innovation_step(state.x_hat, u, y, G)
+    if state.filter_in is not None and core.filter_GT is not None:
+        v = state.filter_in
+        v[:N, :N_STATES] = state.x_hat
+        v[:N, N_STATES:_XU] = u
+        v[:N, _XU:] = y
+        out = rows.block_matvec(v, core.filter_GT)[:N]
+        x_prior, nu = out[:, :N_STATES], out[:, N_STATES:]
+    else:
+        G = core.filter_G[0 if len(core.filter_G) == 1 else sel] if em is None else em.filter_G
+        x_prior, nu = kalman.innovation_step(state.x_hat, u, y, G)
     if core.nu_mask is not None:
         nu = nu * _at(core.nu_mask, sel)
     rejected = None
     if state.P is None:
         #    x̂ = x̂⁻ + K_k ν: only the gain differs between steps, so only it is gathered
-        x_post = kalman.correct_state(x_prior, nu, _at(core.cov.K, sel))
+        x_post = kalman.correct_state_rows(x_prior, nu, _at(core.gain_rows, sel))
         nis = kalman.nis(nu, _at(core.cov.S_inv, sel))
     elif em is not None:
         # randomized: each env's own matrices and P (no gate: the scenario forbids one)
@@ -493,8 +545,9 @@ def observe(
     k = state.k if rows is None else state.k[rows]
     x_hat = state.x_hat if rows is None else state.x_hat[rows]
     obs = np.empty((len(k), OBS_DIM), dtype=np.float32)
-    est = np.multiply(x_hat, OBS_STATE_SCALE, out=obs[:, :9], casting="same_kind")
-    np.minimum(np.maximum(est, -ESTIMATE_BOUND, out=est), ESTIMATE_BOUND, out=est)
+    # scaled and clipped in float64 (contiguous, fast), then cast into the float32 rows
+    est = x_hat * OBS_STATE_SCALE
+    obs[:, :9] = np.minimum(np.maximum(est, -ESTIMATE_BOUND, out=est), ESTIMATE_BOUND, out=est)
     obs[:, 9:] = _at(core.static_obs, k)
     if state.P is not None:
         # log10 σ from each env's own P (a gate makes it data-dependent)
@@ -525,17 +578,18 @@ class RewardTerms(NamedTuple):
 
 def reward_terms(core: ScenarioCore, x: Array, action: Array) -> RewardTerms:
     """The quadratic cost on the true errors ``x`` (N, 9) and clipped actions (N, 3)."""
-    # [w_β (β/β_ref)², (γ/γ_ref)²]
-    beta_gamma = x[:, S.BETA : S.GAMMA + 1]
-    cost = beta_gamma * beta_gamma * core.state_cost
-    # w_u ‖a‖²
-    act = core.scenario.reward.action_weight * (action * action).sum(axis=-1)
-    tilt, heading = cost[:, 0], cost[:, 1]
+    # w_β (β/β_ref)², (γ/γ_ref)², w_u ‖a‖², column by column (numpy reduces a 2- or 3-long
+    # last axis several times slower than it adds columns)
+    w_tilt, w_heading = core.state_cost
+    beta, gamma = x[:, S.BETA], x[:, S.GAMMA]
+    tilt = w_tilt * (beta * beta)
+    heading = w_heading * (gamma * gamma)
+    a0, a1, a2 = action[:, 0], action[:, 1], action[:, 2]
+    act = core.scenario.reward.action_weight * (a0 * a0 + a1 * a1 + a2 * a2)
     return RewardTerms(heading, tilt, act, -(heading + tilt + act))
 
 
 def diverged(core: ScenarioCore, x: Array) -> NDArray[np.bool_]:
     """(N,) True where the true |γ| or |β| exceeds the scenario's divergence limit."""
-    return np.abs(x[:, S.BETA : S.GAMMA + 1]).max(axis=-1) > (
-        core.scenario.episode.divergence_limit_rad
-    )
+    largest = np.maximum(np.abs(x[:, S.BETA]), np.abs(x[:, S.GAMMA]))
+    return largest > core.scenario.episode.divergence_limit_rad

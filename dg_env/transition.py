@@ -69,7 +69,9 @@ class Transition(NamedTuple):
 def transition(core: ScenarioCore, state: BatchState, raw_action: Array) -> Transition:
     """Clip, map to corrections, step truth and filter, then reward and episode end."""
     a = np.minimum(np.maximum(raw_action, -1.0), 1.0)
-    n_clipped = (a != raw_action).sum(axis=-1)
+    # entries clipped, column by column (a reduction over the 3-long axis is slower)
+    clipped = a != raw_action
+    n_clipped = clipped[:, 0].astype(np.int64) + clipped[:, 1] + clipped[:, 2]
     # u = a ∘ u_max (dg_env.spaces.action_to_control)
     u = a * core.u_max
     state, result = step_batch(core, state, u)

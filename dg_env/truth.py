@@ -82,7 +82,12 @@ def initial_law(scenario: Scenario) -> InitialLaw:
 
 def draw_initial(rng: np.random.Generator, law: InitialLaw) -> Array:
     """The true initial state (9,): one call of ``rng`` for 9 standard normals."""
-    return law.truth_mean + law.truth_std * rng.standard_normal(N_STATES)
+    return initial_state(law.truth_mean, law.truth_std, rng.standard_normal(N_STATES))
+
+
+def initial_state(mean: Array, std: Array, z: Array) -> Array:
+    """x0 = mean + std ∘ z from standard normals z (..., 9), mean and std broadcasting."""
+    return mean + std * z
 
 
 def draw_noise(rng: np.random.Generator, noise_out: Array) -> None:

@@ -111,8 +111,9 @@ def test_kalman_matches_filterpy(
 
 
 def test_batch_of_filters_equals_single_filters(paper_core: ScenarioCore) -> None:
-    # N filters in one batch == N filters run alone, bit for bit (einsum per-row arithmetic)
-    N, n_steps = 6, 40
+    # N filters in one batch == N filters run alone, bit for bit (dg_env.rows: row-wise
+    # arithmetic independent of the batch); N spans two blocks of rows.py's BLAS product
+    N, n_steps = 20, 40
     batch = reset_batch(paper_core, seeded_rngs(3, N))
     singles = [reset_batch(paper_core, [rng]) for rng in seeded_rngs(3, N)]
     rng_u = np.random.default_rng(99)
@@ -123,8 +124,9 @@ def test_batch_of_filters_equals_single_filters(paper_core: ScenarioCore) -> Non
             single, res_i = step_batch(paper_core, single, u[i : i + 1])
             np.testing.assert_array_equal(batch.x[i], single.x[0])
             np.testing.assert_array_equal(batch.x_hat[i], single.x_hat[0])
-            # NIS agrees to 1 ulp only: kalman.nis's 3-operand einsum is not batch-size invariant
-            np.testing.assert_allclose(res.nis[i], res_i.nis[0], rtol=1e-14)
+            np.testing.assert_array_equal(res.y[i], res_i.y[0])
+            np.testing.assert_array_equal(res.innovation[i], res_i.innovation[0])
+            np.testing.assert_array_equal(res.nis[i], res_i.nis[0])
 
 
 def test_batched_predict_update_equals_single(paper_core: ScenarioCore) -> None:
