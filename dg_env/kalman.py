@@ -38,6 +38,8 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
 
+from dg_env.rows import matvec
+
 Array = NDArray[Any]
 
 
@@ -74,16 +76,10 @@ class Update(NamedTuple):
     """(...,) νᵀ S⁻¹ ν."""
 
 
-def _matvec(M: Array, v: Array) -> Array:
-    # M v for M (..., n, p), v (..., p); einsum keeps each row's arithmetic independent of the
-    # batch size (BLAS matmul does not), so N filters equal N single filters bit for bit
-    return np.einsum("...ij,...j->...i", M, v)
-
-
 def predict_state(x: Array, u: Array, Phi: Array, Gamma: Array) -> Array:
     """x̂⁻ = Φ x̂ + Γ u, for x (..., n), u (..., m); Φ and Γ both shared or both per row."""
     # x̂⁻ = Φ x̂ + Γ u = [Φ | Γ] [x̂; u]
-    return _matvec(np.concatenate([Phi, Gamma], axis=-1), np.concatenate([x, u], axis=-1))
+    return matvec(np.concatenate([Phi, Gamma], axis=-1), np.concatenate([x, u], axis=-1))
 
 
 def predict_covariance(P: Array, Phi: Array, Qd: Array) -> Array:
@@ -167,7 +163,7 @@ def gain_2(P_prior: Array, H: Array, R: Array) -> Gain2:
 def innovation_stats(y: Array, x_prior: Array, H: Array, S_inv: Array) -> tuple[Array, Array]:
     """Innovation ν = y − H x̂⁻ and NIS = νᵀ S⁻¹ ν, for a precomputed S⁻¹."""
     # ν = y − H x̂⁻
-    nu = y - _matvec(H, x_prior)
+    nu = y - matvec(H, x_prior)
     return nu, nis(nu, S_inv)
 
 
@@ -195,7 +191,7 @@ def correct_state_rows(x_prior: Array, nu: Array, K_rows: Array) -> Array:
     """
     n = x_prior.shape[-1]
     # [K_0 ν_0 | K_1 ν_1 | …], then x̂ = (x̂⁻ + K_0 ν_0) + K_1 ν_1 + …
-    terms = K_rows * np.repeat(nu, n, axis=-1)
+    terms = K_rows * nu.repeat(n, axis=-1)
     out = x_prior + terms[..., :n]
     for j in range(1, nu.shape[-1]):
         out += terms[..., j * n : (j + 1) * n]
@@ -316,7 +312,7 @@ def innovation_matrix(Phi: Array, Gamma: Array, H: Array) -> Array:
 def innovation_step(x: Array, u: Array, y: Array, G: Array) -> tuple[Array, Array]:
     """x̂⁻_{k+1} and ν_{k+1} from x̂_k, u_k, y_{k+1} with :func:`innovation_matrix` G."""
     # [x̂⁻; ν] = G [x̂; u; y]
-    out = _matvec(G, np.concatenate([x, u, y], axis=-1))
+    out = matvec(G, np.concatenate([x, u, y], axis=-1))
     n = x.shape[-1]
     return out[..., :n], out[..., n:]
 
@@ -324,14 +320,29 @@ def innovation_step(x: Array, u: Array, y: Array, G: Array) -> tuple[Array, Arra
 def nis(nu: Array, S_inv: Array) -> Array:
     """Normalized innovation squared νᵀ S⁻¹ ν, S⁻¹ (symmetric) shared (m, m) or per row (N, m, m).
 
-    For m = 2 it is written out, s₀₀ν₀² + 2 s₀₁ν₀ν₁ + s₁₁ν₁²: elementwise, so each row's
-    arithmetic does not depend on the batch, and faster than a reduction over a 2-long axis.
+    For m = 2 it is written out, s₀₀ν₀² + 2 s₀₁ν₀ν₁ + s₁₁ν₁² (:func:`nis_packed`):
+    elementwise, so each row's arithmetic does not depend on the batch, and faster than a
+    reduction over a 2-long axis.
     """
     if nu.shape[-1] == 2:
-        a, b = nu[..., 0], nu[..., 1]
-        return (S_inv[..., 0, 0] * a + 2.0 * S_inv[..., 0, 1] * b) * a + S_inv[..., 1, 1] * (b * b)
+        return nis_packed(nu, nis_weights(S_inv))
     # NIS = νᵀ (S⁻¹ ν); two-operand einsums keep rows independent of the batch size
-    return np.einsum("...i,...i->...", nu, _matvec(S_inv, nu))
+    return np.einsum("...i,...i->...", nu, matvec(S_inv, nu))
+
+
+def nis_weights(S_inv: Array) -> Array:
+    """(..., 3) [s₀₀, 2 s₀₁, s₁₁] of symmetric 2 × 2 S⁻¹ (..., 2, 2), for :func:`nis_packed`."""
+    return np.stack([S_inv[..., 0, 0], 2.0 * S_inv[..., 0, 1], S_inv[..., 1, 1]], axis=-1)
+
+
+def nis_packed(nu: Array, w: Array) -> Array:
+    """:func:`nis` for 2 measurements from :func:`nis_weights` w, shared (3,) or per row (N, 3).
+
+    The same arithmetic as :func:`nis`, (s₀₀ν₀ + 2s₀₁ν₁)ν₀ + s₁₁ν₁², with 2s₀₁ precomputed
+    (exactly: a doubling), and so the same bits.
+    """
+    a, b = nu[..., 0], nu[..., 1]
+    return (w[..., 0] * a + w[..., 1] * b) * a + w[..., 2] * (b * b)
 
 
 class CovarianceSequence(NamedTuple):

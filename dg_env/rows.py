@@ -8,13 +8,16 @@ N is and wherever the row sits in the batch. Two routes give that:
   loops do not depend on the batch, but it runs no faster than about 2 GFLOP/s.
 - :func:`block_matvec` (BLAS): one matrix shared by every row. A BLAS product picks its
   kernels, edge handling and threads by the shape of the whole product, so one product over
-  the N rows would round row i differently for different N. Here the rows are cut into
+  the N rows may round row i differently for different N (with this project's OpenBLAS, a
+  one-row product goes to gemv and rounds differently from the same row among others; other
+  builds may switch kernels or threads at other sizes). Here the rows are cut into
   blocks of exactly :data:`ROW_BLOCK` (the batch is padded with zero rows up to a multiple of
   it), and ``np.matmul`` of the stacked (N / ROW_BLOCK, ROW_BLOCK, p) array runs one dgemm
   of the same fixed shape per block, too small for BLAS to thread. Every row then goes
   through the same kernel at a position the kernel treats like any other, whatever its
   neighbours: the same bits at any N (``tests/test_1_closed_forms.py`` checks rows at random
-  positions among random neighbours). About 8× faster than ``einsum`` at N = 4096.
+  positions among random neighbours, and the env tests compare N envs with N single envs).
+  About 8× faster than ``einsum`` at N = 4096, and faster for a single row too.
 
 Notes
 -----

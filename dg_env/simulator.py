@@ -5,10 +5,10 @@ depend on the data, so it is computed once per scenario (:func:`scenario_core`) 
 at step k uses its P_k, K_k; only states, estimates and noise are per env. The single env is the
 batch of one: no dynamics are written twice.
 
-Matrix-vector products go through ``einsum`` rather than BLAS ``matmul``: BLAS picks kernels by
-batch size, so rows of a batched product would differ in the last bit from the same rows
-computed alone; einsum's per-row arithmetic is the same for any N, which is what makes N envs
-equal N single envs bit for bit.
+Every product keeps each row's arithmetic independent of N and of the row's place in the batch
+(:mod:`dg_env.rows`), which is what makes N envs equal N single envs bit for bit: a matrix
+shared by all envs goes through BLAS in fixed blocks of 16 rows, per-step or per-env matrices
+through ``einsum``; the rest is elementwise, column by column.
 
 One step k → k+1, for the correction u_k held over the step:
 
@@ -16,9 +16,10 @@ One step k → k+1, for the correction u_k held over the step:
 2. filter: x̂⁻ = Φ x̂_k + Γ u_k;   ν = y_{k+1} − H x̂⁻;   x̂_{k+1} = x̂⁻ + K_k ν
 
 Each is one matrix product on the stacked vectors (:func:`dg_env.truth.step_matrix`,
-:func:`dg_env.kalman.innovation_matrix`), the same for every env of a time-invariant scenario;
-only the gain K_k depends on the step, so envs that fall out of step (an episode ended early
-and restarted) gather just K_k. Each env draws its noise in a few blocks per episode, one
+:func:`dg_env.kalman.innovation_matrix`); in a time-invariant scenario both are one matrix for
+every env and step, so 1 and 2 are a single product (:func:`closed_loop_matrix`). Only the gain
+K_k and S_k⁻¹ depend on the step, so envs that fall out of step (an episode ended early and
+restarted) gather just those. Each env draws its noise in a few blocks per episode, one
 generator call each.
 
 Scenarios with an innovation gate (``filter.gate_probability``) leave this fast path for the
@@ -49,7 +50,7 @@ from scipy import stats
 
 from dg_env import kalman, mismatch, randomize, rows, truth
 from dg_env.discretize import ModelSequence, model_sequence
-from dg_env.model import N_CONTROLS, N_STATES, S
+from dg_env.model import N_CONTROLS, N_MEASUREMENTS, N_STATES, S
 from dg_env.params import ARCMIN, Scenario
 from dg_env.spaces import (
     ESTIMATE_BOUND,
@@ -88,6 +89,12 @@ class ScenarioCore(NamedTuple):
     """(3,) correction limits: action ±1 ↦ ±u_max."""
     state_cost: Array
     """(2,) weights of β², γ² in the cost: w_β/β_ref², 1/γ_ref²."""
+    cost_weights: tuple[Array, Array, Array]
+    """w_β/β_ref², 1/γ_ref², w_u as 0-d arrays (numpy multiplies by them faster than by floats)."""
+    divergence_limit: Array
+    """0-d: the divergence limit on |β|, |γ| [rad]."""
+    nis_weights: Array
+    """(T, 3) [s₀₀, 2 s₀₁, s₁₁] of each step's S⁻¹ (:func:`dg_env.kalman.nis_weights`)."""
     sigma_info: Array
     """(T + 1, 2) filter σ of β and γ [arcmin] at each step (for ``info``)."""
     nis_dof: NDArray[np.int64]
@@ -99,11 +106,10 @@ class ScenarioCore(NamedTuple):
     gate: Array | None = None
     """(T,) NIS threshold of step k's update (χ² quantile at ``filter.gate_probability`` with
     ``nis_dof[k]`` degrees of freedom), or None: no gate, the shared covariance path."""
-    truth_MT: Array | None = None
-    """(23, 11) ``truth_M[0]`` transposed, for :func:`dg_env.rows.block_matvec`, if the truth
-    model is time-invariant (else None: the per-step matrices go through ``einsum``)."""
-    filter_GT: Array | None = None
-    """(14, 11) ``filter_G[0]`` transposed, likewise, if the filter model is time-invariant."""
+    closed_loop_T: Array | None = None
+    """(32, 22) :func:`closed_loop_matrix` transposed, for :func:`dg_env.rows.block_matvec`,
+    if both the truth and the filter model are time-invariant; else None (the per-step
+    matrices ``truth_M`` and ``filter_G`` go through ``einsum``)."""
 
 
 class GnssFaults(NamedTuple):
@@ -208,12 +214,14 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         # threshold of the NIS: χ²(measurements taken) quantile; probability 1 gives inf
         gate = stats.chi2.ppf(scenario.filter_options.gate_probability, nis_dof).astype(float)
         gate.setflags(write=False)
-    # a time-invariant model's one matrix, transposed for the blocked BLAS product
-    truth_MT = np.ascontiguousarray(truth_M[0].T) if n_mat == 1 else None
-    filter_GT = np.ascontiguousarray(filter_G[0].T) if n_f == 1 else None
+    # time-invariant: one matrix for the whole step, transposed for the blocked BLAS product
+    closed_loop_T = None
+    if n_mat == 1 and n_f == 1:
+        closed_loop_T = np.ascontiguousarray(closed_loop_matrix(truth_M[0], filter_G[0]).T)
     gain_rows = kalman.gain_rows(cov.K)
+    nis_weights = kalman.nis_weights(cov.S_inv)
     arrays: list[NDArray[Any]] = [static32, truth_M, filter_G, state_cost, sigma_info, nis_dof]
-    arrays += [gain_rows] + [a for a in (truth_MT, filter_GT) if a is not None]
+    arrays += [gain_rows, nis_weights] + ([closed_loop_T] if closed_loop_T is not None else [])
     for a in arrays:
         a.setflags(write=False)
     return ScenarioCore(
@@ -230,19 +238,56 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         noise_block=-(-T // -(-T // NOISE_BLOCK_MAX)),
         u_max=control_limits_vector(scenario.limits),
         state_cost=state_cost,
+        cost_weights=(
+            np.array(state_cost[0]),
+            np.array(state_cost[1]),
+            np.array(rw.action_weight),
+        ),
+        divergence_limit=np.array(scenario.episode.divergence_limit_rad),
+        nis_weights=nis_weights,
         sigma_info=sigma_info,
         nis_dof=nis_dof,
         truth_offset=truth_side.offset,
         faults=gnss_faults(scenario),
         gate=gate,
-        truth_MT=truth_MT,
-        filter_GT=filter_GT,
+        closed_loop_T=closed_loop_T,
     )
 
 
 NOISE_BLOCK_MAX = 64
 """Largest block of steps drawn per call: the episode is split into ⌈T/64⌉ equal blocks, so an
 episode that ends early (a divergence) has not drawn noise for the steps it never runs."""
+
+
+def closed_loop_matrix(truth_M: Array, filter_G: Array) -> Array:
+    r"""The (22, 32) matrix of a whole step, truth and filter: [x; u; z; e; x̂] ↦ [x⁺; y; x̂⁻; ν].
+
+    From :func:`dg_env.truth.step_matrix` M (rows [x⁺; y] on [x; u; z; e]) and
+    :func:`dg_env.kalman.innovation_matrix` G = [G_x̂ | G_u | G_y] (rows [x̂⁻; ν] on [x̂; u; y]).
+
+    Notes
+    -----
+    The filter's input y is itself M_y [x; u; z; e], so both are one linear map:
+
+    .. math::
+
+        \begin{bmatrix} x_{k+1} \\ y_{k+1} \\ \hat x^-_{k+1} \\ \nu_{k+1} \end{bmatrix} =
+        \begin{bmatrix} M & 0 \\ G_y M_y + [\,0 \;|\; G_u \;|\; 0\,] & G_{\hat x} \end{bmatrix}
+        \begin{bmatrix} x_k \\ u_k \\ z_k \\ e_{k+1} \\ \hat x_k \end{bmatrix}
+
+    (G_y is 0 on the x̂⁻ rows and I on the ν rows, so those products are exact). One product
+    a step instead of two; what the truth adds beyond it (mismatch input, GNSS faults) moves
+    y and ν alike.
+    """
+    n_xy, n_in = truth_M.shape
+    n, m = N_STATES, N_CONTROLS
+    C = np.zeros((n_xy + filter_G.shape[0], n_in + n))
+    C[:n_xy, :n_in] = truth_M
+    # the filter's rows: G_y M_y on [x; u; z; e], G_u on u, G_x̂ on x̂
+    C[n_xy:, :n_in] = filter_G[:, n + m :] @ truth_M[n:]
+    C[n_xy:, n : n + m] += filter_G[:, n : n + m]
+    C[n_xy:, n_in:] = filter_G[:, :n]
+    return C
 
 
 def n_mat_filter(model: ModelSequence) -> int:
@@ -278,11 +323,10 @@ class BatchState(NamedTuple):
     """Each env's generator of the fault normals, spawned from its own at every reset."""
     episode: randomize.EpisodeModels | None = None
     """(N, …) each env's own matrices in a randomized scenario (drawn at its reset), else None."""
-    truth_in: Array | None = None
-    """(N_pad, 23) scratch rows [x; u; z; e] of the blocked truth product (time-invariant truth
-    shared by all envs, :mod:`dg_env.rows`), zero-padded; else None. Rewritten every step."""
-    filter_in: Array | None = None
-    """(N_pad, 14) scratch rows [x̂; u; y] of the blocked filter product, likewise."""
+    step_in: Array | None = None
+    """(N_pad, 32) scratch rows [x; u; z; e; x̂] of the blocked closed-loop product (a
+    time-invariant scenario, :func:`closed_loop_matrix`), zero-padded; else None. Rewritten
+    every step."""
 
 
 class StepResult(NamedTuple):
@@ -333,8 +377,11 @@ def reset_batch(
             ),
             fault_rngs=list(rngs) if faults is not None else None,
             episode=_empty_episode_models(N) if randomized else None,
-            truth_in=_scratch(N, core.truth_MT, randomized),
-            filter_in=_scratch(N, core.filter_GT, randomized),
+            step_in=(
+                np.zeros((rows.padded_rows(N), core.closed_loop_T.shape[0]))
+                if core.closed_loop_T is not None and not randomized
+                else None
+            ),
         )
     else:
         state.rngs[:] = rngs
@@ -375,13 +422,6 @@ def reset_batch(
     return state
 
 
-def _scratch(N: int, shared_T: Array | None, randomized: bool) -> Array | None:
-    # zero-padded input rows of a blocked product with a shared matrix, if there is one
-    if shared_T is None or randomized:
-        return None
-    return np.zeros((rows.padded_rows(N), shared_T.shape[0]))
-
-
 def _empty_episode_models(N: int) -> randomize.EpisodeModels:
     # buffers for N envs' randomized matrices, filled at each env's reset
     shapes = randomize.EPISODE_MODEL_SHAPES
@@ -394,12 +434,22 @@ def _empty_episode_models(N: int) -> randomize.EpisodeModels:
 
 
 def _at(a: NDArray[Any], sel: int | NDArray[np.int64]) -> NDArray[Any]:
-    # a[sel] for one step or one index per env; np.take gathers rows ~3× faster than indexing
-    return a[sel] if isinstance(sel, int) else np.take(a, sel, axis=0)
+    # a[sel] for one step or one index per env; take gathers rows ~3× faster than indexing
+    # (the method, not np.take: one Python call less, which a batch of one notices)
+    return a[sel] if isinstance(sel, int) else a.take(sel, axis=0)
 
 
 _XU = N_STATES + N_CONTROLS
-"""Columns [x; u] that open the input rows of both products (then z, e or y)."""
+"""Columns [x; u] that open the input rows of the products (then z, e or y)."""
+_XUZE = _XU + truth.NOISE_PER_STEP
+"""Columns [x; u; z; e] of the closed-loop product's input rows (then x̂)."""
+_XY = N_STATES + N_MEASUREMENTS
+"""Rows [x⁺; y] of the closed-loop product's output (then x̂⁻, ν)."""
+
+
+def _flat(blocks: Array) -> Array:
+    # (N, B, m) per-env blocks as (N·B, m) rows: env i's step-k row is i·B + k mod B
+    return blocks.reshape(-1, blocks.shape[-1])
 
 
 def _block_rows(k: NDArray[np.int64], B: int) -> NDArray[np.int64]:
@@ -429,43 +479,37 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         if state.fault_noise is not None and state.fault_rngs is not None:
             state.fault_rngs[int(i)].standard_normal(out=state.fault_noise[i])
     N = len(k)
-    flat_noise = state.noise.reshape(-1, state.noise.shape[-1])
     sel: int | NDArray[np.int64] = k0 if in_step else k.copy()  # k is advanced in place below
+    row: int | NDArray[np.int64] = k0 % B if in_step else _block_rows(k, B)
     em = state.episode
-    # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e  (one product, truth.step_matrix)
-    if state.truth_in is not None and core.truth_MT is not None:
-        # one matrix for all: the blocked BLAS product on the rows [x; u; z; e] (dg_env.rows)
-        v = state.truth_in
-        v[:N, :N_STATES] = state.x
-        v[:N, N_STATES:_XU] = u
-        if in_step:
-            v[:N, _XU:] = state.noise[:, k0 % B]
-        else:
-            # row k mod B of each env's block, gathered from the flat (N·B, 11) view
-            v[:N, _XU:] = np.take(flat_noise, _block_rows(k, B), axis=0)
-        out = rows.block_matvec(v, core.truth_MT)[:N]
-        x_next, y = out[:, :N_STATES], out[:, N_STATES:]
+    if state.step_in is not None and core.closed_loop_T is not None:
+        # 1 + 2 at once: [x⁺; y; x̂⁻; ν] = C [x; u; z; e; x̂] (closed_loop_matrix), the blocked
+        # BLAS product over the rows of all envs (dg_env.rows)
+        w = state.step_in
+        w[:N, :N_STATES] = state.x
+        w[:N, N_STATES:_XU] = u
+        w[:N, _XU:_XUZE] = state.noise[:, row] if in_step else _at(_flat(state.noise), row)
+        w[:N, _XUZE:] = state.x_hat
+        out = rows.block_matvec(w, core.closed_loop_T)[:N]
+        x_next, y = out[:, :N_STATES], out[:, N_STATES:_XY]
+        x_prior, nu = out[:, _XY : _XY + N_STATES], out[:, _XY + N_STATES :]
+        dx, dy, outlier = _truth_extras(core, state, sel, row)
+        if dx is not None:
+            x_next = x_next + dx
+        if dy is not None:
+            # the filter's ν = y − H x̂⁻ is linear in y: it moves with it
+            y, nu = y + dy, nu + dy
     else:
-        z = state.noise[:, k0 % B] if in_step else np.take(flat_noise, _block_rows(k, B), axis=0)
+        # 1. truth: x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y e  (one product, truth.step_matrix)
+        z = state.noise[:, row] if in_step else _at(_flat(state.noise), row)
         M = core.truth_M[0 if len(core.truth_M) == 1 else sel] if em is None else em.truth_M
         x_next, y = truth.propagate_and_measure(state.x, u, z, M)
-    if core.truth_offset is not None:
-        # model mismatch: the truth's deterministic input (dg_env.mismatch)
-        offset = _at(core.truth_offset, sel)
-        x_next = x_next + offset[..., :N_STATES]
-        y = y + offset[..., N_STATES:]
-    outlier = None
-    if core.faults is not None and state.gnss_error is not None:
-        y, outlier = _gnss_faults(core.faults, state, y, k0 % B if in_step else k % B)
-    # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻  (one product, kalman.innovation_matrix)
-    if state.filter_in is not None and core.filter_GT is not None:
-        v = state.filter_in
-        v[:N, :N_STATES] = state.x_hat
-        v[:N, N_STATES:_XU] = u
-        v[:N, _XU:] = y
-        out = rows.block_matvec(v, core.filter_GT)[:N]
-        x_prior, nu = out[:, :N_STATES], out[:, N_STATES:]
-    else:
+        dx, dy, outlier = _truth_extras(core, state, sel, row)
+        if dx is not None:
+            x_next = x_next + dx
+        if dy is not None:
+            y = y + dy
+        # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻  (one product, kalman.innovation_matrix)
         G = core.filter_G[0 if len(core.filter_G) == 1 else sel] if em is None else em.filter_G
         x_prior, nu = kalman.innovation_step(state.x_hat, u, y, G)
     if core.nu_mask is not None:
@@ -474,7 +518,7 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
     if state.P is None:
         #    x̂ = x̂⁻ + K_k ν: only the gain differs between steps, so only it is gathered
         x_post = kalman.correct_state_rows(x_prior, nu, _at(core.gain_rows, sel))
-        nis = kalman.nis(nu, _at(core.cov.S_inv, sel))
+        nis = kalman.nis_packed(nu, _at(core.nis_weights, sel))
     elif em is not None:
         # randomized: each env's own matrices and P (no gate: the scenario forbids one)
         #    P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
@@ -510,29 +554,48 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         state.n_consecutive[:] = np.where(rejected, state.n_consecutive + 1, 0)
     state.x[:] = x_next
     state.x_hat[:] = x_post
-    state.k[:] += 1
+    np.add(state.k, 1, out=state.k)
     return state, StepResult(y=y, innovation=nu, nis=nis, rejected=rejected, outlier=outlier)
 
 
+def _truth_extras(
+    core: ScenarioCore,
+    state: BatchState,
+    sel: int | NDArray[np.int64],
+    row: int | NDArray[np.int64],
+) -> tuple[Array | None, Array | None, NDArray[np.bool_] | None]:
+    """What the truth adds to [x⁺; y] beyond the linear step: (Δx, Δy, outlier) or Nones.
+
+    Model mismatch adds its deterministic input (:mod:`dg_env.mismatch`) to both; GNSS faults
+    add −(b + s) to y2 (:class:`GnssFaults`, which advances b in ``state``).
+    """
+    dx = dy = outlier = None
+    if core.truth_offset is not None:
+        offset = _at(core.truth_offset, sel)
+        dx, dy = offset[..., :N_STATES], offset[..., N_STATES:]
+    if core.faults is not None and state.gnss_error is not None:
+        fault_dy, outlier = _gnss_faults(core.faults, state, row)
+        dy = fault_dy if dy is None else dy + fault_dy
+    return dx, dy, outlier
+
+
 def _gnss_faults(
-    faults: GnssFaults, state: BatchState, y: Array, row: int | NDArray[np.int64]
+    faults: GnssFaults, state: BatchState, row: int | NDArray[np.int64]
 ) -> tuple[Array, NDArray[np.bool_]]:
-    # the step's two fault normals of each env (its current block, row k mod B)
+    # the step's two fault normals of each env (its current block: row k mod B in step, else
+    # the flat row i·B + k_i mod B)
     assert state.gnss_error is not None and state.fault_noise is not None
-    if isinstance(row, int):
-        w = state.fault_noise[:, row]
-    else:
-        w = state.fault_noise[np.arange(len(row)), row]
+    w = state.fault_noise[:, row] if isinstance(row, int) else _at(_flat(state.fault_noise), row)
     # b_{k+1} = a b_k + σ_m √(1 − a²) w₀
     b = faults.a * state.gnss_error + faults.q * w[:, 0]
     state.gnss_error[:] = b
     # s = A sign(w₁) where |w₁| > c (probability p)
     outlier = np.abs(w[:, 1]) > faults.outlier_c
     spike = np.where(outlier, np.copysign(faults.outlier_mps, w[:, 1]), 0.0)
-    # y2 = δV_N − V_E γ − δV^GNSS, with b and s part of δV^GNSS
-    y = y.copy()
-    y[:, 1] -= b + spike
-    return y, outlier
+    # y2 = δV_N − V_E γ − δV^GNSS, with b and s part of δV^GNSS: Δy = (0, −(b + s))
+    dy = np.zeros((len(b), 2))
+    dy[:, 1] = -(b + spike)
+    return dy, outlier
 
 
 def observe(
@@ -544,11 +607,13 @@ def observe(
     """
     k = state.k if rows is None else state.k[rows]
     x_hat = state.x_hat if rows is None else state.x_hat[rows]
+    # one env: index its row (cheaper than a gather of one)
+    at_k = int(k[0]) if len(k) == 1 else k
     obs = np.empty((len(k), OBS_DIM), dtype=np.float32)
     # scaled and clipped in float64 (contiguous, fast), then cast into the float32 rows
     est = x_hat * OBS_STATE_SCALE
     obs[:, :9] = np.minimum(np.maximum(est, -ESTIMATE_BOUND, out=est), ESTIMATE_BOUND, out=est)
-    obs[:, 9:] = _at(core.static_obs, k)
+    obs[:, 9:] = _at(core.static_obs, at_k)
     if state.P is not None:
         # log10 σ from each env's own P (a gate makes it data-dependent)
         P = state.P if rows is None else state.P[rows]
@@ -580,16 +645,15 @@ def reward_terms(core: ScenarioCore, x: Array, action: Array) -> RewardTerms:
     """The quadratic cost on the true errors ``x`` (N, 9) and clipped actions (N, 3)."""
     # w_β (β/β_ref)², (γ/γ_ref)², w_u ‖a‖², column by column (numpy reduces a 2- or 3-long
     # last axis several times slower than it adds columns)
-    w_tilt, w_heading = core.state_cost
+    w_tilt, w_heading, w_action = core.cost_weights
     beta, gamma = x[:, S.BETA], x[:, S.GAMMA]
     tilt = w_tilt * (beta * beta)
     heading = w_heading * (gamma * gamma)
     a0, a1, a2 = action[:, 0], action[:, 1], action[:, 2]
-    act = core.scenario.reward.action_weight * (a0 * a0 + a1 * a1 + a2 * a2)
+    act = w_action * (a0 * a0 + a1 * a1 + a2 * a2)
     return RewardTerms(heading, tilt, act, -(heading + tilt + act))
 
 
 def diverged(core: ScenarioCore, x: Array) -> NDArray[np.bool_]:
     """(N,) True where the true |γ| or |β| exceeds the scenario's divergence limit."""
-    largest = np.maximum(np.abs(x[:, S.BETA]), np.abs(x[:, S.GAMMA]))
-    return largest > core.scenario.episode.divergence_limit_rad
+    return np.maximum(np.abs(x[:, S.BETA]), np.abs(x[:, S.GAMMA])) > core.divergence_limit

@@ -39,8 +39,8 @@ def check_action(action: Any, n_envs: int, single: bool = False) -> Array:
     expected = (ACTION_DIM,) if single else (n_envs, ACTION_DIM)
     if a.shape != expected:
         raise ValueError(f"action must have shape {expected}, got {a.shape}")
-    bad = ~np.isfinite(a)
-    if bad.any():
+    if not np.isfinite(a).all():
+        bad = ~np.isfinite(a)
         where = [tuple(int(i) for i in idx) for idx in np.argwhere(bad)]
         raise ValueError(
             f"action has non-finite entries at index {where[:8]}: {a[bad][:8].tolist()} "
@@ -66,12 +66,14 @@ class Transition(NamedTuple):
     result: StepResult
 
 
+_ONES = np.ones(ACTION_DIM, dtype=np.int64)
+
+
 def transition(core: ScenarioCore, state: BatchState, raw_action: Array) -> Transition:
     """Clip, map to corrections, step truth and filter, then reward and episode end."""
     a = np.minimum(np.maximum(raw_action, -1.0), 1.0)
-    # entries clipped, column by column (a reduction over the 3-long axis is slower)
-    clipped = a != raw_action
-    n_clipped = clipped[:, 0].astype(np.int64) + clipped[:, 1] + clipped[:, 2]
+    # entries clipped: a product with ones (numpy reduces a 3-long last axis far slower)
+    n_clipped = (a != raw_action) @ _ONES
     # u = a ∘ u_max (dg_env.spaces.action_to_control)
     u = a * core.u_max
     state, result = step_batch(core, state, u)
@@ -118,7 +120,7 @@ def _scalar_table(
     # β, γ [arcmin], δV_N [m/s]: the first three states
     np.multiply(state.x[:, : S.DV_N + 1], _INFO_SCALE, out=table[:, 0:3])
     if state.P is None:
-        table[:, 3:5] = np.take(core.sigma_info, state.k, axis=0)
+        table[:, 3:5] = core.sigma_info.take(state.k, axis=0)
     else:
         # σ_β, σ_γ [arcmin] of each env's own P (a gated scenario)
         table[:, 3:5] = filter_sigma(core, state)[:, : S.GAMMA + 1] / ARCMIN
@@ -176,7 +178,10 @@ def single_info(core: ScenarioCore, state: BatchState, tr: Transition | None) ->
     info["step"] = int(info["step"])
     if tr is not None:
         info["n_clipped"] = int(info["n_clipped"])
-    info.update({key: value[0] for key, value in _vector_info(state, tr).items()})
+    info["true_state"] = state.x[0].copy()
+    if tr is not None:
+        info["innovation"] = tr.result.innovation[0]
+        info["control"] = tr.control[0]
     for key, value in _fault_info(state, tr).items():
         info[key] = value[0].item() if value.ndim == 1 else value[0]
     return info

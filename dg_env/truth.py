@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from dg_env.model import N_MEASUREMENTS, N_STATES, RANDOM_STATES, SYSTEMATIC_STATES, S
 from dg_env.params import Scenario
+from dg_env.rows import matvec
 
 Array = NDArray[np.float64]
 NOISE_PER_STEP = N_STATES + N_MEASUREMENTS
@@ -130,9 +131,9 @@ def step_matrix(Phi: Array, Gamma: Array, L: Array, H: Array, R_sqrt: Array) -> 
 def propagate_and_measure(x: Array, u: Array, noise: Array, M: Array) -> tuple[Array, Array]:
     """x_{k+1} (N, 9) and y_{k+1} (N, 2) from x_k, u_k and the step's 11 standard normals.
 
-    ``M`` is :func:`step_matrix` of the step. ``einsum`` keeps each row's arithmetic independent
-    of the batch size (BLAS ``matmul`` picks kernels by size), so N envs equal N single envs.
+    ``M`` is :func:`step_matrix` of the step, shared or per row; :func:`dg_env.rows.matvec`
+    keeps each row's arithmetic independent of the batch, so N envs equal N single envs.
     """
     # [x⁺; y] = M [x; u; z; e]
-    out = np.einsum("...ij,...j->...i", M, np.concatenate([x, u, noise], axis=-1))
+    out = matvec(M, np.concatenate([x, u, noise], axis=-1))
     return out[..., :N_STATES], out[..., N_STATES:]

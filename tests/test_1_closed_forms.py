@@ -2,7 +2,9 @@
 
 Riccati fixed point of a scalar random walk; zero-noise discretization = expm and ∫ expm;
 Van Loan's identities (semigroup, Lyapunov ODE, the defining integral); Gauss-Markov states;
-the model matrices entry by entry against MODEL.md; the trihedron-rate formulas.
+the model matrices entry by entry against MODEL.md; the trihedron-rate formulas; the step's
+linear algebra (the closed-loop matrix, the blocked product's rows independent of the batch,
+the written-out NIS and gain correction).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import scipy.integrate
 import scipy.linalg
 from conftest import prior_scale, scaled_cov
 
-from dg_env import kalman
+from dg_env import kalman, rows
 from dg_env.discretize import model_sequence, van_loan
 from dg_env.model import (
     EARTH_RADIUS_M,
@@ -27,6 +29,7 @@ from dg_env.model import (
     trihedron_rates,
 )
 from dg_env.params import DEG, Scenario
+from dg_env.simulator import ScenarioCore, closed_loop_matrix
 
 # ---------------------------------------------------------------- scalar Riccati fixed point
 
@@ -232,3 +235,70 @@ def test_trihedron_rates_at_rest_on_equator_and_pole() -> None:
     )
     r = trihedron_rates(45 * DEG, 0.0, 0.0)
     np.testing.assert_allclose(r.omega_eta, r.omega_zeta, rtol=1e-15)
+
+
+# ---------------------------------------------------------------- the step's linear algebra
+
+
+def test_closed_loop_matrix_is_truth_then_filter(paper_core: ScenarioCore) -> None:
+    # [x⁺; y; x̂⁻; ν] = C [x; u; z; e; x̂] equals the truth's product, then the filter's on its y
+    M, G = paper_core.truth_M[0], paper_core.filter_G[0]
+    C = closed_loop_matrix(M, G)
+    rng = np.random.default_rng(7)
+    scale = np.sqrt(np.diag(paper_core.law.P0))
+    x, x_hat = scale * rng.standard_normal((2, 50, 9))
+    u, ze = 1e-4 * rng.standard_normal((50, 3)), rng.standard_normal((50, 11))
+    out = np.concatenate([x, u, ze, x_hat], axis=1) @ C.T
+    xy = np.concatenate([x, u, ze], axis=1) @ M.T
+    prior_nu = np.concatenate([x_hat, u, xy[:, 9:]], axis=1) @ G.T
+    np.testing.assert_allclose(out[:, :11], xy, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(out[:, 11:], prior_nu, rtol=1e-9, atol=1e-15)
+    # the truth does not see the estimate; the filter's x̂⁻ does not see the truth
+    assert np.all(C[:11, 23:] == 0.0)
+    assert np.all(C[11:20, :9] == 0.0) and np.all(C[11:20, 12:23] == 0.0)
+
+
+@pytest.mark.parametrize("which", ["closed_loop", "filter"])
+def test_block_matvec_rows_do_not_depend_on_the_batch(paper_core: ScenarioCore, which: str) -> None:
+    # a row's product has the same bits at any place in any batch, among any neighbours
+    assert paper_core.closed_loop_T is not None
+    M_T = paper_core.closed_loop_T if which == "closed_loop" else paper_core.filter_G[0].T.copy()
+    rng = np.random.default_rng(11)
+    n, p = 4096, M_T.shape[0]
+    v = rng.standard_normal((n, p)) * rng.uniform(1e-6, 1e3, (n, 1))
+    full = rows.block_matvec(v, M_T)
+    for _ in range(100):
+        i, m = rng.integers(n), int(rng.integers(1, 80))
+        pos = int(rng.integers(m))
+        batch = rng.standard_normal((rows.padded_rows(m), p)) * 1e5
+        batch[m:] = 0.0
+        batch[pos] = v[i]
+        np.testing.assert_array_equal(rows.block_matvec(batch, M_T)[pos], full[i])
+    with pytest.raises(ValueError, match="multiple of 16 rows"):
+        rows.block_matvec(v[:17], M_T)
+
+
+def test_nis_and_correction_written_out_equal_their_definitions() -> None:
+    rng = np.random.default_rng(13)
+    N = 64
+    nu = rng.standard_normal((N, 2))
+    A = rng.standard_normal((N, 2, 2))
+    S_inv = A @ A.transpose(0, 2, 1) + np.eye(2)
+    K = rng.standard_normal((N, 9, 2))
+    x_prior = rng.standard_normal((N, 9))
+    # νᵀ S⁻¹ ν and x̂⁻ + K ν, to rounding
+    np.testing.assert_allclose(
+        kalman.nis(nu, S_inv), np.einsum("ni,nij,nj->n", nu, S_inv, nu), rtol=1e-13
+    )
+    np.testing.assert_allclose(
+        kalman.correct_state(x_prior, nu, K), x_prior + np.einsum("nij,nj->ni", K, nu), rtol=1e-13
+    )
+    # shared and gathered-per-row forms give the same bits
+    shared = kalman.nis_packed(nu, kalman.nis_weights(S_inv[0]))
+    gathered = kalman.nis_packed(nu, np.repeat(kalman.nis_weights(S_inv[:1]), N, axis=0))
+    np.testing.assert_array_equal(shared, gathered)
+    rows_K = kalman.gain_rows(K[0])
+    np.testing.assert_array_equal(
+        kalman.correct_state_rows(x_prior, nu, rows_K),
+        kalman.correct_state_rows(x_prior, nu, np.repeat(rows_K[None], N, axis=0)),
+    )
