@@ -162,18 +162,13 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"episode is over (its {self._core.n_steps} steps are done): call reset()"
             )
         tr = transition(self._core, self._state, check_action(action, 1, single=True))
-        self._clipped_total += int(tr.n_clipped[0])
+        self._clipped_total += tr.n_clipped.item()
         info = single_info(self._core, self._state, tr)
         info["n_clipped_total"] = self._clipped_total
         if self.render_mode is not None:
             self._history.append(info)
-        return (
-            tr.obs[0],
-            float(tr.reward[0]),
-            bool(tr.terminated[0]),
-            bool(tr.truncated[0]),
-            info,
-        )
+        # .item() of the one-element arrays: Python float and bools
+        return tr.obs[0], tr.reward.item(), tr.terminated.item(), tr.truncated.item(), info
 
     def render(self) -> Any:
         if self.render_mode is None:

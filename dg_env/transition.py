@@ -108,31 +108,41 @@ STEP_SCALAR_INFO = ("nis", "n_clipped", "cost_heading", "cost_tilt", "cost_actio
 scenarios with GNSS outliers add ``gnss_outlier`` (the truth's y2 had a spike this step);
 randomized scenarios add ``randomized``: the episode's (latitude [rad], heading [rad], speed
 [m/s], drift scale, noise scale)."""
-_INFO_SCALE = np.array([1 / ARCMIN, 1 / ARCMIN, 1.0])
+_PER_ARCMIN = 1 / ARCMIN
 
 
-def _scalar_table(
-    core: ScenarioCore, state: BatchState, tr: Transition | None
-) -> tuple[tuple[str, ...], Array]:
-    # one (N, n_keys) table of the scalar diagnostics, so that unbatching is one tolist()
-    keys = SCALAR_INFO if tr is None else SCALAR_INFO + STEP_SCALAR_INFO
-    table = np.empty((len(state.k), len(keys)))
-    # β, γ [arcmin], δV_N [m/s]: the first three states
-    np.multiply(state.x[:, : S.DV_N + 1], _INFO_SCALE, out=table[:, 0:3])
+def _scalar_info(x_head: Any, sigma: Any, k: Any, step: tuple[Any, ...] | None) -> dict[str, Any]:
+    # the scalar entries, written once for both callers: (N,) arrays (batch_info) or Python
+    # numbers (single_info; the same IEEE arithmetic, without numpy's cost per call).
+    # x_head: true β, γ [rad], δV_N [m/s]; sigma: filter σ_β, σ_γ [arcmin]; k: step;
+    # step: this step's (NIS, clipped entries, heading, tilt and action cost), None after reset
+    beta, gamma, dv_n = x_head
+    info = {
+        "beta_arcmin": beta * _PER_ARCMIN,
+        "gamma_arcmin": gamma * _PER_ARCMIN,
+        "dv_n_mps": dv_n,
+        "sigma_beta_arcmin": sigma[0],
+        "sigma_gamma_arcmin": sigma[1],
+        "step": k,
+    }
+    if step is not None:
+        info.update(zip(STEP_SCALAR_INFO, step, strict=True))
+    return info
+
+
+def _step_scalars(tr: Transition | None) -> tuple[NDArray[Any], ...] | None:
+    # (N,) arrays of this step's scalar entries, in STEP_SCALAR_INFO's order
+    if tr is None:
+        return None
+    t = tr.terms
+    return (tr.result.nis, tr.n_clipped, t.heading, t.tilt, t.action)
+
+
+def _sigma_arcmin(core: ScenarioCore, state: BatchState) -> Array:
+    # (N, 2) filter σ_β, σ_γ [arcmin]: the shared sequence's, or each env's own P's (a gate)
     if state.P is None:
-        table[:, 3:5] = core.sigma_info.take(state.k, axis=0)
-    else:
-        # σ_β, σ_γ [arcmin] of each env's own P (a gated scenario)
-        table[:, 3:5] = filter_sigma(core, state)[:, : S.GAMMA + 1] / ARCMIN
-    table[:, 5] = state.k
-    if tr is not None:
-        t = tr.terms
-        table[:, 6] = tr.result.nis
-        table[:, 7] = tr.n_clipped
-        table[:, 8] = t.heading
-        table[:, 9] = t.tilt
-        table[:, 10] = t.action
-    return keys, table
+        return core.sigma_info.take(state.k, axis=0)
+    return filter_sigma(core, state)[:, : S.GAMMA + 1] / ARCMIN
 
 
 def _vector_info(state: BatchState, tr: Transition | None) -> dict[str, Array]:
@@ -159,13 +169,14 @@ def _fault_info(state: BatchState, tr: Transition | None) -> dict[str, NDArray[A
 def batch_info(core: ScenarioCore, state: BatchState, tr: Transition | None) -> dict[str, Any]:
     """Per-step diagnostics as arrays (N, …): true errors, filter σ, innovation, corrections.
 
-    The true error state is here and never in the observation.
+    The true error state is here and never in the observation. Every array is fresh (no later
+    step writes into it).
     """
-    keys, table = _scalar_table(core, state, tr)
-    info: dict[str, Any] = {key: table[:, j] for j, key in enumerate(keys)}
-    info["step"] = state.k.copy()
-    if tr is not None:
-        info["n_clipped"] = tr.n_clipped
+    x = state.x
+    sigma = _sigma_arcmin(core, state)
+    x_head = (x[:, S.BETA], x[:, S.GAMMA], x[:, S.DV_N].copy())
+    sigma_cols = (sigma[:, 0], sigma[:, 1])
+    info = _scalar_info(x_head, sigma_cols, state.k.copy(), _step_scalars(tr))
     info.update(_vector_info(state, tr))
     info.update(_fault_info(state, tr))
     return info
@@ -173,11 +184,14 @@ def batch_info(core: ScenarioCore, state: BatchState, tr: Transition | None) -> 
 
 def single_info(core: ScenarioCore, state: BatchState, tr: Transition | None) -> dict[str, Any]:
     """:func:`batch_info` of a batch of one, as Python floats/ints and (n,) arrays."""
-    keys, table = _scalar_table(core, state, tr)
-    info: dict[str, Any] = dict(zip(keys, table[0].tolist(), strict=True))
-    info["step"] = int(info["step"])
-    if tr is not None:
-        info["n_clipped"] = int(info["n_clipped"])
+    sigma = core.sigma_info[int(state.k[0])] if state.P is None else _sigma_arcmin(core, state)[0]
+    step = _step_scalars(tr)
+    info = _scalar_info(
+        state.x[0, : S.DV_N + 1].tolist(),
+        sigma.tolist(),
+        int(state.k[0]),
+        None if step is None else tuple(a.item() for a in step),
+    )
     info["true_state"] = state.x[0].copy()
     if tr is not None:
         info["innovation"] = tr.result.innovation[0]
