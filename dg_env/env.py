@@ -161,14 +161,14 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError(
                 f"episode is over (its {self._core.n_steps} steps are done): call reset()"
             )
-        tr = transition(self._core, self._state, check_action(action, 1, single=True))
+        tr = transition(self._core, self._state, check_action(action, 1, single=True), single=True)
         self._clipped_total += tr.n_clipped.item()
         info = single_info(self._core, self._state, tr)
         info["n_clipped_total"] = self._clipped_total
         if self.render_mode is not None:
             self._history.append(info)
-        # .item() of the one-element arrays: Python float and bools
-        return tr.obs[0], tr.reward.item(), tr.terminated.item(), tr.truncated.item(), info
+        # a single env's transition has its reward and flags as Python numbers already
+        return tr.obs[0], tr.reward, tr.terminated, tr.truncated, info
 
     def render(self) -> Any:
         if self.render_mode is None:

@@ -89,10 +89,10 @@ class ScenarioCore(NamedTuple):
     """(3,) correction limits: action ±1 ↦ ±u_max."""
     state_cost: Array
     """(2,) weights of β², γ² in the cost: w_β/β_ref², 1/γ_ref²."""
-    cost_weights: tuple[Array, Array, Array]
-    """w_β/β_ref², 1/γ_ref², w_u as 0-d arrays (numpy multiplies by them faster than by floats)."""
-    divergence_limit: Array
-    """0-d: the divergence limit on |β|, |γ| [rad]."""
+    cost_weights: tuple[float, float, float]
+    """w_β/β_ref², 1/γ_ref², w_u: the weights of β², γ², ‖a‖² in the cost."""
+    divergence_limit: float
+    """The divergence limit on |β|, |γ| [rad]."""
     nis_weights: Array
     """(T, 3) [s₀₀, 2 s₀₁, s₁₁] of each step's S⁻¹ (:func:`dg_env.kalman.nis_weights`)."""
     sigma_info: Array
@@ -238,12 +238,8 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         noise_block=-(-T // -(-T // NOISE_BLOCK_MAX)),
         u_max=control_limits_vector(scenario.limits),
         state_cost=state_cost,
-        cost_weights=(
-            np.array(state_cost[0]),
-            np.array(state_cost[1]),
-            np.array(rw.action_weight),
-        ),
-        divergence_limit=np.array(scenario.episode.divergence_limit_rad),
+        cost_weights=(float(state_cost[0]), float(state_cost[1]), float(rw.action_weight)),
+        divergence_limit=float(scenario.episode.divergence_limit_rad),
         nis_weights=nis_weights,
         sigma_info=sigma_info,
         nis_dof=nis_dof,
@@ -633,27 +629,44 @@ def filter_sigma(core: ScenarioCore, state: BatchState) -> Array:
 
 
 class RewardTerms(NamedTuple):
-    """Terms of r = −[(γ/γ_ref)² + w_β (β/β_ref)² + w_u ‖a‖²] (each (N,), positive costs)."""
+    """Terms of r = −[(γ/γ_ref)² + w_β (β/β_ref)² + w_u ‖a‖²] (positive costs): each (N,), or
+    a Python float for one env (:func:`cost_terms`)."""
 
-    heading: Array
-    tilt: Array
-    action: Array
-    reward: Array
+    heading: Any
+    tilt: Any
+    action: Any
+    reward: Any
 
 
 def reward_terms(core: ScenarioCore, x: Array, action: Array) -> RewardTerms:
     """The quadratic cost on the true errors ``x`` (N, 9) and clipped actions (N, 3)."""
+    a = action
+    return cost_terms(core, x[:, S.BETA], x[:, S.GAMMA], a[:, 0], a[:, 1], a[:, 2])
+
+
+def cost_terms(core: ScenarioCore, beta: Any, gamma: Any, a0: Any, a1: Any, a2: Any) -> RewardTerms:
+    """The cost's terms from the true β, γ [rad] and the clipped action's three entries.
+
+    The arguments are (N,) arrays (a batch) or Python floats (one env) alike: the same IEEE
+    arithmetic either way, so a single env gets the bits of a batch of one, without numpy's
+    cost of about 0.4 µs an operation on one-element arrays.
+    """
     # w_β (β/β_ref)², (γ/γ_ref)², w_u ‖a‖², column by column (numpy reduces a 2- or 3-long
     # last axis several times slower than it adds columns)
     w_tilt, w_heading, w_action = core.cost_weights
-    beta, gamma = x[:, S.BETA], x[:, S.GAMMA]
     tilt = w_tilt * (beta * beta)
     heading = w_heading * (gamma * gamma)
-    a0, a1, a2 = action[:, 0], action[:, 1], action[:, 2]
     act = w_action * (a0 * a0 + a1 * a1 + a2 * a2)
     return RewardTerms(heading, tilt, act, -(heading + tilt + act))
 
 
 def diverged(core: ScenarioCore, x: Array) -> NDArray[np.bool_]:
     """(N,) True where the true |γ| or |β| exceeds the scenario's divergence limit."""
-    return np.maximum(np.abs(x[:, S.BETA]), np.abs(x[:, S.GAMMA])) > core.divergence_limit
+    result: NDArray[np.bool_] = beyond_limit(core, x[:, S.BETA], x[:, S.GAMMA])
+    return result
+
+
+def beyond_limit(core: ScenarioCore, beta: Any, gamma: Any) -> Any:
+    """|β| or |γ| past the divergence limit, for (N,) arrays or Python floats (as cost_terms)."""
+    limit = core.divergence_limit
+    return (abs(beta) > limit) | (abs(gamma) > limit)

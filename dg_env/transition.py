@@ -19,6 +19,8 @@ from dg_env.simulator import (
     RewardTerms,
     ScenarioCore,
     StepResult,
+    beyond_limit,
+    cost_terms,
     diverged,
     filter_sigma,
     observe,
@@ -50,12 +52,13 @@ def check_action(action: Any, n_envs: int, single: bool = False) -> Array:
 
 
 class Transition(NamedTuple):
-    """Batched result of one env step (every array has leading axis N)."""
+    """Batched result of one env step (every array has leading axis N; reward, terminated,
+    truncated and terms are Python numbers in a single env's transition)."""
 
     obs: NDArray[np.float32]
-    reward: Array
-    terminated: NDArray[np.bool_]
-    truncated: NDArray[np.bool_]
+    reward: Any
+    terminated: Any
+    truncated: Any
     action: Array
     """(N, 3) clipped action."""
     n_clipped: NDArray[np.int64]
@@ -69,17 +72,32 @@ class Transition(NamedTuple):
 _ONES = np.ones(ACTION_DIM, dtype=np.int64)
 
 
-def transition(core: ScenarioCore, state: BatchState, raw_action: Array) -> Transition:
-    """Clip, map to corrections, step truth and filter, then reward and episode end."""
+def transition(
+    core: ScenarioCore, state: BatchState, raw_action: Array, single: bool = False
+) -> Transition:
+    """Clip, map to corrections, step truth and filter, then reward and episode end.
+
+    With ``single`` (one env, the single env's call), the reward terms and the episode-end
+    flags are Python numbers, from the same formulas (:func:`dg_env.simulator.cost_terms`).
+    """
     a = np.minimum(np.maximum(raw_action, -1.0), 1.0)
     # entries clipped: a product with ones (numpy reduces a 3-long last axis far slower)
     n_clipped = (a != raw_action) @ _ONES
     # u = a ∘ u_max (dg_env.spaces.action_to_control)
     u = a * core.u_max
     state, result = step_batch(core, state, u)
-    terms = reward_terms(core, state.x, a)
-    terminated = diverged(core, state.x)
-    truncated = (state.k >= core.n_steps) & ~terminated
+    terminated: Any
+    truncated: Any
+    if single:
+        x = state.x[0].tolist()
+        beta, gamma = x[S.BETA], x[S.GAMMA]
+        terms = cost_terms(core, beta, gamma, *a[0].tolist())
+        terminated = beyond_limit(core, beta, gamma)
+        truncated = int(state.k[0]) >= core.n_steps and not terminated
+    else:
+        terms = reward_terms(core, state.x, a)
+        terminated = diverged(core, state.x)
+        truncated = (state.k >= core.n_steps) & ~terminated
     return Transition(
         obs=observe(core, state),
         reward=terms.reward,
@@ -138,6 +156,11 @@ def _step_scalars(tr: Transition | None) -> tuple[NDArray[Any], ...] | None:
     return (tr.result.nis, tr.n_clipped, t.heading, t.tilt, t.action)
 
 
+def _number(value: Any) -> Any:
+    # a one-element array's Python number; a Python number as it is
+    return value.item() if isinstance(value, np.ndarray) else value
+
+
 def _sigma_arcmin(core: ScenarioCore, state: BatchState) -> Array:
     # (N, 2) filter σ_β, σ_γ [arcmin]: the shared sequence's, or each env's own P's (a gate)
     if state.P is None:
@@ -190,7 +213,7 @@ def single_info(core: ScenarioCore, state: BatchState, tr: Transition | None) ->
         state.x[0, : S.DV_N + 1].tolist(),
         sigma.tolist(),
         int(state.k[0]),
-        None if step is None else tuple(a.item() for a in step),
+        None if step is None else tuple(_number(a) for a in step),
     )
     info["true_state"] = state.x[0].copy()
     if tr is not None:
