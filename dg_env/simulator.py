@@ -478,6 +478,8 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
     sel: int | NDArray[np.int64] = k0 if in_step else k.copy()  # k is advanced in place below
     row: int | NDArray[np.int64] = k0 % B if in_step else _block_rows(k, B)
     em = state.episode
+    # what the truth adds beyond the linear step (mismatch input, GNSS faults), or Nones
+    dx, dy, outlier = _truth_extras(core, state, sel, row)
     if state.step_in is not None and core.closed_loop_T is not None:
         # 1 + 2 at once: [x⁺; y; x̂⁻; ν] = C [x; u; z; e; x̂] (closed_loop_matrix), the blocked
         # BLAS product over the rows of all envs (dg_env.rows)
@@ -489,9 +491,6 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         out = rows.block_matvec(w, core.closed_loop_T)[:N]
         x_next, y = out[:, :N_STATES], out[:, N_STATES:_XY]
         x_prior, nu = out[:, _XY : _XY + N_STATES], out[:, _XY + N_STATES :]
-        dx, dy, outlier = _truth_extras(core, state, sel, row)
-        if dx is not None:
-            x_next = x_next + dx
         if dy is not None:
             # the filter's ν = y − H x̂⁻ is linear in y: it moves with it
             y, nu = y + dy, nu + dy
@@ -500,14 +499,13 @@ def step_batch(core: ScenarioCore, state: BatchState, u: Array) -> tuple[BatchSt
         z = state.noise[:, row] if in_step else _at(_flat(state.noise), row)
         M = core.truth_M[0 if len(core.truth_M) == 1 else sel] if em is None else em.truth_M
         x_next, y = truth.propagate_and_measure(state.x, u, z, M)
-        dx, dy, outlier = _truth_extras(core, state, sel, row)
-        if dx is not None:
-            x_next = x_next + dx
         if dy is not None:
             y = y + dy
         # 2. filter: x̂⁻ = Φ x̂ + Γ u;  ν = y − H x̂⁻  (one product, kalman.innovation_matrix)
         G = core.filter_G[0 if len(core.filter_G) == 1 else sel] if em is None else em.filter_G
         x_prior, nu = kalman.innovation_step(state.x_hat, u, y, G)
+    if dx is not None:
+        x_next = x_next + dx
     if core.nu_mask is not None:
         nu = nu * _at(core.nu_mask, sel)
     rejected = None
