@@ -87,8 +87,6 @@ class ScenarioCore(NamedTuple):
     """Steps of noise an env draws per generator call (the episode in a few blocks)."""
     u_max: Array
     """(3,) correction limits: action ±1 ↦ ±u_max."""
-    state_cost: Array
-    """(2,) weights of β², γ² in the cost: w_β/β_ref², 1/γ_ref²."""
     cost_weights: tuple[float, float, float]
     """w_β/β_ref², 1/γ_ref², w_u: the weights of β², γ², ‖a‖² in the cost."""
     divergence_limit: float
@@ -207,7 +205,6 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         nu_mask = available.astype(float)
         nis_dof = available.sum(axis=-1)
     rw = scenario.reward
-    state_cost = np.array([rw.tilt_weight / rw.tilt_ref_rad**2, 1.0 / rw.heading_ref_rad**2])
     sigma_info = cov.sigma_post[:, : S.GAMMA + 1] / ARCMIN
     gate = None
     if scenario.filter_options.gating:
@@ -220,7 +217,7 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         closed_loop_T = np.ascontiguousarray(closed_loop_matrix(truth_M[0], filter_G[0]).T)
     gain_rows = kalman.gain_rows(cov.K)
     nis_weights = kalman.nis_weights(cov.S_inv)
-    arrays: list[NDArray[Any]] = [static32, truth_M, filter_G, state_cost, sigma_info, nis_dof]
+    arrays: list[NDArray[Any]] = [static32, truth_M, filter_G, sigma_info, nis_dof]
     arrays += [gain_rows, nis_weights] + ([closed_loop_T] if closed_loop_T is not None else [])
     for a in arrays:
         a.setflags(write=False)
@@ -237,8 +234,11 @@ def scenario_core(scenario: Scenario) -> ScenarioCore:
         nu_mask=nu_mask,
         noise_block=-(-T // -(-T // NOISE_BLOCK_MAX)),
         u_max=control_limits_vector(scenario.limits),
-        state_cost=state_cost,
-        cost_weights=(float(state_cost[0]), float(state_cost[1]), float(rw.action_weight)),
+        cost_weights=(
+            rw.tilt_weight / rw.tilt_ref_rad**2,
+            1.0 / rw.heading_ref_rad**2,
+            rw.action_weight,
+        ),
         divergence_limit=float(scenario.episode.divergence_limit_rad),
         nis_weights=nis_weights,
         sigma_info=sigma_info,
