@@ -27,8 +27,6 @@ from numpy.typing import ArrayLike, NDArray
 from dg_env.spaces import ACTION_DIM, OBS_DIM
 
 Array = NDArray[np.float64]
-OBS_ELAPSED = OBS_DIM - 1
-"""Index of the elapsed fraction k/T of the episode in the observation."""
 Starts = NDArray[np.bool_] | None
 """Per-env episode-start flags (N,), or None."""
 

@@ -2,7 +2,7 @@
 
 The env's reward at step k is :math:`r_k = -[(\\gamma_{k+1}/\\gamma_{ref})^2 + w_\\beta
 (\\beta_{k+1}/\\beta_{ref})^2 + w_u \\lVert a_k \\rVert^2]` on the true state after the step
-(:func:`dg_env.simulator.reward_terms`), so an episode's return is −J with
+(:mod:`dg_env.cost`), so an episode's return is −J with
 
 .. math::
 
@@ -70,31 +70,11 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import OBS_ELAPSED, Agent, Array
+from agents.base import Agent, Array
+from dg_env.cost import cost_matrices
 from dg_env.discretize import model_sequence
-from dg_env.model import N_STATES, S
-from dg_env.params import ControlLimits, Reward, Scenario
-from dg_env.spaces import ACTION_DIM, control_limits_vector, estimate_from_observation
-
-
-class CostMatrices(NamedTuple):
-    """Weights of J = Σ x_kᵀ Q x_k + Σ a_kᵀ R a_k (x in SI, a the action in [−1, 1])."""
-
-    Q: Array
-    """(9, 9) diagonal, nonzero on β and γ only."""
-    R: Array
-    """(3, 3) w_u I."""
-
-
-def cost_matrices(reward: Reward) -> CostMatrices:
-    """Q and R of the env's reward (:func:`dg_env.simulator.reward_terms`)."""
-    Q = np.zeros((N_STATES, N_STATES))
-    # (γ/γ_ref)² + w_β (β/β_ref)² = xᵀ Q x
-    Q[S.GAMMA, S.GAMMA] = 1.0 / reward.heading_ref_rad**2
-    Q[S.BETA, S.BETA] = reward.tilt_weight / reward.tilt_ref_rad**2
-    # w_u ‖a‖² = aᵀ R a
-    R = reward.action_weight * np.eye(ACTION_DIM)
-    return CostMatrices(Q=Q, R=R)
+from dg_env.params import ControlLimits, Scenario
+from dg_env.spaces import OBS_ELAPSED, control_limits_vector, estimate_from_observation
 
 
 def action_input_matrix(Gamma: Array, limits: ControlLimits) -> Array:

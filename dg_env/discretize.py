@@ -149,6 +149,13 @@ def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
     return a
 
 
+def measurement_sigma(scenario: Scenario) -> NDArray[np.float64]:
+    """(2,) σ_y of the measurement noise: the accelerometer's [m/s²], the GNSS velocity's [m/s]."""
+    return np.array(
+        [scenario.instrument.accel_noise_rms_mps2, scenario.gnss.velocity_noise_rms_mps]
+    )
+
+
 @functools.lru_cache(maxsize=64)
 def model_sequence(scenario: Scenario) -> ModelSequence:
     """Discretize the scenario's model for its whole episode (cached per scenario)."""
@@ -172,8 +179,7 @@ def model_sequence(scenario: Scenario) -> ModelSequence:
         H = continuous_model(scenario, t_nodes[1:]).H
     available = np.asarray(scenario.gnss.available(t_nodes), dtype=bool)
     available.setflags(write=False)
-    ins = scenario.instrument
-    r_sqrt = np.array([ins.accel_noise_rms_mps2, scenario.gnss.velocity_noise_rms_mps])
+    r_sqrt = measurement_sigma(scenario)
     assert Phi.shape == (T, N_STATES, N_STATES) and Gamma.shape == (T, N_STATES, N_CONTROLS)
     return ModelSequence(
         Phi=_readonly(Phi),

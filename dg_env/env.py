@@ -10,11 +10,15 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from dg_env.batch_state import BatchState
+from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
+from dg_env.cost import beyond_limit, cost_terms
+from dg_env.model import StateIndex
 from dg_env.params import Scenario
-from dg_env.simulator import BatchState, observe, reset_batch, scenario_core
+from dg_env.simulator import observe, reset_batch
 from dg_env.spaces import ACTION_DIM, OBS_HIGH, OBS_LOW
-from dg_env.transition import check_action, single_info, transition
+from dg_env.transition import check_action, env_info, transition
 
 
 def observation_space() -> spaces.Box:
@@ -135,7 +139,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"got {render_mode!r}"
             )
         self.scenario = load_scenario(scenario)
-        self._core = scenario_core(self.scenario)
+        self._compiled = compile_scenario(self.scenario)
         self.render_mode = render_mode
         self.observation_space = observation_space()
         self.action_space = action_space()
@@ -148,27 +152,32 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
         # the single env is the batch of one; its buffers are reused across episodes
-        self._state = reset_batch(self._core, [self.np_random], self._state)
+        self._state = reset_batch(self._compiled, [self.np_random], self._state)
         self._clipped_total = 0
-        info = single_info(self._core, self._state, None)
+        info = env_info(self._compiled, self._state)
         self._history = [info] if self.render_mode is not None else []
-        return observe(self._core, self._state)[0], info
+        return observe(self._compiled, self._state)[0], info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        if int(self._state.k[0]) >= self._core.n_steps:
-            raise RuntimeError(
-                f"episode is over (its {self._core.n_steps} steps are done): call reset()"
-            )
-        tr = transition(self._core, self._state, check_action(action, 1, single=True), single=True)
+        c = self._compiled
+        if int(self._state.k[0]) >= c.n_steps:
+            raise RuntimeError(f"episode is over (its {c.n_steps} steps are done): call reset()")
+        tr = transition(c, self._state, check_action(action, (ACTION_DIM,)))
+        # the cost and the episode's end on Python numbers: the bits of a batch of one
+        # (dg_env.cost), without numpy's cost per operation on one-element arrays
+        x = self._state.x[0].tolist()
+        beta, gamma = x[StateIndex.BETA], x[StateIndex.GAMMA]
+        terms = cost_terms(c.cost, beta, gamma, *tr.action[0].tolist())
+        terminated = beyond_limit(c.divergence_limit, beta, gamma)
+        truncated = int(self._state.k[0]) >= c.n_steps and not terminated
         self._clipped_total += tr.n_clipped.item()
-        info = single_info(self._core, self._state, tr)
+        info = env_info(c, self._state, tr, terms)
         info["n_clipped_total"] = self._clipped_total
         if self.render_mode is not None:
             self._history.append(info)
-        # a single env's transition has its reward and flags as Python numbers already
-        return tr.obs[0], tr.reward, tr.terminated, tr.truncated, info
+        return tr.obs[0], terms.reward, terminated, truncated, info
 
     def render(self) -> Any:
         if self.render_mode is None:
@@ -179,5 +188,5 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
         from dg_env import render
 
         if self.render_mode == "ansi":
-            return render.status_line(self._history[-1], self._core.n_steps)
+            return render.status_line(self._history[-1], self._compiled.n_steps)
         return render.episode_figure(self._history, self.scenario)

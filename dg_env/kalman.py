@@ -1,4 +1,4 @@
-"""Discrete Kalman filter with a known control input: batched numpy, and a filterpy reference.
+"""Discrete Kalman filter with a known control input, batched numpy (filterpy: the reference).
 
 All functions broadcast over leading axes: ``x`` (..., n), ``P`` (..., n, n); a single
 covariance (n, n) may serve a batch of states (N, n), since the covariance recursion does not
@@ -24,6 +24,10 @@ Update with :math:`y_{k+1} = H x_{k+1} + v`, :math:`v \\sim N(0, R)`:
 
 The normalized innovation squared is :math:`\\nu^T S^{-1} \\nu`, χ²(2) when the filter is right.
 
+:mod:`dg_env.filterpy_reference` sets up filterpy's ``KalmanFilter`` with the same model, the
+oracle the tests compare this module with (it is not imported here: filterpy takes about a
+second to import).
+
 References
 ----------
 ``../shared/paper/MODEL.md``, "Measurements" (the paper estimates X with a discrete KF).
@@ -35,10 +39,9 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
 
-from dg_env.rows import matvec
+from dg_env.row_products import matvec
 
 Array = NDArray[Any]
 
@@ -115,8 +118,8 @@ def gain(P_prior: Array, H: Array, R: Array) -> Gain:
     return Gain(P=P, S=S, K=K)
 
 
-class Gain2(NamedTuple):
-    """:func:`gain_2` of a batch of filters with two measurements."""
+class GainTwoMeasurements(NamedTuple):
+    """:func:`gain_two_measurements` of a batch of filters with two measurements."""
 
     P: Array
     """(..., n, n) Joseph-form posterior covariance."""
@@ -126,7 +129,7 @@ class Gain2(NamedTuple):
     """(..., n, 2) gain."""
 
 
-def gain_2(P_prior: Array, H: Array, R: Array) -> Gain2:
+def gain_two_measurements(P_prior: Array, H: Array, R: Array) -> GainTwoMeasurements:
     r""":func:`gain` for m = 2 measurements, with S⁻¹ in closed form (no LAPACK call).
 
     For many filters with their own P (a randomized batch) the batched ``solve`` of 2×2
@@ -137,8 +140,8 @@ def gain_2(P_prior: Array, H: Array, R: Array) -> Gain2:
     -----
     .. math::
 
-        S^{-1} = rac{1}{S_{00}S_{11} - S_{01}^2}
-        egin{bmatrix} S_{11} & -S_{01} \ -S_{01} & S_{00} \end{bmatrix}, \qquad
+        S^{-1} = \frac{1}{S_{00}S_{11} - S_{01}^2}
+        \begin{bmatrix} S_{11} & -S_{01} \\ -S_{01} & S_{00} \end{bmatrix}, \qquad
         K = P^- H^T S^{-1},
 
     and the Joseph form :math:`P = (I - KH) P^- (I - KH)^T + K R K^T`, symmetrized.
@@ -157,14 +160,7 @@ def gain_2(P_prior: Array, H: Array, R: Array) -> Gain2:
     IKH = np.eye(P_prior.shape[-1]) - K @ H
     # P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ
     P = symmetrize(IKH @ P_prior @ _t(IKH) + K @ R @ _t(K))
-    return Gain2(P=P, S_inv=S_inv, K=K)
-
-
-def innovation_stats(y: Array, x_prior: Array, H: Array, S_inv: Array) -> tuple[Array, Array]:
-    """Innovation ν = y − H x̂⁻ and NIS = νᵀ S⁻¹ ν, for a precomputed S⁻¹."""
-    # ν = y − H x̂⁻
-    nu = y - matvec(H, x_prior)
-    return nu, nis(nu, S_inv)
+    return GainTwoMeasurements(P=P, S_inv=S_inv, K=K)
 
 
 def correct_state(x_prior: Array, nu: Array, K: Array) -> Array:
@@ -206,8 +202,12 @@ def spd_inverse(S: Array) -> Array:
 def update(x_prior: Array, P_prior: Array, y: Array, H: Array, R: Array) -> Update:
     """Kalman update (Joseph form, symmetrized)."""
     g = gain(P_prior, H, R)
-    nu, nis = innovation_stats(y, x_prior, H, spd_inverse(g.S))
-    return Update(x=correct_state(x_prior, nu, g.K), P=g.P, innovation=nu, S=g.S, K=g.K, nis=nis)
+    # ν = y − H x̂⁻
+    nu = y - matvec(H, x_prior)
+    nis_value = nis(nu, spd_inverse(g.S))
+    return Update(
+        x=correct_state(x_prior, nu, g.K), P=g.P, innovation=nu, S=g.S, K=g.K, nis=nis_value
+    )
 
 
 class GatedUpdate(NamedTuple):
@@ -309,12 +309,21 @@ def innovation_matrix(Phi: Array, Gamma: Array, H: Array) -> Array:
     return G
 
 
-def innovation_step(x: Array, u: Array, y: Array, G: Array) -> tuple[Array, Array]:
-    """x̂⁻_{k+1} and ν_{k+1} from x̂_k, u_k, y_{k+1} with :func:`innovation_matrix` G."""
-    # [x̂⁻; ν] = G [x̂; u; y]
-    out = matvec(G, np.concatenate([x, u, y], axis=-1))
+class Innovation(NamedTuple):
+    """The filter's prior estimate and innovation of a step."""
+
+    x_prior: Array
+    """(..., n) x̂⁻_{k+1}."""
+    nu: Array
+    """(..., p) ν_{k+1} = y_{k+1} − H x̂⁻_{k+1}."""
+
+
+def innovation_step(x: Array, u: Array, y: Array, innov: Array) -> Innovation:
+    """x̂⁻_{k+1} and ν_{k+1} from x̂_k, u_k, y_{k+1} with the :func:`innovation_matrix`."""
+    # [x̂⁻; ν] = [Φ Γ 0; −HΦ −HΓ I] [x̂; u; y]
+    out = matvec(innov, np.concatenate([x, u, y], axis=-1))
     n = x.shape[-1]
-    return out[..., :n], out[..., n:]
+    return Innovation(out[..., :n], out[..., n:])
 
 
 def nis(nu: Array, S_inv: Array) -> Array:
@@ -424,27 +433,3 @@ def covariance_sequence(
     return CovarianceSequence(
         P_post=P_post, P_prior=P_prior, K=K, S=S, S_inv=S_inv, sigma_post=sigma
     )
-
-
-def make_filterpy(
-    x0: Array, P0: Array, Phi: Array, Gamma: Array, Qd: Array, H: Array, R: Array
-) -> KalmanFilter:
-    """A ``filterpy.kalman.KalmanFilter`` set up with the same model (reference oracle).
-
-    filterpy's update already uses the Joseph form; :func:`filterpy_step` adds the
-    symmetrization so both implementations agree to rounding.
-    """
-    n, m = Gamma.shape
-    kf = KalmanFilter(dim_x=n, dim_z=H.shape[0], dim_u=m)
-    kf.x = np.array(x0, dtype=float).reshape(n, 1)
-    kf.P = np.array(P0, dtype=float)
-    kf.F, kf.B, kf.Q, kf.H, kf.R = Phi.copy(), Gamma.copy(), Qd.copy(), H.copy(), R.copy()
-    return kf
-
-
-def filterpy_step(kf: KalmanFilter, u: Array, y: Array) -> None:
-    """One predict (with u) and update (with y) of a filterpy filter, P symmetrized."""
-    kf.predict(u=np.asarray(u, dtype=float).reshape(-1, 1))
-    kf.P = symmetrize(kf.P)
-    kf.update(np.asarray(y, dtype=float).reshape(-1, 1))
-    kf.P = symmetrize(kf.P)

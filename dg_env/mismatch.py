@@ -34,7 +34,6 @@ References
 accelerometer model "without acceleration".
 """
 
-# ruff: noqa: N806
 from __future__ import annotations
 
 import dataclasses

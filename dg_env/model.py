@@ -69,7 +69,7 @@ N_MEASUREMENTS = 2
 N_CONTROLS = 3
 
 
-class S(IntEnum):
+class StateIndex(IntEnum):
     """Index of each state in the state vector."""
 
     BETA = 0
@@ -83,7 +83,8 @@ class S(IntEnum):
     DA_R = 8
 
 
-STATE_NAMES: tuple[str, ...] = tuple(s.name.lower() for s in S)
+S = StateIndex  # transitional alias, removed once every caller says StateIndex
+STATE_NAMES: tuple[str, ...] = tuple(s.name.lower() for s in StateIndex)
 """State names in state order: ``beta, gamma, dv_n, omega_x_s, …``."""
 STATE_SYMBOLS: tuple[str, ...] = (
     "β",
@@ -143,6 +144,44 @@ def trihedron_rates(
         omega_zeta=(EARTH_RATE_RADPS + lambda_dot) * np.sin(lat),
         lambda_dot=lambda_dot + 0.0 * vn,
     )
+
+
+class Velocity(NamedTuple):
+    """North and east velocity [m/s] (each broadcast to the input shape)."""
+
+    north_mps: NDArray[np.float64]
+    east_mps: NDArray[np.float64]
+
+
+def velocity_components(speed_mps: ArrayLike, heading_rad: ArrayLike) -> Velocity:
+    """V_N = V cos ψ, V_E = V sin ψ: the vehicle's velocity in the navigation frame.
+
+    Examples
+    --------
+    >>> v = velocity_components(20.0, np.pi / 2)
+    >>> round(float(v.north_mps), 12), float(v.east_mps)
+    (0.0, 20.0)
+    """
+    speed = np.asarray(speed_mps, dtype=float)
+    heading = np.asarray(heading_rad, dtype=float)
+    # V_N = V cos ψ, V_E = V sin ψ
+    return Velocity(speed * np.cos(heading), speed * np.sin(heading))
+
+
+def heading_coupling_rate(omega_eta: Any, v_east_mps: Any, inv_radius: Any = None) -> Any:
+    """ω′ = ω_η + V_E / R, the rate that couples a constant X drift to the heading error.
+
+    Works on floats, arrays and exact fractions alike (``inv_radius`` defaults to 1/R).
+
+    Examples
+    --------
+    >>> heading_coupling_rate(1.0, 0.0)
+    1.0
+    """
+    if inv_radius is None:
+        inv_radius = 1.0 / EARTH_RADIUS_M
+    # ω′ = ω_η + V_E / R
+    return omega_eta + v_east_mps * inv_radius
 
 
 class ContinuousModel(NamedTuple):
@@ -335,11 +374,12 @@ def kinematics(scenario: Scenario, t_s: ArrayLike) -> Kinematics:
     """
     t = np.asarray(t_s, dtype=float)
     m = _motion(scenario, t)
+    v = velocity_components(m.speed_mps, m.heading_rad)
     return Kinematics(
         latitude_rad=m.latitude_rad,
         heading_rad=m.heading_rad,
-        v_north_mps=m.speed_mps * np.cos(m.heading_rad),
-        v_east_mps=m.speed_mps * np.sin(m.heading_rad),
+        v_north_mps=v.north_mps,
+        v_east_mps=v.east_mps,
     )
 
 

@@ -73,7 +73,14 @@ from numpy.typing import NDArray
 
 from dg_env.config import load_scenario
 from dg_env.discretize import model_sequence
-from dg_env.model import N_STATES, RANDOM_STATES, STATE_NAMES, S, continuous_model
+from dg_env.model import (
+    N_STATES,
+    RANDOM_STATES,
+    STATE_NAMES,
+    S,
+    continuous_model,
+    heading_coupling_rate,
+)
 from dg_env.params import Scenario
 from dg_env.truth import initial_law
 
@@ -185,8 +192,7 @@ def analytic_directions(A: Array, H: Array) -> ExactMatrix:
     inv_r = -q[S.BETA][S.DV_N]
     v_east = -h[1][S.GAMMA]
     g = h[0][S.BETA]
-    # ω' = ω_η + V_E / R
-    omega_p = omega_eta + v_east * inv_r
+    omega_p = heading_coupling_rate(omega_eta, v_east, inv_r)
     v1 = [Fraction(0)] * N_STATES
     # (γ, δV_N, ω_x^s) = (1/ω', V_E/ω', 1): a constant X drift balanced by a heading error
     v1[S.GAMMA], v1[S.DV_N], v1[S.OMEGA_X_S] = 1 / omega_p, v_east / omega_p, Fraction(1)

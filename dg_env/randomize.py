@@ -26,7 +26,6 @@ References
 ``../shared/paper/MODEL.md``, "Vector-matrix form"; :mod:`dg_env.discretize` (Van Loan).
 """
 
-# ruff: noqa: N806, N815
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -35,16 +34,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dg_env import kalman, truth
-from dg_env.discretize import noise_factor, van_loan
+from dg_env.discretize import measurement_sigma, noise_factor, van_loan
 from dg_env.model import (
     S,
     control_matrix,
     measurement_matrix,
     noise_matrix,
     system_matrix,
+    velocity_components,
 )
+from dg_env.observation import motion_columns
 from dg_env.params import Scenario
-from dg_env.spaces import VELOCITY_OBS_SCALE
 
 Array = NDArray[np.float64]
 N_VALUES = 5
@@ -72,9 +72,9 @@ class EpisodeModels(NamedTuple):
 
     values: Array
     """(n, 5) φ [rad], ψ [rad], V [m/s], drift scale, noise scale."""
-    truth_M: Array
+    truth_map: Array
     """(n, 11, 23) :func:`dg_env.truth.step_matrix` of the truth."""
-    filter_G: Array
+    innovation_map: Array
     """(n, 11, 14) :func:`dg_env.kalman.innovation_matrix` of the filter."""
     Phi: Array
     """(n, 9, 9)"""
@@ -90,14 +90,14 @@ class EpisodeModels(NamedTuple):
     """(n, 9) mean of the true initial state."""
     truth_std: Array
     """(n, 9) its standard deviation."""
-    context: NDArray[np.float32]
-    """(n, 5) observation entries 18–22: V_N, V_E (÷ 10 m/s), φ, sin ψ, cos ψ."""
+    motion: NDArray[np.float32]
+    """(n, 5) observation entries 18–22 (:func:`dg_env.observation.motion_columns`)."""
 
 
 EPISODE_MODEL_SHAPES: dict[str, tuple[int, ...]] = {
     "values": (N_VALUES,),
-    "truth_M": (11, 23),
-    "filter_G": (11, 14),
+    "truth_map": (11, 23),
+    "innovation_map": (11, 14),
     "Phi": (9, 9),
     "Qd": (9, 9),
     "H": (2, 9),
@@ -105,9 +105,9 @@ EPISODE_MODEL_SHAPES: dict[str, tuple[int, ...]] = {
     "P0": (9, 9),
     "truth_mean": (9,),
     "truth_std": (9,),
-    "context": (5,),
+    "motion": (5,),
 }
-"""Shape of each :class:`EpisodeModels` field per episode (``context`` is float32)."""
+"""Shape of each :class:`EpisodeModels` field per episode (``motion`` is float32)."""
 
 
 def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
@@ -115,7 +115,7 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
     from dg_env.truth import initial_law
 
     lat, psi, speed, drift, noise = (values[:, j] for j in range(N_VALUES))
-    v_north, v_east = speed * np.cos(psi), speed * np.sin(psi)
+    v_north, v_east = velocity_components(speed, psi)
     h = scenario.episode.dt_s
     sources = scenario.error_sources
     mu = [s.random_mu_per_s for s in sources]
@@ -133,8 +133,7 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
     knows = scenario.randomize.filter_knows_levels
     Qd_filter = Qd_truth if knows else d.Qd + Qd_acc
     H = measurement_matrix(v_east)
-    ins = scenario.instrument
-    r_nominal = np.array([ins.accel_noise_rms_mps2, scenario.gnss.velocity_noise_rms_mps])
+    r_nominal = measurement_sigma(scenario)
     r_truth = noise[:, None] * r_nominal
     r_filter = r_truth if knows else np.broadcast_to(r_nominal, r_truth.shape)
     n = len(values)
@@ -145,20 +144,10 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
     scale = np.ones((n, 9))
     scale[:, list(GYRO_STATES)] = drift[:, None]
     prior_std = np.sqrt(np.diag(law.P0)) * (scale if knows else np.ones_like(scale))
-    context = np.stack(
-        [
-            v_north * VELOCITY_OBS_SCALE,
-            v_east * VELOCITY_OBS_SCALE,
-            lat,
-            np.sin(psi),
-            np.cos(psi),
-        ],
-        axis=-1,
-    )
     return EpisodeModels(
         values=values,
-        truth_M=M,
-        filter_G=kalman.innovation_matrix(d.Phi, d.Gamma, H),
+        truth_map=M,
+        innovation_map=kalman.innovation_matrix(d.Phi, d.Gamma, H),
         Phi=d.Phi,
         Qd=Qd_filter,
         H=H,
@@ -166,5 +155,5 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
         P0=(prior_std * prior_std)[:, :, None] * np.eye(9),
         truth_mean=law.truth_mean * scale,
         truth_std=law.truth_std * scale,
-        context=context.astype(np.float32),
+        motion=motion_columns(v_north, v_east, lat, psi).astype(np.float32),
     )

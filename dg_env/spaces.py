@@ -35,8 +35,17 @@ OBS_STATE_SCALE = np.array([1 / ARCMIN, 1 / ARCMIN, 1.0] + [1 / DEG_PER_H] * 4 +
 """Multiply a state in SI by this to get observation units (arcmin, m/s, deg/h, mg)."""
 OBS_STATE_UNITS = ("arcmin", "arcmin", "m/s", "deg/h", "deg/h", "deg/h", "deg/h", "mg", "mg")
 OBS_ESTIMATE = slice(0, 9)
+"""Indices of the scaled filter estimate x̂."""
 OBS_LOG_SIGMA = slice(9, 18)
+"""Indices of log10 of the filter's σ, in the units of the estimate."""
+OBS_MOTION = slice(18, 23)
+"""Indices of the vehicle's motion: V_N, V_E (÷ 10 m/s), φ [rad], sin ψ, cos ψ."""
+OBS_GNSS = 23
+"""Index of the GNSS-available flag."""
+OBS_ELAPSED = 24
+"""Index of the elapsed fraction k/T of the episode."""
 OBS_CONTEXT = slice(18, 25)
+"""Indices of the context: the motion, the GNSS flag and the elapsed fraction."""
 OBS_DIM = 25
 VELOCITY_OBS_SCALE = 0.1
 """Velocities are observed in units of 10 m/s."""

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from dg_env.model import N_MEASUREMENTS, N_STATES, RANDOM_STATES, SYSTEMATIC_STATES, S
 from dg_env.params import Scenario
-from dg_env.rows import matvec
+from dg_env.row_products import matvec
 
 Array = NDArray[np.float64]
 NOISE_PER_STEP = N_STATES + N_MEASUREMENTS
@@ -128,12 +128,22 @@ def step_matrix(Phi: Array, Gamma: Array, L: Array, H: Array, R_sqrt: Array) -> 
     return M
 
 
-def propagate_and_measure(x: Array, u: Array, noise: Array, M: Array) -> tuple[Array, Array]:
+class Measured(NamedTuple):
+    """The truth after a step and its measurement."""
+
+    x: Array
+    """(N, 9) x_{k+1}."""
+    y: Array
+    """(N, 2) y_{k+1}."""
+
+
+def propagate_and_measure(x: Array, u: Array, noise: Array, step_map: Array) -> Measured:
     """x_{k+1} (N, 9) and y_{k+1} (N, 2) from x_k, u_k and the step's 11 standard normals.
 
-    ``M`` is :func:`step_matrix` of the step, shared or per row; :func:`dg_env.rows.matvec`
-    keeps each row's arithmetic independent of the batch, so N envs equal N single envs.
+    ``step_map`` is :func:`step_matrix` of the step, shared or per row;
+    :func:`dg_env.row_products.matvec` keeps each row's arithmetic independent of the batch,
+    so N envs equal N single envs.
     """
     # [x⁺; y] = M [x; u; z; e]
-    out = matvec(M, np.concatenate([x, u, noise], axis=-1))
-    return out[..., :N_STATES], out[..., N_STATES:]
+    out = matvec(step_map, np.concatenate([x, u, noise], axis=-1))
+    return Measured(out[..., :N_STATES], out[..., N_STATES:])

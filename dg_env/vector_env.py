@@ -11,10 +11,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from dg_env.batch_state import BatchState
+from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
+from dg_env.cost import diverged, reward_terms
 from dg_env.env import action_space, observation_space
 from dg_env.params import Scenario
-from dg_env.simulator import BatchState, observe, reset_batch, scenario_core
+from dg_env.simulator import observe, reset_batch
+from dg_env.spaces import ACTION_DIM
 from dg_env.transition import batch_info, check_action, transition
 
 
@@ -61,12 +65,12 @@ class DirectionalGyroVectorEnv(VectorEnv):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.scenario = load_scenario(scenario)
-        self._core = scenario_core(self.scenario)
-        self.horizon = self._core.n_steps
+        self._compiled = compile_scenario(self.scenario)
+        self.horizon = self._compiled.n_steps
         if max_episode_steps is not None:
-            if not 1 <= max_episode_steps <= self._core.n_steps:
+            if not 1 <= max_episode_steps <= self._compiled.n_steps:
                 raise ValueError(
-                    f"max_episode_steps must be in [1, {self._core.n_steps}] for scenario "
+                    f"max_episode_steps must be in [1, {self._compiled.n_steps}] for scenario "
                     f"{self.scenario.name!r}, got {max_episode_steps}"
                 )
             self.horizon = int(max_episode_steps)
@@ -93,9 +97,9 @@ class DirectionalGyroVectorEnv(VectorEnv):
             seeds = [int(seed) + i for i in range(self.num_envs)]
         if seed is not None or not self._rngs:
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        self._state = reset_batch(self._core, self._rngs, self._state)
+        self._state = reset_batch(self._compiled, self._rngs, self._state)
         self._clipped_total[:] = 0
-        return observe(self._core, self._state), batch_info(self._core, self._state, None)
+        return observe(self._compiled, self._state), batch_info(self._compiled, self._state)
 
     def step(
         self, actions: Any
@@ -104,13 +108,16 @@ class DirectionalGyroVectorEnv(VectorEnv):
     ]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        tr = transition(self._core, self._state, check_action(actions, self.num_envs))
-        truncated = tr.truncated | ((self._state.k >= self.horizon) & ~tr.terminated)
+        c, state = self._compiled, self._state
+        tr = transition(c, state, check_action(actions, (self.num_envs, ACTION_DIM)))
+        terms = reward_terms(c.cost, state.x, tr.action)
+        terminated = diverged(c.divergence_limit, state.x)
+        truncated = (state.k >= self.horizon) & ~terminated
         self._clipped_total += tr.n_clipped
-        info = batch_info(self._core, self._state, tr)
+        info = batch_info(c, state, tr, terms)
         info["n_clipped_total"] = self._clipped_total.copy()
         obs = tr.obs
-        done = tr.terminated | truncated
+        done = terminated | truncated
         if done.any():
             # the step's arrays are fresh and are replaced below, never written into, so the
             # final observation and info can keep them as they are
@@ -118,15 +125,15 @@ class DirectionalGyroVectorEnv(VectorEnv):
             info["_final_info"] = done
             info["final_obs"] = obs
             info["_final_obs"] = done
-            reset_batch(self._core, self._rngs, self._state, which=done)
+            reset_batch(self._compiled, self._rngs, self._state, which=done)
             self._clipped_total[done] = 0
             rows = np.flatnonzero(done)
             obs = obs.copy()
-            obs[rows] = observe(self._core, self._state, rows)
-            fresh = batch_info(self._core, self._state, None)
+            obs[rows] = observe(self._compiled, self._state, rows)
+            fresh = batch_info(self._compiled, self._state)
             for key, value in fresh.items():
                 info[key] = np.where(_column(done, value), value, info[key])
-        return obs, tr.reward, tr.terminated, truncated, info
+        return obs, terms.reward, terminated, truncated, info
 
     def close_extras(self, **kwargs: Any) -> None:
         self._state = None

@@ -10,7 +10,7 @@ import pytest
 
 from dg_env.config import load_scenario
 from dg_env.params import Scenario
-from dg_env.simulator import ScenarioCore, scenario_core
+from dg_env.compiled import CompiledScenario, compile_scenario
 
 
 @pytest.fixture(scope="session")
@@ -19,13 +19,13 @@ def paper() -> Scenario:
 
 
 @pytest.fixture(scope="session")
-def paper_core(paper: Scenario) -> ScenarioCore:
-    return scenario_core(paper)
+def paper_core(paper: Scenario) -> CompiledScenario:
+    return compile_scenario(paper)
 
 
 @pytest.fixture(scope="session")
-def nominal_core() -> ScenarioCore:
-    return scenario_core(load_scenario("nominal"))
+def nominal_core() -> CompiledScenario:
+    return compile_scenario(load_scenario("nominal"))
 
 
 @pytest.fixture

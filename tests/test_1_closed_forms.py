@@ -17,7 +17,7 @@ import scipy.integrate
 import scipy.linalg
 from conftest import prior_scale, scaled_cov
 
-from dg_env import kalman, rows
+from dg_env import kalman, row_products
 from dg_env.discretize import model_sequence, van_loan
 from dg_env.model import (
     EARTH_RADIUS_M,
@@ -29,7 +29,7 @@ from dg_env.model import (
     trihedron_rates,
 )
 from dg_env.params import DEG, Scenario
-from dg_env.simulator import ScenarioCore, closed_loop_matrix
+from dg_env.compiled import CompiledScenario, closed_loop_matrix
 
 # ---------------------------------------------------------------- scalar Riccati fixed point
 
@@ -240,9 +240,9 @@ def test_trihedron_rates_at_rest_on_equator_and_pole() -> None:
 # ---------------------------------------------------------------- the step's linear algebra
 
 
-def test_closed_loop_matrix_is_truth_then_filter(paper_core: ScenarioCore) -> None:
+def test_closed_loop_matrix_is_truth_then_filter(paper_core: CompiledScenario) -> None:
     # [x⁺; y; x̂⁻; ν] = C [x; u; z; e; x̂] equals the truth's product, then the filter's on its y
-    M, G = paper_core.truth_M[0], paper_core.filter_G[0]
+    M, G = paper_core.truth_map[0], paper_core.innovation_map[0]
     C = closed_loop_matrix(M, G)
     rng = np.random.default_rng(7)
     scale = np.sqrt(np.diag(paper_core.law.P0))
@@ -259,23 +259,23 @@ def test_closed_loop_matrix_is_truth_then_filter(paper_core: ScenarioCore) -> No
 
 
 @pytest.mark.parametrize("which", ["closed_loop", "filter"])
-def test_block_matvec_rows_do_not_depend_on_the_batch(paper_core: ScenarioCore, which: str) -> None:
+def test_block_matvec_rows_do_not_depend_on_the_batch(paper_core: CompiledScenario, which: str) -> None:
     # a row's product has the same bits at any place in any batch, among any neighbours
     assert paper_core.closed_loop_T is not None
-    M_T = paper_core.closed_loop_T if which == "closed_loop" else paper_core.filter_G[0].T.copy()
+    M_T = paper_core.closed_loop_T if which == "closed_loop" else paper_core.innovation_map[0].T.copy()
     rng = np.random.default_rng(11)
     n, p = 4096, M_T.shape[0]
     v = rng.standard_normal((n, p)) * rng.uniform(1e-6, 1e3, (n, 1))
-    full = rows.block_matvec(v, M_T)
+    full = row_products.block_matvec(v, M_T)
     for _ in range(100):
         i, m = rng.integers(n), int(rng.integers(1, 80))
         pos = int(rng.integers(m))
-        batch = rng.standard_normal((rows.padded_rows(m), p)) * 1e5
+        batch = rng.standard_normal((row_products.padded_rows(m), p)) * 1e5
         batch[m:] = 0.0
         batch[pos] = v[i]
-        np.testing.assert_array_equal(rows.block_matvec(batch, M_T)[pos], full[i])
+        np.testing.assert_array_equal(row_products.block_matvec(batch, M_T)[pos], full[i])
     with pytest.raises(ValueError, match="multiple of 16 rows"):
-        rows.block_matvec(v[:17], M_T)
+        row_products.block_matvec(v[:17], M_T)
 
 
 def test_nis_and_correction_written_out_equal_their_definitions() -> None:

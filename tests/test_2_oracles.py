@@ -11,11 +11,12 @@ import pytest
 from conftest import prior_scale, scaled_cov, seeded_rngs
 from filterpy.common import van_loan_discretization
 
-from dg_env import kalman
+from dg_env import filterpy_reference, kalman
 from dg_env.discretize import model_sequence, van_loan
 from dg_env.model import continuous_model
 from dg_env.params import Scenario
-from dg_env.simulator import ScenarioCore, reset_batch, scenario_core, step_batch
+from dg_env.compiled import CompiledScenario, compile_scenario
+from dg_env.simulator import reset_batch, step_batch
 
 RTOL = 1e-10
 
@@ -64,7 +65,7 @@ def test_van_loan_random_systems_match_filterpy() -> None:
 # ------------------------------------------------------------------- Kalman filter
 
 
-def _closed_loop_data(core: ScenarioCore, seed: int, n_steps: int) -> tuple[np.ndarray, ...]:
+def _closed_loop_data(core: CompiledScenario, seed: int, n_steps: int) -> tuple[np.ndarray, ...]:
     """One seeded run of the simulator under a feedback law: x̂, u, y per step."""
     state = reset_batch(core, seeded_rngs(seed, 1))
     gains = np.array([-0.2, -0.2, -0.1])
@@ -80,20 +81,20 @@ def _closed_loop_data(core: ScenarioCore, seed: int, n_steps: int) -> tuple[np.n
 
 @pytest.mark.parametrize("which", ["paper", "turn"])
 def test_kalman_matches_filterpy(
-    which: str, paper_core: ScenarioCore, turn_scenario: Scenario
+    which: str, paper_core: CompiledScenario, turn_scenario: Scenario
 ) -> None:
-    core = paper_core if which == "paper" else scenario_core(turn_scenario)
+    core = paper_core if which == "paper" else compile_scenario(turn_scenario)
     m = core.model
     D = np.sqrt(np.diag(core.law.P0))
     n_steps = 120
     x_hat_sim, us, ys = _closed_loop_data(core, seed=7, n_steps=n_steps)
-    kf = kalman.make_filterpy(
+    kf = filterpy_reference.make_filterpy(
         core.law.x0_filter, core.law.P0, m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
     )
     x, P = core.law.x0_filter.copy(), core.law.P0.copy()
     for k in range(n_steps):
         kf.F, kf.B, kf.Q, kf.H = m.Phi[k], m.Gamma[k], m.Qd[k], m.H[k]
-        kalman.filterpy_step(kf, us[k], ys[k])
+        filterpy_reference.filterpy_step(kf, us[k], ys[k])
         pred = kalman.predict(x, P, us[k], m.Phi[k], m.Gamma[k], m.Qd[k])
         upd = kalman.update(pred.x, pred.P, ys[k], m.H[k], m.R)
         x, P = upd.x, upd.P
@@ -110,7 +111,7 @@ def test_kalman_matches_filterpy(
         np.testing.assert_allclose(upd.S, kf.S, rtol=RTOL)
 
 
-def test_batch_of_filters_equals_single_filters(paper_core: ScenarioCore) -> None:
+def test_batch_of_filters_equals_single_filters(paper_core: CompiledScenario) -> None:
     # N filters in one batch == N filters run alone, bit for bit (dg_env.rows: row-wise
     # arithmetic independent of the batch); N spans two blocks of rows.py's BLAS product
     N, n_steps = 20, 40
@@ -129,7 +130,7 @@ def test_batch_of_filters_equals_single_filters(paper_core: ScenarioCore) -> Non
             np.testing.assert_array_equal(res.nis[i], res_i.nis[0])
 
 
-def test_batched_predict_update_equals_single(paper_core: ScenarioCore) -> None:
+def test_batched_predict_update_equals_single(paper_core: CompiledScenario) -> None:
     # kalman.predict/update on (N, 9) states with per-row covariances == one row at a time
     m = paper_core.model
     rng = np.random.default_rng(5)

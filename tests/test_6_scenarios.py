@@ -23,11 +23,12 @@ from scipy import integrate, stats
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import dg_env
-from dg_env import ENV_ID
+from dg_env import ENV_ID, filterpy_reference
 from dg_env.config import ScenarioError, load_scenario
 from dg_env.model import EARTH_RADIUS_M, kinematics, vehicle_acceleration
 from dg_env.params import DEG, Scenario
-from dg_env.simulator import ScenarioCore, reset_batch, scenario_core, step_batch
+from dg_env.compiled import CompiledScenario, compile_scenario
+from dg_env.simulator import reset_batch, step_batch
 
 WriteYaml = Callable[..., Path]
 NEW_SCENARIOS = (
@@ -119,10 +120,10 @@ def test_outage_steps_equal_filterpy_with_y1_only() -> None:
     # taken at each step (y1 only in the outage), must give our estimates and covariances
     from dg_env import kalman
 
-    core = scenario_core(load_scenario("urban"))
+    core = compile_scenario(load_scenario("urban"))
     m = core.model
     state = reset_batch(core, seeded_rngs(66, 1))
-    kf = kalman.make_filterpy(
+    kf = filterpy_reference.make_filterpy(
         core.law.x0_filter, core.law.P0, m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
     )
     rng = np.random.default_rng(5)
@@ -182,7 +183,7 @@ def _nees(e: np.ndarray, P: np.ndarray, D: np.ndarray) -> np.ndarray:
 
 
 def _monte_carlo(
-    core: ScenarioCore, seed: int, steps: tuple[int, ...], n_runs: int = N_RUNS
+    core: CompiledScenario, seed: int, steps: tuple[int, ...], n_runs: int = N_RUNS
 ) -> dict[str, dict[int, np.ndarray]]:
     """NEES (against the filter's P) and NIS at ``steps``, closed loop with the paper's gains."""
     state = reset_batch(core, seeded_rngs(seed, n_runs))
@@ -215,7 +216,7 @@ def test_urban_filter_is_consistent(write_yaml: WriteYaml, quantity: str) -> Non
     # truth and filter share the time-varying model and the prior: NEES ~ χ²(9) and NIS ~
     # χ²(measurements taken: 2, or 1 in the outage) at every step; false-alarm rate 1 %
     # (Bonferroni over the 7 steps)
-    core = scenario_core(_exact(write_yaml, "urban"))
+    core = compile_scenario(_exact(write_yaml, "urban"))
     assert core.nis_dof[175 - 1] == 1 and core.nis_dof[195 - 1] == 2
     mc = _monte_carlo(core, 6006, URBAN_STEPS)
     for k in URBAN_STEPS:
@@ -229,7 +230,7 @@ MISMATCH_STEPS = (50, 100, 200)
 MISMATCH_RUNS = 100
 
 
-def _mismatch_figures(core: ScenarioCore) -> dict[str, list[float]]:
+def _mismatch_figures(core: CompiledScenario) -> dict[str, list[float]]:
     """Mean NEES (against the filter's P) and NIS at MISMATCH_STEPS, the paper's gains."""
     mc = _monte_carlo(core, 7007, MISMATCH_STEPS, MISMATCH_RUNS)
     return {q: [float(mc[q][k].mean()) for k in MISMATCH_STEPS] for q in ("nees", "nis")}
@@ -241,7 +242,7 @@ def test_no_mismatch_means_the_same_model_object() -> None:
     for name in ("paper", "urban", "highway"):
         sc = load_scenario(name)
         tm = truth_model(sc)
-        assert tm.model is scenario_core(sc).model and tm.offset is None
+        assert tm.model is compile_scenario(sc).model and tm.offset is None
     assert not load_scenario("mismatch").filter_is_exact
 
 
@@ -261,8 +262,8 @@ def test_mismatch_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
     for label, body in cases.items():
         text = "extends: highway\n" + (f"mismatch:\n{body}" if body else "")
         sc = load_scenario(write_yaml(text, "mm.yaml"))
-        figures[label] = _mismatch_figures(scenario_core(sc))
-    figures["bundled mismatch"] = _mismatch_figures(scenario_core(load_scenario("mismatch")))
+        figures[label] = _mismatch_figures(compile_scenario(sc))
+    figures["bundled mismatch"] = _mismatch_figures(compile_scenario(load_scenario("mismatch")))
     print(f"\nmean NEES at steps {MISMATCH_STEPS} (χ²(9) band [{lo:.2f}, {hi:.2f}]):")
     for label, f in figures.items():
         print(f"  {label:>22s}: NEES {np.round(f['nees'], 2)}  NIS {np.round(f['nis'], 2)}")
@@ -283,19 +284,19 @@ def test_mismatch_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
 def test_urban_turns_bring_sigma_gamma_below_the_straight_paper_run() -> None:
     # On a straight run γ is set by the prior along (γ, δV_N, ω_x^s) ∝ (1/ω', V_E/ω', 1)
     # (MODEL.md, notes); the turns change V_E and so that direction: σ_γ falls below it.
-    urban = scenario_core(load_scenario("urban"))
-    paper = scenario_core(load_scenario("paper"))
+    urban = compile_scenario(load_scenario("urban"))
+    paper = compile_scenario(load_scenario("paper"))
     last_turn_end = int(sum(leg.duration_s for leg in urban.scenario.trajectory.legs))
     after = slice(last_turn_end, urban.n_steps + 1)
-    ratio = urban.sigma_info[after, 1] / paper.sigma_info[after, 1]
+    ratio = urban.sigma_arcmin[after, 1] / paper.sigma_arcmin[after, 1]
     print(
-        f"σ_γ at t = {last_turn_end}..300 s: urban {urban.sigma_info[after, 1].max():.2f} "
-        f"arcmin, paper {paper.sigma_info[after, 1].min():.2f} arcmin; largest ratio "
+        f"σ_γ at t = {last_turn_end}..300 s: urban {urban.sigma_arcmin[after, 1].max():.2f} "
+        f"arcmin, paper {paper.sigma_arcmin[after, 1].min():.2f} arcmin; largest ratio "
         f"{ratio.max():.3f}"
     )
     assert np.all(ratio < 1.0)
     # and before the first turn (slower: 12 vs 20 m/s) urban is not better: the gain is the turns'
-    assert urban.sigma_info[40, 1] > paper.sigma_info[40, 1]
+    assert urban.sigma_arcmin[40, 1] > paper.sigma_arcmin[40, 1]
 
 
 # ------------------------------------------------------------------ loader errors

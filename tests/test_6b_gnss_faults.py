@@ -1,7 +1,7 @@
 """GNSS faults and the innovation gate (issue #6, deliverable 2): exact, statistical, API.
 
 - A gate that never rejects (probability 1, threshold inf) runs the per-env covariance path;
-  it equals the shared fast path (``scenario_core``'s recursion) to 1e-10, outage included.
+  it equals the shared fast path (``compile_scenario``'s recursion) to 1e-10, outage included.
 - Faults draw their normals from a child generator: the truth's states and y1 are
   bit-identical to the same scenario without faults (the other scenarios' streams unchanged).
 - With outliers and a 99.9 % gate, every spike is rejected and the clean updates are rejected
@@ -24,7 +24,8 @@ from scipy import stats
 from dg_env import ENV_ID
 from dg_env.config import ScenarioError, load_scenario
 from dg_env.params import Scenario
-from dg_env.simulator import ScenarioCore, reset_batch, scenario_core, step_batch
+from dg_env.compiled import CompiledScenario, compile_scenario
+from dg_env.simulator import reset_batch, step_batch
 
 WriteYaml = Callable[..., Path]
 GAINS = np.array([-0.2, -0.2, -0.1])
@@ -56,9 +57,9 @@ def _band(dof: float, n: int, alpha: float) -> tuple[float, float]:
 def test_gate_that_never_rejects_equals_the_shared_path(write_yaml: WriteYaml) -> None:
     # urban has turns, a stop and a GNSS outage (updates with y1 only): the per-env P path
     # (kalman.gated_update) against the shared recursion (kalman.covariance_sequence)
-    shared = scenario_core(_scenario(write_yaml, "urban", "", "shared"))
+    shared = compile_scenario(_scenario(write_yaml, "urban", "", "shared"))
     gated_sc = _scenario(write_yaml, "urban", "filter:\n  gate_probability: 1.0\n", "gated")
-    gated = scenario_core(gated_sc)
+    gated = compile_scenario(gated_sc)
     assert shared.gate is None and gated.gate is not None and np.all(np.isinf(gated.gate))
     n = 16
     a = reset_batch(shared, seeded_rngs(61, n))
@@ -81,8 +82,8 @@ def test_gate_that_never_rejects_equals_the_shared_path(write_yaml: WriteYaml) -
 def test_fault_normals_leave_the_other_streams_unchanged(write_yaml: WriteYaml) -> None:
     # zero correction: the truth's states do not depend on y, so with the faults' normals from
     # a spawned child generator they are bit-identical to the same scenario without faults
-    plain = scenario_core(load_scenario("highway"))
-    faulty = scenario_core(load_scenario("gnss-faults"))
+    plain = compile_scenario(load_scenario("highway"))
+    faulty = compile_scenario(load_scenario("gnss-faults"))
     assert faulty.faults is not None and plain.faults is None
     a = reset_batch(plain, seeded_rngs(62, 8))
     b = reset_batch(faulty, seeded_rngs(62, 8))
@@ -100,7 +101,7 @@ N_RUNS = 200
 
 
 def _run(
-    core: ScenarioCore, seed: int, steps: tuple[int, ...], n_runs: int = N_RUNS
+    core: CompiledScenario, seed: int, steps: tuple[int, ...], n_runs: int = N_RUNS
 ) -> dict[str, object]:
     """Closed loop with the paper's gains; NEES (against each env's P) and NIS at ``steps``,
     and the counts of outliers, rejections and false alarms over the whole run."""
@@ -154,7 +155,7 @@ def test_gate_rejects_injected_outliers(write_yaml: WriteYaml) -> None:
         f"gnss:\n  outlier_probability: {p}\n  outlier_mps: 3.0\nfilter:\n"
         "  gate_probability: 0.999\n"
     )
-    core = scenario_core(_scenario(write_yaml, "highway", body, "outliers"))
+    core = compile_scenario(_scenario(write_yaml, "highway", body, "outliers"))
     r = _run(core, 63, STEPS)
     c = r["counts"]
     assert isinstance(c, dict)
@@ -190,7 +191,7 @@ def test_gated_filter_without_faults_is_consistent(write_yaml: WriteYaml) -> Non
     # 1 − 0.999³⁰⁰ = 0.259 exactly (binomial band, 1 %). After a rejection the next NIS are
     # not independent of it (the discarded error stays), so later rejections are not counted
     body = "filter:\n  gate_probability: 0.999\n"
-    core = scenario_core(_scenario(write_yaml, "highway", body, "gated-clean"))
+    core = compile_scenario(_scenario(write_yaml, "highway", body, "gated-clean"))
     assert core.faults is None and core.gate is not None
     n_runs = 1000
     r = _run(core, 65, STEPS, n_runs)
@@ -216,7 +217,7 @@ def test_gate_max_consecutive_ends_the_lock_out(write_yaml: WriteYaml) -> None:
         "gnss:\n  outlier_probability: 0.05\n  outlier_mps: 3.0\nfilter:\n"
         "  gate_probability: 0.999\n  gate_max_consecutive: 5\n"
     )
-    core = scenario_core(_scenario(write_yaml, "highway", body, "outliers-max5"))
+    core = compile_scenario(_scenario(write_yaml, "highway", body, "outliers-max5"))
     r = _run(core, 63, STEPS)
     c = r["counts"]
     assert isinstance(c, dict)
@@ -229,7 +230,7 @@ def test_without_the_gate_outliers_break_the_filter(write_yaml: WriteYaml) -> No
     # the same spikes with the fixed gains of the shared path: measured, the NEES leaves its
     # band by far (this is what the gate is for)
     body = "gnss:\n  outlier_probability: 0.05\n  outlier_mps: 3.0\n"
-    core = scenario_core(_scenario(write_yaml, "highway", body, "outliers-ungated"))
+    core = compile_scenario(_scenario(write_yaml, "highway", body, "outliers-ungated"))
     assert core.gate is None
     r = _run(core, 63, STEPS)
     print({k: round(v, 1) for k, v in r["nees"].items()})  # type: ignore[attr-defined]
@@ -242,7 +243,7 @@ def test_gnss_faults_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
     # the 0.05 m/s, τ = 30 s Gauss-Markov error, which the filter takes for white noise.
     # Measured (seed 64, 200 runs): NEES ≈ 17-24 against χ²(9)'s 9, clean NIS ≈ 1.8-2.4, and
     # the gate rejects about 0.2 % of the clean updates instead of 0.1 %
-    core = scenario_core(_scenario(write_yaml, "gnss-faults", "", "faults-exact"))
+    core = compile_scenario(_scenario(write_yaml, "gnss-faults", "", "faults-exact"))
     r = _run(core, 64, STEPS)
     c = r["counts"]
     assert isinstance(c, dict)

@@ -26,7 +26,8 @@ from dg_env.config import ScenarioError, load_scenario
 from dg_env.discretize import model_sequence
 from dg_env.params import DEG, Scenario, Vehicle
 from dg_env.randomize import draw_values, episode_models
-from dg_env.simulator import reset_batch, scenario_core, step_batch
+from dg_env.compiled import compile_scenario
+from dg_env.simulator import reset_batch, step_batch
 from dg_env.truth import initial_law
 
 WriteYaml = Callable[..., Path]
@@ -74,11 +75,11 @@ def test_episode_matrices_equal_the_exact_model_of_their_values() -> None:
         np.testing.assert_allclose(em.H[j], m.H[0], rtol=1e-14)
         np.testing.assert_allclose(em.R[j], m.R, rtol=1e-14)
         np.testing.assert_allclose(em.P0[j], initial_law(fixed).P0, rtol=1e-14)
-        core = scenario_core(fixed)
-        np.testing.assert_allclose(em.filter_G[j], core.filter_G[0], rtol=1e-12, atol=1e-15)
+        core = compile_scenario(fixed)
+        np.testing.assert_allclose(em.innovation_map[j], core.innovation_map[0], rtol=1e-12, atol=1e-15)
         # the truth's step matrix, noise factor included (L Lᵀ: L is unique up to rotation;
         # its eigen-decomposition rounds at ~1e-11 of the largest scaled entry)
-        L = em.truth_M[j][:9, 12:21]
+        L = em.truth_map[j][:9, 12:21]
         np.testing.assert_allclose(
             (L @ L.T) / np.outer(D, D), m.Qd[0] / np.outer(D, D), rtol=0, atol=1e-12
         )
@@ -153,7 +154,7 @@ def _band(dof: int, alpha: float) -> tuple[float, float]:
 def test_randomized_filter_is_consistent() -> None:
     # every systematic state from the prior and the filter knows the drawn values: NEES ~
     # χ²(9), NIS ~ χ²(2) at every step; 1 % family-wise over 2 quantities × 4 steps
-    core = scenario_core(load_scenario("randomized"))
+    core = compile_scenario(load_scenario("randomized"))
     r = _consistency(core, 72)
     print(r)
     for q, dof in (("nees", 9), ("nis", 2)):
@@ -170,7 +171,7 @@ def test_filter_that_does_not_know_the_levels_is_inconsistent(write_yaml: WriteY
         write_yaml("extends: randomized\nrandomize:\n  filter_knows_levels: false\n")
     )
     assert not sc.filter_is_exact
-    r = _consistency(scenario_core(sc), 72)
+    r = _consistency(compile_scenario(sc), 72)
     print("filter on nominal levels:", r)
     hi = _band(9, 0.01)[1]
     assert max(r["nees"][k] for k in STEPS[1:]) > hi
@@ -223,7 +224,7 @@ def test_gain_2_equals_the_general_gain() -> None:
     em = episode_models(sc, values)
     P = kalman.predict_covariance(em.P0, em.Phi, em.Qd)
     for _ in range(20):
-        fast = kalman.gain_2(P, em.H, em.R)
+        fast = kalman.gain_two_measurements(P, em.H, em.R)
         ref = kalman.gain(P, em.H, em.R)
         D = np.sqrt(np.einsum("nii->ni", em.P0))
         scale = D[:, :, None] * D[:, None, :]

@@ -19,21 +19,21 @@ import scipy.linalg
 import scipy.optimize
 
 from agents import AGENT_NAMES, FixedGainAgent, LQGAgent, ZeroAgent, make_agent
-from agents.base import OBS_ELAPSED
 from agents.lqg import (
     action_input_matrix,
-    cost_matrices,
     expected_lqg_cost,
     lqg_solution,
     riccati_recursion,
 )
+from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
+from dg_env.cost import cost_matrices, reward_terms
 from dg_env.discretize import model_sequence
 from dg_env.evaluation import Rollout, episode_metrics, paired_difference, rollout
 from dg_env.model import S
 from dg_env.params import ARCMIN, DEG_PER_H
-from dg_env.simulator import observe, reset_batch, reward_terms, scenario_core, step_batch
-from dg_env.spaces import OBS_DIM, OBS_STATE_SCALE, control_limits_vector
+from dg_env.simulator import observe, reset_batch, step_batch
+from dg_env.spaces import OBS_DIM, OBS_ELAPSED, OBS_STATE_SCALE, control_limits_vector
 
 NOMINAL = load_scenario("nominal")
 
@@ -119,7 +119,7 @@ def test_bellman_identity_holds_for_the_9_state_recursion() -> None:
     cost = cost_matrices(NOMINAL.reward)
     B = action_input_matrix(m.Gamma, NOMINAL.limits)
     sol = lqg_solution(NOMINAL)
-    std = scenario_core(NOMINAL).law.truth_std
+    std = compile_scenario(NOMINAL).law.truth_std
     rng = np.random.default_rng(20240604)
     for k in (0, 150, NOMINAL.n_steps - 1):
         x = std * rng.standard_normal(9)
@@ -150,7 +150,7 @@ def test_value_is_the_expected_cost_of_the_full_information_law() -> None:
     cost = cost_matrices(NOMINAL.reward)
     B = action_input_matrix(m.Gamma, NOMINAL.limits)
     sol = lqg_solution(NOMINAL)
-    x0 = scenario_core(NOMINAL).law.truth_std * np.random.default_rng(7).standard_normal(9)
+    x0 = compile_scenario(NOMINAL).law.truth_std * np.random.default_rng(7).standard_normal(9)
     mean, cov = x0.copy(), np.zeros((9, 9))
     expected = 0.0
     for k in range(NOMINAL.n_steps):
@@ -199,7 +199,7 @@ def test_lqg_expected_cost_matches_the_simulator() -> None:
     1000 seeded episodes; |mean − E J| < 3 SE, a two-sided false-alarm rate of 0.27 % over
     fresh seeds (the return is a sum of 300 terms; its mean is close to normal at N = 1000).
     """
-    core = scenario_core(NOMINAL)
+    core = compile_scenario(NOMINAL)
     sol = lqg_solution(NOMINAL)
     m = core.model
     cost = cost_matrices(NOMINAL.reward)
@@ -212,7 +212,7 @@ def test_lqg_expected_cost_matches_the_simulator() -> None:
         # a_k = −K_k x̂_k, here without clipping (as in the formula)
         a = -state.x_hat @ sol.K[k].T
         state, _ = step_batch(core, state, a * u_max)
-        J -= reward_terms(core, state.x, a).reward
+        J -= reward_terms(core.cost, state.x, a).reward
     law = core.law
     EJ = expected_lqg_cost(
         sol, B, cost.Q, cost.R, law.truth_mean, np.diag(law.truth_std**2), core.cov.P_post
@@ -252,7 +252,7 @@ def test_closed_loop_ordering_lqg_fixed_gain_zero(nominal_rollouts: dict[str, Ro
 
 def _observations(n: int) -> np.ndarray:
     """Real observations of ``nominal`` a few steps into n seeded episodes."""
-    core = scenario_core(NOMINAL)
+    core = compile_scenario(NOMINAL)
     state = reset_batch(core, [np.random.default_rng(100 + i) for i in range(n)])
     for _ in range(5):
         state, _ = step_batch(core, state, np.zeros((n, 3)))
@@ -276,7 +276,7 @@ def test_zero_agent_and_lqg_first_action() -> None:
     obs = _observations(3)
     np.testing.assert_array_equal(ZeroAgent().predict(obs)[0], np.zeros((3, 3), np.float32))
     # at reset the filter estimate is x̂0 = 0, so the LQG action is zero
-    core = scenario_core(NOMINAL)
+    core = compile_scenario(NOMINAL)
     state = reset_batch(core, [np.random.default_rng(1)])
     np.testing.assert_array_equal(LQGAgent(NOMINAL).predict(observe(core, state))[0], 0.0)
 

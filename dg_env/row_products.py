@@ -27,6 +27,8 @@ stacked as V (N_pad, p) and the product is V Mᵀ, computed block by block.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -60,3 +62,12 @@ def block_matvec(v: Array, M_T: Array) -> Array:
         raise ValueError(f"v must have a multiple of {ROW_BLOCK} rows, got {n_pad}")
     # one fixed-shape dgemm per block of ROW_BLOCK rows: V Mᵀ
     return np.matmul(v.reshape(-1, ROW_BLOCK, p), M_T).reshape(n_pad, M_T.shape[1])
+
+
+def take_rows(a: NDArray[Any], index: int | NDArray[np.int64]) -> NDArray[Any]:
+    """``a[index]`` for one step (an int) or one index per env (an (N,) array).
+
+    ``ndarray.take`` gathers rows about 3× faster than fancy indexing (the method, not
+    ``np.take``: one Python call less, which a batch of one notices).
+    """
+    return a[index] if isinstance(index, int) else a.take(index, axis=0)

@@ -1,0 +1,96 @@
+"""The filter's update of a step, x̂ = x̂⁻ + K ν, on each of its covariance paths.
+
+One function per path, chosen once per scenario by :func:`dg_env.compiled.compile_scenario`:
+
+- :func:`shared`: the covariance recursion does not depend on the data, so it is computed once
+  per scenario (:func:`dg_env.kalman.covariance_sequence`) and every env at step k uses its
+  K_k and S_k⁻¹; envs out of step gather only those.
+- :func:`per_env`: a randomized scenario, where each env has its own matrices and steps its
+  own P online (:func:`dg_env.kalman.predict_covariance`, then the Joseph update of
+  :func:`dg_env.kalman.gain_two_measurements`, or of :func:`dg_env.kalman.gated_update` with
+  an infinite threshold where a GNSS outage leaves y2 out).
+- :func:`gated`: an innovation gate (``filter.gate_probability``): a rejected update makes P
+  depend on the data, so each env carries its own P and steps it with
+  :func:`dg_env.kalman.gated_update` (Joseph form).
+
+Each writes the new per-env covariance (and the gate's counters) into ``state`` in place.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dg_env import kalman
+from dg_env.batch_state import BatchState
+from dg_env.row_products import take_rows
+
+if TYPE_CHECKING:
+    from dg_env.compiled import CompiledScenario
+
+Array = NDArray[np.float64]
+
+
+class FilterUpdate(NamedTuple):
+    """The posterior estimate of N envs and the step's NIS."""
+
+    x: Array
+    """(N, 9) x̂_{k+1}."""
+    nis: Array
+    """(N,) νᵀ S⁻¹ ν."""
+    rejected: NDArray[np.bool_] | None = None
+    """(N,) True where the gate rejected the update (the gated path), else None."""
+
+
+def shared(
+    c: CompiledScenario, state: BatchState, x_prior: Array, nu: Array, k: int | NDArray[np.int64]
+) -> FilterUpdate:
+    """x̂ = x̂⁻ + K_k ν with the scenario's shared gains: only the gain differs between steps."""
+    x_post = kalman.correct_state_rows(x_prior, nu, take_rows(c.gain_rows, k))
+    return FilterUpdate(x_post, kalman.nis_packed(nu, take_rows(c.nis_weights, k)))
+
+
+def per_env(
+    c: CompiledScenario, state: BatchState, x_prior: Array, nu: Array, k: int | NDArray[np.int64]
+) -> FilterUpdate:
+    """Each env's own matrices and P (a randomized scenario; it forbids a gate)."""
+    em, P = state.episode, state.P
+    assert em is not None and P is not None
+    # P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
+    P_prior = kalman.predict_covariance(P, em.Phi, em.Qd)
+    if c.nu_mask is None:
+        g = kalman.gain_two_measurements(P_prior, em.H, em.R)
+        P[:] = g.P
+        return FilterUpdate(kalman.correct_state(x_prior, nu, g.K), kalman.nis(nu, g.S_inv))
+    # a GNSS outage: the update with the measurements taken (a gate that never rejects)
+    taken = np.broadcast_to(c.nu_mask[k], nu.shape)
+    never = np.full(len(nu), np.inf)
+    gu = kalman.gated_update(x_prior, P_prior, nu, em.H, em.R, taken, never)
+    P[:] = gu.P
+    return FilterUpdate(gu.x, gu.nis)
+
+
+def gated(
+    c: CompiledScenario, state: BatchState, x_prior: Array, nu: Array, k: int | NDArray[np.int64]
+) -> FilterUpdate:
+    """Each env's own P behind the innovation gate, which counts its rejections."""
+    P, n_rejected, n_consecutive = state.P, state.n_rejected, state.n_consecutive
+    assert P is not None and n_rejected is not None and n_consecutive is not None
+    assert c.gate is not None
+    m = c.model
+    # per-env covariance: P⁻ = Φ P Φᵀ + Q_d, then the Joseph update behind the gate
+    P_prior = kalman.predict_covariance(P, m.Phi[k], m.Qd[k])
+    taken = np.ones(2) if c.nu_mask is None else c.nu_mask[k]
+    taken = np.broadcast_to(taken, nu.shape)
+    threshold = c.gate[k]
+    max_run = c.scenario.filter_options.gate_max_consecutive
+    if max_run is not None:
+        # after max_run rejections in a row the update is taken whatever its NIS
+        threshold = np.where(n_consecutive >= max_run, np.inf, threshold)
+    g = kalman.gated_update(x_prior, P_prior, nu, m.H[k], m.R, taken, threshold)
+    P[:] = g.P
+    n_rejected[:] += g.rejected
+    n_consecutive[:] = np.where(g.rejected, n_consecutive + 1, 0)
+    return FilterUpdate(g.x, g.nis, g.rejected)
