@@ -30,7 +30,7 @@ from typing import Any, get_args, get_origin
 
 import yaml
 
-from dg_env.params import DEG, Episode, Scenario, Vehicle
+from dg_env.params import DEG, MAX_LATITUDE_DEG, Episode, Scenario, Vehicle
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
 """Folder of the bundled scenario files."""
@@ -124,7 +124,7 @@ def read_trajectory_csv(
 
     The header must be ``time_s,heading_deg,speed_mps`` or that plus ``,latitude_deg``; times
     start at 0, increase strictly and reach the episode's end; speeds are ≥ 0; |latitude| <
-    89 deg. Without a latitude column, ``latitude_rad`` is held.
+    MAX_LATITUDE_DEG (89 deg). Without a latitude column, ``latitude_rad`` is held.
 
     Raises
     ------
@@ -160,9 +160,10 @@ def read_trajectory_csv(
         lat = vals[3] * DEG if len(vals) == 4 else latitude_rad
         if speed < 0:
             raise ScenarioError(f"{path} line {line}, column speed_mps: must be >= 0, got {speed}")
-        if len(vals) == 4 and not abs(vals[3]) < 89.0:
+        if len(vals) == 4 and not abs(vals[3]) < MAX_LATITUDE_DEG:
             raise ScenarioError(
-                f"{path} line {line}, column latitude_deg: |value| must be < 89, got {vals[3]}"
+                f"{path} line {line}, column latitude_deg: |value| must be < "
+                f"{MAX_LATITUDE_DEG:g}, got {vals[3]}"
             )
         if table and not t > table[-1][0]:
             raise ScenarioError(
@@ -224,8 +225,6 @@ def _check_range(value: float, meta: dict[str, Any], where: str) -> None:
     if hi is not None and (value > hi or (meta["hi_open"] and value == hi)):
         rel = "<" if meta["hi_open"] else "<="
         raise ScenarioError(f"{where}: must be {rel} {hi}, got {value}")
-    if meta.get("abs_lt") is not None and abs(value) >= meta["abs_lt"]:
-        raise ScenarioError(f"{where}: |value| must be < {meta['abs_lt']}, got {value}")
 
 
 def _build(cls: type, raw: Any, where: str, unit: tuple[str, float] | None = None) -> Any:

@@ -1,0 +1,103 @@
+"""The scenario: every section composed."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from dg_env.params.episode import ControlLimits, Episode, Reward
+from dg_env.params.gnss import Gnss
+from dg_env.params.instrument import ErrorSource, InitialErrors, Instrument
+from dg_env.params.motion import Trajectory, Vehicle
+from dg_env.params.variations import FilterOptions, Mismatch, Randomize
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete scenario: trajectory, instrument errors, GNSS, prior, limits, reward, episode."""
+
+    name: str
+    description: str
+    instrument: Instrument = field(metadata={"yaml": "instrument"})
+    vehicle: Vehicle = field(default_factory=Vehicle, metadata={"yaml": "vehicle"})
+    trajectory: Trajectory = field(default_factory=Trajectory, metadata={"yaml": "trajectory"})
+    gnss: Gnss = field(default_factory=Gnss, metadata={"yaml": "gnss"})
+    initial: InitialErrors = field(
+        default_factory=InitialErrors, metadata={"yaml": "initial_errors"}
+    )
+    limits: ControlLimits = field(
+        default_factory=ControlLimits, metadata={"yaml": "control_limits"}
+    )
+    reward: Reward = field(default_factory=Reward, metadata={"yaml": "reward"})
+    episode: Episode = field(default_factory=Episode, metadata={"yaml": "episode"})
+    mismatch: Mismatch = field(default_factory=Mismatch, metadata={"yaml": "mismatch"})
+    filter_options: FilterOptions = field(
+        default_factory=FilterOptions, metadata={"yaml": "filter"}
+    )
+    randomize: Randomize = field(default_factory=Randomize, metadata={"yaml": "randomize"})
+
+    def __post_init__(self) -> None:
+        traj = self.trajectory
+        if traj.is_set and self.vehicle.turn_rate_radps != 0.0:
+            raise ValueError(
+                "vehicle.turn_rate_dps: must be 0 when a trajectory is given (turn in a leg)"
+            )
+        speed = self.vehicle.speed_mps
+        for i, leg in enumerate(traj.legs):
+            if leg.kind == "stop" and speed != 0.0:
+                raise ValueError(
+                    f"trajectory.legs[{i}]: a 'stop' leg entered at {speed} m/s; end the leg "
+                    "before it with kind: speed, speed_mps: 0"
+                )
+            if leg.speed_mps is not None:
+                speed = leg.speed_mps
+        if self.randomize.is_set:
+            for ok, what in (
+                (
+                    not traj.is_set and self.vehicle.turn_rate_radps == 0.0,
+                    "straight runs only (no trajectory, vehicle.turn_rate_dps 0)",
+                ),
+                (not self.mismatch.is_set, "not with a mismatch section"),
+                (not self.filter_options.gating, "not with an innovation gate"),
+            ):
+                if not ok:
+                    raise ValueError(f"randomize: {what}")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps in an episode."""
+        return self.episode.n_steps
+
+    @property
+    def error_sources(self) -> tuple[ErrorSource, ErrorSource, ErrorSource]:
+        """The three error sources in state order: gyro X, gyro Z, accelerometer."""
+        ins = self.instrument
+        return (ins.gyro_x, ins.gyro_z, ins.accelerometer)
+
+    @property
+    def filter_is_exact(self) -> bool:
+        """True when every initial state is drawn from the filter's own prior (``nominal``).
+
+        Then the Kalman filter is the exact conditional mean and KF + LQG is the proven
+        optimum of the quadratic cost; with fixed systematic values (``paper``) it is not, nor
+        with GNSS faults the filter does not model or an innovation gate (a nonlinear filter).
+        A randomized scenario is not either: even where its filter knows the drawn values, the
+        ``lqg`` agent is built on the nominal run, so there is no proven optimum to compare to.
+        """
+        return (
+            not self.mismatch.is_set
+            and not self.gnss.has_faults
+            and not self.randomize.is_set
+            and not self.filter_options.gating
+            and all(src.systematic_truth == "prior" for src in self.error_sources)
+        )
+
+    @property
+    def time_invariant(self) -> bool:
+        """True when the model matrices are the same at every step (no turn, no trajectory)."""
+        return self.vehicle.turn_rate_radps == 0.0 and not self.trajectory.is_set
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with top-level sections replaced (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)
