@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 
-from dg_env import filter_update, kalman, mismatch, propagation, truth
+from dg_env import covariance, filter_update, kalman, mismatch, propagation, truth
 from dg_env.batch_state import BatchState, StepIndex
 from dg_env.cost import CostWeights, cost_weights
 from dg_env.discretize import ModelSequence, model_sequence
@@ -52,7 +52,7 @@ class CompiledScenario(NamedTuple):
     scenario: Scenario
     model: ModelSequence
     law: truth.InitialLaw
-    cov: kalman.CovarianceSequence
+    cov: covariance.CovarianceSequence
     static_obs: NDArray[np.float32]
     """(T + 1, 16) observation entries 9–24 at each step (:func:`static_columns`)."""
     n_steps: int
@@ -146,7 +146,7 @@ def _schedule(scenario: Scenario, model: ModelSequence) -> _Schedule:
     nis_dof = np.full(T, 2)
     if not gnss.all():
         # step k's update at t_{k+1}: y1 always, y2 when the GNSS is available; without GNSS,
-        # K's y2 column is 0 (kalman.covariance_sequence) and ν2 is reported as 0
+        # K's y2 column is 0 (covariance.covariance_sequence) and ν2 is reported as 0
         available = np.stack([np.ones(T, dtype=bool), gnss[1:]], axis=-1)
         nu_mask = available.astype(float)
         nis_dof = available.sum(axis=-1)
@@ -176,7 +176,7 @@ def compile_scenario(scenario: Scenario) -> CompiledScenario:
     law = truth_side.law
     T = scenario.n_steps
     sched = _schedule(scenario, model)
-    cov = kalman.covariance_sequence(
+    cov = covariance.covariance_sequence(
         law.P0,
         model.Phi,
         model.Qd,

@@ -35,7 +35,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from dg_env.model import N_CONTROLS, N_STATES, continuous_model, kinematics
+from dg_env.kinematics import kinematics
+from dg_env.model import N_CONTROLS, N_STATES, continuous_model
 from dg_env.params import Scenario
 
 

@@ -3,7 +3,7 @@
 One function per path, chosen once per scenario by :func:`dg_env.compiled.compile_scenario`:
 
 - :func:`shared`: the covariance recursion does not depend on the data, so it is computed once
-  per scenario (:func:`dg_env.kalman.covariance_sequence`) and every env at step k uses its
+  per scenario (:func:`dg_env.covariance.covariance_sequence`) and every env at step k uses its
   K_k and S_k⁻¹; envs out of step gather only those.
 - :func:`per_env`: a randomized scenario, where each env has its own matrices and steps its
   own P online (:func:`dg_env.kalman.predict_covariance`, then the Joseph update of

@@ -44,7 +44,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dg_env.discretize import ModelSequence, model_sequence
-from dg_env.model import S, kinematics, trihedron_rates, vehicle_acceleration
+from dg_env.kinematics import kinematics, vehicle_acceleration
+from dg_env.model import S, trihedron_rates
 from dg_env.params import ErrorSource, Scenario
 from dg_env.truth import InitialLaw, initial_law
 

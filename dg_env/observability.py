@@ -73,6 +73,7 @@ from numpy.typing import NDArray
 
 from dg_env.config import load_scenario
 from dg_env.discretize import model_sequence
+from dg_env.exact import ExactMatrix, exact_matmul, exact_rank, to_exact
 from dg_env.model import (
     N_STATES,
     RANDOM_STATES,
@@ -85,7 +86,6 @@ from dg_env.params import Scenario
 from dg_env.truth import initial_law
 
 Array = NDArray[np.float64]
-ExactMatrix = list[list[Fraction]]
 
 WEAK_INFORMATION = 1.0
 """A scaled Gramian eigenvalue below this is a weak direction (data < prior information)."""
@@ -108,20 +108,6 @@ def observability_matrix(A: Array, H: Array) -> Array:
     return np.vstack(blocks)
 
 
-def to_exact(M: Array) -> ExactMatrix:
-    """The exact rational values of a float matrix's entries (``Fraction(float)`` is exact)."""
-    return [[Fraction(float(v)) for v in row] for row in np.atleast_2d(M)]
-
-
-def exact_matmul(X: ExactMatrix, Y: ExactMatrix) -> ExactMatrix:
-    """X Y in rational arithmetic."""
-    cols = list(zip(*Y, strict=True))
-    return [
-        [sum((a * b for a, b in zip(row, col, strict=True)), Fraction(0)) for col in cols]
-        for row in X
-    ]
-
-
 def exact_observability_matrix(A: Array, H: Array) -> ExactMatrix:
     """M = [H; HA; …; HA^{n−1}] computed exactly from the float entries of A and H."""
     A_q, block = to_exact(A), to_exact(H)
@@ -131,48 +117,6 @@ def exact_observability_matrix(A: Array, H: Array) -> ExactMatrix:
         block = exact_matmul(block, A_q)
         rows.extend(list(r) for r in block)
     return rows
-
-
-class ExactRank(NamedTuple):
-    """Exact rank of a rational matrix and a basis of its null space."""
-
-    rank: int
-    null_basis: ExactMatrix
-    """(n − rank) vectors of length n; vector j has 1 at its free column and 0 at the others."""
-
-
-def exact_rank(M: ExactMatrix) -> ExactRank:
-    """Rank and null-space basis of M by Gauss-Jordan elimination over the rationals."""
-    R = [list(r) for r in M]
-    n_rows, n_cols = len(R), len(R[0])
-    pivots: list[int] = []
-    row = 0
-    for col in range(n_cols):
-        pivot = next((i for i in range(row, n_rows) if R[i][col] != 0), None)
-        if pivot is None:
-            continue
-        R[row], R[pivot] = R[pivot], R[row]
-        # scale the pivot row to 1, then clear the column above and below (reduced echelon)
-        inv = 1 / R[row][col]
-        R[row] = [v * inv for v in R[row]]
-        for i in range(n_rows):
-            if i != row and R[i][col] != 0:
-                f = R[i][col]
-                R[i] = [a - f * b for a, b in zip(R[i], R[row], strict=True)]
-        pivots.append(col)
-        row += 1
-        if row == n_rows:
-            break
-    free = [c for c in range(n_cols) if c not in pivots]
-    basis: ExactMatrix = []
-    for fc in free:
-        # x_free = 1, other free = 0, pivot variables from the reduced rows: x_p = −R[p, fc]
-        v = [Fraction(0)] * n_cols
-        v[fc] = Fraction(1)
-        for r_i, pc in enumerate(pivots):
-            v[pc] = -R[r_i][fc]
-        basis.append(v)
-    return ExactRank(rank=len(pivots), null_basis=basis)
 
 
 def analytic_directions(A: Array, H: Array) -> ExactMatrix:

@@ -35,13 +35,13 @@ from numpy.typing import NDArray
 
 from dg_env import kalman, truth
 from dg_env.discretize import measurement_sigma, noise_factor, van_loan
+from dg_env.kinematics import velocity_components
 from dg_env.model import (
     S,
     control_matrix,
     measurement_matrix,
     noise_matrix,
     system_matrix,
-    velocity_components,
 )
 from dg_env.observation import motion_columns
 from dg_env.params import Scenario

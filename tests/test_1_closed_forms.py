@@ -17,7 +17,8 @@ import scipy.integrate
 import scipy.linalg
 from conftest import prior_scale, scaled_cov
 
-from dg_env import kalman, row_products
+from dg_env import covariance, kalman, row_products
+from dg_env.compiled import CompiledScenario, closed_loop_matrix
 from dg_env.discretize import model_sequence, van_loan
 from dg_env.model import (
     EARTH_RADIUS_M,
@@ -29,7 +30,6 @@ from dg_env.model import (
     trihedron_rates,
 )
 from dg_env.params import DEG, Scenario
-from dg_env.compiled import CompiledScenario, closed_loop_matrix
 
 # ---------------------------------------------------------------- scalar Riccati fixed point
 
@@ -43,7 +43,7 @@ def test_scalar_random_walk_riccati_fixed_point(q: float, r: float) -> None:
     # the error contracts by (1 − K) per step, K ≈ 0.03 at the slowest case: 3000 steps suffice
     T = 3000
     one = np.ones((T, 1, 1))
-    cov = kalman.covariance_sequence(
+    cov = covariance.covariance_sequence(
         np.array([[10.0]]), one, q * one, one[:, :, :1], np.array([[r]]), time_invariant=True
     )
     np.testing.assert_allclose(cov.P_prior[-1, 0, 0], p_prior, rtol=1e-12)

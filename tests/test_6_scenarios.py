@@ -24,10 +24,11 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import dg_env
 from dg_env import ENV_ID, filterpy_reference
-from dg_env.config import ScenarioError, load_scenario
-from dg_env.model import EARTH_RADIUS_M, kinematics, vehicle_acceleration
-from dg_env.params import DEG, Scenario
 from dg_env.compiled import CompiledScenario, compile_scenario
+from dg_env.config import ScenarioError, load_scenario
+from dg_env.earth import EARTH_RADIUS_M
+from dg_env.kinematics import kinematics, vehicle_acceleration
+from dg_env.params import DEG, Scenario
 from dg_env.simulator import reset_batch, step_batch
 
 WriteYaml = Callable[..., Path]

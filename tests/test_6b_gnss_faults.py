@@ -56,7 +56,7 @@ def _band(dof: float, n: int, alpha: float) -> tuple[float, float]:
 
 def test_gate_that_never_rejects_equals_the_shared_path(write_yaml: WriteYaml) -> None:
     # urban has turns, a stop and a GNSS outage (updates with y1 only): the per-env P path
-    # (kalman.gated_update) against the shared recursion (kalman.covariance_sequence)
+    # (kalman.gated_update) against the shared recursion (covariance.covariance_sequence)
     shared = compile_scenario(_scenario(write_yaml, "urban", "", "shared"))
     gated_sc = _scenario(write_yaml, "urban", "filter:\n  gate_probability: 1.0\n", "gated")
     gated = compile_scenario(gated_sc)

@@ -14,17 +14,17 @@ from conftest import prior_scale
 
 from dg_env.config import load_scenario
 from dg_env.discretize import model_sequence
-from dg_env.model import EARTH_RADIUS_M, RANDOM_STATES, S, continuous_model
+from dg_env.earth import EARTH_RADIUS_M
+from dg_env.exact import exact_rank, to_exact
+from dg_env.model import RANDOM_STATES, S, continuous_model
 from dg_env.observability import (
     analytic_directions,
     exact_observability_matrix,
-    exact_rank,
     gramian_report,
     main,
     observability_matrix,
     prior_floor,
     rank_report,
-    to_exact,
 )
 from dg_env.params import Scenario
 from dg_env.truth import initial_law
