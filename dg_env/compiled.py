@@ -25,9 +25,9 @@ from dg_env.batch_state import BatchState, StepIndex
 from dg_env.cost import CostWeights, cost_weights
 from dg_env.discretize import ModelSequence, model_sequence
 from dg_env.gnss_faults import GnssFaults, gnss_faults
-from dg_env.model import N_CONTROLS, N_STATES, StateIndex
-from dg_env.observation import static_columns
-from dg_env.params import ARCMIN, Scenario
+from dg_env.model import N_CONTROLS, N_STATES
+from dg_env.observation import static_columns, tilt_heading_sigma_arcmin
+from dg_env.params import Scenario
 from dg_env.spaces import control_limits_vector
 
 Array = NDArray[np.float64]
@@ -214,7 +214,7 @@ def compile_scenario(scenario: Scenario) -> CompiledScenario:
         "innovation_map": innov,
         "gain_rows": kalman.gain_rows(cov.K),
         "nis_weights": kalman.nis_weights(cov.S_inv),
-        "sigma_arcmin": cov.sigma_post[:, : StateIndex.GAMMA + 1] / ARCMIN,
+        "sigma_arcmin": tilt_heading_sigma_arcmin(cov.sigma_post),
         "nis_dof": sched.nis_dof,
         "gate": sched.gate,
         "closed_loop_T": closed_loop_T,

@@ -8,7 +8,11 @@ then paired, and their confidence intervals are far tighter than those of the ra
 Statistics follow Agarwal et al. (2021), *Deep RL at the edge of the statistical precipice*:
 percentile-bootstrap 95% confidence intervals over episodes, the interquartile mean (IQM),
 and the probability of improvement P(return_A > return_B) (ties count one half) over paired
-episodes.
+episodes. :func:`mean_ci` is the normal-theory interval of the paper reproduction.
+
+The paper's metric, |mean γ| over the last 50 s of a run, is defined once here
+(:func:`paper_metric`); :func:`closed_loop` runs a feedback law on the simulator's batch with
+every true state recorded (the paper reproduction's loop).
 """
 
 from __future__ import annotations
@@ -17,11 +21,14 @@ from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 from tqdm import tqdm
 
+from dg_env.compiled import compile_scenario
+from dg_env.config import load_scenario
 from dg_env.params import Scenario
+from dg_env.simulator import reset_batch, step_batch
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
 Array = NDArray[np.float64]
@@ -31,6 +38,8 @@ REFERENCE = "fixed-gain"
 OPTIMUM = "lqg"
 """Agent whose expected cost defines the optimality gap."""
 CONFIDENCE = 0.95
+NORMAL_Z = 1.96
+"""z of the two-sided 95 % normal interval (:func:`mean_ci`), rounded as the reports use it."""
 LAST_WINDOW_S = 50.0
 """The paper's metric averages γ over the last 50 s of the run."""
 
@@ -99,6 +108,50 @@ def rollout(
     return Rollout(rewards, gamma, saturated, alive, scenario.episode.dt_s)
 
 
+class ClosedLoopRun(NamedTuple):
+    """Per-step arrays of a batch of closed-loop runs (SI units)."""
+
+    t_s: Array
+    """(T + 1,) times t_0..t_T."""
+    x: Array
+    """(T + 1, N, 9) true error states."""
+    x_hat: Array
+    """(T + 1, N, 9) filter estimates."""
+    u: Array
+    """(T, N, 3) applied corrections."""
+    sigma: Array
+    """(T + 1, 9) filter σ (the same for every run: the covariance is data-independent)."""
+
+
+def closed_loop(
+    scenario: str | Scenario, control: Callable[[Array], Array], runs: int, seed: int
+) -> ClosedLoopRun:
+    """Run ``runs`` seeded episodes of the feedback u = control(x̂) as one batch, with the truth.
+
+    The law maps the estimates x̂ (N, 9) [SI] to the physical corrections u (N, 3) applied as
+    they are (no action clipping: the paper's loop, :func:`agents.fixed_gain.FixedGainAgent`'s
+    ``control``). Run i draws from ``np.random.default_rng(SeedSequence(seed).spawn(runs)[i])``,
+    so two laws given the same seed see the same truth and noise (common random numbers).
+    Unlike :func:`rollout` it records every state, and runs to the horizon (no divergence end).
+    """
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    core = compile_scenario(load_scenario(scenario))
+    n_steps = core.n_steps
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(runs)]
+    state = reset_batch(core, rngs)
+    x = np.empty((n_steps + 1, runs, 9))
+    x_hat = np.empty((n_steps + 1, runs, 9))
+    u = np.empty((n_steps, runs, 3))
+    x[0], x_hat[0] = state.x, state.x_hat
+    for k in range(n_steps):
+        u[k] = control(state.x_hat)
+        state, _ = step_batch(core, state, u[k])
+        x[k + 1], x_hat[k + 1] = state.x, state.x_hat
+    t_s = np.arange(n_steps + 1, dtype=float) * core.model.dt_s
+    return ClosedLoopRun(t_s=t_s, x=x, x_hat=x_hat, u=u, sigma=core.cov.sigma_post)
+
+
 class PairedDifference(NamedTuple):
     """Mean and standard error of the paired difference a − b of two per-episode samples."""
 
@@ -119,6 +172,43 @@ def paired_difference(a: Array, b: Array) -> PairedDifference:
         )
     d = a - b
     return PairedDifference(float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))))
+
+
+class MeanInterval(NamedTuple):
+    """A sample mean with the half-width of its 95 % normal interval."""
+
+    value: float
+    half_width: float
+    """:data:`NORMAL_Z` · s / √N (ddof 1); NaN for fewer than two values."""
+
+    @property
+    def lo(self) -> float:
+        """Lower end, value − half-width."""
+        return self.value - self.half_width
+
+    @property
+    def hi(self) -> float:
+        """Upper end, value + half-width."""
+        return self.value + self.half_width
+
+
+def mean_ci(values: ArrayLike) -> MeanInterval:
+    """Mean of ``values`` (N,) and its 95 % normal interval, mean ± 1.96 s/√N.
+
+    The normal-theory interval of the reproduction and the sweeps (for paired samples pass the
+    differences a − b); the evaluation tables use :func:`bootstrap` instead.
+
+    Examples
+    --------
+    >>> m = mean_ci([1.0, 2.0, 3.0])
+    >>> m.value, round(m.half_width, 6), round(m.hi, 6)
+    (2.0, 1.131607, 3.131607)
+    """
+    x = np.asarray(values, dtype=float)
+    mean = float(x.mean())
+    # half-width = z s / √N
+    half = NORMAL_Z * float(x.std(ddof=1)) / np.sqrt(len(x)) if len(x) > 1 else np.nan
+    return MeanInterval(mean, float(half))
 
 
 class Estimate(NamedTuple):
@@ -153,6 +243,54 @@ def bootstrap(
     return Estimate(value, float(lo), float(hi))
 
 
+def optimality_gap(ret: Array, ret_opt: Array) -> Array:
+    """(J − J_opt) / |J_opt| with J = −E[return], the mean over the last axis (episodes).
+
+    Works on (E,) samples (a number) and on bootstrap stacks (B, E) (one gap per resample).
+
+    Examples
+    --------
+    >>> float(optimality_gap(np.array([-110.0, -130.0]), np.array([-100.0, -100.0])))
+    0.2
+    """
+    # J = −mean return over episodes
+    j, j_opt = -np.mean(ret, axis=-1), -np.mean(ret_opt, axis=-1)
+    return (j - j_opt) / np.abs(j_opt)
+
+
+def last_window_steps(dt_s: float) -> int:
+    """Steps in the paper's final window (the last :data:`LAST_WINDOW_S` seconds), at least 1."""
+    return max(1, round(LAST_WINDOW_S / dt_s))
+
+
+def paper_metric(gamma: ArrayLike, dt_s: float, n_run: ArrayLike | None = None) -> Array:
+    """The paper's metric: |mean of γ over the last 50 s| of each episode, in γ's units.
+
+    Parameters
+    ----------
+    gamma : (E, T) true heading error after each step k = 0 … T − 1 (any unit)
+    dt_s : the step h [s]; the window is the last :func:`last_window_steps` steps
+    n_run : (E,) steps each episode ran (default T); entries past them are ignored (may be NaN)
+
+    Returns
+    -------
+    (E,) the metric, ``|Σ_window γ| / n_window``. An episode shorter than the window is
+    averaged over the steps it ran.
+
+    Examples
+    --------
+    >>> paper_metric(np.array([[9.0, -1.0, -3.0], [1.0, 2.0, np.nan]]), 25.0, np.array([3, 2]))
+    array([2. , 1.5])
+    """
+    g = np.asarray(gamma, dtype=float)
+    steps = np.arange(g.shape[-1])
+    runs = np.full(g.shape[0], g.shape[-1]) if n_run is None else np.asarray(n_run)
+    # window: the last n_last of the steps each episode ran
+    window = (steps >= (runs - last_window_steps(dt_s))[:, None]) & (steps < runs[:, None])
+    # |mean over the window of γ|
+    return np.abs(np.where(window, g, 0.0).sum(axis=1) / window.sum(axis=1))
+
+
 def _mean(x: Array) -> Array:
     return x.mean(axis=1)
 
@@ -172,17 +310,14 @@ def episode_metrics(r: Rollout) -> dict[str, Array]:
     averages γ over its last 50 s before e, and its final γ is the one at e (beyond the
     divergence limit), so a diverged episode never counts as ending with a small error.
     """
-    n_last = max(1, round(LAST_WINDOW_S / r.dt_s))
     g = r.gamma_arcmin
     g0 = np.nan_to_num(g, nan=0.0)
     # alive is True on a prefix of each row: the episode ran n_run[i] steps
     n_run = np.maximum(r.alive.sum(axis=1), 1)
-    steps = np.arange(g.shape[1])
-    window = (steps >= (n_run - n_last)[:, None]) & (steps < n_run[:, None])
     return {
         "return": r.rewards.sum(axis=1),
         "heading_rms_arcmin": np.sqrt((g0 * g0).sum(axis=1) / n_run),
-        "paper_metric_arcmin": np.abs((g0 * window).sum(axis=1) / window.sum(axis=1)),
+        "paper_metric_arcmin": paper_metric(g0, r.dt_s, n_run),
         "final_gamma_arcmin": g0[np.arange(len(g)), n_run - 1],
         "saturated_fraction": r.saturated.sum(axis=1) / np.maximum(r.alive.sum(axis=1), 1),
         "diverged": (~r.alive[:, -1]).astype(float),
@@ -221,12 +356,9 @@ def summarize(
         if optimum in metrics:
             opt = metrics[optimum]["return"]
 
-            def gap(ret: Array, ret_opt: Array) -> Array:
-                # (J − J_opt) / |J_opt| with J = −E[return]
-                j, j_opt = -ret.mean(axis=1), -ret_opt.mean(axis=1)
-                return (j - j_opt) / np.abs(j_opt)
-
-            row["optimality_gap"] = bootstrap(gap, m["return"], opt, rng=rng, n_boot=n_boot)
+            row["optimality_gap"] = bootstrap(
+                optimality_gap, m["return"], opt, rng=rng, n_boot=n_boot
+            )
         if reference in metrics:
             ref = metrics[reference]["return"]
             row["return_minus_reference"] = bootstrap(
@@ -317,29 +449,32 @@ def _fmt(est: dict[str, float] | None, digits: int = 2) -> str:
     return f"{v:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
-def markdown_table(results: dict[str, Any]) -> str:
-    """The results as Markdown: one table per scenario, values with 95% CIs."""
+def markdown_table(results: dict[str, Any], command: str | None = None) -> str:
+    """The results as Markdown: one table per scenario, values with 95% CIs.
+
+    Numbers only, under a line naming ``command`` when given; the columns are defined in the
+    README ("Evaluation JSON") and read in ``docs/results_notes.md``.
+    """
     lines = [
         f"# Evaluation ({results['episodes']} paired episodes per agent, seeds "
         f"{results['seed']}..{results['seed'] + results['episodes'] - 1})",
         "",
-        "Values are means with 95% percentile-bootstrap intervals over episodes. "
-        "Return differences and the probability of improvement are paired against "
-        f"`{results['reference']}`; the optimality gap is (J − J_lqg)/|J_lqg| with "
-        "J = −mean return.",
+    ]
+    if command is not None:
+        lines += [f"Generated by `{command}`.", ""]
+    lines += [
+        "Mean [95 % percentile-bootstrap CI] over episodes; Δ return and P(improve) paired "
+        f"against `{results['reference']}`; optimality gap (J − J_{results['optimum']})/"
+        f"|J_{results['optimum']}|, J = −mean return.",
         "",
     ]
     for sc_name, sc in results["scenarios"].items():
-        proven = (
-            "KF + LQG is the **proven optimum** here (truth drawn from the filter's prior)."
-            if sc["proven_optimum"]
-            else "**No proven optimum** here: the truth's systematic errors are fixed values, "
-            "not draws from the filter's prior, so a policy may learn them and beat `lqg`."
-        )
+        proven = "yes" if sc["proven_optimum"] else "no"
         lines += [
             f"## {sc_name}",
             "",
-            proven,
+            f"Proven optimum `{results['optimum']}` (truth drawn from the filter's prior): "
+            f"{proven}.",
             "",
             "| agent | return | return IQM | Δ return vs fixed-gain | P(improve) | "
             "optimality gap | heading RMS [′] | paper metric [′] | final RMS [′] | "

@@ -299,14 +299,14 @@ def innovation_matrix(Phi: Array, Gamma: Array, H: Array) -> Array:
     n, m = Gamma.shape[-2:]
     p = H.shape[-2]
     batch = np.broadcast_shapes(Phi.shape[:-2], Gamma.shape[:-2], H.shape[:-2])
-    G = np.zeros((*batch, n + p, n + m + p))
+    innov = np.zeros((*batch, n + p, n + m + p))
     # x̂⁻ rows: [Φ | Γ | 0]
-    G[..., :n, :n] = Phi
-    G[..., :n, n : n + m] = Gamma
+    innov[..., :n, :n] = Phi
+    innov[..., :n, n : n + m] = Gamma
     # ν rows: −H [Φ | Γ] and I on y
-    G[..., n:, : n + m] = -(H @ G[..., :n, : n + m])
-    G[..., n:, n + m :] = np.eye(p)
-    return G
+    innov[..., n:, : n + m] = -(H @ innov[..., :n, : n + m])
+    innov[..., n:, n + m :] = np.eye(p)
+    return innov
 
 
 class Innovation(NamedTuple):

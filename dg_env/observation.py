@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from dg_env.model import StateIndex
+from dg_env.params import ARCMIN
 from dg_env.spaces import (
     ESTIMATE_BOUND,
     OBS_CONTEXT,
@@ -36,6 +38,11 @@ STATIC = slice(OBS_LOG_SIGMA.start, OBS_DIM)
 def log_sigma(sigma: Array) -> Array:
     """log10 of the filter's σ (..., 9) [SI] in the estimate's observation units."""
     return np.log10(sigma * OBS_STATE_SCALE)
+
+
+def tilt_heading_sigma_arcmin(sigma: Array) -> Array:
+    """(..., 2) the filter's σ of β and γ in arcmin, from its σ (..., 9) [SI] (for ``info``)."""
+    return sigma[..., : StateIndex.GAMMA + 1] / ARCMIN
 
 
 def motion_columns(v_north_mps: Any, v_east_mps: Any, latitude_rad: Any, heading_rad: Any) -> Array:

@@ -137,16 +137,16 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
     r_truth = noise[:, None] * r_nominal
     r_filter = r_truth if knows else np.broadcast_to(r_nominal, r_truth.shape)
     n = len(values)
-    M = truth.step_matrix(d.Phi, d.Gamma, noise_factor(Qd_truth), H, r_nominal)
+    truth_map = truth.step_matrix(d.Phi, d.Gamma, noise_factor(Qd_truth), H, r_nominal)
     # σ_y of each episode on the measurement-noise block's diagonal
-    M[:, 9:, 21:] = r_truth[:, :, None] * np.eye(2)
+    truth_map[:, 9:, 21:] = r_truth[:, :, None] * np.eye(2)
     law = initial_law(scenario)
     scale = np.ones((n, 9))
     scale[:, list(GYRO_STATES)] = drift[:, None]
     prior_std = np.sqrt(np.diag(law.P0)) * (scale if knows else np.ones_like(scale))
     return EpisodeModels(
         values=values,
-        truth_map=M,
+        truth_map=truth_map,
         innovation_map=kalman.innovation_matrix(d.Phi, d.Gamma, H),
         Phi=d.Phi,
         Qd=Qd_filter,

@@ -18,6 +18,7 @@ from dg_env.batch_state import BatchState, StepResult
 from dg_env.compiled import CompiledScenario
 from dg_env.cost import RewardTerms
 from dg_env.model import StateIndex
+from dg_env.observation import tilt_heading_sigma_arcmin
 from dg_env.params import ARCMIN
 from dg_env.simulator import filter_sigma, observe, step_batch
 from dg_env.spaces import ACTION_DIM
@@ -119,7 +120,7 @@ def _sigma_arcmin(c: CompiledScenario, state: BatchState) -> Array:
     # (N, 2) filter σ_β, σ_γ [arcmin]: the shared sequence's, or each env's own P's (a gate)
     if state.P is None:
         return c.sigma_arcmin.take(state.k, axis=0)
-    return filter_sigma(c, state)[:, : StateIndex.GAMMA + 1] / ARCMIN
+    return tilt_heading_sigma_arcmin(filter_sigma(c, state))
 
 
 def _fault_info(state: BatchState, tr: Transition | None) -> dict[str, NDArray[Any]]:

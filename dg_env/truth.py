@@ -117,15 +117,15 @@ def step_matrix(Phi: Array, Gamma: Array, L: Array, H: Array, R_sqrt: Array) -> 
     n, m = Gamma.shape[-2:]
     p = H.shape[-2]
     batch = np.broadcast_shapes(Phi.shape[:-2], Gamma.shape[:-2], L.shape[:-2], H.shape[:-2])
-    M = np.zeros((*batch, n + p, n + m + n + p))
+    step_map = np.zeros((*batch, n + p, n + m + n + p))
     # x⁺ = Φ x + Γ u + L z
-    M[..., :n, :n] = Phi
-    M[..., :n, n : n + m] = Gamma
-    M[..., :n, n + m : 2 * n + m] = L
+    step_map[..., :n, :n] = Phi
+    step_map[..., :n, n : n + m] = Gamma
+    step_map[..., :n, n + m : 2 * n + m] = L
     # y = H x⁺ + σ_y ∘ e = HΦ x + HΓ u + HL z + σ_y ∘ e
-    M[..., n:, : 2 * n + m] = H @ M[..., :n, : 2 * n + m]
-    M[..., n:, 2 * n + m :] = np.diag(R_sqrt)
-    return M
+    step_map[..., n:, : 2 * n + m] = H @ step_map[..., :n, : 2 * n + m]
+    step_map[..., n:, 2 * n + m :] = np.diag(R_sqrt)
+    return step_map
 
 
 class Measured(NamedTuple):

@@ -1,0 +1,148 @@
+"""Hyperparameter files in the rl-zoo3 layout, read strictly: every key an argument of the SB3
+algorithm or one of rl-zoo3's four (``n_envs``, ``n_timesteps``, ``policy``, ``normalize``).
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecNormalize
+
+from dg_env.training.errors import TrainingError
+
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")
+"""rl-zoo3's keys that are not algorithm keyword arguments."""
+NOT_FROM_FILE = ("self", "env", "policy", "seed", "device", "tensorboard_log", "verbose")
+"""Algorithm arguments the script sets itself."""
+ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
+    "tanh": torch.nn.Tanh,
+    "relu": torch.nn.ReLU,
+    "elu": torch.nn.ELU,
+    "leaky_relu": torch.nn.LeakyReLU,
+    "gelu": torch.nn.GELU,
+    "silu": torch.nn.SiLU,
+}
+"""Values of ``policy_kwargs.activation_fn``, by name."""
+
+
+@dataclass(frozen=True)
+class Hyperparameters:
+    """A hyperparameter file, resolved."""
+
+    n_envs: int
+    n_timesteps: int
+    policy: str
+    normalize: dict[str, Any] | None
+    """VecNormalize keyword arguments, or None for no normalization."""
+    algo_kwargs: dict[str, Any]
+    """Keyword arguments of the algorithm (policy_kwargs' activation_fn as a class)."""
+    raw: dict[str, Any]
+    """The file's content, as written."""
+
+
+def _coerce(value: Any, default: Any, where: str) -> Any:
+    # PyYAML reads 3e-4 and 1e5 as strings: numbers where the algorithm's default is one,
+    # integers where it is an integer (buffer_size: 1e5 must reach SB3 as 100000)
+    if isinstance(default, bool) or not isinstance(default, (int, float)):
+        return value
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            return value
+    if isinstance(default, int) and isinstance(value, float):
+        if not value.is_integer():
+            raise TrainingError(f"{where}: expected an integer, got {value}")
+        return int(value)
+    return value
+
+
+def _policy_kwargs(policy_kwargs: dict[str, Any] | None, path: Path) -> dict[str, Any]:
+    """``policy_kwargs`` with ``activation_fn`` turned from a name into its class."""
+    pk = dict(policy_kwargs or {})
+    if "activation_fn" in pk:
+        name = pk["activation_fn"]
+        if name not in ACTIVATIONS:
+            raise TrainingError(
+                f"{path}: policy_kwargs.activation_fn {name!r} unknown; valid: "
+                f"{', '.join(ACTIVATIONS)}"
+            )
+        pk["activation_fn"] = ACTIVATIONS[name]
+    return pk
+
+
+def _normalize_kwargs(normalize: Any, path: Path) -> dict[str, Any] | None:
+    """VecNormalize's keyword arguments from ``normalize`` (true, false, null or a mapping)."""
+    if normalize is True:
+        return {}
+    if normalize is False or normalize is None:
+        return None
+    if not isinstance(normalize, dict):
+        raise TrainingError(f"{path}: normalize must be true, false or a mapping")
+    vn_params = set(inspect.signature(VecNormalize.__init__).parameters) - {"self", "venv"}
+    for key in normalize:
+        if key not in vn_params:
+            raise TrainingError(
+                f"{path}: normalize.{key} is not a VecNormalize argument; valid: "
+                f"{', '.join(sorted(vn_params))}"
+            )
+    return normalize
+
+
+def _read_mapping(path: Path) -> dict[str, Any]:
+    """The YAML mapping in ``path``."""
+    if not path.is_file():
+        raise TrainingError(f"hyperparameter file {path} does not exist")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise TrainingError(f"{path}: malformed YAML: {exc}") from exc
+    if not isinstance(raw, dict):
+        raise TrainingError(f"{path}: expected a mapping of hyperparameters")
+    return raw
+
+
+def load_hyperparameters(path: Path, algo: type[BaseAlgorithm]) -> Hyperparameters:
+    """Read ``path`` strictly: every key an argument of ``algo`` or one of rl-zoo3's four.
+
+    Raises
+    ------
+    TrainingError
+        Naming the file and the key for a missing file, malformed YAML, an unknown key, an
+        unknown activation or VecNormalize argument, or a wrong type.
+    """
+    raw = _read_mapping(path)
+    params = inspect.signature(algo.__init__).parameters
+    valid = sorted(set(params) - set(NOT_FROM_FILE) - {"_init_setup_model"})
+    kwargs: dict[str, Any] = {}
+    for key, value in raw.items():
+        if key in ZOO_KEYS:
+            continue
+        if key not in valid:
+            raise TrainingError(
+                f"{path}: unknown hyperparameter {key!r} for {algo.__name__}; valid keys: "
+                f"{', '.join([*ZOO_KEYS, *valid])}"
+            )
+        kwargs[key] = _coerce(value, params[key].default, f"{path}: {key}")
+    if "policy_kwargs" in kwargs:
+        kwargs["policy_kwargs"] = _policy_kwargs(kwargs["policy_kwargs"], path)
+    normalize = _normalize_kwargs(raw.get("normalize", False), path)
+    try:
+        n_envs = int(raw.get("n_envs", 16))
+        n_timesteps = int(float(raw.get("n_timesteps", 1e6)))
+    except (TypeError, ValueError) as exc:
+        raise TrainingError(f"{path}: n_envs and n_timesteps must be numbers ({exc})") from exc
+    return Hyperparameters(
+        n_envs=n_envs,
+        n_timesteps=n_timesteps,
+        policy=str(raw.get("policy", "MlpPolicy")),
+        normalize=normalize,
+        algo_kwargs=kwargs,
+        raw=raw,
+    )

@@ -1,0 +1,211 @@
+"""A training run from start to finish: train (or resume), save, evaluate the saved model on
+held-out seeds against ``fixed-gain`` and ``lqg``, and print the comparison.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.logger import configure as configure_logger
+from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
+
+from agents import make_agent
+from agents.sb3_agent import VECNORMALIZE_FILE
+from dg_env.config import load_scenario
+from dg_env.evaluation import evaluate, markdown_table
+from dg_env.params import Scenario
+from dg_env.training.args import TrainArgs
+from dg_env.training.callbacks import PairedEvalCallback
+from dg_env.training.checkpoints import (
+    checkpoint_callback,
+    latest_checkpoint,
+    learn_with_interrupt,
+    load_checkpoint,
+    restore_args,
+)
+from dg_env.training.envs import FINAL_EVAL_SEED, make_vec_env
+from dg_env.training.errors import TrainingError
+from dg_env.training.hyperparameters import Hyperparameters, load_hyperparameters
+from dg_env.training.run_folder import (
+    MODEL_FILE,
+    new_run_dir,
+    read_run_json,
+    write_run_files,
+    write_run_json,
+)
+
+
+def final_evaluation(run: Path, algo: str, scenarios: list[str], episodes: int) -> dict[str, Any]:
+    """Evaluate the saved model against fixed-gain and lqg on held-out seeds; write
+    ``evaluation.json`` and ``evaluation.md`` to the run folder and return the results."""
+    model_name = f"sb3:{run / MODEL_FILE}"
+
+    def factory(name: str, scenario: Scenario) -> Any:
+        return make_agent(model_name if name == algo else name, scenario)
+
+    results = evaluate(
+        factory,
+        [algo, "fixed-gain", "lqg"],
+        [load_scenario(s) for s in scenarios],
+        episodes,
+        FINAL_EVAL_SEED,
+        progress=sys.stderr.isatty(),
+    )
+    results["model"] = str(run / MODEL_FILE)
+    (run / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
+    md = markdown_table(results)
+    (run / "evaluation.md").write_text(md + "\n")
+    return results
+
+
+def summary_lines(results: dict[str, Any], algo: str) -> list[str]:
+    """One line per scenario: the policy's return vs fixed-gain (paired) and its gap to lqg."""
+    lines = []
+    for name, sc in results["scenarios"].items():
+        row = sc["agents"][algo]
+        d, g = row["return_minus_reference"], row["optimality_gap"]
+        lines.append(
+            f"{name:>10s}: {algo} − fixed-gain = {d['value']:+.1f} [{d['ci_low']:+.1f}, "
+            f"{d['ci_high']:+.1f}]  gap to lqg = {100 * g['value']:.1f}% "
+            f"[{100 * g['ci_low']:.1f}, {100 * g['ci_high']:.1f}]"
+            + ("" if sc["proven_optimum"] else "  (no proven optimum here)")
+        )
+    return lines
+
+
+def _check(args: TrainArgs) -> None:
+    """Arguments no run can start with."""
+    if not 0 <= args.seed < 100:
+        raise TrainingError(
+            f"--seed must be in [0, 100) so env seeds stay disjoint, got {args.seed}"
+        )
+    if args.eval_episodes < 2:
+        raise TrainingError(
+            f"--eval-episodes must be at least 2 (paired standard errors), got {args.eval_episodes}"
+        )
+
+
+class Session(NamedTuple):
+    """What a training session works on."""
+
+    model: BaseAlgorithm
+    venv: VecEnv
+    """The env the model trains on (VecNormalize outermost, if any)."""
+    run_dir: Path
+    scenario: Scenario
+    hyper: Hyperparameters
+    """The hyperparameter file, ``n_envs`` and ``n_timesteps`` as overridden by the arguments."""
+
+
+def _resolve(algo: type[BaseAlgorithm], args: TrainArgs) -> tuple[Scenario, Hyperparameters]:
+    """The scenario and the hyperparameters, ``n_envs`` and ``n_timesteps`` overridden."""
+    scenario = load_scenario(args.scenario)
+    hyper = load_hyperparameters(args.hyperparameters, algo)
+    hyper = dataclasses.replace(
+        hyper,
+        n_envs=args.n_envs or hyper.n_envs,
+        n_timesteps=args.total_timesteps or hyper.n_timesteps,
+    )
+    return scenario, hyper
+
+
+def _start_or_resume(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
+    """A new model in a new run folder, or the newest checkpoint of ``args.resume`` (whose
+    run.json then supplies the arguments)."""
+    if args.resume:
+        run_dir = Path(args.resume)
+        checkpoint = latest_checkpoint(run_dir)
+        restore_args(args, run_dir)
+        scenario, hyper = _resolve(algo, args)
+        venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize)
+        model, venv = load_checkpoint(algo, checkpoint, venv, run_dir)
+        print(f"resuming {run_dir} from {checkpoint.model.name} ({checkpoint.steps} steps)")
+        return Session(model, venv, run_dir, scenario, hyper)
+    scenario, hyper = _resolve(algo, args)
+    venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize)
+    run_dir = new_run_dir(args.runs_dir, scenario.name, algo_name, args.seed)
+    write_run_files(run_dir, args, scenario, hyper, algo_name)
+    model = _new_model(algo, hyper, venv, args.seed, run_dir)
+    print(f"run folder: {run_dir}")
+    return Session(model, venv, run_dir, scenario, hyper)
+
+
+def _new_model(
+    algo: type[BaseAlgorithm], hyper: Hyperparameters, venv: VecEnv, seed: int, run_dir: Path
+) -> BaseAlgorithm:
+    """``algo`` with the file's arguments, on the CPU, logging to the run folder."""
+    return algo(
+        hyper.policy,
+        venv,
+        seed=seed,
+        device="cpu",
+        tensorboard_log=str(run_dir),
+        **hyper.algo_kwargs,
+    )
+
+
+def _save(model: BaseAlgorithm, venv: VecEnv, run_dir: Path, trained: int, wall_s: float) -> None:
+    """The final model and VecNormalize, and the session's training figures in run.json."""
+    model.save(run_dir / MODEL_FILE)
+    norm = unwrap_vec_normalize(venv)
+    if norm is not None:
+        norm.save(str(run_dir / VECNORMALIZE_FILE))
+    meta = read_run_json(run_dir)
+    meta["training"] = {
+        "timesteps": int(model.num_timesteps),
+        "wall_s_this_session": wall_s,
+        "fps_this_session": trained / wall_s if wall_s > 0 and trained > 0 else None,
+    }
+    write_run_json(run_dir, meta)
+
+
+def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str) -> Path:
+    """Train (or resume), save, evaluate on held-out seeds and print the comparison.
+
+    Returns the run folder.
+
+    Raises
+    ------
+    TrainingError
+        For a bad argument, hyperparameter file, run folder or checkpoint (naming it).
+    SystemExit
+        With status 130 when interrupted (a checkpoint is saved first).
+    """
+    torch.set_num_threads(args.threads)
+    _check(args)
+    model, venv, run_dir, scenario, hyper = _start_or_resume(algo_name, algo, args)
+    evaluation = PairedEvalCallback(
+        scenario, args.eval_freq, args.eval_episodes, run_dir / "learning_curve.json"
+    )
+    checkpoints = checkpoint_callback(run_dir, args.checkpoint_freq, hyper.n_envs)
+    callback = CallbackList([evaluation, checkpoints])
+    remaining = hyper.n_timesteps - model.num_timesteps
+    t0 = time.perf_counter()
+    done = remaining <= 0 or learn_with_interrupt(
+        model, remaining, callback, run_dir, f"python {script} --resume {run_dir}"
+    )
+    if not done:
+        raise SystemExit(130)
+    elapsed = time.perf_counter() - t0
+    if remaining <= 0:  # nothing was learned, so the callbacks were never bound to the model
+        model.set_logger(configure_logger(None, []))
+        callback.init_callback(model)
+    evaluation.evaluate_now()
+    _save(model, venv, run_dir, remaining, elapsed)
+    scenarios = [s.strip() for s in args.final_scenarios.split(",") if s.strip()]
+    results = final_evaluation(run_dir, algo_name, scenarios, args.final_episodes)
+    print(markdown_table(results))
+    print("\n".join(summary_lines(results, algo_name)))
+    print(
+        f"saved {run_dir / MODEL_FILE} (evaluate with: python eval/evaluate.py "
+        f"--agents sb3:{run_dir / MODEL_FILE},fixed-gain,lqg)"
+    )
+    return run_dir
