@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 
 from dg_env.discretize import ModelSequence, model_sequence
 from dg_env.kinematics import kinematics, vehicle_acceleration
-from dg_env.model import S, trihedron_rates
+from dg_env.model import StateIndex, trihedron_rates
 from dg_env.params import ErrorSource, Scenario
 from dg_env.truth import InitialLaw, initial_law
 
@@ -100,7 +100,7 @@ def truth_model(scenario: Scenario) -> TruthModel:
     if mm.vehicle_acceleration_sensed:
         acc = vehicle_acceleration(scenario, t_nodes[1:])
         # y1 = g β + δa − a_E γ + a_N: −a_E on γ in H_t, a_N as an offset
-        H[:, 0, S.GAMMA] = -acc.a_east_mps2
+        H[:, 0, StateIndex.GAMMA] = -acc.a_east_mps2
         offset[:, 9] = acc.a_north_mps2
     if mm.gyro_scale_factor != 0.0:
         mid = t_nodes[:-1] + 0.5 * h

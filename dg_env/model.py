@@ -96,9 +96,9 @@ STATE_SYMBOLS: tuple[str, ...] = (
     "δa^r",
 )
 """The paper's symbols in state order."""
-RANDOM_STATES = (S.OMEGA_X_R, S.OMEGA_Z_R, S.DA_R)
+RANDOM_STATES = (StateIndex.OMEGA_X_R, StateIndex.OMEGA_Z_R, StateIndex.DA_R)
 """Gauss-Markov states, in the order of the error sources (gyro X, gyro Z, accelerometer)."""
-SYSTEMATIC_STATES = (S.OMEGA_X_S, S.OMEGA_Z_S, S.DA_S)
+SYSTEMATIC_STATES = (StateIndex.OMEGA_X_S, StateIndex.OMEGA_Z_S, StateIndex.DA_S)
 """Constant (systematic) states, same order."""
 
 
@@ -195,18 +195,18 @@ def system_matrix(
     mu = np.asarray(mu_per_s, dtype=float)
     A = np.zeros((*omega_eta.shape, N_STATES, N_STATES))
     # β̇ = −ω_η γ − δV_N / R + ω_x^s + ω_x^r  (+ ω_x^k from u)
-    A[..., S.BETA, S.GAMMA] = -omega_eta
-    A[..., S.BETA, S.DV_N] = -1.0 / EARTH_RADIUS_M
-    A[..., S.BETA, S.OMEGA_X_S] = 1.0
-    A[..., S.BETA, S.OMEGA_X_R] = 1.0
+    A[..., StateIndex.BETA, StateIndex.GAMMA] = -omega_eta
+    A[..., StateIndex.BETA, StateIndex.DV_N] = -1.0 / EARTH_RADIUS_M
+    A[..., StateIndex.BETA, StateIndex.OMEGA_X_S] = 1.0
+    A[..., StateIndex.BETA, StateIndex.OMEGA_X_R] = 1.0
     # γ̇ = ω_η β + ω_z^s + ω_z^r  (+ ω_z^k from u)
-    A[..., S.GAMMA, S.BETA] = omega_eta
-    A[..., S.GAMMA, S.OMEGA_Z_S] = 1.0
-    A[..., S.GAMMA, S.OMEGA_Z_R] = 1.0
+    A[..., StateIndex.GAMMA, StateIndex.BETA] = omega_eta
+    A[..., StateIndex.GAMMA, StateIndex.OMEGA_Z_S] = 1.0
+    A[..., StateIndex.GAMMA, StateIndex.OMEGA_Z_R] = 1.0
     # δV̇_N = g β + δa^s + δa^r  (+ integrator correction from u)
-    A[..., S.DV_N, S.BETA] = GRAVITY_MPS2
-    A[..., S.DV_N, S.DA_S] = 1.0
-    A[..., S.DV_N, S.DA_R] = 1.0
+    A[..., StateIndex.DV_N, StateIndex.BETA] = GRAVITY_MPS2
+    A[..., StateIndex.DV_N, StateIndex.DA_S] = 1.0
+    A[..., StateIndex.DV_N, StateIndex.DA_R] = 1.0
     # Gauss-Markov shaping filters: ẋ = −μ x + sqrt(2 σ² μ) w
     for i, state in enumerate(RANDOM_STATES):
         A[..., state, state] = -mu[i]
@@ -219,9 +219,9 @@ def control_matrix() -> NDArray[np.float64]:
     The paper's B (9×4) acting on [β̂, γ̂, δV̂_N, ω̂_z^s] is this B times a gain matrix.
     """
     B = np.zeros((N_STATES, N_CONTROLS))
-    B[S.BETA, 0] = 1.0
-    B[S.GAMMA, 1] = 1.0
-    B[S.DV_N, 2] = 1.0
+    B[StateIndex.BETA, 0] = 1.0
+    B[StateIndex.GAMMA, 1] = 1.0
+    B[StateIndex.DV_N, 2] = 1.0
     return B
 
 
@@ -240,11 +240,11 @@ def measurement_matrix(v_east_mps: ArrayLike) -> NDArray[np.float64]:
     """H (2×9): y1 = g β + δa^s + δa^r, y2 = δV_N − V_E γ (broadcast over V_E's shape)."""
     ve = np.asarray(v_east_mps, dtype=float)
     H = np.zeros((*ve.shape, N_MEASUREMENTS, N_STATES))
-    H[..., 0, S.BETA] = GRAVITY_MPS2
-    H[..., 0, S.DA_S] = 1.0
-    H[..., 0, S.DA_R] = 1.0
-    H[..., 1, S.GAMMA] = -ve
-    H[..., 1, S.DV_N] = 1.0
+    H[..., 0, StateIndex.BETA] = GRAVITY_MPS2
+    H[..., 0, StateIndex.DA_S] = 1.0
+    H[..., 0, StateIndex.DA_R] = 1.0
+    H[..., 1, StateIndex.GAMMA] = -ve
+    H[..., 1, StateIndex.DV_N] = 1.0
     return H
 
 

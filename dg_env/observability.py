@@ -78,7 +78,7 @@ from dg_env.model import (
     N_STATES,
     RANDOM_STATES,
     STATE_NAMES,
-    S,
+    StateIndex,
     continuous_model,
     heading_coupling_rate,
 )
@@ -132,24 +132,32 @@ def analytic_directions(A: Array, H: Array) -> ExactMatrix:
     """
     q = to_exact(A)
     h = to_exact(H)
-    omega_eta = q[S.GAMMA][S.BETA]
-    inv_r = -q[S.BETA][S.DV_N]
-    v_east = -h[1][S.GAMMA]
-    g = h[0][S.BETA]
+    omega_eta = q[StateIndex.GAMMA][StateIndex.BETA]
+    inv_r = -q[StateIndex.BETA][StateIndex.DV_N]
+    v_east = -h[1][StateIndex.GAMMA]
+    g = h[0][StateIndex.BETA]
     omega_p = heading_coupling_rate(omega_eta, v_east, inv_r)
     v1 = [Fraction(0)] * N_STATES
     # (γ, δV_N, ω_x^s) = (1/ω', V_E/ω', 1): a constant X drift balanced by a heading error
-    v1[S.GAMMA], v1[S.DV_N], v1[S.OMEGA_X_S] = 1 / omega_p, v_east / omega_p, Fraction(1)
+    v1[StateIndex.GAMMA], v1[StateIndex.DV_N], v1[StateIndex.OMEGA_X_S] = (
+        1 / omega_p,
+        v_east / omega_p,
+        Fraction(1),
+    )
     v2 = [Fraction(0)] * N_STATES
     # (β, ω_z^s, δa^s) = (−1/g, ω_η/g, 1): tilt, Z drift and accelerometer bias
-    v2[S.BETA], v2[S.OMEGA_Z_S], v2[S.DA_S] = -1 / g, omega_eta / g, Fraction(1)
+    v2[StateIndex.BETA], v2[StateIndex.OMEGA_Z_S], v2[StateIndex.DA_S] = (
+        -1 / g,
+        omega_eta / g,
+        Fraction(1),
+    )
     out = [v1, v2]
     mu = [-q[i][i] for i in RANDOM_STATES]
     if mu[0] == mu[1] == mu[2]:
         v3 = [Fraction(0)] * N_STATES
         # (β, ω_x^r, ω_z^r, δa^r) = (−1/g, μ/g, ω_η/g, 1): A v3 = −μ v3, H v3 = 0
-        v3[S.BETA], v3[S.OMEGA_X_R] = -1 / g, mu[0] / g
-        v3[S.OMEGA_Z_R], v3[S.DA_R] = omega_eta / g, Fraction(1)
+        v3[StateIndex.BETA], v3[StateIndex.OMEGA_X_R] = -1 / g, mu[0] / g
+        v3[StateIndex.OMEGA_Z_R], v3[StateIndex.DA_R] = omega_eta / g, Fraction(1)
         out.append(v3)
     return out
 

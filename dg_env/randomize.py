@@ -36,20 +36,19 @@ from numpy.typing import NDArray
 from dg_env import kalman, truth
 from dg_env.discretize import measurement_sigma, noise_factor, van_loan
 from dg_env.kinematics import velocity_components
-from dg_env.model import (
-    S,
-    control_matrix,
-    measurement_matrix,
-    noise_matrix,
-    system_matrix,
-)
+from dg_env.model import StateIndex, control_matrix, measurement_matrix, noise_matrix, system_matrix
 from dg_env.observation import motion_columns
 from dg_env.params import Scenario
 
 Array = NDArray[np.float64]
 N_VALUES = 5
 """Drawn values per episode: latitude [rad], heading [rad], speed [m/s], drift and noise scale."""
-GYRO_STATES = (S.OMEGA_X_S, S.OMEGA_X_R, S.OMEGA_Z_S, S.OMEGA_Z_R)
+GYRO_STATES = (
+    StateIndex.OMEGA_X_S,
+    StateIndex.OMEGA_X_R,
+    StateIndex.OMEGA_Z_S,
+    StateIndex.OMEGA_Z_R,
+)
 
 
 def nominal_values(scenario: Scenario) -> Array:

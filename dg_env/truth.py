@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env.model import N_MEASUREMENTS, N_STATES, RANDOM_STATES, SYSTEMATIC_STATES, S
+from dg_env.model import N_MEASUREMENTS, N_STATES, RANDOM_STATES, SYSTEMATIC_STATES, StateIndex
 from dg_env.params import Scenario
 from dg_env.row_products import matvec
 
@@ -58,9 +58,9 @@ def initial_law(scenario: Scenario) -> InitialLaw:
     """
     ini = scenario.initial
     prior_std = np.zeros(N_STATES)
-    prior_std[S.BETA] = ini.tilt_rad
-    prior_std[S.GAMMA] = ini.heading_rad
-    prior_std[S.DV_N] = ini.velocity_mps
+    prior_std[StateIndex.BETA] = ini.tilt_rad
+    prior_std[StateIndex.GAMMA] = ini.heading_rad
+    prior_std[StateIndex.DV_N] = ini.velocity_mps
     truth_mean = np.zeros(N_STATES)
     truth_std = prior_std.copy()
     for src, s_idx, r_idx in zip(
