@@ -27,6 +27,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3 import A2C, DDPG, DQN, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecNormalize
 
 from agents.base import Agent, Array, Starts
 from dg_env.spaces import ACTION_DIM, OBS_DIM
@@ -171,12 +172,27 @@ class ObsNormalizer:
             raise ValueError(
                 f"{path}: expected a pickled VecNormalize, got {type(vecnorm).__name__}"
             )
+        return cls.from_vecnormalize(vecnorm, str(path))
+
+    @classmethod
+    def from_vecnormalize(
+        cls, vecnorm: VecNormalize, where: str = "VecNormalize"
+    ) -> ObsNormalizer | None:
+        """The current statistics of ``vecnorm`` (a live one, or one unpickled), frozen; None
+        if it does not normalize observations.
+
+        Raises
+        ------
+        ValueError
+            If its statistics are not (25,), naming ``where``.
+        """
         if not vecnorm.norm_obs:
             return None
         rms = vecnorm.obs_rms
-        if np.shape(rms.mean) != (OBS_DIM,):
+        if isinstance(rms, dict) or np.shape(rms.mean) != (OBS_DIM,):
+            shape = "per key" if isinstance(rms, dict) else np.shape(rms.mean)
             raise ValueError(
-                f"{path}: observation statistics have shape {np.shape(rms.mean)}, "
+                f"{where}: observation statistics have shape {shape}, "
                 f"the scenario's observations ({OBS_DIM},)"
             )
         return cls(rms.mean, rms.var, vecnorm.epsilon, vecnorm.clip_obs)
@@ -233,6 +249,9 @@ class SB3Agent(Agent):
         VecNormalize pickle is unreadable.
     """
 
+    path: Path | None
+    """The model zip (None for a model in memory, see :meth:`from_model`)."""
+
     def __init__(self, path: str | Path) -> None:
         import torch
 
@@ -243,6 +262,19 @@ class SB3Agent(Agent):
         stats = self.path.parent / VECNORMALIZE_FILE
         self.normalizer = ObsNormalizer.load(stats) if stats.is_file() else None
         self.name = f"sb3:{self.path}"
+
+    @classmethod
+    def from_model(
+        cls, model: BaseAlgorithm, vecnorm: VecNormalize | None, name: str = "sb3:in-memory"
+    ) -> SB3Agent:
+        """A model in memory (one being trained) as an agent, its observations normalized
+        with the current statistics of ``vecnorm`` (None: not normalized)."""
+        agent = cls.__new__(cls)
+        agent.path = None
+        agent.model, agent.algorithm = model, type(model).__name__
+        agent.normalizer = None if vecnorm is None else ObsNormalizer.from_vecnormalize(vecnorm)
+        agent.name = name
+        return agent
 
     def act(self, obs: Array) -> Array:
         """The policy's deterministic action for (normalized) observations, no recurrent state."""

@@ -64,17 +64,19 @@ def control_limits_vector(limits: ControlLimits) -> NDArray[np.float64]:
     return np.array([limits.omega_x_radps, limits.omega_z_radps, limits.accel_mps2])
 
 
-def action_to_control(action: ArrayLike, limits: ControlLimits) -> NDArray[np.float64]:
-    """Physical correction u = a ∘ u_max for an action a already clipped to [−1, 1].
+def action_to_control(action: ArrayLike, u_max: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Physical correction u = a ∘ u_max for an action a (..., 3) already clipped to [−1, 1],
+    with u_max = :func:`control_limits_vector` of the scenario's limits.
 
     Examples
     --------
     >>> from dg_env.params import ControlLimits, DEG
-    >>> u = action_to_control([1.0, -0.5, 0.0], ControlLimits())
+    >>> u = action_to_control([1.0, -0.5, 0.0], control_limits_vector(ControlLimits()))
     >>> [round(float(v), 6) for v in u / [DEG, DEG, 1.0]]
     [1.0, -0.5, 0.0]
     """
-    return np.asarray(action, dtype=float) * control_limits_vector(limits)
+    # u = a ∘ u_max
+    return np.asarray(action, dtype=float) * u_max
 
 
 def control_to_action(control: ArrayLike, limits: ControlLimits) -> NDArray[np.float64]:

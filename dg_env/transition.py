@@ -21,7 +21,7 @@ from dg_env.model import StateIndex
 from dg_env.observation import tilt_heading_sigma_arcmin
 from dg_env.params import ARCMIN
 from dg_env.simulator import filter_sigma, observe, step_batch
-from dg_env.spaces import ACTION_DIM
+from dg_env.spaces import ACTION_DIM, action_to_control
 
 Array = NDArray[np.float64]
 
@@ -64,8 +64,7 @@ def transition(c: CompiledScenario, state: BatchState, raw_action: Array) -> Tra
     a = np.minimum(np.maximum(raw_action, -1.0), 1.0)
     # entries clipped: a product with ones (numpy reduces a 3-long last axis far slower)
     n_clipped = (a != raw_action) @ _ONES
-    # u = a ∘ u_max (dg_env.spaces.action_to_control, without its checks and copies)
-    u = a * c.u_max
+    u = action_to_control(a, c.u_max)
     state, result = step_batch(c, state, u)
     return Transition(
         obs=observe(c, state), action=a, n_clipped=n_clipped, control=u, result=result

@@ -386,13 +386,42 @@ def test_sb3_adapter_seed_then_reset_is_deterministic() -> None:
 
 
 def test_ppo_learns_on_sb3_adapter() -> None:
+    # (imported here: the rest of this file needs neither the agents nor the evaluation)
+    from agents import make_agent
+    from agents.sb3_agent import SB3Agent
+    from dg_env.evaluation import paired_difference, rollout
+
     torch.set_num_threads(1)
-    venv = DirectionalGyroSB3VecEnv(num_envs=4, scenario="paper")
-    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
-    model.learn(256)
-    assert model.num_timesteps == 256
-    action, _ = model.predict(np.asarray(venv.reset()), deterministic=True)
-    assert action.shape == (4, 3)
+    scenario = load_scenario("paper")
+    venv = DirectionalGyroSB3VecEnv(num_envs=8, scenario=scenario)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=64,
+        batch_size=128,
+        learning_rate=1e-3,
+        gamma=0.6,  # as configs/train/ppo.yaml: a correction acts on the next step's error
+        gae_lambda=0.9,
+        policy_kwargs={"log_std_init": -1.0, "net_arch": [32, 32]},
+        seed=0,
+        device="cpu",
+    )
+
+    def returns(agent: Any) -> np.ndarray:
+        # 32 held-out episodes (seeds 10⁶ …; training uses 0 … 7), the policy deterministic
+        return rollout(agent, scenario, 32, 1_000_000).rewards.sum(axis=1)
+
+    untrained = returns(SB3Agent.from_model(model, None))
+    model.learn(2048)
+    trained = returns(SB3Agent.from_model(model, None))
+    zero = returns(make_agent("zero", scenario))
+    # Measured over training seeds 0-7 (this test's 2048 steps, about 1 s): the trained mean
+    # return is -290 … -410 (fixed gains: -321), the zero policy's -10 395 and the untrained
+    # policy's -3 900 … -75 000, a paired gain over it of 4.4 to 80 standard errors. Asserted:
+    # a cost 10x lower than no feedback, and a gain over the untrained policy > 3 s.e.
+    assert trained.mean() > 0.1 * zero.mean(), (trained.mean(), zero.mean())
+    gain = paired_difference(trained, untrained)
+    assert gain.mean > 3 * gain.se, gain
 
 
 # ------------------------------------------------------------------ CleanRL-style

@@ -1,15 +1,17 @@
-"""train/ppo.py, train/sac.py and train/common.py: the strict hyperparameter loader, clear
+"""train/ppo.py, train/sac.py and dg_env.training: the strict hyperparameter loader, clear
 errors for bad input, a smoke run of each script, and Ctrl-C followed by ``--resume``.
 
-Order as in STYLE.md: exact (the loader) → API (bad input) → smoke (the real scripts in a
-subprocess on a tiny budget, then what they saved is loaded and evaluated). Nothing here
-asserts on wall-clock time; the subprocess timeouts only stop a hung script.
+Order as in STYLE.md: exact (the loader) → API (bad input, the scripts run in this process, and
+once in a subprocess for what a user sees) → smoke (the real scripts in a subprocess on a tiny
+budget, then what they saved is loaded and evaluated). Nothing here asserts on wall-clock time;
+the subprocess timeouts only stop a hung script.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import runpy
 import shutil
 import signal
 import subprocess
@@ -30,11 +32,7 @@ from stable_baselines3 import PPO, SAC
 from agents import make_agent
 from dg_env.config import load_scenario
 from dg_env.evaluation import rollout
-from dg_env.spaces import OBS_DIM
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "train"))
-from common import (  # noqa: E402
+from dg_env.training import (
     ACTIVATIONS,
     EVAL_SEED,
     FINAL_EVAL_SEED,
@@ -45,6 +43,7 @@ from common import (  # noqa: E402
     make_vec_env,
 )
 
+ROOT = Path(__file__).resolve().parents[1]
 torch.set_num_threads(1)
 
 PPO_YAML = ROOT / "configs/train/ppo.yaml"
@@ -219,22 +218,6 @@ def test_bundled_configs_are_accepted_by_sb3(path: Path, algo: type[PPO] | type[
 # --------------------------------------------------------------------------- API: bad input
 
 
-class SevenObsEnv(gym.Env[np.ndarray, np.ndarray]):
-    """A stub with observations of shape (7,) and the benchmark's (3,) actions."""
-
-    observation_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
-    action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        return np.zeros(7, dtype=np.float32), {}
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        return np.zeros(7, dtype=np.float32), 0.0, False, True, {}
-
-
 def _unknown_key(tmp: Path) -> tuple[list[str], list[str]]:
     path = tmp / "typo.yaml"
     path.write_text(PPO_YAML.read_text() + "learning_rat: 3e-4\n")
@@ -280,12 +263,11 @@ def _seed_out_of_range(tmp: Path) -> tuple[list[str], list[str]]:
     return ["train/ppo.py", "--seed", "100", "--runs-dir", str(tmp)], ["--seed", "100"]
 
 
-def _model_for_other_obs_shape(tmp: Path) -> tuple[list[str], list[str]]:
-    path = tmp / "seven.zip"
-    PPO("MlpPolicy", SevenObsEnv(), n_steps=64, batch_size=64, device="cpu").save(path)
-    argv = ["eval/evaluate.py", "--agents", f"sb3:{path}", "--scenarios", "nominal"]
-    argv += ["--episodes", "2", "--out-dir", str(tmp / "out"), "--no-progress"]
-    return argv, [str(path), "(7,)", f"({OBS_DIM},)"]
+def _too_few_eval_episodes(tmp: Path) -> tuple[list[str], list[str]]:
+    return ["train/sac.py", "--eval-episodes", "1", "--runs-dir", str(tmp)], [
+        "--eval-episodes",
+        "at least 2",
+    ]
 
 
 BAD_INPUT: dict[str, Callable[[Path], tuple[list[str], list[str]]]] = {
@@ -296,19 +278,43 @@ BAD_INPUT: dict[str, Callable[[Path], tuple[list[str], list[str]]]] = {
     "resume-no-checkpoint": _resume_without_checkpoint,
     "resume-corrupt-checkpoint": _resume_corrupt_checkpoint,
     "seed-out-of-range": _seed_out_of_range,
-    "model-obs-shape": _model_for_other_obs_shape,
+    "too-few-eval-episodes": _too_few_eval_episodes,
 }
+"""Each case: the script's command line, and what its error message must name."""
+
+
+def exit_message(argv: list[str], monkeypatch: pytest.MonkeyPatch) -> str:
+    """Run the script ``argv[0]`` in this process as ``__main__`` (its own main block, with
+    ``argv[1:]``, in the repository root) and return the message it exits with."""
+    monkeypatch.chdir(ROOT)
+    monkeypatch.setattr(sys, "argv", list(argv))
+    with pytest.raises(SystemExit) as info:
+        runpy.run_path(str(ROOT / argv[0]), run_name="__main__")
+    return str(info.value.code)
 
 
 @pytest.mark.parametrize("case", list(BAD_INPUT))
-def test_bad_input_is_a_clear_error(tmp_path: Path, case: str) -> None:
+def test_bad_input_exits_with_an_error_naming_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, case: str
+) -> None:
     argv, needles = BAD_INPUT[case](tmp_path)
+    message = exit_message(argv, monkeypatch)
+    assert message.startswith("error: "), message
+    for needle in needles:
+        assert needle in message, message
+    # nothing written by a run that could not start
+    assert not [p for p in tmp_path.iterdir() if "__" in p.name]
+
+
+def test_bad_input_prints_error_without_traceback(tmp_path: Path) -> None:
+    # what a user sees, once for all the cases above: the real script in a subprocess
+    argv, needles = _unknown_key(tmp_path)
     proc = script(*argv)
-    assert proc.returncode != 0, proc.stdout
-    assert "Traceback" not in proc.stderr, proc.stderr  # an error message, not a crash
+    assert proc.returncode == 1, proc.stdout
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.startswith("error: "), proc.stderr
     for needle in needles:
         assert needle in proc.stderr, proc.stderr
-    assert not (tmp_path / "out").exists()  # nothing written by a run that could not start
 
 
 # --------------------------------------------------------------------------- smoke: the scripts

@@ -8,10 +8,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from common import TrainArgs, TrainingError, run
 from stable_baselines3 import SAC
 
 from dg_env.cli import parse_args
+from dg_env.training import TrainArgs, TrainingError, run
 
 
 @dataclass

@@ -120,17 +120,17 @@ def _resolve(algo: type[BaseAlgorithm], args: TrainArgs) -> tuple[Scenario, Hype
 def _start_or_resume(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
     """A new model in a new run folder, or the newest checkpoint of ``args.resume`` (whose
     run.json then supplies the arguments)."""
+    checkpoint = None
     if args.resume:
+        checkpoint = latest_checkpoint(Path(args.resume))
+        restore_args(args, Path(args.resume))
+    scenario, hyper = _resolve(algo, args)
+    venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize)
+    if checkpoint is not None:
         run_dir = Path(args.resume)
-        checkpoint = latest_checkpoint(run_dir)
-        restore_args(args, run_dir)
-        scenario, hyper = _resolve(algo, args)
-        venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize)
         model, venv = load_checkpoint(algo, checkpoint, venv, run_dir)
         print(f"resuming {run_dir} from {checkpoint.model.name} ({checkpoint.steps} steps)")
         return Session(model, venv, run_dir, scenario, hyper)
-    scenario, hyper = _resolve(algo, args)
-    venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize)
     run_dir = new_run_dir(args.runs_dir, scenario.name, algo_name, args.seed)
     write_run_files(run_dir, args, scenario, hyper, algo_name)
     model = _new_model(algo, hyper, venv, args.seed, run_dir)
