@@ -157,13 +157,18 @@ def _schedule(scenario: Scenario, model: ModelSequence) -> _Schedule:
     return _Schedule(available, nu_mask, nis_dof, gate)
 
 
-def _paths(scenario: Scenario, closed_loop_T: Array | None) -> tuple[Propagate, Update]:
+class _Paths(NamedTuple):
+    propagate: Propagate
+    update: Update
+
+
+def _paths(scenario: Scenario, closed_loop_T: Array | None) -> _Paths:
     # the step's paths, chosen once
     if scenario.randomize.is_set:
-        return propagation.per_env, filter_update.per_env
+        return _Paths(propagation.per_env, filter_update.per_env)
     propagate = propagation.fused if closed_loop_T is not None else propagation.per_step
     gated = scenario.filter_options.gating
-    return propagate, filter_update.gated if gated else filter_update.shared
+    return _Paths(propagate, filter_update.gated if gated else filter_update.shared)
 
 
 @functools.lru_cache(maxsize=64)
@@ -207,7 +212,7 @@ def compile_scenario(scenario: Scenario) -> CompiledScenario:
     if n_truth == 1 and n_filter == 1 and not randomized:
         # time-invariant: one matrix for the whole step, transposed for the blocked product
         closed_loop_T = np.ascontiguousarray(closed_loop_matrix(truth_map[0], innov[0]).T)
-    propagate, update = _paths(scenario, closed_loop_T)
+    paths = _paths(scenario, closed_loop_T)
     arrays: dict[str, Any] = {
         "static_obs": static,
         "truth_map": truth_map,
@@ -236,7 +241,7 @@ def compile_scenario(scenario: Scenario) -> CompiledScenario:
         truth_offset=truth_side.offset,
         faults=gnss_faults(scenario),
         per_env_covariance=sched.gate is not None or randomized,
-        propagate=propagate,
-        update=update,
+        propagate=paths.propagate,
+        update=paths.update,
         **arrays,
     )

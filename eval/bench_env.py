@@ -9,7 +9,7 @@ timed), each figure the best of ``--repeats`` timed runs after one untimed warm-
 - the native vector env :class:`dg_env.vector_env.DirectionalGyroVectorEnv` at each of
   ``--native-envs`` (one episode length of steps per timed run, autoresets included);
 - a reference loop stepping the same model env by env with one ``filterpy`` ``KalmanFilter``
-  each (:func:`dg_env.kalman.make_filterpy`), the truth propagated with Φ, Γ, L, H of
+  each (:func:`dg_env.filterpy_reference.make_filterpy`), the truth propagated with Φ, Γ, L, H of
   :func:`dg_env.discretize.model_sequence` and the episode noise of :mod:`dg_env.truth`.
   Before timing, the script checks that this reference reproduces the native env's
   observations and rewards for the same seeds and actions (to rounding).
@@ -20,9 +20,14 @@ adapter, and on SB3's ``DummyVecEnv`` of as many single ``gym.make`` envs; each 
 PPO fps (env steps per second of ``learn``, updates included) beside the env-only steps/s of
 the same vectorization.
 
+The ``randomized`` scenario (``--randomized-envs`` envs, each with its own matrices drawn and
+discretized at its reset, actions ±0.05, two episode lengths a run, resets included) is timed
+as one more native configuration; ``eval/bench_randomized.py`` measures it alone.
+
 Prints the tables (env-steps/s and the ratio to the reference) and writes them, with the
-machine (CPU, cores, numpy and its BLAS, date), to ``--output`` (default
-``docs/performance.md``).
+targets met or not and the machine (CPU, cores, numpy and its BLAS, date), to ``--output``
+(default ``docs/performance.md``) under a one-line header naming the settings; what the
+figures mean is written by hand in ``docs/performance_notes.md``.
 
 Usage: ``python eval/bench_env.py`` (``--help`` for all options).
 """
@@ -45,14 +50,19 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 import dg_env
-from dg_env import ENV_ID, kalman, truth
+from dg_env import ENV_ID, filterpy_reference, truth
 from dg_env.cli import parse_args
+from dg_env.compiled import CompiledScenario, compile_scenario
 from dg_env.config import load_scenario
-from dg_env.simulator import ScenarioCore, diverged, reward_terms, scenario_core
-from dg_env.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE
+from dg_env.cost import diverged, reward_terms
+from dg_env.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE, action_to_control
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
 Array = NDArray[np.float64]
+RANDOMIZED_PREFIX = "native vector env, scenario randomized"
+"""Name of the run on ``randomized``: per-env matrices drawn and discretized at every reset."""
+RANDOMIZED_ACTION_SCALE = 0.05
+"""Its actions are this small, so its episodes run to the time-out (as eval/bench_randomized.py)."""
 
 
 @dataclass
@@ -175,7 +185,7 @@ class ReferenceEnv:
     (:func:`dg_env.truth.draw_noise`), so it is comparable step for step.
     """
 
-    def __init__(self, core: ScenarioCore, seed: int) -> None:
+    def __init__(self, core: CompiledScenario, seed: int) -> None:
         self.core = core
         self.rng = seeding.np_random(seed)[0]
         self.noise = np.empty((core.noise_block, truth.NOISE_PER_STEP))
@@ -186,7 +196,7 @@ class ReferenceEnv:
         self.x = truth.draw_initial(self.rng, core.law)
         truth.draw_noise(self.rng, self.noise)
         self.k = 0
-        self.kf: KalmanFilter = kalman.make_filterpy(
+        self.kf: KalmanFilter = filterpy_reference.make_filterpy(
             core.law.x0_filter, core.law.P0, m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
         )
 
@@ -194,7 +204,7 @@ class ReferenceEnv:
         """Observation estimates (9,), reward and episode end for a raw action (3,)."""
         core, m, k = self.core, self.core.model, self.k
         a = np.clip(action, -1.0, 1.0)
-        u = a * core.u_max
+        u = action_to_control(a, core.u_max)
         if k > 0 and k % core.noise_block == 0:
             truth.draw_noise(self.rng, self.noise)
         z, e = self.noise[k % core.noise_block, :9], self.noise[k % core.noise_block, 9:]
@@ -202,17 +212,17 @@ class ReferenceEnv:
         self.x = m.Phi[k] @ self.x + m.Gamma[k] @ u + m.L[k] @ z
         y = m.H[k] @ self.x + m.R_sqrt * e
         self.kf.F, self.kf.B, self.kf.Q, self.kf.H = m.Phi[k], m.Gamma[k], m.Qd[k], m.H[k]
-        kalman.filterpy_step(self.kf, u, y)
+        filterpy_reference.filterpy_step(self.kf, u, y)
         self.k += 1
         est = np.clip(self.kf.x[:, 0] * OBS_STATE_SCALE, -ESTIMATE_BOUND, ESTIMATE_BOUND)
-        reward = float(reward_terms(core, self.x[None], a[None]).reward[0])
-        done = bool(diverged(core, self.x[None])[0]) or self.k >= core.n_steps
+        reward = float(reward_terms(core.cost, self.x[None], a[None]).reward[0])
+        done = bool(diverged(core.divergence_limit, self.x[None])[0]) or self.k >= core.n_steps
         if done:
             self.reset()
         return est, reward, done
 
 
-def reference_run(core: ScenarioCore, seed: int, actions: Array) -> Callable[[], int]:
+def reference_run(core: CompiledScenario, seed: int, actions: Array) -> Callable[[], int]:
     """Steps ``N`` reference envs through ``actions`` (steps, N, 3), env by env per step."""
     n_envs = actions.shape[1]
 
@@ -227,7 +237,7 @@ def reference_run(core: ScenarioCore, seed: int, actions: Array) -> Callable[[],
 
 
 def check_reference(
-    core: ScenarioCore, scenario: str, seed: int, actions: NDArray[np.float32]
+    core: CompiledScenario, scenario: str, seed: int, actions: NDArray[np.float32]
 ) -> float:
     """Largest relative difference between the reference and the native env's estimates and
     rewards over ``actions`` (steps, N, 3), both seeded seed + i; raises if they disagree."""
@@ -297,6 +307,7 @@ def targets(figures: dict[str, Figure]) -> list[str]:
     goals = (
         ("single env, gym.make", "single env ≥ 20 000 steps/s", 20_000),
         ("native vector env, N = 4096", "native vector env at N = 4096 ≥ 1 500 000", 1_500_000),
+        (f"{RANDOMIZED_PREFIX}, N = 4096", "randomized scenario at N = 4096 ≥ 300 000", 300_000),
     )
     out = []
     for prefix, goal, threshold in goals:
@@ -307,18 +318,15 @@ def targets(figures: dict[str, Figure]) -> list[str]:
     return out
 
 
-def training_throughput(args: Args) -> tuple[str, list[str]]:
-    """PPO fps and env-only steps/s, native batched env vs DummyVecEnv of single envs."""
-    import sys
-
+def training_throughput(args: Args) -> list[str]:
+    """Table of PPO fps and env-only steps/s, native batched env vs DummyVecEnv of single envs,
+    with the ratio of the two PPO figures as its last row."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
 
     from dg_env.sb3 import DirectionalGyroSB3VecEnv
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "train"))
-    from common import load_hyperparameters
+    from dg_env.training import load_hyperparameters
 
     torch.set_num_threads(1)
     hyper = load_hyperparameters(args.hyperparameters, PPO)
@@ -356,26 +364,15 @@ def training_throughput(args: Args) -> tuple[str, list[str]]:
         rows.append(f"| {name} | {env_rate:,.0f} | {fps[name]:,.0f} |")
         print(f"{name:<60s} env {env_rate:>12,.0f} steps/s   PPO {fps[name]:>10,.0f} fps")
     native, dummy = list(fps.values())
-    note = [
-        f"PPO trains {native / dummy:.1f}× faster on the native batched env than on the "
-        f"DummyVecEnv of single envs ({args.train_steps} env steps each, "
-        f"`{args.hyperparameters}`, torch threads 1)."
-    ]
-    return "\n".join(rows), note
+    rows.append(f"| ratio native / DummyVecEnv | — | {native / dummy:.1f}× |")
+    return rows
 
 
-def main(args: Args) -> None:
-    sc = load_scenario(args.scenario)
-    core = scenario_core(sc)
+def env_runs(
+    args: Args, core: CompiledScenario, draw: Callable[..., NDArray[np.float32]]
+) -> list[tuple[str, Callable[[], int]]]:
+    """The configurations timed, by name, the filterpy reference first."""
     horizon = core.n_steps
-    rng = np.random.default_rng(args.seed)
-
-    def draw(*shape: int, scale: float = args.action_scale) -> NDArray[np.float32]:
-        return (rng.uniform(-1.0, 1.0, size=shape) * scale).astype(np.float32)
-
-    worst = check_reference(core, args.scenario, args.seed, draw(horizon, 4, 3))
-    print(f"reference check: filterpy loop ≡ native env to rel. {worst:.1e}")
-
     runs: list[tuple[str, Callable[[], int]]] = [
         (
             f"filterpy reference loop ({args.reference_envs} envs, one KalmanFilter each)",
@@ -411,72 +408,67 @@ def main(args: Args) -> None:
             native(n_max, args.in_step_scale),
         )
     )
+    if args.randomized_envs > 0:
+        # per-env matrices drawn and discretized at each reset: two episode lengths a run
+        n = args.randomized_envs
+        actions = draw(2 * horizon, n, 3, scale=RANDOMIZED_ACTION_SCALE)
+        runs.append(
+            (
+                f"{RANDOMIZED_PREFIX}, N = {n}, actions ±{RANDOMIZED_ACTION_SCALE:g}",
+                native_vector_run("randomized", args.seed, actions),
+            )
+        )
+    return runs
+
+
+def report(args: Args, horizon: int, worst: float, body: list[str]) -> str:
+    """docs/performance.md: a header line naming the command and its settings, then ``body``."""
+    return "\n".join(
+        [
+            "# Performance",
+            "",
+            f"Generated by `python eval/bench_env.py` (scenario `{args.scenario}`, seed "
+            f"{args.seed}, actions uniform in ±{args.action_scale:g}, best of {args.repeats} "
+            f"timed runs after a warm-up; SyncVectorEnv runs of {horizon} steps, native runs of "
+            f"≥ {args.min_env_steps} env-steps; filterpy reference ≡ native env to rel. "
+            f"{worst:.1e}); notes: [performance_notes.md](performance_notes.md).",
+            "",
+            *body,
+            "",
+            "## Machine",
+            "",
+            *(f"- {k}: {v}" for k, v in machine().items()),
+            "",
+        ]
+    )
+
+
+def main(args: Args) -> None:
+    sc = load_scenario(args.scenario)
+    core = compile_scenario(sc)
+    rng = np.random.default_rng(args.seed)
+
+    def draw(*shape: int, scale: float = args.action_scale) -> NDArray[np.float32]:
+        return (rng.uniform(-1.0, 1.0, size=shape) * scale).astype(np.float32)
+
+    worst = check_reference(core, args.scenario, args.seed, draw(core.n_steps, 4, 3))
+    print(f"reference check: filterpy loop ≡ native env to rel. {worst:.1e}")
+    runs = env_runs(args, core, draw)
     figures: dict[str, Figure] = {}
     for name, run in runs:
         rate, n_steps = best_rate(run, args.repeats)
         figures[name] = Figure(name, rate, n_steps)
         print(f"{name:<60s} {rate:>14,.0f} env-steps/s")
-    reference = figures[runs[0][0]].steps_per_s
-    text = table(list(figures.values()), reference)
+    text = table(list(figures.values()), figures[runs[0][0]].steps_per_s)
     verdicts = targets(figures)
     print()
     print(text)
     print("\n".join(verdicts))
-    randomized = ""
-    if args.randomized_envs > 0:
-        from bench_randomized import bench_randomized
-
-        bench_randomized(min(args.randomized_envs, 256), horizon)  # warm-up
-        rate = max(bench_randomized(args.randomized_envs, 2 * horizon) for _ in range(args.repeats))
-        verdict = "met" if rate >= 300_000 else "NOT met"
-        print(f"randomized scenario, N = {args.randomized_envs}: {rate:,.0f} env-steps/s")
-        randomized = (
-            "## Per-env randomized matrices (issue #6)\n\n"
-            f"Scenario `randomized` (each episode draws its latitude, heading, speed, drift and "
-            "noise levels; each env discretizes its own matrices at reset and steps its own P), "
-            f"N = {args.randomized_envs}, actions uniform in ±0.05, resets included, best of "
-            f"{args.repeats} runs of {2 * horizon} steps (`eval/bench_randomized.py`): "
-            f"**{rate:,.0f} env-steps/s** — target ≥ 300 000: {verdict}.\n\n"
-        )
-    training = ""
+    body = [text, "", "## Targets", "", *verdicts]
     if args.train_steps > 0:
-        train_table, train_note = training_throughput(args)
-        training = (
-            f"## Training throughput (issue #5)\n\n{train_table}\n\n"
-            + "\n".join(train_note)
-            + "\n\n"
-        )
-    env_lines = "\n".join(f"- {k}: {v}" for k, v in machine().items())
+        body += ["", "## Training throughput", "", *training_throughput(args)]
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(
-        "# Performance\n\n"
-        f"Written by `python eval/bench_env.py` (scenario `{args.scenario}`, seed {args.seed}, "
-        f"actions uniform in ±{args.action_scale:g}, best of {args.repeats} timed runs after a "
-        "warm-up, `time.perf_counter`). Actions are drawn before timing. A SyncVectorEnv run "
-        f"is one episode length ({horizon} steps) of every env, a native run as many episode "
-        f"lengths as make ≥ {args.min_env_steps} env-steps, autoresets included; "
-        "with full-range random actions many episodes diverge and end early, so the "
-        "envs of a batch fall out of step: each gathers its own step's gain, S⁻¹ and noise "
-        "row, and the envs whose episode ended are reset (the simulator's slower path); the "
-        "last row keeps the actions small enough that no episode diverges, so the batch stays "
-        "in step and shares each step's matrices. Figures are wall-clock on a shared machine "
-        "(see the load average below) and vary from run to run.\n\n"
-        "Where the time goes (`dg_env/simulator.py`): a time-invariant scenario's step is one "
-        "product [x⁺; y; x̂⁻; ν] = C [x; u; z; e; x̂] over all envs, through BLAS in fixed "
-        "blocks of 16 rows (`dg_env/rows.py`, so that a row's bits do not depend on N), then "
-        "the gain correction, NIS, reward and observation, elementwise, column by column; "
-        "each env draws its noise in a few blocks an episode. The single env is the batch of "
-        "one, its reward and episode-end flags computed in Python numbers from the same "
-        "formulas.\n\n"
-        f"The reference steps the same model env by env with one filterpy `KalmanFilter` each; "
-        f"before timing it was checked to reproduce the native env (rel. diff {worst:.1e}).\n\n"
-        f"{text}\n\n## Targets (issue #3)\n\n"
-        + "\n".join(verdicts)
-        + "\n\n"
-        + randomized
-        + training
-        + f"## Machine\n\n{env_lines}\n"
-    )
+    args.output.write_text(report(args, core.n_steps, worst, body))
     print(f"wrote {args.output}")
 
 

@@ -17,26 +17,27 @@ Usage::
     python eval/evaluate.py --agents fixed-gain,lqg,sb3:runs/.../model.zip \\
         --scenarios paper,paper-heading-1deg --episodes 200 --seed 1000
 
-Writes ``<out-dir>/evaluation.md``, ``evaluation.json`` (schema in the README) and
-``evaluation.png``.
+Writes ``<out-dir>/evaluation.md`` (the tables, under a line naming the command),
+``evaluation.json`` (schema in the README) and ``evaluation.png``. How to read the tables is
+written by hand in ``docs/results_notes.md``.
 """
 
 from __future__ import annotations
 
 import json
+import shlex
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from plots import plot_rms_curves
-
 from agents import AGENT_NAMES, make_agent
 from dg_env.cli import parse_args
 from dg_env.config import ScenarioError, load_scenario
 from dg_env.evaluation import evaluate, markdown_table
 from dg_env.params import Scenario
+from dg_env.plots import plot_rms_curves
 
 
 @dataclass
@@ -87,6 +88,7 @@ def check_agents(names: list[str]) -> None:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Parse arguments, evaluate, write the Markdown, JSON and PNG; return the results."""
+    argv = sys.argv[1:] if argv is None else argv
     args = parse_args(Args, argv)
     names = parse_list(args.agents, "agents")
     check_agents(names)
@@ -108,7 +110,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise SystemExit(f"--agents: {exc}") from exc
     results["wall_s"] = time.perf_counter() - t0
     args.out_dir.mkdir(parents=True, exist_ok=True)
-    md = markdown_table(results)
+    md = markdown_table(results, command=shlex.join(["python", "eval/evaluate.py", *argv]))
     (args.out_dir / "evaluation.md").write_text(md + "\n")
     (args.out_dir / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
     plot_rms_curves(results, args.out_dir / "evaluation.png")

@@ -10,13 +10,15 @@ of the same algorithm and seed in ``--runs-dir``; then evaluates every trained p
 ``fixed-gain``, ``fixed-gain-zcomp``, ``lqg`` and ``zero`` on the bundled scenarios, paired,
 on held-out seeds never used in training, and writes:
 
-- ``docs/results.md``: per scenario, each policy and baseline with 95% CIs, and per algorithm
-  the mean over training seeds; the policies' effective feedback gains (action Jacobian at the
-  start of an episode) next to the LQG and paper gains; a plain statement of where each
-  algorithm meets or misses the acceptance figures (≥ fixed-gain; gap to lqg ≤ 10% on nominal);
+- ``docs/results.json``: the evaluation, the runs, the policies' effective feedback gains
+  (action Jacobian at the start of an episode) and the wall times;
+- ``docs/results.md``: tables of numbers rendered from that JSON alone: acceptance per policy
+  (≥ fixed-gain; gap to lqg ≤ 10 % on nominal), the mean over training seeds, the effective
+  gains beside the LQG and paper gains, a per-algorithm summary and the full evaluation tables.
+  ``--render-only`` re-renders it from an existing ``results.json`` without training or
+  evaluating. What the numbers mean is written by hand in ``docs/results_notes.md``;
 - ``docs/results_curves.png``: evaluation return vs environment steps for every run, with
-  ``fixed-gain`` and ``lqg`` as horizontal lines;
-- ``docs/results.json``: the evaluation behind the tables.
+  ``fixed-gain`` and ``lqg`` as horizontal lines.
 """
 
 from __future__ import annotations
@@ -31,7 +33,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from plots import plot_learning_curves
 
 from agents import make_agent
 from agents.lqg import LQGAgent
@@ -39,7 +40,8 @@ from dg_env.cli import parse_args
 from dg_env.config import bundled_scenarios, load_scenario
 from dg_env.evaluation import evaluate, markdown_table
 from dg_env.params import Scenario
-from dg_env.spaces import OBS_STATE_SCALE, control_limits_vector
+from dg_env.plots import plot_learning_curves
+from dg_env.spaces import OBS_STATE_SCALE, action_to_control, control_limits_vector
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -68,6 +70,8 @@ class Args:
     """training runs at a time"""
     out: Path = Path("docs/results.md")
     """the Markdown page (results.json and results_curves.png go beside it)"""
+    render_only: bool = False
+    """only re-render the page from the results.json beside --out (no training, no evaluation)"""
 
 
 def finished_run(runs_dir: Path, algo: str, seed: int) -> Path | None:
@@ -108,7 +112,6 @@ def effective_gains(
     env = DirectionalGyroVectorEnv(num_envs=episodes, scenario=scenario)
     obs, _ = env.reset(seed=RESULTS_SEED)
     driver = make_agent("lqg", scenario)
-    u_max = control_limits_vector(scenario.limits)
     out: dict[str, dict[int, tuple[float, float]]] = {name: {} for name in agents}
     for k in range(max(GAIN_STEPS) + 1):
         if k in GAIN_STEPS:
@@ -120,7 +123,9 @@ def effective_gains(
                     minus[:, idx] -= 1.0
                     a_p, _ = agent.predict(plus, deterministic=True)
                     a_m, _ = agent.predict(minus, deterministic=True)
-                    du = (np.asarray(a_p)[:, ctrl] - np.asarray(a_m)[:, ctrl]) * u_max[ctrl]
+                    # u = a ∘ u_max is linear: Δu = Δa ∘ u_max
+                    da = np.asarray(a_p) - np.asarray(a_m)
+                    du = action_to_control(da, control_limits_vector(scenario.limits))[:, ctrl]
                     slopes.append(float(np.mean(-du / (2.0 / OBS_STATE_SCALE[idx]))))
                 out[name][k] = (slopes[0], slopes[1])
         action, _ = driver.predict(obs, deterministic=True)
@@ -136,79 +141,46 @@ def _fmt(e: dict[str, float], digits: int = 1, pct: bool = False) -> str:
     )
 
 
-def write_page(
-    args: Args,
-    runs: dict[str, dict[int, Path]],
-    results: dict[str, Any],
-    gains: dict[str, dict[int, tuple[float, float]]],
-    wall_s: float,
-) -> str:
-    """The Markdown of docs/results.md."""
-    algos = list(runs)
-    train_min = (
-        sum(
-            json.loads((p / "run.json").read_text())
-            .get("training", {})
-            .get("wall_s_this_session", 0)
-            for per_seed in runs.values()
-            for p in per_seed.values()
-        )
-        / 60
-    )
+def policies(results: dict[str, Any]) -> dict[str, list[str]]:
+    """The trained policies by algorithm, ``{"ppo": ["ppo-s0", …]}``, from ``results["runs"]``."""
+    out: dict[str, list[str]] = {}
+    for name in results["runs"]:
+        out.setdefault(name.rsplit("-s", 1)[0], []).append(name)
+    return out
+
+
+def acceptance_table(results: dict[str, Any]) -> list[str]:
+    """Per policy on nominal and paper: paired return − fixed-gain and the gap to lqg."""
     lines = [
-        "# Results: learned correction control against the paper's gains and the LQG optimum",
-        "",
-        f"Produced by `python eval/results.py` (training {train_min:.0f} min of wall time over "
-        f"the runs, two at a time, on this 2-core machine; evaluation {wall_s / 60:.1f} min). "
-        f"Training: {', '.join(f'`train/{a}.py`' for a in algos)} with their default "
-        f"hyperparameters (`configs/train/`), training seeds {args.seeds}, on `nominal`. "
-        f"Evaluation: {results['episodes']} paired episodes per agent and scenario on held-out "
-        f"seeds {RESULTS_SEED}.. (never used in training), every agent on the same episodes.",
-        "",
-        "Per scenario: the return of each policy (per training seed) and baseline with 95% "
-        "bootstrap CIs, the paired return difference to `fixed-gain`, and the optimality gap "
-        "(J − J_lqg)/|J_lqg|, a proven optimum only on `nominal`.",
-        "",
-        "![learning curves](results_curves.png)",
-        "",
-        "## Acceptance on held-out seeds",
-        "",
         "| policy | scenario | return − fixed-gain (paired, 95% CI) | ≥ fixed-gain? | "
         "gap to lqg | ≤ 10% (nominal)? |",
         "|---|---|---|---|---|---|",
     ]
-    for algo in algos:
-        for seed in runs[algo]:
-            name = f"{algo}-s{seed}"
+    for names in policies(results).values():
+        for name in names:
             for sc_name in ("nominal", "paper"):
                 if sc_name not in results["scenarios"]:
                     continue
                 row = results["scenarios"][sc_name]["agents"][name]
                 d, g = row["return_minus_reference"], row["optimality_gap"]
-                ok = (
-                    "yes"
-                    if d["ci_low"] >= 0
-                    else ("yes (CI overlaps 0)" if d["ci_high"] >= 0 else "**no**")
-                )
-                gap_ok = (
-                    (
-                        "yes"
-                        if g["ci_high"] <= 0.10
-                        else ("point estimate only" if g["value"] <= 0.10 else "**no**")
-                    )
-                    if sc_name == "nominal"
-                    else "—"
-                )
+                ok = "yes (CI overlaps 0)" if d["ci_high"] >= 0 else "**no**"
+                ok = "yes" if d["ci_low"] >= 0 else ok
+                gap_ok = "point estimate only" if g["value"] <= 0.10 else "**no**"
+                gap_ok = "yes" if g["ci_high"] <= 0.10 else gap_ok
+                gap_ok = gap_ok if sc_name == "nominal" else "—"
                 gap = _fmt(g, 1, pct=True)
                 lines.append(f"| {name} | {sc_name} | {_fmt(d)} | {ok} | {gap} % | {gap_ok} |")
-    lines += ["", "## Mean over training seeds", ""]
-    lines += [
+    return lines
+
+
+def seed_mean_table(results: dict[str, Any]) -> list[str]:
+    """Per scenario: each algorithm's mean return over its seeds, and the baselines'."""
+    lines = [
         "| scenario | agent | mean return (over seeds) | spread (min … max) | gap to lqg (mean) |",
         "|---|---|---|---|---|",
     ]
     for sc_name, sc in results["scenarios"].items():
-        for algo in algos:
-            names = [f"{algo}-s{s}" for s in runs[algo]]
+        for algo, names in policies(results).items():
             rets = [sc["agents"][n]["return"]["value"] for n in names]
             gaps = [sc["agents"][n]["optimality_gap"]["value"] for n in names]
             lines.append(
@@ -221,77 +193,93 @@ def write_page(
                 f"| {sc_name} | {b} | {row['return']['value']:.1f} | — | "
                 f"{100 * row['optimality_gap']['value']:.1f} % |"
             )
-    lines += [
-        "",
-        "## What the policies learned",
-        "",
-        "Effective feedback gains −∂u/∂x̂ [1/s] of each deterministic policy: the Z correction's "
-        "response to γ̂ and the X correction's to β̂, by central differences (±1 arcmin) on the "
-        f"observations of 64 held-out episodes driven by `lqg`, at steps {GAIN_STEPS}; "
-        "the mean over episodes. For a linear law u = −G x̂ these are G's entries: the paper's "
-        "are 0.2, and the LQG law at h = 1 s is almost dead-beat (≈ 1/h) because the default "
-        "torquer limit (1 deg/s) makes the action penalty negligible.",
-        "",
-        "| agent | "
-        + " | ".join(f"γ̂ gain, step {k} | β̂ gain, step {k}" for k in GAIN_STEPS)
-        + " |",
-        "|---|" + "---|---|" * len(GAIN_STEPS),
+    return lines
+
+
+def gains_table(results: dict[str, Any]) -> list[str]:
+    """Effective feedback gains −∂u/∂x̂ [1/s] of each agent at the steps of GAIN_STEPS."""
+    steps = [str(k) for k in GAIN_STEPS]
+    lines = [
+        "| agent | " + " | ".join(f"γ̂ gain, step {k} | β̂ gain, step {k}" for k in steps) + " |",
+        "|---|" + "---|---|" * len(steps),
     ]
-    for name, per_k in gains.items():
-        cells = " | ".join(f"{per_k[k][0]:.3f} | {per_k[k][1]:.3f}" for k in GAIN_STEPS)
+    for name, per_k in results["effective_gains"].items():
+        cells = " | ".join(f"{per_k[k]['gamma']:.3f} | {per_k[k]['beta']:.3f}" for k in steps)
         lines.append(f"| {name} | {cells} |")
-    lines += ["", "## Reading the results", "", *reading(runs, results)]
-    lines += ["", "## Full tables", "", markdown_table(results)]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
-def reading(runs: dict[str, dict[int, Path]], results: dict[str, Any]) -> list[str]:
-    """Plain statements computed from the tables: where each algorithm meets or misses the
-    acceptance figures, and on which scenarios it falls below the paper's gains."""
-    out = []
+def summary_table(results: dict[str, Any]) -> list[str]:
+    """Per algorithm: the acceptance figures on nominal and where it falls below fixed-gain."""
     sc = results["scenarios"]
-    for algo, per_seed in runs.items():
-        names = [f"{algo}-s{s}" for s in per_seed]
-        if "nominal" in sc:
-            rows = [sc["nominal"]["agents"][n] for n in names]
-            gaps = [100 * r["optimality_gap"]["value"] for r in rows]
-            above = sum(r["return_minus_reference"]["ci_low"] >= 0 for r in rows)
-            out.append(
-                f"- **{algo}** on `nominal`: gap to lqg {min(gaps):.1f}–{max(gaps):.1f} % over "
-                f"{len(names)} seeds (mean {np.mean(gaps):.1f} %); {above} of {len(names)} seeds "
-                "beat fixed-gain with a paired 95% interval above 0."
-            )
+    lines = [
+        "| algorithm | gap to lqg on nominal, min–max (mean) | seeds above fixed-gain on "
+        "nominal (paired CI > 0) | mean return on nominal (fixed-gain) | "
+        "scenarios where the mean over seeds is below fixed-gain |",
+        "|---|---|---|---|---|",
+    ]
+    for algo, names in policies(results).items():
         mean_ret = {
             s: float(np.mean([v["agents"][n]["return"]["value"] for n in names]))
             for s, v in sc.items()
         }
         worse = [s for s in sc if mean_ret[s] < sc[s]["agents"]["fixed-gain"]["return"]["value"]]
-        if "nominal" in worse:
+        gap, above, nominal = "—", "—", "—"
+        if "nominal" in sc:
+            rows = [sc["nominal"]["agents"][n] for n in names]
+            gaps = [100 * r["optimality_gap"]["value"] for r in rows]
+            gap = f"{min(gaps):.1f}–{max(gaps):.1f} % ({np.mean(gaps):.1f} %)"
+            n_above = sum(r["return_minus_reference"]["ci_low"] >= 0 for r in rows)
+            above = f"{n_above} of {len(names)}"
             fixed = sc["nominal"]["agents"]["fixed-gain"]["return"]["value"]
-            out.append(
-                f"- **{algo}** falls short of fixed-gain even on `nominal`, where it was trained: "
-                f"mean return {mean_ret['nominal']:.1f} against {fixed:.1f}. Its evaluation "
-                "curves (figure) peak early and then drift; the settings tried are listed in "
-                f"`configs/train/{algo}.yaml`. Closing it would take more tuning of the critic's "
-                "scale (reward normalization, learning rate, target entropy), more gradient "
-                "steps per env step, or longer training."
-            )
-        off = [w for w in worse if w not in ("nominal", "paper")]
-        if off:
-            out.append(
-                f"- **{algo}**, trained on `nominal` only, falls below fixed-gain on: "
-                + ", ".join(f"`{w}`" for w in off)
-                + ". These scenarios put the observation outside what training saw (another "
-                "latitude or V_E, drift level, manoeuvres, outages or torquer limits): the "
-                "policy does not "
-                "extrapolate, while the linear laws do. Training on them, or on a randomized "
-                "mix, is what would close this."
-            )
-    return out
+            nominal = f"{mean_ret['nominal']:.1f} ({fixed:.1f})"
+        below = ", ".join(f"`{w}`" for w in worse) or "none"
+        lines.append(f"| {algo} | {gap} | {above} | {nominal} | {below} |")
+    return lines
 
 
-def main(args: Args) -> None:
-    t0 = time.perf_counter()
+def write_page(results: dict[str, Any]) -> str:
+    """The Markdown of docs/results.md, rendered from results.json's content alone."""
+    names = policies(results)
+    seeds = sorted({int(n.rsplit("-s", 1)[1]) for ns in names.values() for n in ns})
+    train_min, wall_s = results.get("training_wall_min"), results.get("wall_s")
+    times = "" if train_min is None else f"training {train_min:.0f} min of wall time; "
+    times += "" if wall_s is None else f"this session {wall_s / 60:.1f} min; "
+    lines = [
+        "# Results: learned correction control against the paper's gains and the LQG optimum",
+        "",
+        f"Generated by `python eval/results.py` ({times}training seeds "
+        f"{','.join(map(str, seeds))} of {', '.join(f'`train/{a}.py`' for a in names)} on "
+        f"`nominal`; {results['episodes']} paired episodes per agent and scenario on held-out "
+        f"seeds {results['seed']}..); notes: [results_notes.md](results_notes.md).",
+        "",
+        "![learning curves](results_curves.png)",
+        "",
+        "## Acceptance on held-out seeds",
+        "",
+        *acceptance_table(results),
+        "",
+        "## Mean over training seeds",
+        "",
+        *seed_mean_table(results),
+        "",
+        "## Per algorithm",
+        "",
+        *summary_table(results),
+        "",
+        f"## Effective feedback gains −∂u/∂x̂ [1/s] at steps {GAIN_STEPS}",
+        "",
+        *gains_table(results),
+        "",
+        "## Full tables",
+        "",
+        markdown_table(results),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def collect_runs(args: Args) -> dict[str, dict[int, Path]]:
+    """Each algorithm's run folder per training seed: reused (``--reuse``) or trained now."""
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     args.runs_dir.mkdir(parents=True, exist_ok=True)
@@ -310,11 +298,31 @@ def main(args: Args) -> None:
             todo, pool.map(lambda job: train(job[0], job[1], args.runs_dir), todo), strict=True
         ):
             runs[algo][seed] = run
-    for algo in algos:
-        runs[algo] = dict(sorted(runs[algo].items()))
+    return {algo: dict(sorted(per_seed.items())) for algo, per_seed in runs.items()}
+
+
+def training_minutes(runs: dict[str, dict[int, Path]]) -> float:
+    """Training wall time summed over the runs [min], from each run's run.json."""
+    total_s = sum(
+        json.loads((p / "run.json").read_text()).get("training", {}).get("wall_s_this_session", 0)
+        for per_seed in runs.values()
+        for p in per_seed.values()
+    )
+    return float(total_s) / 60
+
+
+def main(args: Args) -> None:
+    t0 = time.perf_counter()
+    json_path = args.out.with_name("results.json")
+    if args.render_only:
+        args.out.write_text(write_page(json.loads(json_path.read_text())))
+        print(f"wrote {args.out} from {json_path}")
+        return
+    runs = collect_runs(args)
     sc_names = [s for s in args.scenarios.split(",") if s] or sorted(bundled_scenarios())
     scenarios = [load_scenario(s) for s in sc_names]
-    models = {f"{a}-s{s}": f"sb3:{p / 'model.zip'}" for a in algos for s, p in runs[a].items()}
+    run_of = {f"{a}-s{s}": p for a, per_seed in runs.items() for s, p in per_seed.items()}
+    models = {name: f"sb3:{p / 'model.zip'}" for name, p in run_of.items()}
 
     def factory(name: str, scenario: Scenario) -> Any:
         return make_agent(models.get(name, name), scenario)
@@ -331,7 +339,6 @@ def main(args: Args) -> None:
         k: (float(lqg.control_gains_si(k)[1, 1]), float(lqg.control_gains_si(k)[0, 0]))
         for k in GAIN_STEPS
     }
-    run_of = {f"{a}-s{s}": p for a in algos for s, p in runs[a].items()}
     curves = {
         name: json.loads((run_of[name] / "learning_curve.json").read_text()) for name in models
     }
@@ -342,8 +349,10 @@ def main(args: Args) -> None:
         name: {str(k): {"gamma": g[0], "beta": g[1]} for k, g in per_k.items()}
         for name, per_k in gains.items()
     }
-    args.out.with_name("results.json").write_text(json.dumps(results, indent=1) + "\n")
-    args.out.write_text(write_page(args, runs, results, gains, time.perf_counter() - t0))
+    results["training_wall_min"] = training_minutes(runs)
+    results["wall_s"] = time.perf_counter() - t0
+    json_path.write_text(json.dumps(results, indent=1) + "\n")
+    args.out.write_text(write_page(results))
     print(f"wrote {args.out}")
 
 

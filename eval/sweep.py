@@ -4,14 +4,16 @@ For each heading (a coarse grid plus a fine one around 0 and 180 deg, where the 
 that the error reaches about 0.5 deg because V_E and with it the term −V_E γ in y2 vanish) and
 each latitude, the scenario's vehicle is set to it, the ``fixed-gain`` agent (the paper's law,
 :func:`agents.make_agent`) runs ``--episodes`` seeded episodes through
-:func:`dg_env.evaluation.rollout`, and the metric is the paper's: the RMS of the true γ over the
-last 50 s of each episode, averaged over episodes (with a 95 % normal interval), beside the
-filter's own σ_γ at the end of the run.
+:func:`dg_env.evaluation.rollout`, and two metrics are taken per episode: the RMS of the true γ
+over the last 50 s (:func:`last_window_rms`, plotted) and the paper's metric, |mean γ| over
+the same window (:func:`dg_env.evaluation.paper_metric`); each is averaged over episodes with
+a 95 % normal interval (:func:`dg_env.evaluation.mean_ci`), beside the filter's own σ_γ at the
+end of the run.
 
 Writes to ``--out-dir`` (default ``docs/sweeps/``): ``sweep.png`` (heading error against
 heading and against latitude), ``urban_sigma_gamma.png`` (σ_γ over time, ``urban`` against the
-straight ``paper`` run) and ``sweep.json`` (every number plotted). The plotting code is in this
-script (:func:`plot_sweeps`, :func:`plot_sigma_gamma`), not in ``eval/plots.py``.
+straight ``paper`` run) and ``sweep.json`` (every number plotted). The figures are drawn by
+:func:`dg_env.plots.plot_sweeps` and :func:`dg_env.plots.plot_sigma_gamma`.
 
 Usage: ``python eval/sweep.py --episodes 64 --seed 0`` (``--help`` for all options).
 """
@@ -24,18 +26,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import matplotlib
 import numpy as np
+from numpy.typing import NDArray
 
 from agents import make_agent
 from dg_env.cli import parse_args
+from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
-from dg_env.evaluation import LAST_WINDOW_S, rollout
+from dg_env.evaluation import last_window_steps, mean_ci, paper_metric, rollout
+from dg_env.model import StateIndex
 from dg_env.params import DEG, Scenario
-from dg_env.simulator import scenario_core
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+from dg_env.plots import plot_sigma_gamma, plot_sweeps
 
 FINE_OFFSETS_DEG = (-4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0)
 """Headings around 0 and 180 deg where the paper's degradation sits."""
@@ -43,6 +44,8 @@ FINE_OFFSETS_DEG = (-4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0
 
 @dataclass
 class Args:
+    """Heading and latitude sweeps of the paper's closed loop, and the urban σ_γ history."""
+
     scenario: str = "paper"
     """scenario swept (its vehicle heading, then its latitude, is replaced)"""
     agent: str = "fixed-gain"
@@ -71,67 +74,30 @@ def heading_grid(step_deg: float) -> np.ndarray:
     return np.unique(np.round(np.concatenate([coarse, fine]), 6))
 
 
+def last_window_rms(gamma: NDArray[np.float64], dt_s: float) -> NDArray[np.float64]:
+    """(E,) RMS of γ (E, T) over the last 50 s of each episode; NaN for a diverged episode."""
+    n = last_window_steps(dt_s)
+    # √(mean of γ² over the window)
+    return np.sqrt(np.mean(gamma[:, -n:] ** 2, axis=1))
+
+
 def point(args: Args, scenario: Scenario) -> dict[str, float]:
-    """Mean over episodes of the RMS true γ over the last 50 s [arcmin], its 95 % half-width,
-    and the filter's σ_γ at the end [arcmin]."""
+    """Means over episodes of the last-50-s RMS γ [arcmin] (with its 95 % half-width) and of
+    the paper's metric [arcmin], the filter's σ_γ at the end [arcmin], and the divergences."""
     r = rollout(make_agent(args.agent, scenario), scenario, args.episodes, args.seed)
-    tail = round(LAST_WINDOW_S / r.dt_s)
-    # per episode: RMS of γ over the last 50 s (NaN after a divergence: such episodes count as
-    # diverged and are excluded from the mean, and counted)
-    rms = np.sqrt(np.mean(r.gamma_arcmin[:, -tail:] ** 2, axis=1))
+    # NaN after a divergence: such episodes are excluded from the means, and counted
+    rms = last_window_rms(r.gamma_arcmin, r.dt_s)
     ok = np.isfinite(rms)
-    half = 1.96 * rms[ok].std(ddof=1) / np.sqrt(ok.sum()) if ok.sum() > 1 else float("nan")
-    sigma = scenario_core(scenario).sigma_info[-1, 1]
+    m = mean_ci(rms[ok]) if ok.any() else None
+    metric = paper_metric(r.gamma_arcmin, r.dt_s)
+    sigma = compile_scenario(scenario).sigma_arcmin[-1, StateIndex.GAMMA]
     return {
-        "gamma_rms_arcmin": float(rms[ok].mean()) if ok.any() else float("nan"),
-        "ci95_arcmin": float(half),
+        "gamma_rms_arcmin": m.value if m is not None else float("nan"),
+        "ci95_arcmin": m.half_width if m is not None else float("nan"),
+        "paper_metric_arcmin": float(metric[ok].mean()) if ok.any() else float("nan"),
         "sigma_gamma_arcmin": float(sigma),
         "diverged": int((~ok).sum()),
     }
-
-
-def plot_sweeps(results: dict[str, Any], path: Path) -> None:
-    """Two panels: heading error against heading, and against latitude (log scale)."""
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for ax, key, xlabel in (
-        (axes[0], "heading", "heading ψ [deg]"),
-        (axes[1], "latitude", "latitude φ [deg]"),
-    ):
-        rows = results[key]
-        x = np.array([row["x_deg"] for row in rows])
-        y = np.array([row["gamma_rms_arcmin"] for row in rows])
-        ci = np.array([row["ci95_arcmin"] for row in rows])
-        sig = np.array([row["sigma_gamma_arcmin"] for row in rows])
-        ax.errorbar(x, y, yerr=ci, fmt="o-", ms=3, label=f"{results['agent']}: RMS γ, last 50 s")
-        ax.plot(x, sig, "--", label="filter σ_γ at the end")
-        ax.set_yscale("log")
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel("heading error [arcmin]")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].axhline(30.0, color="grey", lw=0.8, ls=":", label="0.5 deg (paper, ψ ≈ 0/180 ± 1)")
-    axes[0].set_xticks(np.arange(0, 361, 45))
-    axes[0].set_title(f"{results['scenario']}: heading sweep at φ = {results['latitude_deg']} deg")
-    axes[1].set_title(f"{results['scenario']}: latitude sweep at ψ = {results['heading_deg']} deg")
-    axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def plot_sigma_gamma(curves: dict[str, list[float]], dt_s: float, path: Path) -> None:
-    """σ_γ against time for each named scenario."""
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for name, sigma in curves.items():
-        ax.plot(np.arange(len(sigma)) * dt_s, sigma, label=name)
-    ax.set_yscale("log")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("filter σ_γ [arcmin]")
-    ax.set_title("Turns make γ observable: urban against the straight paper run")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def main(args: Args) -> dict[str, Any]:
@@ -154,7 +120,7 @@ def main(args: Args) -> dict[str, Any]:
         row = point(args, with_vehicle(base, latitude_rad=float(lat) * DEG))
         results["latitude"].append({"x_deg": float(lat), **row})
     curves = {
-        name: scenario_core(load_scenario(name)).sigma_info[:, 1].tolist()
+        name: compile_scenario(load_scenario(name)).sigma_arcmin[:, StateIndex.GAMMA].tolist()
         for name in ("paper", "urban")
     }
     results["sigma_gamma_arcmin"] = curves

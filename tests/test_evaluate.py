@@ -1,13 +1,17 @@
 """Tests of the paired Monte Carlo evaluation: closed forms → oracles → seeded statistics → API.
 
-The engine is :mod:`dg_env.evaluation`, the CLI ``eval/evaluate.py``; the paper's own closed
-loop (``eval/reproduce_paper.py``) is the oracle the evaluation must agree with. All
-randomness comes from explicit Generators with fixed seeds; each statistical test states the
-false-alarm rate its bound would have over fresh seeds.
+The engine is :mod:`dg_env.evaluation`, the CLI ``eval/evaluate.py`` (run in a subprocess);
+the paper's own closed loop (:func:`dg_env.evaluation.closed_loop` with the fixed-gain law, the
+reproduction's path) is the oracle the evaluation must agree with. All randomness comes from
+explicit Generators with fixed seeds; each statistical test states the false-alarm rate its
+bound would have over fresh seeds.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -20,22 +24,24 @@ from scipy import stats
 
 import dg_env.vector_env  # importing dg_env registers DirectionalGyro-v0
 from agents import AGENT_NAMES, make_agent
+from agents.fixed_gain import FixedGainAgent
 from dg_env.config import bundled_scenarios, load_scenario
 from dg_env.evaluation import (
+    ClosedLoopRun,
     Rollout,
     bootstrap,
+    closed_loop,
     episode_metrics,
+    mean_ci,
     paired_difference,
+    paper_metric,
     rollout,
     summarize,
 )
-from dg_env.model import S
+from dg_env.model import StateIndex
 from dg_env.params import ARCMIN
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "eval"))
-import evaluate as evaluate_cli  # noqa: E402
-import reproduce_paper  # noqa: E402
 
 EPISODES = 200
 AGENTS = ("lqg", "fixed-gain", "fixed-gain-zcomp", "zero")
@@ -53,7 +59,30 @@ def _rollout_of_returns(returns: np.ndarray) -> Rollout:
     )
 
 
+def _paper_loop(runs: int, seed: int) -> ClosedLoopRun:
+    """The reproduction's closed loop: the paper's law on ``paper``."""
+    law = FixedGainAgent(load_scenario("paper").limits)
+    return closed_loop("paper", law.control, runs=runs, seed=seed)
+
+
 # --------------------------------------------------------------------------- closed forms
+
+
+def test_paper_metric_is_the_absolute_mean_over_the_last_50_s() -> None:
+    """h = 10 s: the window is the last 5 steps of those run; NaN past them is ignored."""
+    gamma = np.array([[100.0, 1, 2, -3, 4, -9, 0], [7.0, 1, 1, 1, 1, 1, np.nan]])
+    np.testing.assert_array_equal(paper_metric(gamma, 10.0, np.array([7, 6])), [1.2, 1.0])
+    # an episode shorter than the window is averaged over the steps it ran
+    np.testing.assert_array_equal(paper_metric(gamma[:, :2], 10.0), [50.5, 4.0])
+
+
+def test_mean_ci_is_the_normal_interval() -> None:
+    x = np.array([1.0, 2.0, 4.0, 9.0])
+    m = mean_ci(x)
+    # mean ± 1.96 s/√N, s with ddof 1
+    assert m.value == 4.0 and m.half_width == pytest.approx(1.96 * np.std(x, ddof=1) / 2.0)
+    assert (m.lo, m.hi) == (4.0 - m.half_width, 4.0 + m.half_width)
+    assert np.isnan(mean_ci([3.0]).half_width)
 
 
 def test_iqm_of_one_to_eight_is_the_mean_of_the_middle_half() -> None:
@@ -146,14 +175,15 @@ def test_evaluation_and_reproduction_agree_run_by_run_on_common_streams(
 
     monkeypatch.setattr(dg_env.vector_env, "seeding", SimpleNamespace(np_random=np_random))
     r = rollout(make_agent("fixed-gain", sc), sc, n, first)
-    run = reproduce_paper.run_paper_closed_loop(sc, runs=n, seed=root)
+    run = _paper_loop(runs=n, seed=root)
     m = episode_metrics(r)
     assert not m["saturated_fraction"].any() and not m["diverged"].any()
-    gamma_run = run.x[1:, :, S.GAMMA].T / ARCMIN  # (N, T): γ after each step
+    gamma_run = run.x[1:, :, StateIndex.GAMMA].T / ARCMIN  # (N, T): γ after each step
     scale = np.abs(gamma_run).max()
     np.testing.assert_allclose(r.gamma_arcmin, gamma_run, rtol=0, atol=1e-6 * scale)
-    paper_metric = np.abs(reproduce_paper.tail_mean_heading(run)) / ARCMIN
-    np.testing.assert_allclose(m["paper_metric_arcmin"], paper_metric, rtol=0, atol=1e-6 * scale)
+    np.testing.assert_allclose(
+        m["paper_metric_arcmin"], paper_metric(gamma_run, r.dt_s), rtol=0, atol=1e-6 * scale
+    )
 
 
 # --------------------------------------------------------------------------- seeded statistics
@@ -225,14 +255,12 @@ def test_evaluation_and_reproduction_agree_within_monte_carlo_error() -> None:
     """
     sc = load_scenario("paper")
     ours = episode_metrics(rollout(make_agent("fixed-gain", sc), sc, EPISODES, seed=1000))
-    run = reproduce_paper.run_paper_closed_loop(sc, runs=EPISODES, seed=0)
-    summary = reproduce_paper.heading_summary(run, paper_arcmin=6.7)
-    gamma = run.x[1:, :, S.GAMMA] / ARCMIN
+    run = _paper_loop(runs=EPISODES, seed=0)
+    gamma = run.x[1:, :, StateIndex.GAMMA].T / ARCMIN  # (N, T)
     theirs = {
-        "paper_metric_arcmin": np.abs(reproduce_paper.tail_mean_heading(run)) / ARCMIN,
-        "heading_rms_arcmin": np.sqrt(np.mean(gamma**2, axis=0)),
+        "paper_metric_arcmin": paper_metric(gamma, sc.episode.dt_s),
+        "heading_rms_arcmin": np.sqrt(np.mean(gamma**2, axis=1)),
     }
-    assert summary["mean_arcmin"] == pytest.approx(theirs["paper_metric_arcmin"].mean())
     for key, b in theirs.items():
         a = ours[key]
         se = np.hypot(a.std(ddof=1), b.std(ddof=1)) / np.sqrt(EPISODES)
@@ -242,24 +270,44 @@ def test_evaluation_and_reproduction_agree_within_monte_carlo_error() -> None:
 # --------------------------------------------------------------------------- API: bad input
 
 
-def _run_cli(tmp_path: Path, agents: str, scenarios: str = "nominal") -> dict[str, Any]:
+class CliResult:
+    """Exit status, stderr and, when it wrote one, the JSON of one ``eval/evaluate.py`` run."""
+
+    def __init__(self, res: subprocess.CompletedProcess[str], out: Path) -> None:
+        self.returncode, self.stderr = res.returncode, res.stderr
+        path = out / "evaluation.json"
+        self.results = json.loads(path.read_text()) if path.is_file() else None
+
+
+def _run_cli(tmp_path: Path, agents: str, scenarios: str = "nominal") -> CliResult:
+    """``eval/evaluate.py`` in a subprocess on 2 episodes (the CLI as a user runs it)."""
+    out = tmp_path / "out"
     argv = ["--agents", agents, "--scenarios", scenarios, "--episodes", "2", "--n-boot", "10"]
-    return evaluate_cli.main([*argv, "--out-dir", str(tmp_path / "out"), "--no-progress"])
+    argv += ["--out-dir", str(out), "--no-progress"]
+    res = subprocess.run(
+        [sys.executable, "eval/evaluate.py", *argv],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+        timeout=300,
+    )
+    return CliResult(res, out)
 
 
 def test_unknown_agent_lists_the_valid_ones(tmp_path: Path) -> None:
-    with pytest.raises(SystemExit, match="unknown agent 'pid'") as info:
-        _run_cli(tmp_path, "fixed-gain,pid")
+    res = _run_cli(tmp_path, "fixed-gain,pid")
+    assert res.returncode != 0 and "unknown agent 'pid'" in res.stderr
     for name in AGENT_NAMES:
-        assert name in str(info.value)
+        assert name in res.stderr
     assert not (tmp_path / "out").exists()
 
 
 def test_unknown_scenario_lists_the_bundled_ones(tmp_path: Path) -> None:
-    with pytest.raises(SystemExit, match="--scenarios: unknown scenario 'moon'") as info:
-        _run_cli(tmp_path, "fixed-gain", "nominal,moon")
+    res = _run_cli(tmp_path, "fixed-gain", "nominal,moon")
+    assert res.returncode != 0 and "--scenarios: unknown scenario 'moon'" in res.stderr
     for name in bundled_scenarios():
-        assert name in str(info.value)
+        assert name in res.stderr
 
 
 def _tiny_ppo(env_id: str) -> Any:
@@ -273,31 +321,32 @@ def _tiny_ppo(env_id: str) -> Any:
 
 def test_bad_model_files_are_clear_errors_naming_the_path(tmp_path: Path) -> None:
     missing = tmp_path / "missing.zip"
-    with pytest.raises(SystemExit, match=rf"--agents: SB3 model {missing} not found"):
-        _run_cli(tmp_path, f"fixed-gain,sb3:{missing}")
+    res = _run_cli(tmp_path, f"fixed-gain,sb3:{missing}")
+    assert res.returncode != 0 and f"--agents: SB3 model {missing} not found" in res.stderr
 
     corrupt = tmp_path / "corrupt.zip"
     corrupt.write_bytes(b"PK\x03\x04 not really a zip")
-    with pytest.raises(SystemExit, match=rf"{corrupt}: not a readable SB3 model zip"):
-        _run_cli(tmp_path, f"sb3:{corrupt}")
+    res = _run_cli(tmp_path, f"sb3:{corrupt}")
+    assert res.returncode != 0 and f"{corrupt}: not a readable SB3 model zip" in res.stderr
 
     wrong = tmp_path / "pendulum.zip"
     _tiny_ppo("Pendulum-v1").save(wrong)
-    with pytest.raises(
-        SystemExit, match=rf"{wrong}: the model's observation space is Box shape \(3,\)"
-    ) as info:
-        _run_cli(tmp_path, f"sb3:{wrong}", "paper")
-    assert "(25,)" in str(info.value)
+    res = _run_cli(tmp_path, f"sb3:{wrong}", "paper")
+    assert res.returncode != 0
+    assert f"{wrong}: the model's observation space is Box shape (3,)" in res.stderr
+    assert "(25,)" in res.stderr
     assert not (tmp_path / "out").exists()
 
 
 def test_a_saved_model_is_evaluated_like_any_agent(tmp_path: Path) -> None:
     model = tmp_path / "ppo.zip"
     _tiny_ppo("DirectionalGyro-v0").save(model)
-    results = _run_cli(tmp_path, f"sb3:{model}")
-    row = results["scenarios"]["nominal"]["agents"][f"sb3:{model}"]
+    res = _run_cli(tmp_path, f"sb3:{model}")
+    assert res.returncode == 0 and res.results is not None, res.stderr
+    row = res.results["scenarios"]["nominal"]["agents"][f"sb3:{model}"]
     assert np.isfinite(row["return"]["value"])
-    assert (tmp_path / "out" / "evaluation.json").is_file()
+    md = (tmp_path / "out" / "evaluation.md").read_text()
+    assert "Generated by `python eval/evaluate.py --agents" in md
 
 
 def test_paired_difference_rejects_unpaired_samples() -> None:
