@@ -5,31 +5,28 @@ seed + i, and each sub-env draws its initial state and noise from its own stream
 episode i and agent B's episode i share every random number. Differences between agents are
 then paired, and their confidence intervals are far tighter than those of the raw returns.
 
-Statistics follow Agarwal et al. (2021), *Deep RL at the edge of the statistical precipice*:
-percentile-bootstrap 95% confidence intervals over episodes, the interquartile mean (IQM),
-and the probability of improvement P(return_A > return_B) (ties count one half) over paired
-episodes. :func:`mean_ci` is the normal-theory interval of the paper reproduction.
+Statistics (:mod:`dg_env.statistics`) follow Agarwal et al. (2021), *Deep RL at the edge of
+the statistical precipice*: percentile-bootstrap 95% confidence intervals over episodes, the
+interquartile mean (IQM), and the probability of improvement P(return_A > return_B) (ties
+count one half) over paired episodes. The episodes come from :mod:`dg_env.rollout`.
 
 The paper's metric, |mean γ| over the last 50 s of a run, is defined once here
-(:func:`paper_metric`); :func:`closed_loop` runs a feedback law on the simulator's batch with
-every true state recorded (the paper reproduction's loop).
+(:func:`paper_metric`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import Any, NamedTuple, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 from tqdm import tqdm
 
-from dg_env.compiled import compile_scenario
-from dg_env.config import load_scenario
 from dg_env.params import Scenario
-from dg_env.simulator import reset_batch, step_batch
-from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env.rollout import Predictor, Rollout, rollout
+from dg_env.statistics import CONFIDENCE, Estimate, bootstrap, optimality_gap
 
 Array = NDArray[np.float64]
 SCHEMA = "dg-env/evaluation/v1"
@@ -37,225 +34,8 @@ REFERENCE = "fixed-gain"
 """Agent every other is compared with, paired."""
 OPTIMUM = "lqg"
 """Agent whose expected cost defines the optimality gap."""
-CONFIDENCE = 0.95
-NORMAL_Z = 1.96
-"""z of the two-sided 95 % normal interval (:func:`mean_ci`), rounded as the reports use it."""
 LAST_WINDOW_S = 50.0
 """The paper's metric averages γ over the last 50 s of the run."""
-
-
-class Predictor(Protocol):
-    """SB3's ``predict`` protocol (every agent under ``agents/`` follows it)."""
-
-    def predict(
-        self,
-        observation: Any,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = False,
-    ) -> tuple[Any, Any]: ...
-
-
-class Rollout(NamedTuple):
-    """Per-episode, per-step records of one agent on one scenario (E episodes, T steps)."""
-
-    rewards: Array
-    """(E, T) reward of each step; 0 after an episode ended early."""
-    gamma_arcmin: Array
-    """(E, T) true heading error after each step; NaN after an episode ended early."""
-    saturated: NDArray[np.bool_]
-    """(E, T) True where some action entry was at or beyond ±1 (clipped to the limit)."""
-    alive: NDArray[np.bool_]
-    """(E, T) True while the episode runs (False after a divergence)."""
-    dt_s: float
-
-
-def rollout(
-    agent: Predictor,
-    scenario: Scenario,
-    episodes: int,
-    seed: int,
-    progress: Callable[[int], None] | None = None,
-) -> Rollout:
-    """Run ``episodes`` seeded episodes (seeds seed, …, seed + E − 1) of ``agent`` in one batch."""
-    env = DirectionalGyroVectorEnv(num_envs=episodes, scenario=scenario)
-    n_steps = env.horizon
-    obs, _ = env.reset(seed=seed)
-    rewards = np.zeros((episodes, n_steps))
-    gamma = np.full((episodes, n_steps), np.nan)
-    saturated = np.zeros((episodes, n_steps), dtype=bool)
-    alive = np.zeros((episodes, n_steps), dtype=bool)
-    running = np.ones(episodes, dtype=bool)
-    policy_state = None
-    starts = np.ones(episodes, dtype=bool)
-    for k in range(n_steps):
-        action, policy_state = agent.predict(obs, policy_state, starts, deterministic=True)
-        action = np.asarray(action, dtype=np.float32).reshape(episodes, -1)
-        obs, reward, terminated, truncated, info = env.step(action)
-        alive[:, k] = running
-        rewards[running, k] = reward[running]
-        g = info["gamma_arcmin"].copy()
-        done = terminated | truncated
-        if done.any():  # SAME_STEP autoreset: the ended episodes' last values are in final_info
-            g[done] = info["final_info"]["gamma_arcmin"][done]
-        gamma[running, k] = g[running]
-        saturated[:, k] = running & (np.abs(action) >= 1.0).any(axis=1)
-        running &= ~terminated
-        starts = done
-        if progress is not None:
-            progress(1)
-    env.close()
-    return Rollout(rewards, gamma, saturated, alive, scenario.episode.dt_s)
-
-
-class ClosedLoopRun(NamedTuple):
-    """Per-step arrays of a batch of closed-loop runs (SI units)."""
-
-    t_s: Array
-    """(T + 1,) times t_0..t_T."""
-    x: Array
-    """(T + 1, N, 9) true error states."""
-    x_hat: Array
-    """(T + 1, N, 9) filter estimates."""
-    u: Array
-    """(T, N, 3) applied corrections."""
-    sigma: Array
-    """(T + 1, 9) filter σ (the same for every run: the covariance is data-independent)."""
-
-
-def closed_loop(
-    scenario: str | Scenario, control: Callable[[Array], Array], runs: int, seed: int
-) -> ClosedLoopRun:
-    """Run ``runs`` seeded episodes of the feedback u = control(x̂) as one batch, with the truth.
-
-    The law maps the estimates x̂ (N, 9) [SI] to the physical corrections u (N, 3) applied as
-    they are (no action clipping: the paper's loop, :func:`agents.fixed_gain.FixedGainAgent`'s
-    ``control``). Run i draws from ``np.random.default_rng(SeedSequence(seed).spawn(runs)[i])``,
-    so two laws given the same seed see the same truth and noise (common random numbers).
-    Unlike :func:`rollout` it records every state, and runs to the horizon (no divergence end).
-    """
-    if runs < 1:
-        raise ValueError(f"runs must be >= 1, got {runs}")
-    core = compile_scenario(load_scenario(scenario))
-    n_steps = core.n_steps
-    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(runs)]
-    state = reset_batch(core, rngs)
-    x = np.empty((n_steps + 1, runs, 9))
-    x_hat = np.empty((n_steps + 1, runs, 9))
-    u = np.empty((n_steps, runs, 3))
-    x[0], x_hat[0] = state.x, state.x_hat
-    for k in range(n_steps):
-        u[k] = control(state.x_hat)
-        state, _ = step_batch(core, state, u[k])
-        x[k + 1], x_hat[k + 1] = state.x, state.x_hat
-    t_s = np.arange(n_steps + 1, dtype=float) * core.model.dt_s
-    return ClosedLoopRun(t_s=t_s, x=x, x_hat=x_hat, u=u, sigma=core.cov.sigma_post)
-
-
-class PairedDifference(NamedTuple):
-    """Mean and standard error of the paired difference a − b of two per-episode samples."""
-
-    mean: float
-    se: float
-
-
-def paired_difference(a: Array, b: Array) -> PairedDifference:
-    """Mean of d = a − b over episodes and its standard error s_d / √E (ddof 1).
-
-    The normal-theory companion of the bootstrap intervals: mean / se is the paired t
-    statistic (``scipy.stats.ttest_rel``).
-    """
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if a.ndim != 1 or a.shape != b.shape or len(a) < 2:
-        raise ValueError(
-            f"paired_difference: a and b must be 1-D of one length >= 2, got {a.shape}, {b.shape}"
-        )
-    d = a - b
-    return PairedDifference(float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))))
-
-
-class MeanInterval(NamedTuple):
-    """A sample mean with the half-width of its 95 % normal interval."""
-
-    value: float
-    half_width: float
-    """:data:`NORMAL_Z` · s / √N (ddof 1); NaN for fewer than two values."""
-
-    @property
-    def lo(self) -> float:
-        """Lower end, value − half-width."""
-        return self.value - self.half_width
-
-    @property
-    def hi(self) -> float:
-        """Upper end, value + half-width."""
-        return self.value + self.half_width
-
-
-def mean_ci(values: ArrayLike) -> MeanInterval:
-    """Mean of ``values`` (N,) and its 95 % normal interval, mean ± 1.96 s/√N.
-
-    The normal-theory interval of the reproduction and the sweeps (for paired samples pass the
-    differences a − b); the evaluation tables use :func:`bootstrap` instead.
-
-    Examples
-    --------
-    >>> m = mean_ci([1.0, 2.0, 3.0])
-    >>> m.value, round(m.half_width, 6), round(m.hi, 6)
-    (2.0, 1.131607, 3.131607)
-    """
-    x = np.asarray(values, dtype=float)
-    mean = float(x.mean())
-    # half-width = z s / √N
-    half = NORMAL_Z * float(x.std(ddof=1)) / np.sqrt(len(x)) if len(x) > 1 else np.nan
-    return MeanInterval(mean, float(half))
-
-
-class Estimate(NamedTuple):
-    """A statistic with its percentile-bootstrap 95% confidence interval."""
-
-    value: float
-    lo: float
-    hi: float
-
-    def as_dict(self) -> dict[str, float]:
-        """``{"value", "ci_low", "ci_high"}`` for JSON."""
-        return {"value": self.value, "ci_low": self.lo, "ci_high": self.hi}
-
-
-def bootstrap(
-    statistic: Callable[..., Array],
-    *samples: Array,
-    rng: np.random.Generator,
-    n_boot: int = 2000,
-) -> Estimate:
-    """Percentile bootstrap of ``statistic`` over episodes (paired: one index for all samples).
-
-    ``statistic`` maps arrays of shape (B, E, …) to (B,), resampling the episode axis jointly
-    for every sample so paired comparisons stay paired.
-    """
-    n_episodes = samples[0].shape[0]
-    value = float(statistic(*(s[None] for s in samples))[0])
-    idx = rng.integers(0, n_episodes, size=(n_boot, n_episodes))
-    boots = statistic(*(s[idx] for s in samples))
-    alpha = (1 - CONFIDENCE) / 2
-    lo, hi = np.quantile(boots, [alpha, 1 - alpha])
-    return Estimate(value, float(lo), float(hi))
-
-
-def optimality_gap(ret: Array, ret_opt: Array) -> Array:
-    """(J − J_opt) / |J_opt| with J = −E[return], the mean over the last axis (episodes).
-
-    Works on (E,) samples (a number) and on bootstrap stacks (B, E) (one gap per resample).
-
-    Examples
-    --------
-    >>> float(optimality_gap(np.array([-110.0, -130.0]), np.array([-100.0, -100.0])))
-    0.2
-    """
-    # J = −mean return over episodes
-    j, j_opt = -np.mean(ret, axis=-1), -np.mean(ret_opt, axis=-1)
-    return (j - j_opt) / np.abs(j_opt)
 
 
 def last_window_steps(dt_s: float) -> int:

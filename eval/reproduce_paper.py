@@ -36,7 +36,7 @@ from agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
 from dg_env.cli import parse_args
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
-from dg_env.evaluation import ClosedLoopRun, closed_loop, mean_ci, paper_metric
+from dg_env.evaluation import paper_metric
 from dg_env.kinematics import velocity_components
 from dg_env.model import (
     STATE_SYMBOLS,
@@ -48,7 +48,9 @@ from dg_env.observability import gramian_report, prior_floor, rank_report
 from dg_env.observation import tilt_heading_sigma_arcmin
 from dg_env.params import ARCMIN, DEG_PER_H, Scenario
 from dg_env.plots import plot_error_histories, plot_estimates_vs_truth
+from dg_env.rollout import ClosedLoopRun, closed_loop
 from dg_env.spaces import OBS_STATE_SCALE, OBS_STATE_UNITS
+from dg_env.statistics import mean_ci
 
 Array = NDArray[np.float64]
 

@@ -33,10 +33,12 @@ from agents import make_agent
 from dg_env.cli import parse_args
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
-from dg_env.evaluation import last_window_steps, mean_ci, paper_metric, rollout
+from dg_env.evaluation import last_window_steps, paper_metric
 from dg_env.model import StateIndex
 from dg_env.params import DEG, Scenario
 from dg_env.plots import plot_sigma_gamma, plot_sweeps
+from dg_env.rollout import rollout
+from dg_env.statistics import mean_ci
 
 FINE_OFFSETS_DEG = (-4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0)
 """Headings around 0 and 180 deg where the paper's degradation sits."""

@@ -389,7 +389,8 @@ def test_ppo_learns_on_sb3_adapter() -> None:
     # (imported here: the rest of this file needs neither the agents nor the evaluation)
     from agents import make_agent
     from agents.sb3_agent import SB3Agent
-    from dg_env.evaluation import paired_difference, rollout
+    from dg_env.rollout import rollout
+    from dg_env.statistics import paired_difference
 
     torch.set_num_threads(1)
     scenario = load_scenario("paper")

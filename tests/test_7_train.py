@@ -31,7 +31,7 @@ from stable_baselines3 import PPO, SAC
 
 from agents import make_agent
 from dg_env.config import load_scenario
-from dg_env.evaluation import rollout
+from dg_env.rollout import rollout
 from dg_env.training import (
     ACTIVATIONS,
     EVAL_SEED,

@@ -29,11 +29,13 @@ from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
 from dg_env.cost import cost_matrices, reward_terms
 from dg_env.discretize import model_sequence
-from dg_env.evaluation import Rollout, episode_metrics, paired_difference, rollout
+from dg_env.evaluation import episode_metrics
 from dg_env.model import S
 from dg_env.params import ARCMIN, DEG_PER_H
+from dg_env.rollout import Rollout, rollout
 from dg_env.simulator import observe, reset_batch, step_batch
 from dg_env.spaces import OBS_DIM, OBS_ELAPSED, OBS_STATE_SCALE, control_limits_vector
+from dg_env.statistics import paired_difference
 
 NOMINAL = load_scenario("nominal")
 

@@ -26,20 +26,11 @@ import dg_env.vector_env  # importing dg_env registers DirectionalGyro-v0
 from agents import AGENT_NAMES, make_agent
 from agents.fixed_gain import FixedGainAgent
 from dg_env.config import bundled_scenarios, load_scenario
-from dg_env.evaluation import (
-    ClosedLoopRun,
-    Rollout,
-    bootstrap,
-    closed_loop,
-    episode_metrics,
-    mean_ci,
-    paired_difference,
-    paper_metric,
-    rollout,
-    summarize,
-)
+from dg_env.evaluation import episode_metrics, paper_metric, summarize
 from dg_env.model import StateIndex
 from dg_env.params import ARCMIN
+from dg_env.rollout import ClosedLoopRun, Rollout, closed_loop, rollout
+from dg_env.statistics import bootstrap, mean_ci, paired_difference
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -16,8 +16,8 @@ import pytest
 from agents.fixed_gain import FixedGainAgent
 from dg_env import cli as _cli
 from dg_env.config import load_scenario
-from dg_env.evaluation import ClosedLoopRun, closed_loop
 from dg_env.model import StateIndex
+from dg_env.rollout import ClosedLoopRun, closed_loop
 
 ROOT = Path(__file__).resolve().parent.parent
 ROW_IDS = [

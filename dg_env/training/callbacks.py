@@ -13,8 +13,10 @@ from stable_baselines3.common.vec_env import unwrap_vec_normalize
 
 from agents import make_agent
 from agents.sb3_agent import SB3Agent
-from dg_env.evaluation import OPTIMUM, REFERENCE, optimality_gap, paired_difference, rollout
+from dg_env.evaluation import OPTIMUM, REFERENCE
 from dg_env.params import Scenario
+from dg_env.rollout import rollout
+from dg_env.statistics import optimality_gap, paired_difference
 from dg_env.training.envs import EVAL_SEED
 
 

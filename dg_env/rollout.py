@@ -1,0 +1,132 @@
+"""Episodes of an agent on the native vector env, recorded for evaluation; the paper's loop.
+
+:func:`rollout` runs N seeded episodes of one agent (SB3's ``predict``) as one batch and keeps
+each step's reward, true heading error and saturation: every agent given the same seed runs the
+same episodes (sub-env i gets seed + i and draws from its own stream), so differences between
+agents are paired. :func:`closed_loop` runs a feedback law on the physical corrections with
+every true state recorded (the paper reproduction's loop).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dg_env.compiled import compile_scenario
+from dg_env.config import load_scenario
+from dg_env.params import Scenario
+from dg_env.simulator import reset_batch, step_batch
+from dg_env.vector_env import DirectionalGyroVectorEnv
+
+Array = NDArray[np.float64]
+
+
+class Predictor(Protocol):
+    """SB3's ``predict`` protocol (every agent under ``agents/`` follows it)."""
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[Any, Any]: ...
+
+
+class Rollout(NamedTuple):
+    """Per-episode, per-step records of one agent on one scenario (E episodes, T steps)."""
+
+    rewards: Array
+    """(E, T) reward of each step; 0 after an episode ended early."""
+    gamma_arcmin: Array
+    """(E, T) true heading error after each step; NaN after an episode ended early."""
+    saturated: NDArray[np.bool_]
+    """(E, T) True where some action entry was at or beyond ±1 (clipped to the limit)."""
+    alive: NDArray[np.bool_]
+    """(E, T) True while the episode runs (False after a divergence)."""
+    dt_s: float
+
+
+def rollout(
+    agent: Predictor,
+    scenario: Scenario,
+    episodes: int,
+    seed: int,
+    progress: Callable[[int], None] | None = None,
+) -> Rollout:
+    """Run ``episodes`` seeded episodes (seeds seed, …, seed + E − 1) of ``agent`` in one batch."""
+    env = DirectionalGyroVectorEnv(num_envs=episodes, scenario=scenario)
+    n_steps = env.horizon
+    obs, _ = env.reset(seed=seed)
+    rewards = np.zeros((episodes, n_steps))
+    gamma = np.full((episodes, n_steps), np.nan)
+    saturated = np.zeros((episodes, n_steps), dtype=bool)
+    alive = np.zeros((episodes, n_steps), dtype=bool)
+    running = np.ones(episodes, dtype=bool)
+    policy_state = None
+    starts = np.ones(episodes, dtype=bool)
+    for k in range(n_steps):
+        action, policy_state = agent.predict(obs, policy_state, starts, deterministic=True)
+        action = np.asarray(action, dtype=np.float32).reshape(episodes, -1)
+        obs, reward, terminated, truncated, info = env.step(action)
+        alive[:, k] = running
+        rewards[running, k] = reward[running]
+        g = info["gamma_arcmin"].copy()
+        done = terminated | truncated
+        if done.any():  # SAME_STEP autoreset: the ended episodes' last values are in final_info
+            g[done] = info["final_info"]["gamma_arcmin"][done]
+        gamma[running, k] = g[running]
+        saturated[:, k] = running & (np.abs(action) >= 1.0).any(axis=1)
+        running &= ~terminated
+        starts = done
+        if progress is not None:
+            progress(1)
+    env.close()
+    return Rollout(rewards, gamma, saturated, alive, scenario.episode.dt_s)
+
+
+class ClosedLoopRun(NamedTuple):
+    """Per-step arrays of a batch of closed-loop runs (SI units)."""
+
+    t_s: Array
+    """(T + 1,) times t_0..t_T."""
+    x: Array
+    """(T + 1, N, 9) true error states."""
+    x_hat: Array
+    """(T + 1, N, 9) filter estimates."""
+    u: Array
+    """(T, N, 3) applied corrections."""
+    sigma: Array
+    """(T + 1, 9) filter σ (the same for every run: the covariance is data-independent)."""
+
+
+def closed_loop(
+    scenario: str | Scenario, control: Callable[[Array], Array], runs: int, seed: int
+) -> ClosedLoopRun:
+    """Run ``runs`` seeded episodes of the feedback u = control(x̂) as one batch, with the truth.
+
+    The law maps the estimates x̂ (N, 9) [SI] to the physical corrections u (N, 3) applied as
+    they are (no action clipping: the paper's loop, :func:`agents.fixed_gain.FixedGainAgent`'s
+    ``control``). Run i draws from ``np.random.default_rng(SeedSequence(seed).spawn(runs)[i])``,
+    so two laws given the same seed see the same truth and noise (common random numbers).
+    Unlike :func:`rollout` it records every state, and runs to the horizon (no divergence end).
+    """
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    core = compile_scenario(load_scenario(scenario))
+    n_steps = core.n_steps
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(runs)]
+    state = reset_batch(core, rngs)
+    x = np.empty((n_steps + 1, runs, 9))
+    x_hat = np.empty((n_steps + 1, runs, 9))
+    u = np.empty((n_steps, runs, 3))
+    x[0], x_hat[0] = state.x, state.x_hat
+    for k in range(n_steps):
+        u[k] = control(state.x_hat)
+        state, _ = step_batch(core, state, u[k])
+        x[k + 1], x_hat[k + 1] = state.x, state.x_hat
+    t_s = np.arange(n_steps + 1, dtype=float) * core.model.dt_s
+    return ClosedLoopRun(t_s=t_s, x=x, x_hat=x_hat, u=u, sigma=core.cov.sigma_post)

@@ -1,0 +1,128 @@
+"""The statistics of paired Monte Carlo comparisons: bootstrap intervals, paired differences,
+normal-theory intervals and the optimality gap.
+
+Statistics follow Agarwal et al. (2021), *Deep RL at the edge of the statistical precipice*:
+percentile-bootstrap 95% confidence intervals over episodes, resampling the episode index
+jointly for paired samples so that paired comparisons stay paired. :func:`mean_ci` is the
+normal-theory interval of the paper reproduction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+CONFIDENCE = 0.95
+"""Level of every confidence interval."""
+NORMAL_Z = 1.96
+"""z of the two-sided 95 % normal interval (:func:`mean_ci`), rounded as the reports use it."""
+
+
+class PairedDifference(NamedTuple):
+    """Mean and standard error of the paired difference a − b of two per-episode samples."""
+
+    mean: float
+    se: float
+
+
+def paired_difference(a: Array, b: Array) -> PairedDifference:
+    """Mean of d = a − b over episodes and its standard error s_d / √E (ddof 1).
+
+    The normal-theory companion of the bootstrap intervals: mean / se is the paired t
+    statistic (``scipy.stats.ttest_rel``).
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.ndim != 1 or a.shape != b.shape or len(a) < 2:
+        raise ValueError(
+            f"paired_difference: a and b must be 1-D of one length >= 2, got {a.shape}, {b.shape}"
+        )
+    d = a - b
+    return PairedDifference(float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))))
+
+
+class MeanInterval(NamedTuple):
+    """A sample mean with the half-width of its 95 % normal interval."""
+
+    value: float
+    half_width: float
+    """:data:`NORMAL_Z` · s / √N (ddof 1); NaN for fewer than two values."""
+
+    @property
+    def lo(self) -> float:
+        """Lower end, value − half-width."""
+        return self.value - self.half_width
+
+    @property
+    def hi(self) -> float:
+        """Upper end, value + half-width."""
+        return self.value + self.half_width
+
+
+def mean_ci(values: ArrayLike) -> MeanInterval:
+    """Mean of ``values`` (N,) and its 95 % normal interval, mean ± 1.96 s/√N.
+
+    The normal-theory interval of the reproduction and the sweeps (for paired samples pass the
+    differences a − b); the evaluation tables use :func:`bootstrap` instead.
+
+    Examples
+    --------
+    >>> m = mean_ci([1.0, 2.0, 3.0])
+    >>> m.value, round(m.half_width, 6), round(m.hi, 6)
+    (2.0, 1.131607, 3.131607)
+    """
+    x = np.asarray(values, dtype=float)
+    mean = float(x.mean())
+    # half-width = z s / √N
+    half = NORMAL_Z * float(x.std(ddof=1)) / np.sqrt(len(x)) if len(x) > 1 else np.nan
+    return MeanInterval(mean, float(half))
+
+
+class Estimate(NamedTuple):
+    """A statistic with its percentile-bootstrap 95% confidence interval."""
+
+    value: float
+    lo: float
+    hi: float
+
+    def as_dict(self) -> dict[str, float]:
+        """``{"value", "ci_low", "ci_high"}`` for JSON."""
+        return {"value": self.value, "ci_low": self.lo, "ci_high": self.hi}
+
+
+def bootstrap(
+    statistic: Callable[..., Array],
+    *samples: Array,
+    rng: np.random.Generator,
+    n_boot: int = 2000,
+) -> Estimate:
+    """Percentile bootstrap of ``statistic`` over episodes (paired: one index for all samples).
+
+    ``statistic`` maps arrays of shape (B, E, …) to (B,), resampling the episode axis jointly
+    for every sample so paired comparisons stay paired.
+    """
+    n_episodes = samples[0].shape[0]
+    value = float(statistic(*(s[None] for s in samples))[0])
+    idx = rng.integers(0, n_episodes, size=(n_boot, n_episodes))
+    boots = statistic(*(s[idx] for s in samples))
+    alpha = (1 - CONFIDENCE) / 2
+    lo, hi = np.quantile(boots, [alpha, 1 - alpha])
+    return Estimate(value, float(lo), float(hi))
+
+
+def optimality_gap(ret: Array, ret_opt: Array) -> Array:
+    """(J − J_opt) / |J_opt| with J = −E[return], the mean over the last axis (episodes).
+
+    Works on (E,) samples (a number) and on bootstrap stacks (B, E) (one gap per resample).
+
+    Examples
+    --------
+    >>> float(optimality_gap(np.array([-110.0, -130.0]), np.array([-100.0, -100.0])))
+    0.2
+    """
+    # J = −mean return over episodes
+    j, j_opt = -np.mean(ret, axis=-1), -np.mean(ret_opt, axis=-1)
+    return (j - j_opt) / np.abs(j_opt)
