@@ -3,10 +3,10 @@
 The paper's correction law (:class:`agents.fixed_gain.FixedGainAgent`'s ``control``: feedback
 of the Kalman estimates, u = [k1 β̂, k2 γ̂, k3 δV̂_N] with k = (−0.2, −0.2, −0.1) 1/s; the
 improved variant also feeds the estimated systematic Z drift forward, u_z = k2 γ̂ − ω̂_z^s) runs
-on every scenario of the table through :func:`dg_env.evaluation.closed_loop` (one batch, no
+on every scenario of the table through :func:`dg_env.rollout.closed_loop` (one batch, no
 loop over runs). Heading results are the paper's metric, |γ averaged over the last 50 s|
 (:func:`dg_env.evaluation.paper_metric`), with 95 % normal intervals
-(:func:`dg_env.evaluation.mean_ci`); the paper's values come from ``--paper-values``.
+(:func:`dg_env.statistics.mean_ci`); the paper's values come from ``--paper-values``.
 
 Writes to ``--out-dir`` (default ``docs/paper/``): ``fig4.png`` (γ, β, δV_N against time),
 ``fig5.png`` (the six instrument-error estimates against truth, one run, 0–200 s),

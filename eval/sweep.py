@@ -4,10 +4,10 @@ For each heading (a coarse grid plus a fine one around 0 and 180 deg, where the 
 that the error reaches about 0.5 deg because V_E and with it the term −V_E γ in y2 vanish) and
 each latitude, the scenario's vehicle is set to it, the ``fixed-gain`` agent (the paper's law,
 :func:`agents.make_agent`) runs ``--episodes`` seeded episodes through
-:func:`dg_env.evaluation.rollout`, and two metrics are taken per episode: the RMS of the true γ
+:func:`dg_env.rollout.rollout`, and two metrics are taken per episode: the RMS of the true γ
 over the last 50 s (:func:`last_window_rms`, plotted) and the paper's metric, |mean γ| over
 the same window (:func:`dg_env.evaluation.paper_metric`); each is averaged over episodes with
-a 95 % normal interval (:func:`dg_env.evaluation.mean_ci`), beside the filter's own σ_γ at the
+a 95 % normal interval (:func:`dg_env.statistics.mean_ci`), beside the filter's own σ_γ at the
 end of the run.
 
 Writes to ``--out-dir`` (default ``docs/sweeps/``): ``sweep.png`` (heading error against

@@ -1,7 +1,7 @@
 """Tests of the paired Monte Carlo evaluation: closed forms → oracles → seeded statistics → API.
 
 The engine is :mod:`dg_env.evaluation`, the CLI ``eval/evaluate.py`` (run in a subprocess);
-the paper's own closed loop (:func:`dg_env.evaluation.closed_loop` with the fixed-gain law, the
+the paper's own closed loop (:func:`dg_env.rollout.closed_loop` with the fixed-gain law, the
 reproduction's path) is the oracle the evaluation must agree with. All randomness comes from
 explicit Generators with fixed seeds; each statistical test states the false-alarm rate its
 bound would have over fresh seeds.

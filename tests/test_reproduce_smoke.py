@@ -1,4 +1,4 @@
-"""The paper's closed loop (:func:`dg_env.evaluation.closed_loop` with the fixed-gain law) as
+"""The paper's closed loop (:func:`dg_env.rollout.closed_loop` with the fixed-gain law) as
 an API, and ``eval/reproduce_paper.py`` itself in a subprocess (smoke)."""
 
 from __future__ import annotations
