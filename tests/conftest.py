@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dg_env.compiled import CompiledScenario, compile_scenario
 from dg_env.config import load_scenario
 from dg_env.params import Scenario
-from dg_env.compiled import CompiledScenario, compile_scenario
 
 
 @pytest.fixture(scope="session")

@@ -52,7 +52,7 @@ def test_scalar_random_walk_riccati_fixed_point(q: float, r: float) -> None:
     np.testing.assert_allclose(cov.S[-1, 0, 0], p_prior + r, rtol=1e-12)
 
 
-def test_scalar_gain_one_step() -> None:
+def test_scalar_update_gives_the_closed_form_s_k_and_joseph_p() -> None:
     # one update from P⁻ = 4, R = 1: S = 5, K = 4/5, P = (1 − K)² 4 + K² 1 = 4/5 (Joseph form)
     g = kalman.gain(np.array([[4.0]]), np.array([[1.0]]), np.array([[1.0]]))
     np.testing.assert_allclose([g.S[0, 0], g.K[0, 0], g.P[0, 0]], [5.0, 0.8, 0.8], rtol=1e-15)
@@ -106,7 +106,7 @@ def _qd(paper: Scenario, h: float) -> tuple[np.ndarray, np.ndarray]:
     return d.Phi, d.Qd
 
 
-def test_van_loan_semigroup(paper: Scenario) -> None:
+def test_van_loan_qd_over_two_steps_is_the_semigroup_composition(paper: Scenario) -> None:
     # Q_d(2h) = Φ(h) Q_d(h) Φ(h)ᵀ + Q_d(h)   (noise over [0,h] carried to 2h, plus [h,2h])
     D = prior_scale(paper)
     for h in (0.1, 1.0, 10.0):
@@ -117,7 +117,7 @@ def test_van_loan_semigroup(paper: Scenario) -> None:
         np.testing.assert_allclose(scaled_cov(Qd2, D), scaled_cov(rhs, D), rtol=0, atol=1e-12 * big)
 
 
-def test_van_loan_lyapunov_derivative(paper: Scenario) -> None:
+def test_van_loan_qd_derivative_solves_the_lyapunov_equation(paper: Scenario) -> None:
     # d/dh Q_d = A Q_d + Q_d Aᵀ + G Gᵀ, by a central difference (error O(δ²) ≈ 1e-10 relative)
     cm = continuous_model(paper)
     D = prior_scale(paper)
@@ -129,7 +129,7 @@ def test_van_loan_lyapunov_derivative(paper: Scenario) -> None:
     np.testing.assert_allclose(scaled_cov(deriv, D), scaled_cov(rhs, D), rtol=0, atol=1e-7 * big)
 
 
-def test_van_loan_defining_integral(paper: Scenario) -> None:
+def test_van_loan_qd_equals_its_defining_integral(paper: Scenario) -> None:
     # Q_d = ∫₀ʰ e^{As} G Gᵀ e^{Aᵀs} ds by adaptive quadrature
     cm = continuous_model(paper)
     D = prior_scale(paper)
@@ -147,7 +147,7 @@ def test_van_loan_defining_integral(paper: Scenario) -> None:
 
 
 @pytest.mark.parametrize("h", [0.1, 1.0, 50.0])
-def test_gauss_markov_states_exact(paper: Scenario, h: float) -> None:
+def test_gauss_markov_states_discretize_to_their_closed_form(paper: Scenario, h: float) -> None:
     # Φ_ii = e^{−μh}, Q_d,ii = σ² (1 − e^{−2μh}) for each Gauss-Markov state
     Phi, Qd = _qd(paper, h)
     for src, i in zip(paper.error_sources, RANDOM_STATES, strict=True):
@@ -206,7 +206,7 @@ def test_time_varying_model_follows_heading(turn_scenario: Scenario) -> None:
 
 
 @pytest.mark.parametrize("lat_deg", [-70.0, 0.0, 30.0, 60.0, 88.0])
-def test_trihedron_rates_both_forms(lat_deg: float) -> None:
+def test_trihedron_rates_equal_both_closed_forms(lat_deg: float) -> None:
     lat = lat_deg * DEG
     v_north, v_east = np.array([20.0, -5.0, 0.0]), np.array([3.0, 30.0, -12.0])
     r = trihedron_rates(lat, v_north, v_east)
@@ -225,8 +225,8 @@ def test_trihedron_rates_both_forms(lat_deg: float) -> None:
     np.testing.assert_allclose(r.lambda_dot, lam_dot, rtol=1e-15)
 
 
-def test_trihedron_rates_at_rest_on_equator_and_pole() -> None:
-    # at rest: (0, U cos φ, U sin φ); on the equator ω_ζ = 0, at 90° − ε ω_η → U cos φ
+def test_trihedron_rates_at_rest_are_the_earth_rate_components() -> None:
+    # at rest: (0, U cos φ, U sin φ): on the equator (0, U, 0), at 45° ω_η = ω_ζ = U/√2
     r0 = trihedron_rates(0.0, 0.0, 0.0)
     assert (float(r0.omega_xi), float(r0.omega_eta), float(r0.omega_zeta)) == (
         0.0,
@@ -235,6 +235,7 @@ def test_trihedron_rates_at_rest_on_equator_and_pole() -> None:
     )
     r = trihedron_rates(45 * DEG, 0.0, 0.0)
     np.testing.assert_allclose(r.omega_eta, r.omega_zeta, rtol=1e-15)
+    np.testing.assert_allclose(r.omega_eta, EARTH_RATE_RADPS / math.sqrt(2), rtol=1e-15)
 
 
 # ---------------------------------------------------------------- the step's linear algebra
@@ -259,10 +260,16 @@ def test_closed_loop_matrix_is_truth_then_filter(paper_core: CompiledScenario) -
 
 
 @pytest.mark.parametrize("which", ["closed_loop", "filter"])
-def test_block_matvec_rows_do_not_depend_on_the_batch(paper_core: CompiledScenario, which: str) -> None:
+def test_block_matvec_rows_do_not_depend_on_the_batch(
+    paper_core: CompiledScenario, which: str
+) -> None:
     # a row's product has the same bits at any place in any batch, among any neighbours
     assert paper_core.closed_loop_T is not None
-    M_T = paper_core.closed_loop_T if which == "closed_loop" else paper_core.innovation_map[0].T.copy()
+    M_T = (
+        paper_core.closed_loop_T
+        if which == "closed_loop"
+        else paper_core.innovation_map[0].T.copy()
+    )
     rng = np.random.default_rng(11)
     n, p = 4096, M_T.shape[0]
     v = rng.standard_normal((n, p)) * rng.uniform(1e-6, 1e3, (n, 1))

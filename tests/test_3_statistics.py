@@ -6,6 +6,10 @@ right, so at any step k the NEES eᵀ P⁻¹ e (e = x − x̂) is χ²(9) and th
 across runs. The mean over N runs is then χ²(9N)/N (χ²(2N)/N): a two-sided band of the chi-square
 quantiles. Seeds are fixed, so each test is deterministic; its false-alarm rate is the chance a
 fresh seed would fail a correct filter.
+
+The covariance recursions the env runs (the shared sequence, the per-env Joseph updates of a
+randomized scenario and of a gated one) stay SPD, symmetric and below the open-loop covariance
+far beyond an episode (10⁶ updates on the randomized path alone).
 """
 
 from __future__ import annotations
@@ -16,8 +20,13 @@ from conftest import seeded_rngs
 from scipy import stats
 
 from dg_env import kalman
-from dg_env.simulator import ScenarioCore, reset_batch, step_batch
-from dg_env.truth import NOISE_PER_STEP, propagate_and_measure, step_matrix
+from dg_env.compiled import CompiledScenario
+from dg_env.config import load_scenario
+from dg_env.covariance import covariance_sequence
+from dg_env.discretize import model_sequence
+from dg_env.randomize import draw_values, episode_models
+from dg_env.simulator import reset_batch, step_batch
+from dg_env.truth import initial_law
 
 N_RUNS = 400
 CHECK_STEPS = (1, 10, 100, 300)
@@ -46,7 +55,7 @@ def _nees(e: np.ndarray, P: np.ndarray, D: np.ndarray) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def nominal_monte_carlo(nominal_core: ScenarioCore) -> dict[str, np.ndarray]:
+def nominal_monte_carlo(nominal_core: CompiledScenario) -> dict[str, np.ndarray]:
     core = nominal_core
     state = reset_batch(core, seeded_rngs(20260, N_RUNS))
     D = np.sqrt(np.diag(core.law.P0))
@@ -77,7 +86,7 @@ def test_mean_nees_and_nis_in_chi2_band(
     )
 
 
-def test_nees_detects_a_wrong_filter(nominal_core: ScenarioCore) -> None:
+def test_nees_detects_a_wrong_filter(nominal_core: CompiledScenario) -> None:
     # the same check must fail for a filter whose covariance is wrong: halve P at step 100
     # (NEES doubles in expectation, 18 ≫ the upper band edge ≈ 9.5; a miss has probability ≈ 0)
     core = nominal_core
@@ -89,30 +98,121 @@ def test_nees_detects_a_wrong_filter(nominal_core: ScenarioCore) -> None:
     assert nees.mean() > _band(9, N_RUNS)[1]
 
 
-@pytest.mark.slow
-def test_covariance_spd_over_a_million_steps(paper_core: ScenarioCore) -> None:
-    # 10⁶ steps of the full filter (paper scenario, time-invariant matrices): kalman.predict
-    # and kalman.update (Joseph form), a Cholesky factorization of the scaled P at every step
-    # (raises if P is not SPD), and the truth of a small batch propagated alongside.
-    m = paper_core.model
-    Phi, Gamma, Qd, H, R = m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
-    M = step_matrix(Phi, Gamma, m.L[0], H, m.R_sqrt)
-    D = np.sqrt(np.diag(paper_core.law.P0))
-    DD = np.outer(D, D)
+# ------------------------------------------------------------------ covariance recursions
+#
+# The filter's covariance recursions as the env runs them, far past an episode: SPD (a
+# Cholesky factorization of the prior-scaled P of every step raises if not), exactly symmetric
+# (kalman.symmetrize), finite, and bounded by two exact inequalities of the Riccati recursion:
+# an update never raises a variance (P⁺ = P⁻ − K S Kᵀ ≤ P⁻), and P stays below the open-loop
+# covariance P_ol (P_ol,k+1 = Φ P_ol,k Φᵀ + Q_d from the same P0, no updates), since the
+# predict is monotone in the Loewner order; both are checked on the diagonal, to rounding.
+# The estimates are the NEES tests' above; the textbook kalman.predict/update, which the env
+# does not run, is checked against filterpy in test_2_oracles.py.
+
+UPDATE_RTOL = 1e-12
+"""An update may leave a variance unchanged (no information on it): rounding only."""
+OPEN_LOOP_RTOL = 1e-9
+"""P against P_ol: rounding accumulated over the run, far below any real violation."""
+
+
+def _assert_spd_and_symmetric(P: np.ndarray, D: np.ndarray) -> None:
+    """Every P (..., 9, 9) finite, exactly symmetric and SPD, in the scaled D⁻¹ P D⁻¹."""
+    assert np.all(np.isfinite(P))
+    assert np.array_equal(P, np.swapaxes(P, -1, -2))
+    # raises LinAlgError if any P is not SPD
+    np.linalg.cholesky(P / (D[..., :, None] * D[..., None, :]))
+
+
+def _variances(P: np.ndarray) -> np.ndarray:
+    return np.einsum("...ii->...i", P)
+
+
+@pytest.mark.parametrize("name", ["paper", "urban"])
+def test_shared_covariance_sequence_stays_spd_and_below_the_open_loop(name: str) -> None:
+    # covariance_sequence, the recursion the env computes once per scenario and shares
+    # among its envs (the path of every scenario without a gate or randomization): the
+    # time-invariant paper run for 20 000 steps, and urban's 300 steps (turns, a stop, a 30 s
+    # GNSS outage updated with y1 only) repeated 40 times (12 000 steps, 1 200 without y2)
+    sc = load_scenario(name)
+    m = model_sequence(sc)
+    P0 = initial_law(sc).P0
+    D = np.sqrt(np.diag(P0))
+    repeats = 40
+    if m.time_invariant:
+        T = 20_000
+        Phi, Qd, H = (np.broadcast_to(a[:1], (T, *a.shape[1:])) for a in (m.Phi, m.Qd, m.H))
+        available = None
+    else:
+        Phi, Qd, H = (np.tile(a, (repeats, 1, 1)) for a in (m.Phi, m.Qd, m.H))
+        T = len(Phi)
+        # step k's update at t_{k+1}: y1 always, y2 when the GNSS is available (compile_scenario)
+        gnss = np.tile(m.gnss_available[1:], repeats)
+        assert not gnss.all()
+        available = np.stack([np.ones(T, dtype=bool), gnss], axis=-1)
+    cov = covariance_sequence(
+        P0, Phi, Qd, H, m.R, time_invariant=m.time_invariant, available=available
+    )
+    _assert_spd_and_symmetric(cov.P_post, D)
+    _assert_spd_and_symmetric(cov.P_prior, D)
+    assert np.all(_variances(cov.P_post[1:]) <= _variances(cov.P_prior) * (1 + UPDATE_RTOL))
+    P_ol = P0
+    for k in range(T):
+        # P_ol ← Φ P_ol Φᵀ + Q_d
+        P_ol = kalman.predict_covariance(P_ol, Phi[k], Qd[k])
+        assert np.all(_variances(cov.P_post[k + 1]) <= _variances(P_ol) * (1 + OPEN_LOOP_RTOL))
+
+
+def test_randomized_per_env_covariances_stay_spd_over_a_million_updates() -> None:
+    # the per-env path of a randomized scenario (filter_update.per_env): each of 1000 episodes
+    # with its own drawn matrices (randomize.draw_values, episode_models, as at a reset) steps
+    # its own P with kalman.predict_covariance and the Joseph update of
+    # kalman.gain_two_measurements, 1000 steps each: 10⁶ updates, every one checked
+    sc = load_scenario("randomized")
+    n_envs, n_steps = 1000, 1000
     rng = np.random.default_rng(1_000_000)
-    n_batch, chunk, n_steps = 4, 10_000, 1_000_000
-    x = paper_core.law.truth_mean + paper_core.law.truth_std * rng.standard_normal((n_batch, 9))
-    x_hat = np.zeros((n_batch, 9))
-    P = paper_core.law.P0.copy()
-    u = np.zeros((n_batch, 3))
-    for _ in range(n_steps // chunk):
-        z = rng.standard_normal((chunk, n_batch, NOISE_PER_STEP))
-        for c in range(chunk):
-            x, y = propagate_and_measure(x, u, z[c], M)
-            pred = kalman.predict(x_hat, P, u, Phi, Gamma, Qd)
-            upd = kalman.update(pred.x, pred.P, y, H, R)
-            x_hat, P = upd.x, upd.P
-            np.linalg.cholesky(P / DD)  # raises LinAlgError if P is not SPD
-        assert np.all(np.isfinite(P)) and np.all(np.isfinite(x_hat)) and np.all(np.isfinite(x))
-        assert np.array_equal(P, P.T)  # symmetrize() keeps P exactly symmetric
-    assert np.linalg.eigvalsh(P / DD).min() > 0
+    em = episode_models(sc, np.stack([draw_values(rng, sc) for _ in range(n_envs)]))
+    D = np.sqrt(_variances(em.P0))
+    # the drawn levels span a factor 6 in drift and 4 in noise: the 1000 models differ
+    assert np.ptp(em.Qd[:, 4, 4]) > 0 and np.ptp(em.R[:, 1, 1]) > 0
+    P, P_ol = em.P0.copy(), em.P0.copy()
+    for _ in range(n_steps):
+        # P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
+        P_prior = kalman.predict_covariance(P, em.Phi, em.Qd)
+        P = kalman.gain_two_measurements(P_prior, em.H, em.R).P
+        P_ol = kalman.predict_covariance(P_ol, em.Phi, em.Qd)
+        _assert_spd_and_symmetric(P, D)
+        assert np.all(_variances(P) <= _variances(P_prior) * (1 + UPDATE_RTOL))
+        assert np.all(_variances(P) <= _variances(P_ol) * (1 + OPEN_LOOP_RTOL))
+
+
+def test_gated_per_env_covariances_stay_spd_under_rejections_and_outages() -> None:
+    # the per-env path behind an innovation gate (filter_update.gated): kalman.gated_update on
+    # urban's time-varying matrices and outage, 256 filters over urban's 300 steps repeated 4
+    # times, each update rejected with probability 0.2 (threshold −1 < NIS) or taken (∞): a
+    # rejected update keeps the prior's P bit for bit, and the envs' P differ, as rejections
+    # make them in the env
+    sc = load_scenario("urban")
+    m = model_sequence(sc)
+    P0 = initial_law(sc).P0
+    D = np.sqrt(np.diag(P0))
+    n_envs, n_steps, T = 256, 1200, sc.n_steps
+    rng = np.random.default_rng(1_200)
+    P = np.broadcast_to(P0, (n_envs, 9, 9)).copy()
+    P_ol = P0
+    x0, nu = np.zeros((n_envs, 9)), np.zeros((n_envs, 2))
+    for step in range(n_steps):
+        k = step % T
+        P_prior = kalman.predict_covariance(P, m.Phi[k], m.Qd[k])
+        P_ol = kalman.predict_covariance(P_ol, m.Phi[k], m.Qd[k])
+        taken = np.broadcast_to([1.0, float(m.gnss_available[k + 1])], (n_envs, 2))
+        reject = rng.random(n_envs) < 0.2
+        threshold = np.where(reject, -1.0, np.inf)
+        g = kalman.gated_update(x0, P_prior, nu, m.H[k], m.R, taken, threshold)
+        assert np.array_equal(g.rejected, reject)
+        assert np.array_equal(g.P[reject], P_prior[reject])
+        P = g.P
+        _assert_spd_and_symmetric(P, D)
+        assert np.all(_variances(P) <= _variances(P_prior) * (1 + UPDATE_RTOL))
+        assert np.all(_variances(P) <= _variances(P_ol) * (1 + OPEN_LOOP_RTOL))
+    # the rejections made the envs' covariances differ (each env's own P is needed)
+    assert np.ptp(P[:, 1, 1]) > 0

@@ -99,13 +99,13 @@ class Rollout:
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 @pytest.mark.parametrize("render_mode", [None, "ansi", "rgb_array"])
-def test_gymnasium_check_env(scenario: str, render_mode: str | None) -> None:
+def test_gymnasium_check_env_passes(scenario: str, render_mode: str | None) -> None:
     env = gym.make(ENV_ID, scenario=scenario, render_mode=render_mode)
     gym_check_env(env.unwrapped, skip_render_check=False)
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
-def test_sb3_check_env(scenario: str) -> None:
+def test_sb3_check_env_passes(scenario: str) -> None:
     sb3_check_env(gym.make(ENV_ID, scenario=scenario).unwrapped, warn=True)
 
 
@@ -179,7 +179,7 @@ def test_outputs_are_fresh_and_typed() -> None:
 # ------------------------------------------------------------------ episode end, spec
 
 
-def test_truncation_at_300_steps() -> None:
+def test_episode_truncates_at_step_300_and_not_before() -> None:
     env = gym.make(ENV_ID)
     assert env.spec is not None and env.spec.max_episode_steps == HORIZON
     env.reset(seed=0)
@@ -237,7 +237,7 @@ def test_registering_twice_is_harmless() -> None:
 # ------------------------------------------------------------------ the scenario argument
 
 
-def test_scenario_by_name_path_and_object(write_yaml: Callable[..., Path]) -> None:
+def test_scenario_by_name_path_or_object_is_the_one_used(write_yaml: Callable[..., Path]) -> None:
     path = write_yaml("extends: paper\nvehicle:\n  heading_deg: 30.0\n", "heading30.yaml")
     by_path = _raw(gym.make(ENV_ID, scenario=str(path)))
     assert by_path.scenario.vehicle.heading_rad == pytest.approx(np.deg2rad(30.0))
@@ -266,7 +266,7 @@ def test_dg_env_make_uses_scenario_episode_length(write_yaml: Callable[..., Path
 # ------------------------------------------------------------------ rendering
 
 
-def test_render_modes() -> None:
+def test_ansi_renders_one_line_and_rgb_array_a_non_blank_frame() -> None:
     metadata = DirectionalGyroEnv.metadata
     assert set(metadata["render_modes"]) == {"ansi", "rgb_array"}
     assert metadata["render_fps"] > 0
@@ -438,7 +438,7 @@ def make_env(idx: int, scenario: str = "paper") -> Callable[[], gym.Env]:
     return thunk
 
 
-def test_cleanrl_style_sync_vector_env() -> None:
+def test_cleanrl_style_sync_vector_env_equals_the_native_one() -> None:
     envs = gym.vector.SyncVectorEnv([make_env(i) for i in range(4)])
     assert envs.single_action_space == DirectionalGyroEnv(scenario="paper").action_space
     obs, _ = envs.reset(seed=1)
@@ -477,12 +477,12 @@ def test_non_finite_actions_are_named(started: gym.Env) -> None:
 
 
 @pytest.mark.parametrize("shape", [(4,), (1, 3), (2, 3), ()])
-def test_wrong_action_shape(started: gym.Env, shape: tuple[int, ...]) -> None:
+def test_wrong_action_shape_is_a_value_error(started: gym.Env, shape: tuple[int, ...]) -> None:
     with pytest.raises(ValueError, match=r"action must have shape \(3,\)"):
         started.step(np.zeros(shape, np.float32))
 
 
-def test_wrong_action_shape_vector() -> None:
+def test_wrong_action_shape_of_the_vector_env_is_a_value_error() -> None:
     venv = DirectionalGyroVectorEnv(num_envs=3)
     venv.reset(seed=0)
     with pytest.raises(ValueError, match=r"action must have shape \(3, 3\), got \(3,\)"):
@@ -501,7 +501,7 @@ def test_unknown_keyword_is_named() -> None:
         gym.make(ENV_ID, gains=[0.1, 0.2])
 
 
-def test_bad_render_mode() -> None:
+def test_unknown_render_mode_is_a_value_error() -> None:
     with pytest.raises(ValueError, match="render_mode must be one of"):
         DirectionalGyroEnv(render_mode="human")
     # through gym.make: Gymnasium first warns that the mode is not in the metadata
@@ -511,7 +511,7 @@ def test_bad_render_mode() -> None:
             gym.make(ENV_ID, render_mode="bogus")
 
 
-def test_step_before_reset() -> None:
+def test_step_before_reset_raises() -> None:
     with pytest.raises(ResetNeeded):
         gym.make(ENV_ID).step(np.zeros(3, np.float32))
     with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):

@@ -32,7 +32,7 @@ def test_hyperparameter_file_is_plain_sb3_kwargs() -> None:
 
 
 @pytest.mark.slow
-def test_rl_zoo3_train_runs_and_saves(tmp_path: Path) -> None:
+def test_rl_zoo3_train_saves_a_loadable_model_and_normalizer(tmp_path: Path) -> None:
     n_envs = yaml.safe_load(CONF.read_text())[ENV_ID]["n_envs"]
     command = [
         sys.executable,

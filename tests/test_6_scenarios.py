@@ -4,13 +4,12 @@ Ordered as the rest of the suite: closed forms (leg kinematics against quadratur
 differences, a CSV table against the legs it samples), then seeded statistics (NEES/NIS in
 chi-square bands where the filter's model is right; the measured inconsistency where it is
 not), then the acceptance figure (σ_γ of ``urban`` after its turns below the straight
-``paper`` run's), the strict loader's errors for each new section, and the API of every
-bundled scenario.
+``paper`` run's), the strict loader's errors for each new section, and that every new
+scenario is bundled (so ``tests/test_4_env_api.py`` checks its API).
 """
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -18,9 +17,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from conftest import seeded_rngs
-from gymnasium.utils.env_checker import check_env as gym_check_env
 from scipy import integrate, stats
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import dg_env
 from dg_env import ENV_ID, filterpy_reference
@@ -237,6 +234,58 @@ def _mismatch_figures(core: CompiledScenario) -> dict[str, list[float]]:
     return {q: [float(mc[q][k].mean()) for k in MISMATCH_STEPS] for q in ("nees", "nis")}
 
 
+def _mean_innovation_nis(core: CompiledScenario, steps: tuple[int, ...]) -> list[float]:
+    """m_kᵀ S_k⁻¹ m_k of the mean innovation m_k = E ν_k, closed loop with the paper's gains.
+
+    Truth and filter are linear in their noises and u = G x̂ is linear in x̂, so the means of x
+    and x̂ follow the steps with the noise at zero: x⁺ = Φ_t x + Γ_t u + d_x,
+    y = H_t (x⁺ − d_x) + d_y (the truth's model and offset [d_x; d_y], whose d_y holds H_t d_x
+    already), x̂⁻ = Φ x̂ + Γ u, ν = y − H x̂⁻, x̂ = x̂⁻ + K ν. Then
+    E NIS_k = m_kᵀ S_k⁻¹ m_k + E zᵀz ≥ m_kᵀ S_k⁻¹ m_k (z = S^{-1/2}(ν − m)).
+    """
+    from dg_env.mismatch import truth_model
+
+    tm = truth_model(core.scenario)
+    t, f, cov = tm.model, core.model, core.cov
+    offset = core.truth_offset if core.truth_offset is not None else np.zeros((core.n_steps, 11))
+    gains = np.array([-0.2, -0.2, -0.1])
+    x, x_hat = tm.law.truth_mean.copy(), core.law.x0_filter.copy()
+    out = []
+    for k in range(max(steps)):
+        u = gains * x_hat[:3]
+        x = t.Phi[k] @ x + t.Gamma[k] @ u + offset[k, :9]
+        x_prior = f.Phi[k] @ x_hat + f.Gamma[k] @ u
+        nu = t.H[k] @ (x - offset[k, :9]) + offset[k, 9:] - f.H[k] @ x_prior
+        x_hat = x_prior + cov.K[k] @ nu
+        if k + 1 in steps:
+            out.append(float(nu @ cov.S_inv[k] @ nu))
+    return out
+
+
+def _offset_bias_nees(core: CompiledScenario, steps: tuple[int, ...]) -> list[float]:
+    """b_kᵀ P_k⁻¹ b_k of the error b_k that the truth's offset alone adds.
+
+    Where the truth's Φ and H are the filter's and only the offset d differs, the error
+    e = x − x̂ of a run with the offset is the error of the same run (same noise) without it
+    plus b_k: b⁻ = Φ b + d_x, b = b⁻ − K (H Φ b + d_y), b_0 = 0 (d_y holds H d_x already;
+    the correction u enters x and x̂ alike and cancels in e).
+    """
+    from dg_env.mismatch import truth_model
+
+    tm = truth_model(core.scenario)
+    assert core.truth_offset is not None
+    assert np.array_equal(tm.model.Phi, core.model.Phi) and np.array_equal(tm.model.H, core.model.H)
+    m, cov, offset = core.model, core.cov, core.truth_offset
+    b = np.zeros(9)
+    out = []
+    for k in range(max(steps)):
+        Phi_b = m.Phi[k] @ b
+        b = Phi_b + offset[k, :9] - cov.K[k] @ (m.H[k] @ Phi_b + offset[k, 9:])
+        if k + 1 in steps:
+            out.append(float(b @ np.linalg.solve(cov.P_post[k + 1], b)))
+    return out
+
+
 def test_no_mismatch_means_the_same_model_object() -> None:
     from dg_env.mismatch import truth_model
 
@@ -247,7 +296,9 @@ def test_no_mismatch_means_the_same_model_object() -> None:
     assert not load_scenario("mismatch").filter_is_exact
 
 
-def test_mismatch_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
+def test_each_mismatch_shows_in_nees_or_nis_except_the_absorbed_scale_factor(
+    write_yaml: WriteYaml,
+) -> None:
     # The filter's model is wrong, so its NEES leaves the χ²(9) band; each mismatch measured
     # alone on the highway (fixed systematic values, the paper's gains). Printed figures are
     # the record; the asserts are only what the physics makes true.
@@ -259,11 +310,11 @@ def test_mismatch_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
         "scale factor 5000 ppm": "  gyro_scale_factor_ppm: 5000\n",
         "acceleration sensed": "  vehicle_acceleration_sensed: true\n",
     }
-    figures = {}
+    figures, cores = {}, {}
     for label, body in cases.items():
         text = "extends: highway\n" + (f"mismatch:\n{body}" if body else "")
-        sc = load_scenario(write_yaml(text, "mm.yaml"))
-        figures[label] = _mismatch_figures(compile_scenario(sc))
+        cores[label] = compile_scenario(load_scenario(write_yaml(text, "mm.yaml")))
+        figures[label] = _mismatch_figures(cores[label])
     figures["bundled mismatch"] = _mismatch_figures(compile_scenario(load_scenario("mismatch")))
     print(f"\nmean NEES at steps {MISMATCH_STEPS} (χ²(9) band [{lo:.2f}, {hi:.2f}]):")
     for label, f in figures.items():
@@ -272,11 +323,29 @@ def test_mismatch_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
     # twice the drifts: the filter underestimates its error (NEES above the band at every step)
     assert min(figures["drift_factor 2"]["nees"]) > hi
     assert min(figures["bundled mismatch"]["nees"]) > hi
-    # acceleration in y1 read as tilt: the innovations explode once the curves start (t > 60 s)
+    # acceleration in y1 read as tilt: once the curves start (t > 60 s) the sensed a_N is an
+    # offset of y1 (0.17 m/s² at t = 200 s, against √S₁₁ ≈ 1.1e-4 m/s²), and the mean NIS
+    # explodes: above 100 × its χ²(2) mean. Its expectation is ≥ m_kᵀ S_k⁻¹ m_k of the mean
+    # innovation (_mean_innovation_nis: 5.6e6 at step 100, 6.0e4 at 200, computed here, at
+    # least 100 times the threshold); the mean over the runs falls below 200 only if their
+    # zero-mean parts z_i average to about −|a|/2 along a = S^{-1/2} m (|a| ≥ 240): far
+    # beyond their spread (measured means: 5.6e6, 6.0e4)
+    lam = _mean_innovation_nis(cores["acceleration sensed"], MISMATCH_STEPS[1:])
+    assert min(lam) > 100 * (100 * 2), lam
     assert min(figures["acceleration sensed"]["nis"][1:]) > 100 * 2
-    # a constant 0.065 deg/h on γ̇ is absorbed by the ω_z^s prior (σ 0.2 deg/h): within 10 %
+    # a torquer scale factor of 5000 ppm leaves ε ω_ζ ≈ 0.065 deg/h on γ̇, which the ω_z^s
+    # prior (σ 0.2 deg/h) absorbs: the NEES within 10 % of the run without it. The offset
+    # enters additively (_offset_bias_nees), so with the same seeds every run's error is the
+    # one without it plus b_k, and mean NEES_sf − mean NEES_none = λ_b + 2 bᵀP⁻¹ē (ē: the
+    # runs' mean error); by Cauchy-Schwarz and Jensen (ēᵀP⁻¹ē ≤ mean NEES_none),
+    # |mean NEES_sf − mean NEES_none| ≤ λ_b + 2 √(λ_b mean NEES_none), λ_b = bᵀ P⁻¹ b: a bound
+    # with no false alarms, to rounding. λ_b ≤ 0.015 (computed) puts it under 10 % for any
+    # mean NEES_none above 6 (its χ²(9) band here starts at 7.8).
     no, sf = np.array(figures["none"]["nees"]), np.array(figures["scale factor 5000 ppm"]["nees"])
-    assert np.all(np.abs(sf / no - 1.0) < 0.1)
+    lam_b = np.array(_offset_bias_nees(cores["scale factor 5000 ppm"], MISMATCH_STEPS))
+    bound = lam_b + 2.0 * np.sqrt(lam_b * no)
+    assert np.all(np.abs(sf - no) <= bound * (1 + 1e-9)), (sf - no, bound)
+    assert np.all(bound < 0.1 * no), (bound, no)
 
 
 # ------------------------------------------------------------------ acceptance
@@ -364,7 +433,9 @@ def test_urban_turns_bring_sigma_gamma_below_the_straight_paper_run() -> None:
         ("mismatch:\n  gyro_scale_factor_ppm: yes\n", r"gyro_scale_factor_ppm: expected a number"),
     ],
 )
-def test_new_section_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
+def test_new_section_loader_errors_name_key_and_file(
+    write_yaml: WriteYaml, body: str, message: str
+) -> None:
     path = write_yaml("extends: paper\n" + body)
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(path)
@@ -384,7 +455,9 @@ def test_new_section_loader_errors(write_yaml: WriteYaml, body: str, message: st
         ("time_s,heading_deg,speed_mps\n0,1,2\n100,1,2\n", r"must reach the episode's end"),
     ],
 )
-def test_trajectory_csv_errors(write_yaml: WriteYaml, table: str, message: str) -> None:
+def test_trajectory_csv_errors_name_line_and_file(
+    write_yaml: WriteYaml, table: str, message: str
+) -> None:
     csv_path = write_yaml(table, "t.csv")
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(write_yaml("extends: paper\ntrajectory:\n  csv: t.csv\n"))
@@ -402,13 +475,11 @@ def test_legs_and_csv_together_is_an_error(write_yaml: WriteYaml) -> None:
 # ------------------------------------------------------------------ API
 
 
-@pytest.mark.parametrize("name", NEW_SCENARIOS)
-def test_new_scenarios_pass_both_checkers(name: str) -> None:
-    assert name in dg_env.bundled_scenarios()
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        gym_check_env(gym.make(ENV_ID, scenario=name).unwrapped)
-        sb3_check_env(gym.make(ENV_ID, scenario=name).unwrapped, warn=True)
+def test_new_scenarios_are_bundled() -> None:
+    # bundled, so tests/test_4_env_api.py runs both env checkers (warnings as errors) and the
+    # vector-env equivalence on each of them; running the checkers here again would only
+    # repeat those
+    assert set(NEW_SCENARIOS) <= set(dg_env.bundled_scenarios())
 
 
 def test_torquer_limits_bind_for_the_paper_gains() -> None:
@@ -425,6 +496,10 @@ def test_torquer_limits_bind_for_the_paper_gains() -> None:
         obs, *_ = venv.step(action)
     fraction = np.mean(saturated, axis=1)
     print(f"Z action at its limit: most {fraction.max():.2f} of envs, {fraction[-1]:.2f} at 60 s")
-    # once the filter has found γ (|γ̂| ~ 1 deg ≫ 5 arcmin) most envs are held at the limit
+    # once the filter has found γ (|γ̂| ~ 1 deg ≫ 5 arcmin) most envs are held at the limit:
+    # an env is at it while |γ̂| > 5 arcmin, and with γ̂ ≈ γ0 ~ N(0, (1 deg)²) (the prior)
+    # that is a share p = P(|γ0| > 5 arcmin) = 0.934 of the envs; the max over the 60 steps
+    # stays ≤ 0.5 only if even its best step has ≤ 32 of 64, P(Bin(64, 0.934) ≤ 32) ≈ 4e-21
+    # (an estimate: γ̂ lags γ0 early and the correction shrinks γ; measured max 0.95)
     assert fraction[0] == 0.0  # x̂0 = 0
     assert fraction.max() > 0.5

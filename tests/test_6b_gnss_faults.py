@@ -8,6 +8,9 @@
   at the gate's false-alarm rate; with the filter's model right, NEES and NIS stay in their
   bands behind the gate. The Gauss-Markov error the filter does not model is measured, not
   hidden (NEES about 2.5× its χ²(9) mean on ``gnss-faults``).
+- A genuine error beyond the gate locks a hard gate out for the whole episode (a union bound
+  of noncentral χ² probabilities); ``gate_max_consecutive`` ends the lock-out, after which an
+  episode rejects no more clean updates than a right filter's false alarms allow (binomial).
 """
 
 from __future__ import annotations
@@ -22,9 +25,10 @@ from conftest import seeded_rngs
 from scipy import stats
 
 from dg_env import ENV_ID
-from dg_env.config import ScenarioError, load_scenario
-from dg_env.params import Scenario
 from dg_env.compiled import CompiledScenario, compile_scenario
+from dg_env.config import ScenarioError, load_scenario
+from dg_env.model import StateIndex
+from dg_env.params import Scenario
 from dg_env.simulator import reset_batch, step_batch
 
 WriteYaml = Callable[..., Path]
@@ -49,6 +53,22 @@ def _nees(e: np.ndarray, P: np.ndarray, D: np.ndarray) -> np.ndarray:
 def _band(dof: float, n: int, alpha: float) -> tuple[float, float]:
     """Two-sided band of the mean of n χ²(dof) draws at false-alarm rate alpha."""
     return stats.chi2.ppf(alpha / 2, dof * n) / n, stats.chi2.ppf(1 - alpha / 2, dof * n) / n
+
+
+GATE_FALSE_ALARM = 0.001
+"""P(a clean update is rejected) at the 99.9 % gate while the filter is right: NIS ~ χ²(2)."""
+
+
+def _onset_bound(n_updates: int, n_episodes: int, alpha: float = 1e-6) -> int:
+    """The most false-alarm onsets any of n_episodes may have, at family-wise rate alpha.
+
+    An onset is a clean update rejected after an update that was not a clean rejection (an
+    accepted one or a rejected spike). While the filter is right its innovations are white
+    and its NIS χ²(2), so each such update is rejected with probability 0.001 whatever came
+    before: an episode's onsets are at most Binomial(n_updates, 0.001), and the bound is its
+    1 − alpha / n_episodes quantile (Bonferroni over the episodes).
+    """
+    return int(stats.binom.ppf(1 - alpha / n_episodes, n_updates, GATE_FALSE_ALARM))
 
 
 # ------------------------------------------------------------------ exact
@@ -114,6 +134,10 @@ def _run(
     previous = np.zeros(N, dtype=bool)
     run = np.zeros(N, dtype=int)
     false_alarm = np.zeros(N, dtype=bool)
+    # per episode: clean updates rejected, and the onsets of their runs (_onset_bound)
+    clean_rejected = np.zeros(N, dtype=int)
+    clean_onsets = np.zeros(N, dtype=int)
+    previous_clean = np.zeros(N, dtype=bool)
     for k in range(1, core.n_steps + 1):
         state, res = step_batch(core, state, GAINS * state.x_hat[:, :3])
         spike = res.outlier if res.outlier is not None else np.zeros(N, dtype=bool)
@@ -127,6 +151,10 @@ def _run(
         counts["eligible"] += int(eligible.sum())
         counts["onsets"] += int((rejected & eligible).sum())
         false_alarm |= rejected & ~spike
+        clean = rejected & ~spike
+        clean_rejected += clean
+        clean_onsets += clean & ~previous_clean
+        previous_clean = clean
         run = np.where(rejected, run + 1, 0)
         counts["longest_run"] = max(counts["longest_run"], int(run.max()))
         previous = rejected
@@ -135,6 +163,8 @@ def _run(
             out["nees"][k] = float(_nees(state.x - state.x_hat, P, D).mean())  # type: ignore[index]
             out["nis"][k] = float(res.nis[~spike].mean())  # type: ignore[index]
     counts["episodes_with_false_alarm"] = int(false_alarm.sum())
+    counts["most_clean_rejected"] = int(clean_rejected.max())
+    counts["most_clean_onsets"] = int(clean_onsets.max())
     out["counts"] = counts
     if state.n_rejected is not None:
         out["n_rejected"] = int(state.n_rejected.sum())
@@ -164,16 +194,17 @@ def test_gate_rejects_injected_outliers(write_yaml: WriteYaml) -> None:
     assert lo <= c["outliers"] <= hi, (c["outliers"], lo, hi)
     assert c["rejected_outliers"] == c["outliers"]
     # episodes with a false alarm (a clean update rejected): until the first one the filter
-    # is exact (the spikes, rejected always, are independent of the state), so with ~285
-    # clean updates an episode has one with probability 1 − 0.999^285 (binomial band, 1 %)
-    q = 1.0 - 0.999 ** round(core.n_steps * (1 - p))
+    # is exact (the spikes, rejected always, are independent of the state), so each of the T
+    # updates is, independently, clean and rejected with probability (1 − p) 0.001, and an
+    # episode has one with probability 1 − (1 − (1 − p) 0.001)^T (binomial band, 1 %)
+    q = 1.0 - (1.0 - (1.0 - p) * GATE_FALSE_ALARM) ** core.n_steps
     lo, hi = stats.binom.ppf([0.005, 0.995], N_RUNS, q)
     assert lo <= c["episodes_with_false_alarm"] <= hi, (c["episodes_with_false_alarm"], lo, hi)
-    # a hard gate locks out: measured on this seed, one episode of 200 rejects 224 of its
-    # 300 updates (a genuine 3.7σ error keeps its NIS above 13.8 while the filter coasts);
-    # its P grows meanwhile, so the NEES below stays in its band
-    assert r["most_rejected"] > 100
-    # behind the gate the filter stays consistent: NEES ~ χ²(9), clean NIS ~ χ²(2)
+    # a false alarm can lock a hard gate out (a genuine error keeps the NIS above 13.8 while
+    # the filter coasts; seed 63 has one such episode, seeds 1-4 none): not asserted here, but
+    # in test_hard_gate_locks_out_on_a_genuine_error_and_max_consecutive_ends_it. A
+    # locked-out P grows meanwhile, so the NEES below stays in its band.
+    # Behind the gate the filter stays consistent: NEES ~ χ²(9), clean NIS ~ χ²(2)
     # (1 % family-wise over the steps)
     for k in STEPS:
         nees, nis = r["nees"][k], r["nis"][k]  # type: ignore[index]
@@ -209,10 +240,16 @@ def test_gated_filter_without_faults_is_consistent(write_yaml: WriteYaml) -> Non
     assert lo <= c["episodes_with_false_alarm"] <= hi, (c["episodes_with_false_alarm"], lo, hi)
 
 
-def test_gate_max_consecutive_ends_the_lock_out(write_yaml: WriteYaml) -> None:
-    # the same run with gate_max_consecutive: 5: no run of rejections is longer than 5, and
-    # the locked-out episode of the test above recovers (measured: at most 27 rejections in
-    # one episode, about its 5 % of spikes plus false alarms)
+def test_gate_max_consecutive_caps_runs_and_clean_rejections_per_episode(
+    write_yaml: WriteYaml,
+) -> None:
+    # the same run with gate_max_consecutive: 5. No run of rejections is longer than 5 (the
+    # rule, exactly). And no episode stays locked out: with the filter right again after each
+    # run, an episode has at most _onset_bound(300, 200) = 7 false-alarm onsets
+    # (Binomial(300, 0.001) quantile, family-wise false-alarm rate 1e-6 over the 200
+    # episodes), each starting at most 5 clean rejections, so at most 35 clean rejections.
+    # (Seed 63 measured: at most 2 onsets and 6 clean rejections in one episode; the hard gate
+    # of the test above rejects 205 clean updates in its locked-out episode.)
     body = (
         "gnss:\n  outlier_probability: 0.05\n  outlier_mps: 3.0\nfilter:\n"
         "  gate_probability: 0.999\n  gate_max_consecutive: 5\n"
@@ -223,10 +260,70 @@ def test_gate_max_consecutive_ends_the_lock_out(write_yaml: WriteYaml) -> None:
     assert isinstance(c, dict)
     print(c, "most rejections in one episode:", r["most_rejected"])
     assert c["longest_run"] <= 5
-    assert r["most_rejected"] < 50
+    n_onsets = _onset_bound(core.n_steps, N_RUNS)
+    assert c["most_clean_onsets"] <= n_onsets, (c["most_clean_onsets"], n_onsets)
+    assert c["most_clean_rejected"] <= 5 * n_onsets, (c["most_clean_rejected"], 5 * n_onsets)
 
 
-def test_without_the_gate_outliers_break_the_filter(write_yaml: WriteYaml) -> None:
+def test_hard_gate_locks_out_on_a_genuine_error_and_max_consecutive_ends_it(
+    write_yaml: WriteYaml,
+) -> None:
+    # A genuine error the filter does not know of: every true tilt starts 20 σ (20 arcmin) off
+    # the prior mean; the rest of the truth is drawn from the filter's prior and model. While
+    # the filter rejects it coasts, and its error is then e_k = Φ e_{k−1} + w (the known
+    # correction cancels) with mean μ_k = Φ μ_{k−1}, μ_0 = δ, and covariance exactly its own P⁻_k:
+    # ν_k ~ N(H μ_k, S_k), so NIS_k is noncentral χ²(2, λ_k), λ_k = (H μ_k)ᵀ S_k⁻¹ (H μ_k).
+    # An episode accepts an update only if some NIS_k of that coasting path is ≤ the gate:
+    # probability ≤ ε = Σ_k P(χ²(2, λ_k) ≤ gate_k) (union bound), computed here (≈ 1e-22).
+    body = "filter:\n  gate_probability: 0.999\n"
+    hard = compile_scenario(_scenario(write_yaml, "highway", body, "lock-out"))
+    max5 = compile_scenario(
+        _scenario(write_yaml, "highway", body + "  gate_max_consecutive: 5\n", "lock-out-max5")
+    )
+    law, m, T, N = hard.law, hard.model, hard.n_steps, N_RUNS
+    assert hard.gate is not None and hard.faults is None and hard.truth_offset is None
+    assert np.array_equal(law.truth_mean, law.x0_filter)
+    np.testing.assert_allclose(law.truth_std**2, np.diag(law.P0), rtol=1e-12)
+    beta = StateIndex.BETA
+    delta = np.zeros(9)
+    delta[beta] = 20 * np.sqrt(law.P0[beta, beta])
+    mu, P = delta, law.P0
+    lam = np.empty(T)
+    for k in range(T):
+        # the coasting filter's P⁻ = Φ P Φᵀ + Q_d and S = H P⁻ Hᵀ + R; μ ← Φ μ
+        mu = m.Phi[k] @ mu
+        P = m.Phi[k] @ P @ m.Phi[k].T + m.Qd[k]
+        S = m.H[k] @ P @ m.H[k].T + m.R
+        h_mu = m.H[k] @ mu
+        lam[k] = h_mu @ np.linalg.solve(S, h_mu)
+    p_accept = stats.ncx2.cdf(hard.gate, 2, lam)
+    # false-alarm rate of the asserts below on rejections 1..5 (max5) and 1..T (hard)
+    assert N * p_accept.sum() < 1e-9, N * p_accept.sum()
+
+    def rejections(core: CompiledScenario) -> np.ndarray:
+        state = reset_batch(core, seeded_rngs(66, N))
+        state.x[:, beta] += delta[beta]
+        rejected = np.empty((T, N), dtype=bool)
+        for k in range(T):
+            state, res = step_batch(core, state, GAINS * state.x_hat[:, :3])
+            assert res.rejected is not None
+            rejected[k] = res.rejected
+        return rejected
+
+    # the hard gate rejects every update of every episode: locked out
+    assert rejections(hard).all()
+    # gate_max_consecutive: 5 rejects updates 1-5, then takes update 6 whatever its NIS
+    rejected = rejections(max5)
+    assert rejected[:5].all() and not rejected[5].any()
+    # The taken update removes the error y1 sees (g β + δa, with R/S ≈ 1e-3 of it left) and
+    # leaves one that y1 and y2 do not see yet, so the NIS is χ²(2) again: after it an
+    # episode rejects like a right filter, at most 5 after each of at most _onset_bound
+    # false-alarm onsets (family-wise 1e-6). Seed 66 measured: at most 3 rejections after it.
+    most = int(rejected[6:].sum(axis=0).max())
+    assert most <= 5 * _onset_bound(T - 6, N), most
+
+
+def test_without_the_gate_outliers_lift_nees_above_its_band(write_yaml: WriteYaml) -> None:
     # the same spikes with the fixed gains of the shared path: measured, the NEES leaves its
     # band by far (this is what the gate is for)
     body = "gnss:\n  outlier_probability: 0.05\n  outlier_mps: 3.0\n"
@@ -238,7 +335,9 @@ def test_without_the_gate_outliers_break_the_filter(write_yaml: WriteYaml) -> No
     assert min(r["nees"][k] for k in STEPS[1:]) > hi  # type: ignore[index]
 
 
-def test_gnss_faults_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
+def test_unmodelled_gnss_markov_error_lifts_nees_and_false_alarms_above_their_bands(
+    write_yaml: WriteYaml,
+) -> None:
     # gnss-faults with the systematic states from the prior: the only modelling error left is
     # the 0.05 m/s, τ = 30 s Gauss-Markov error, which the filter takes for white noise.
     # Measured (seed 64, 200 runs): NEES ≈ 17-24 against χ²(9)'s 9, clean NIS ≈ 1.8-2.4, and
@@ -255,11 +354,14 @@ def test_gnss_faults_inconsistency_is_measured(write_yaml: WriteYaml) -> None:
         {k: round(v, 2) for k, v in r["nis"].items()},  # type: ignore[attr-defined]
         f"false-alarm onset rate {c['onsets'] / c['eligible']:.4f}",
     )
-    # the inconsistency: the NEES is above its band after the first minute
+    # the inconsistency: the NEES is above its band (the 99 % band of a right filter) after
+    # the first minute
     hi = _band(9, N_RUNS, 0.01)[1]
     assert min(nees[k] for k in STEPS[2:]) > hi  # type: ignore[index]
-    # and more clean updates are rejected than the gate's 0.1 %
-    assert c["onsets"] > stats.binom.ppf(0.995, c["eligible"], 0.001)
+    # and more clean updates are rejected than a right filter's 0.1 % would allow: above the
+    # 99.5 % binomial quantile of the onsets at 0.001 (about 0.135 % of ~57 000 eligible
+    # updates; the measured 0.21 % is about 4 of its standard errors above it)
+    assert c["onsets"] > stats.binom.ppf(0.995, c["eligible"], GATE_FALSE_ALARM)
 
 
 # ------------------------------------------------------------------ API and loader
@@ -313,7 +415,9 @@ def test_vector_env_counts_rejections_per_env() -> None:
         ),
     ],
 )
-def test_fault_and_gate_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
+def test_fault_and_gate_loader_errors_name_key_and_file(
+    write_yaml: WriteYaml, body: str, message: str
+) -> None:
     path = write_yaml("extends: paper\n" + body)
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(path)

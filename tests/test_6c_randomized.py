@@ -22,11 +22,11 @@ from conftest import seeded_rngs
 from scipy import stats
 
 from dg_env import ENV_ID
+from dg_env.compiled import compile_scenario
 from dg_env.config import ScenarioError, load_scenario
 from dg_env.discretize import model_sequence
 from dg_env.params import DEG, Scenario, Vehicle
 from dg_env.randomize import draw_values, episode_models
-from dg_env.compiled import compile_scenario
 from dg_env.simulator import reset_batch, step_batch
 from dg_env.truth import initial_law
 
@@ -76,7 +76,9 @@ def test_episode_matrices_equal_the_exact_model_of_their_values() -> None:
         np.testing.assert_allclose(em.R[j], m.R, rtol=1e-14)
         np.testing.assert_allclose(em.P0[j], initial_law(fixed).P0, rtol=1e-14)
         core = compile_scenario(fixed)
-        np.testing.assert_allclose(em.innovation_map[j], core.innovation_map[0], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(
+            em.innovation_map[j], core.innovation_map[0], rtol=1e-12, atol=1e-15
+        )
         # the truth's step matrix, noise factor included (L Lᵀ: L is unique up to rotation;
         # its eigen-decomposition rounds at ~1e-11 of the largest scaled entry)
         L = em.truth_map[j][:9, 12:21]
@@ -201,7 +203,9 @@ def test_filter_that_does_not_know_the_levels_is_inconsistent(write_yaml: WriteY
         ),
     ],
 )
-def test_randomize_loader_errors(write_yaml: WriteYaml, body: str, message: str) -> None:
+def test_randomize_loader_errors_name_key_and_file(
+    write_yaml: WriteYaml, body: str, message: str
+) -> None:
     path = write_yaml("extends: paper\n" + body)
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(path)
@@ -214,7 +218,7 @@ def test_ranges_convert_to_si() -> None:
     assert sc.randomize.speed_mps == (5.0, 40.0)
 
 
-def test_gain_2_equals_the_general_gain() -> None:
+def test_gain_two_measurements_equals_the_general_gain() -> None:
     # the closed-form 2×2 inverse against kalman.gain's LAPACK solve, on the randomized
     # episodes' own P⁻, H, R (P spans 1e-13..1e-3: compared in prior-scaled units)
     from dg_env import kalman

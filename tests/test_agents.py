@@ -230,7 +230,9 @@ def nominal_rollouts() -> dict[str, Rollout]:
     return {n: rollout(make_agent(n, NOMINAL), NOMINAL, episodes=200, seed=0) for n in names}
 
 
-def test_closed_loop_ordering_lqg_fixed_gain_zero(nominal_rollouts: dict[str, Rollout]) -> None:
+def test_mean_return_orders_lqg_above_fixed_gain_above_zero(
+    nominal_rollouts: dict[str, Rollout],
+) -> None:
     """Mean return lqg > fixed-gain > zero on ``nominal``, 200 paired episodes (same seeds).
 
     Each paired mean difference must exceed 3 of its standard errors (one-sided z test). Were
@@ -245,7 +247,9 @@ def test_closed_loop_ordering_lqg_fixed_gain_zero(nominal_rollouts: dict[str, Ro
         assert d.mean > 3.0 * d.se, (better, worse, d)
     assert not any(m["diverged"].any() for m in metrics.values())
     # clipping rarely binds for the LQG law on nominal (it would no longer be optimal): under
-    # 1 % of its steps have an action entry at ±1
+    # 1 % of its steps have an action entry at ±1. The 1 % is the claim, not a fitted bound:
+    # seeds 0-199 measure a mean of 0.097 %, and even the worst episode only 1 % (3 of 300
+    # steps); its false-alarm rate over fresh seeds is not derived
     assert metrics["lqg"]["saturated_fraction"].mean() < 0.01
 
 
@@ -262,7 +266,7 @@ def _observations(n: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", ["fixed-gain", "fixed-gain-zcomp", "lqg", "zero"])
-def test_predict_single_and_batch(name: str) -> None:
+def test_predict_of_one_observation_equals_its_row_of_a_batch(name: str) -> None:
     agent = make_agent(name, NOMINAL)
     obs = _observations(4)
     batch, state = agent.predict(obs, deterministic=True)
@@ -274,7 +278,7 @@ def test_predict_single_and_batch(name: str) -> None:
     np.testing.assert_array_equal(single, batch[2])
 
 
-def test_zero_agent_and_lqg_first_action() -> None:
+def test_zero_agent_and_lqg_at_reset_act_zero() -> None:
     obs = _observations(3)
     np.testing.assert_array_equal(ZeroAgent().predict(obs)[0], np.zeros((3, 3), np.float32))
     # at reset the filter estimate is x̂0 = 0, so the LQG action is zero
@@ -393,7 +397,7 @@ def test_sb3_agent_loads_model_and_vecnormalize(tmp_path: Path) -> None:
         SB3Agent(tmp_path / "model.zip")
 
 
-def test_sb3_agent_errors(tmp_path: Path) -> None:
+def test_sb3_agent_names_a_missing_corrupt_or_mismatched_model(tmp_path: Path) -> None:
     from agents.sb3_agent import SB3Agent
 
     with pytest.raises(FileNotFoundError, match="nothing-here"):

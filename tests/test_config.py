@@ -116,7 +116,7 @@ def test_extends_merges_over_the_base(write_yaml: WriteYaml) -> None:
     assert sc.episode == base.episode
 
 
-def test_extends_chain_and_relative_path(write_yaml: WriteYaml) -> None:
+def test_extends_chain_resolves_relative_paths(write_yaml: WriteYaml) -> None:
     write_yaml("extends: paper\nvehicle:\n  speed_mps: 5\n", "mid.yaml")
     sc = load_scenario(write_yaml("extends: mid.yaml\nvehicle:\n  heading_deg: 90\n", "top.yaml"))
     assert (sc.vehicle.speed_mps, sc.vehicle.heading_rad) == (5.0, pytest.approx(90 * DEG))

@@ -41,7 +41,7 @@ instrument:
 # ---------------------------------------------------------------- closed forms
 
 
-def test_exact_rank_of_small_matrices() -> None:
+def test_exact_rank_of_small_matrices_is_their_true_rank() -> None:
     q = to_exact(np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0]]))
     ex = exact_rank(q)
     assert ex.rank == 1 and len(ex.null_basis) == 2
@@ -53,7 +53,7 @@ def test_exact_rank_of_small_matrices() -> None:
     assert np.linalg.matrix_rank(tiny) == 1 and exact_rank(to_exact(tiny)).rank == 2
 
 
-def test_exact_observability_matrix_is_exact(paper: Scenario) -> None:
+def test_exact_observability_matrix_rounds_to_the_float_one(paper: Scenario) -> None:
     # the rational M rounds to the float M: the exact arithmetic computes the same matrix
     cm = continuous_model(paper)
     M_q = exact_observability_matrix(cm.A, cm.H)
@@ -78,7 +78,7 @@ def test_analytic_directions_are_eigenvectors(paper: Scenario) -> None:
     assert all(times(H_q, v) == [0, 0] for v in (v1, v2, v3))
 
 
-def test_prior_floor_closed_form(paper: Scenario) -> None:
+def test_prior_floor_of_gamma_equals_its_closed_form(paper: Scenario) -> None:
     # 1/σ²_γ,floor = 1/σ²_γ0 + V_E²/σ²_V0 + ω'²/σ²_x0 (v1 alone carries γ)
     cm = continuous_model(paper)
     P0 = initial_law(paper).P0
@@ -98,7 +98,7 @@ def test_prior_floor_closed_form(paper: Scenario) -> None:
 # ---------------------------------------------------------------- the paper's test
 
 
-def test_paper_scenario_ranks(paper: Scenario) -> None:
+def test_paper_scenario_has_float_and_exact_rank_six(paper: Scenario) -> None:
     cm = continuous_model(paper)
     rr = rank_report(cm.A, cm.H)
     # the paper's floating-point test gives 6 of 9
@@ -202,7 +202,7 @@ def test_main_reports_a_window_for_a_turn(
     assert "weak directions" in out
 
 
-def test_module_help_runs() -> None:
+def test_module_help_lists_its_options() -> None:
     res = subprocess.run(
         [sys.executable, "-m", "dg_env.observability", "--help"],
         capture_output=True,

@@ -5,6 +5,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup.sh
 export MPLBACKEND=Agg
+# One BLAS thread for the tests. The batched filter multiplies many small (9 × 9) matrices,
+# where OpenBLAS's thread pool only adds synchronization; under load (other processes on the
+# cores) its threads thrash: a reset of 512 randomized envs took 17-38 s with the default
+# threads and 0.12 s with one.
+export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 echo "== ruff check"; .venv/bin/ruff check .
 echo "== ruff format --check"; .venv/bin/ruff format --check .
 echo "== mypy"; .venv/bin/mypy
