@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.base import Agent, Array
-from dg_env.model import S
+from dg_env.model import StateIndex
 from dg_env.params import ControlLimits
 from dg_env.spaces import control_to_action, estimate_from_observation
 
@@ -75,13 +75,13 @@ class FixedGainAgent(Agent):
         k1, k2, k3 = self.gains_per_s
         u = np.empty((len(x_hat), 3))
         # ω_x^k = k1 β̂
-        u[:, 0] = k1 * x_hat[:, S.BETA]
+        u[:, 0] = k1 * x_hat[:, StateIndex.BETA]
         # ω_z^k = k2 γ̂ − c ω̂_z^s  (c = 1: the paper's B[γ, 3] = −1)
-        u[:, 1] = k2 * x_hat[:, S.GAMMA]
+        u[:, 1] = k2 * x_hat[:, StateIndex.GAMMA]
         if self.z_compensation:
-            u[:, 1] -= x_hat[:, S.OMEGA_Z_S]
+            u[:, 1] -= x_hat[:, StateIndex.OMEGA_Z_S]
         # integrator correction = k3 δV̂_N
-        u[:, 2] = k3 * x_hat[:, S.DV_N]
+        u[:, 2] = k3 * x_hat[:, StateIndex.DV_N]
         return u
 
     def act(self, obs: Array) -> Array:

@@ -81,7 +81,6 @@ class StateIndex(IntEnum):
     DA_R = 8
 
 
-S = StateIndex  # transitional alias, removed once every caller says StateIndex
 STATE_NAMES: tuple[str, ...] = tuple(s.name.lower() for s in StateIndex)
 """State names in state order: ``beta, gamma, dv_n, omega_x_s, …``."""
 STATE_SYMBOLS: tuple[str, ...] = (

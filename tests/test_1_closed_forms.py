@@ -25,7 +25,7 @@ from dg_env.model import (
     EARTH_RATE_RADPS,
     GRAVITY_MPS2,
     RANDOM_STATES,
-    S,
+    StateIndex,
     continuous_model,
     trihedron_rates,
 )
@@ -186,7 +186,7 @@ def test_model_matrices_match_model_md(paper: Scenario) -> None:
     np.testing.assert_array_equal(cm.G, G)
     np.testing.assert_allclose(cm.H, H, rtol=1e-15, atol=0)
     np.testing.assert_array_equal(cm.B @ gains, B_paper)
-    assert cm.A[S.BETA, S.GAMMA] == -cm.A[S.GAMMA, S.BETA]
+    assert cm.A[StateIndex.BETA, StateIndex.GAMMA] == -cm.A[StateIndex.GAMMA, StateIndex.BETA]
 
 
 def test_time_varying_model_follows_heading(turn_scenario: Scenario) -> None:
@@ -196,10 +196,10 @@ def test_time_varying_model_follows_heading(turn_scenario: Scenario) -> None:
     t = np.arange(turn_scenario.n_steps + 1) * seq.dt_s
     v_east = veh.speed_mps * np.sin(veh.heading_rad + veh.turn_rate_radps * t)
     np.testing.assert_allclose(seq.v_east_mps, v_east, rtol=1e-14, atol=1e-12)
-    np.testing.assert_allclose(seq.H[:, 1, S.GAMMA], -v_east[1:], rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(seq.H[:, 1, StateIndex.GAMMA], -v_east[1:], rtol=1e-14, atol=1e-12)
     cm = continuous_model(turn_scenario, t)
     omega_eta = EARTH_RATE_RADPS * math.cos(veh.latitude_rad) + v_east / EARTH_RADIUS_M
-    np.testing.assert_allclose(cm.A[:, S.GAMMA, S.BETA], omega_eta, rtol=1e-14)
+    np.testing.assert_allclose(cm.A[:, StateIndex.GAMMA, StateIndex.BETA], omega_eta, rtol=1e-14)
 
 
 # ------------------------------------------------------------------ trihedron rates

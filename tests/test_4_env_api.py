@@ -33,7 +33,7 @@ import dg_env
 from dg_env import ENV_ID
 from dg_env.config import ScenarioError, load_scenario
 from dg_env.env import DirectionalGyroEnv
-from dg_env.model import S
+from dg_env.model import StateIndex
 from dg_env.sb3 import DirectionalGyroSB3VecEnv
 from dg_env.spaces import control_to_action, estimate_from_observation
 from dg_env.vector_env import DirectionalGyroVectorEnv
@@ -559,7 +559,9 @@ def test_paper_gains_never_saturate_default_limits() -> None:
     obs, _ = venv.reset(seed=2015)
     largest = np.zeros(3)
     for _ in range(HORIZON):
-        x_hat = estimate_from_observation(obs)[:, [S.BETA, S.GAMMA, S.DV_N]]
+        x_hat = estimate_from_observation(obs)[
+            :, [StateIndex.BETA, StateIndex.GAMMA, StateIndex.DV_N]
+        ]
         action = control_to_action(gains * x_hat, limits)
         largest = np.maximum(largest, np.abs(action).max(axis=0))
         obs, _, terminated, truncated, info = venv.step(action)

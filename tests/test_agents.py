@@ -30,7 +30,7 @@ from dg_env.config import load_scenario
 from dg_env.cost import cost_matrices, reward_terms
 from dg_env.discretize import model_sequence
 from dg_env.evaluation import episode_metrics
-from dg_env.model import S
+from dg_env.model import StateIndex
 from dg_env.params import ARCMIN, DEG_PER_H
 from dg_env.rollout import Rollout, rollout
 from dg_env.simulator import observe, reset_batch, step_batch
@@ -293,9 +293,9 @@ def test_lqg_reads_the_step_from_the_observation() -> None:
     obs[:, 0] = 1.0  # β̂ = 1 arcmin
     obs[:, OBS_ELAPSED] = [0.0, 299 / 300]
     raw = agent.act(obs.astype(float))
-    beta_hat = 1.0 / OBS_STATE_SCALE[S.BETA]
-    np.testing.assert_allclose(raw[0], -agent.gains[0][:, S.BETA] * beta_hat, rtol=1e-6)
-    np.testing.assert_allclose(raw[1], -agent.gains[299][:, S.BETA] * beta_hat, rtol=1e-6)
+    beta_hat = 1.0 / OBS_STATE_SCALE[StateIndex.BETA]
+    np.testing.assert_allclose(raw[0], -agent.gains[0][:, StateIndex.BETA] * beta_hat, rtol=1e-6)
+    np.testing.assert_allclose(raw[1], -agent.gains[299][:, StateIndex.BETA] * beta_hat, rtol=1e-6)
     obs[:, OBS_ELAPSED] = 0.5 / 300  # not a step of this scenario's T = 300
     with pytest.raises(ValueError, match="elapsed fraction"):
         agent.predict(obs)

@@ -16,7 +16,7 @@ from dg_env.config import load_scenario
 from dg_env.discretize import model_sequence
 from dg_env.earth import EARTH_RADIUS_M
 from dg_env.exact import exact_rank, to_exact
-from dg_env.model import RANDOM_STATES, S, continuous_model
+from dg_env.model import RANDOM_STATES, StateIndex, continuous_model
 from dg_env.observability import (
     analytic_directions,
     exact_observability_matrix,
@@ -83,11 +83,14 @@ def test_prior_floor_of_gamma_equals_its_closed_form(paper: Scenario) -> None:
     cm = continuous_model(paper)
     P0 = initial_law(paper).P0
     floor = prior_floor(P0, rank_report(cm.A, cm.H).null_basis)
-    v_east = -cm.H[1, S.GAMMA]
-    omega_p = cm.A[S.GAMMA, S.BETA] + v_east / EARTH_RADIUS_M
-    info = 1 / P0[S.GAMMA, S.GAMMA] + v_east**2 / P0[S.DV_N, S.DV_N]
-    info += omega_p**2 / P0[S.OMEGA_X_S, S.OMEGA_X_S]
-    np.testing.assert_allclose(floor[S.GAMMA, S.GAMMA], 1 / info, rtol=1e-10)
+    v_east = -cm.H[1, StateIndex.GAMMA]
+    omega_p = cm.A[StateIndex.GAMMA, StateIndex.BETA] + v_east / EARTH_RADIUS_M
+    info = (
+        1 / P0[StateIndex.GAMMA, StateIndex.GAMMA]
+        + v_east**2 / P0[StateIndex.DV_N, StateIndex.DV_N]
+    )
+    info += omega_p**2 / P0[StateIndex.OMEGA_X_S, StateIndex.OMEGA_X_S]
+    np.testing.assert_allclose(floor[StateIndex.GAMMA, StateIndex.GAMMA], 1 / info, rtol=1e-10)
     # the floor is a conditional covariance: 0 ≤ P_floor ≤ P0, of rank dim ker M = 3
     D = np.sqrt(np.diag(P0))
     floor_s = floor / np.outer(D, D)
@@ -118,14 +121,14 @@ def test_distinct_dampings_give_exact_rank_seven(write_yaml: WriteYaml) -> None:
     assert rr.exact_rank == 7 and rr.analytic.shape == (2, 9)
     assert rr.analytic_in_null_space and rr.analytic_span_null_space
     # the analytic directions have MODEL.md's entries: (γ, δV_N, ω_x^s) = (1/ω', V_E/ω', 1)
-    v_east = -cm.H[1, S.GAMMA]
-    omega_p = cm.A[S.GAMMA, S.BETA] + v_east / EARTH_RADIUS_M
+    v_east = -cm.H[1, StateIndex.GAMMA]
+    omega_p = cm.A[StateIndex.GAMMA, StateIndex.BETA] + v_east / EARTH_RADIUS_M
     np.testing.assert_allclose(
-        rr.analytic[0, [S.GAMMA, S.DV_N, S.OMEGA_X_S]],
+        rr.analytic[0, [StateIndex.GAMMA, StateIndex.DV_N, StateIndex.OMEGA_X_S]],
         [1 / omega_p, v_east / omega_p, 1.0],
         rtol=1e-14,
     )
-    assert rr.analytic[0, [S.BETA, *RANDOM_STATES]].tolist() == [0.0] * 4
+    assert rr.analytic[0, [StateIndex.BETA, *RANDOM_STATES]].tolist() == [0.0] * 4
 
 
 # ---------------------------------------------------------------- Gramian
@@ -172,7 +175,7 @@ def test_straight_run_leaves_v1_unobservable_turn_observes_it(
 def test_weak_directions_include_the_z_drift(paper: Scenario) -> None:
     # ω_z^s is observable exactly but weak over 300 s: its direction is among the weak ones
     g = gramian_report(paper)
-    wz = int(np.argmax(np.abs(g.directions[:, S.OMEGA_Z_S])))
+    wz = int(np.argmax(np.abs(g.directions[:, StateIndex.OMEGA_Z_S])))
     assert wz in g.weak and 0 < g.information[wz] < 1.0
 
 
