@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import json
 import os
+import runpy
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -264,38 +266,70 @@ def test_evaluation_and_reproduction_agree_within_monte_carlo_error() -> None:
 class CliResult:
     """Exit status, stderr and, when it wrote one, the JSON of one ``eval/evaluate.py`` run."""
 
-    def __init__(self, res: subprocess.CompletedProcess[str], out: Path) -> None:
-        self.returncode, self.stderr = res.returncode, res.stderr
+    def __init__(self, returncode: int, stderr: str, out: Path) -> None:
+        self.returncode, self.stderr = returncode, stderr
         path = out / "evaluation.json"
         self.results = json.loads(path.read_text()) if path.is_file() else None
 
 
-def _run_cli(tmp_path: Path, agents: str, scenarios: str = "nominal") -> CliResult:
-    """``eval/evaluate.py`` in a subprocess on 2 episodes (the CLI as a user runs it)."""
-    out = tmp_path / "out"
+def _cli_argv(tmp_path: Path, agents: str, scenarios: str) -> list[str]:
+    # 2 episodes, 10 bootstrap resamples, into tmp_path/out
     argv = ["--agents", agents, "--scenarios", scenarios, "--episodes", "2", "--n-boot", "10"]
-    argv += ["--out-dir", str(out), "--no-progress"]
+    return [*argv, "--out-dir", str(tmp_path / "out"), "--no-progress"]
+
+
+RunCli = Callable[..., CliResult]
+
+
+@pytest.fixture
+def run_cli(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> RunCli:
+    """``eval/evaluate.py`` run in this process as ``__main__`` (its own main block) on 2
+    episodes; an exit message counts as stderr, as Python prints it."""
+
+    def run(agents: str, scenarios: str = "nominal") -> CliResult:
+        monkeypatch.chdir(ROOT)
+        monkeypatch.setattr(
+            sys, "argv", ["eval/evaluate.py", *_cli_argv(tmp_path, agents, scenarios)]
+        )
+        code: object = 0
+        try:
+            runpy.run_path(str(ROOT / "eval" / "evaluate.py"), run_name="__main__")
+        except SystemExit as exc:
+            code = exc.code
+        stderr = capsys.readouterr().err
+        if isinstance(code, str):
+            stderr, code = stderr + code, 1
+        return CliResult(int(code or 0), stderr, tmp_path / "out")
+
+    return run
+
+
+def test_cli_error_is_a_message_without_traceback(tmp_path: Path) -> None:
+    # the one subprocess run: what a user sees on the terminal
     res = subprocess.run(
-        [sys.executable, "eval/evaluate.py", *argv],
+        [sys.executable, "eval/evaluate.py", *_cli_argv(tmp_path, "fixed-gain,pid", "nominal")],
         cwd=ROOT,
         capture_output=True,
         text=True,
         env={**os.environ, "MPLBACKEND": "Agg"},
         timeout=300,
     )
-    return CliResult(res, out)
+    assert res.returncode == 1 and "Traceback" not in res.stderr, res.stderr
+    assert res.stderr.startswith("--agents: unknown agent 'pid'"), res.stderr
 
 
-def test_unknown_agent_lists_the_valid_ones(tmp_path: Path) -> None:
-    res = _run_cli(tmp_path, "fixed-gain,pid")
+def test_unknown_agent_lists_the_valid_ones(tmp_path: Path, run_cli: RunCli) -> None:
+    res = run_cli("fixed-gain,pid")
     assert res.returncode != 0 and "unknown agent 'pid'" in res.stderr
     for name in AGENT_NAMES:
         assert name in res.stderr
     assert not (tmp_path / "out").exists()
 
 
-def test_unknown_scenario_lists_the_bundled_ones(tmp_path: Path) -> None:
-    res = _run_cli(tmp_path, "fixed-gain", "nominal,moon")
+def test_unknown_scenario_lists_the_bundled_ones(run_cli: RunCli) -> None:
+    res = run_cli("fixed-gain", "nominal,moon")
     assert res.returncode != 0 and "--scenarios: unknown scenario 'moon'" in res.stderr
     for name in bundled_scenarios():
         assert name in res.stderr
@@ -310,29 +344,29 @@ def _tiny_ppo(env_id: str) -> Any:
     return PPO("MlpPolicy", gym.make(env_id), n_steps=16, batch_size=16, seed=0, device="cpu")
 
 
-def test_bad_model_files_are_clear_errors_naming_the_path(tmp_path: Path) -> None:
+def test_bad_model_files_are_clear_errors_naming_the_path(tmp_path: Path, run_cli: RunCli) -> None:
     missing = tmp_path / "missing.zip"
-    res = _run_cli(tmp_path, f"fixed-gain,sb3:{missing}")
+    res = run_cli(f"fixed-gain,sb3:{missing}")
     assert res.returncode != 0 and f"--agents: SB3 model {missing} not found" in res.stderr
 
     corrupt = tmp_path / "corrupt.zip"
     corrupt.write_bytes(b"PK\x03\x04 not really a zip")
-    res = _run_cli(tmp_path, f"sb3:{corrupt}")
+    res = run_cli(f"sb3:{corrupt}")
     assert res.returncode != 0 and f"{corrupt}: not a readable SB3 model zip" in res.stderr
 
     wrong = tmp_path / "pendulum.zip"
     _tiny_ppo("Pendulum-v1").save(wrong)
-    res = _run_cli(tmp_path, f"sb3:{wrong}", "paper")
+    res = run_cli(f"sb3:{wrong}", "paper")
     assert res.returncode != 0
     assert f"{wrong}: the model's observation space is Box shape (3,)" in res.stderr
     assert "(25,)" in res.stderr
     assert not (tmp_path / "out").exists()
 
 
-def test_a_saved_model_is_evaluated_like_any_agent(tmp_path: Path) -> None:
+def test_a_saved_model_is_evaluated_like_any_agent(tmp_path: Path, run_cli: RunCli) -> None:
     model = tmp_path / "ppo.zip"
     _tiny_ppo("DirectionalGyro-v0").save(model)
-    res = _run_cli(tmp_path, f"sb3:{model}")
+    res = run_cli(f"sb3:{model}")
     assert res.returncode == 0 and res.results is not None, res.stderr
     row = res.results["scenarios"]["nominal"]["agents"][f"sb3:{model}"]
     assert np.isfinite(row["return"]["value"])
