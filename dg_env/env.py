@@ -161,19 +161,21 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        c = self._compiled
-        if int(self._state.k[0]) >= c.n_steps:
-            raise RuntimeError(f"episode is over (its {c.n_steps} steps are done): call reset()")
-        tr = transition(c, self._state, check_action(action, (ACTION_DIM,)))
+        compiled = self._compiled
+        if int(self._state.k[0]) >= compiled.n_steps:
+            raise RuntimeError(
+                f"episode is over (its {compiled.n_steps} steps are done): call reset()"
+            )
+        tr = transition(compiled, self._state, check_action(action, (ACTION_DIM,)))
         # the cost and the episode's end on Python numbers: the bits of a batch of one
         # (dg_env.cost), without numpy's cost per operation on one-element arrays
         x = self._state.x[0].tolist()
         beta, gamma = x[StateIndex.BETA], x[StateIndex.GAMMA]
-        terms = cost_terms(c.cost, beta, gamma, *tr.action[0].tolist())
-        terminated = beyond_limit(c.divergence_limit, beta, gamma)
-        truncated = int(self._state.k[0]) >= c.n_steps and not terminated
+        terms = cost_terms(compiled.cost, beta, gamma, *tr.action[0].tolist())
+        terminated = beyond_limit(compiled.divergence_limit, beta, gamma)
+        truncated = int(self._state.k[0]) >= compiled.n_steps and not terminated
         self._clipped_total += tr.n_clipped.item()
-        info = env_info(c, self._state, tr, terms)
+        info = env_info(compiled, self._state, tr, terms)
         info["n_clipped_total"] = self._clipped_total
         if self.render_mode is not None:
             self._history.append(info)

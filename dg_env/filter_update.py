@@ -45,27 +45,35 @@ class FilterUpdate(NamedTuple):
 
 
 def shared(
-    c: CompiledScenario, state: BatchState, x_prior: Array, nu: Array, k: int | NDArray[np.int64]
+    compiled: CompiledScenario,
+    state: BatchState,
+    x_prior: Array,
+    nu: Array,
+    k: int | NDArray[np.int64],
 ) -> FilterUpdate:
     """x̂ = x̂⁻ + K_k ν with the scenario's shared gains: only the gain differs between steps."""
-    x_post = kalman.correct_state_rows(x_prior, nu, take_rows(c.gain_rows, k))
-    return FilterUpdate(x_post, kalman.nis_packed(nu, take_rows(c.nis_weights, k)))
+    x_post = kalman.correct_state_rows(x_prior, nu, take_rows(compiled.gain_rows, k))
+    return FilterUpdate(x_post, kalman.nis_packed(nu, take_rows(compiled.nis_weights, k)))
 
 
 def per_env(
-    c: CompiledScenario, state: BatchState, x_prior: Array, nu: Array, k: int | NDArray[np.int64]
+    compiled: CompiledScenario,
+    state: BatchState,
+    x_prior: Array,
+    nu: Array,
+    k: int | NDArray[np.int64],
 ) -> FilterUpdate:
     """Each env's own matrices and P (a randomized scenario; it forbids a gate)."""
     em, P = state.episode, state.P
     assert em is not None and P is not None
     # P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
     P_prior = kalman.predict_covariance(P, em.Phi, em.Qd)
-    if c.nu_mask is None:
+    if compiled.nu_mask is None:
         g = kalman.gain_two_measurements(P_prior, em.H, em.R)
         P[:] = g.P
         return FilterUpdate(kalman.correct_state(x_prior, nu, g.K), kalman.nis(nu, g.S_inv))
     # a GNSS outage: the update with the measurements taken (a gate that never rejects)
-    taken = np.broadcast_to(c.nu_mask[k], nu.shape)
+    taken = np.broadcast_to(compiled.nu_mask[k], nu.shape)
     never = np.full(len(nu), np.inf)
     gu = kalman.gated_update(x_prior, P_prior, nu, em.H, em.R, taken, never)
     P[:] = gu.P
@@ -73,19 +81,23 @@ def per_env(
 
 
 def gated(
-    c: CompiledScenario, state: BatchState, x_prior: Array, nu: Array, k: int | NDArray[np.int64]
+    compiled: CompiledScenario,
+    state: BatchState,
+    x_prior: Array,
+    nu: Array,
+    k: int | NDArray[np.int64],
 ) -> FilterUpdate:
     """Each env's own P behind the innovation gate, which counts its rejections."""
     P, n_rejected, n_consecutive = state.P, state.n_rejected, state.n_consecutive
     assert P is not None and n_rejected is not None and n_consecutive is not None
-    assert c.gate is not None
-    m = c.model
+    assert compiled.gate is not None
+    m = compiled.model
     # per-env covariance: P⁻ = Φ P Φᵀ + Q_d, then the Joseph update behind the gate
     P_prior = kalman.predict_covariance(P, m.Phi[k], m.Qd[k])
-    taken = np.ones(2) if c.nu_mask is None else c.nu_mask[k]
+    taken = np.ones(2) if compiled.nu_mask is None else compiled.nu_mask[k]
     taken = np.broadcast_to(taken, nu.shape)
-    threshold = c.gate[k]
-    max_run = c.scenario.filter_options.gate_max_consecutive
+    threshold = compiled.gate[k]
+    max_run = compiled.scenario.filter_options.gate_max_consecutive
     if max_run is not None:
         # after max_run rejections in a row the update is taken whatever its NIS
         threshold = np.where(n_consecutive >= max_run, np.inf, threshold)

@@ -64,17 +64,17 @@ def noise_rows(blocks: Array, row: int | NDArray[np.int64]) -> Array:
 
 
 def fused(
-    c: CompiledScenario, state: BatchState, u: Array, at: StepIndex, dy: Array | None
+    compiled: CompiledScenario, state: BatchState, u: Array, at: StepIndex, dy: Array | None
 ) -> Propagation:
     """Truth and filter at once: [x⁺; y; x̂⁻; ν] = C [x; u; z; e; x̂], one blocked product."""
-    assert state.step_in is not None and c.closed_loop_T is not None
+    assert state.step_in is not None and compiled.closed_loop_T is not None
     N = len(u)
     w = state.step_in
     w[:N, :N_STATES] = state.x
     w[:N, N_STATES:X_U] = u
     w[:N, X_U:X_U_NOISE] = noise_rows(state.noise, at.row)
     w[:N, X_U_NOISE:] = state.x_hat
-    out = block_matvec(w, c.closed_loop_T)[:N]
+    out = block_matvec(w, compiled.closed_loop_T)[:N]
     x_next, y = out[:, :N_STATES], out[:, N_STATES:X_Y]
     x_prior, nu = out[:, X_Y : X_Y + N_STATES], out[:, X_Y + N_STATES :]
     if dy is not None:
@@ -95,16 +95,16 @@ def _products(
 
 
 def per_step(
-    c: CompiledScenario, state: BatchState, u: Array, at: StepIndex, dy: Array | None
+    compiled: CompiledScenario, state: BatchState, u: Array, at: StepIndex, dy: Array | None
 ) -> Propagation:
     """Two products with the step's matrices (each model shared or one per step)."""
-    truth_map = c.truth_map[0 if len(c.truth_map) == 1 else at.k]
-    innov = c.innovation_map[0 if len(c.innovation_map) == 1 else at.k]
+    truth_map = compiled.truth_map[0 if len(compiled.truth_map) == 1 else at.k]
+    innov = compiled.innovation_map[0 if len(compiled.innovation_map) == 1 else at.k]
     return _products(state, u, at, dy, truth_map, innov)
 
 
 def per_env(
-    c: CompiledScenario, state: BatchState, u: Array, at: StepIndex, dy: Array | None
+    compiled: CompiledScenario, state: BatchState, u: Array, at: StepIndex, dy: Array | None
 ) -> Propagation:
     """Two products with each env's own matrices (a randomized scenario)."""
     em = state.episode

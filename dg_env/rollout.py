@@ -116,17 +116,17 @@ def closed_loop(
     """
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
-    core = compile_scenario(load_scenario(scenario))
-    n_steps = core.n_steps
+    compiled = compile_scenario(load_scenario(scenario))
+    n_steps = compiled.n_steps
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(runs)]
-    state = reset_batch(core, rngs)
+    state = reset_batch(compiled, rngs)
     x = np.empty((n_steps + 1, runs, 9))
     x_hat = np.empty((n_steps + 1, runs, 9))
     u = np.empty((n_steps, runs, 3))
     x[0], x_hat[0] = state.x, state.x_hat
     for k in range(n_steps):
         u[k] = control(state.x_hat)
-        state, _ = step_batch(core, state, u[k])
+        state, _ = step_batch(compiled, state, u[k])
         x[k + 1], x_hat[k + 1] = state.x, state.x_hat
-    t_s = np.arange(n_steps + 1, dtype=float) * core.model.dt_s
-    return ClosedLoopRun(t_s=t_s, x=x, x_hat=x_hat, u=u, sigma=core.cov.sigma_post)
+    t_s = np.arange(n_steps + 1, dtype=float) * compiled.model.dt_s
+    return ClosedLoopRun(t_s=t_s, x=x, x_hat=x_hat, u=u, sigma=compiled.cov.sigma_post)

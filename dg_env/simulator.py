@@ -34,27 +34,27 @@ from dg_env.row_products import padded_rows, take_rows
 Array = NDArray[np.float64]
 
 
-def new_batch_state(c: CompiledScenario, rngs: Sequence[np.random.Generator]) -> BatchState:
+def new_batch_state(compiled: CompiledScenario, rngs: Sequence[np.random.Generator]) -> BatchState:
     """Buffers for N = len(rngs) envs of the scenario (contents undefined until a reset)."""
     N = len(rngs)
-    faults = c.faults is not None
-    gated = c.gate is not None
+    faults = compiled.faults is not None
+    gated = compiled.gate is not None
     return BatchState(
         k=np.zeros(N, dtype=np.int64),
         x=np.empty((N, N_STATES)),
         x_hat=np.empty((N, N_STATES)),
-        noise=np.empty((N, c.noise_block, truth.NOISE_PER_STEP)),
+        noise=np.empty((N, compiled.noise_block, truth.NOISE_PER_STEP)),
         rngs=list(rngs),
-        P=np.empty((N, N_STATES, N_STATES)) if c.per_env_covariance else None,
+        P=np.empty((N, N_STATES, N_STATES)) if compiled.per_env_covariance else None,
         n_rejected=np.zeros(N, dtype=np.int64) if gated else None,
         n_consecutive=np.zeros(N, dtype=np.int64) if gated else None,
         gnss_error=np.empty(N) if faults else None,
-        fault_noise=np.empty((N, c.noise_block, NORMALS_PER_STEP)) if faults else None,
+        fault_noise=np.empty((N, compiled.noise_block, NORMALS_PER_STEP)) if faults else None,
         fault_rngs=list(rngs) if faults else None,
-        episode=_empty_episode_models(N) if c.scenario.randomize.is_set else None,
+        episode=_empty_episode_models(N) if compiled.scenario.randomize.is_set else None,
         step_in=(
-            np.zeros((padded_rows(N), c.closed_loop_T.shape[0]))
-            if c.closed_loop_T is not None
+            np.zeros((padded_rows(N), compiled.closed_loop_T.shape[0]))
+            if compiled.closed_loop_T is not None
             else None
         ),
     )
@@ -72,7 +72,7 @@ def _empty_episode_models(N: int) -> randomize.EpisodeModels:
 
 
 def reset_batch(
-    c: CompiledScenario,
+    compiled: CompiledScenario,
     rngs: Sequence[np.random.Generator],
     state: BatchState | None = None,
     which: NDArray[np.bool_] | None = None,
@@ -85,19 +85,19 @@ def reset_batch(
     with GNSS faults, a child stream spawned from it (:mod:`dg_env.gnss_faults`).
     """
     if state is None:
-        state = new_batch_state(c, rngs)
+        state = new_batch_state(compiled, rngs)
     else:
         state.rngs[:] = rngs
     if which is None:
         which = np.ones(len(rngs), dtype=bool)
     reset = np.flatnonzero(which)
     # law of x0 for each env reset here: the scenario's, or its episode's own (randomized)
-    mean, std = c.law.truth_mean, c.law.truth_std
+    mean, std = compiled.law.truth_mean, compiled.law.truth_std
     if state.episode is not None and len(reset):
         # each episode's values first (one uniform call on its own stream), then its matrices,
         # built for all the envs reset here at once
-        values = np.stack([randomize.draw_values(rngs[int(i)], c.scenario) for i in reset])
-        em = randomize.episode_models(c.scenario, values)
+        values = np.stack([randomize.draw_values(rngs[int(i)], compiled.scenario) for i in reset])
+        em = randomize.episode_models(compiled.scenario, values)
         for name in randomize.EpisodeModels._fields:
             getattr(state.episode, name)[reset] = getattr(em, name)
         mean, std = em.truth_mean, em.truth_std
@@ -107,41 +107,43 @@ def reset_batch(
         # x0's 9 normals, then the episode's first block of noise
         rng.standard_normal(out=z0[j])
         truth.draw_noise(rng, state.noise[i])
-        if c.faults is not None:
-            _reset_faults(c, state, int(i), rng)
+        if compiled.faults is not None:
+            _reset_faults(compiled, state, int(i), rng)
     state.x[reset] = truth.initial_state(mean, std, z0)
-    state.x_hat[which] = c.law.x0_filter
+    state.x_hat[which] = compiled.law.x0_filter
     state.k[which] = 0
     if state.P is not None:
-        state.P[which] = c.law.P0 if state.episode is None else state.episode.P0[which]
+        state.P[which] = compiled.law.P0 if state.episode is None else state.episode.P0[which]
     if state.n_rejected is not None and state.n_consecutive is not None:
         state.n_rejected[which] = 0
         state.n_consecutive[which] = 0
     return state
 
 
-def _reset_faults(c: CompiledScenario, state: BatchState, i: int, rng: np.random.Generator) -> None:
+def _reset_faults(
+    compiled: CompiledScenario, state: BatchState, i: int, rng: np.random.Generator
+) -> None:
     # a child stream: the parent's (initial state, 11-normal blocks) is not advanced
-    assert c.faults is not None and state.fault_rngs is not None
+    assert compiled.faults is not None and state.fault_rngs is not None
     assert state.gnss_error is not None and state.fault_noise is not None
     child = rng.spawn(1)[0]
     state.fault_rngs[i] = child
-    state.gnss_error[i] = c.faults.sigma * child.standard_normal()
+    state.gnss_error[i] = compiled.faults.sigma * child.standard_normal()
     child.standard_normal(out=state.fault_noise[i])
 
 
-def _step_index(c: CompiledScenario, state: BatchState) -> StepIndex:
+def _step_index(compiled: CompiledScenario, state: BatchState) -> StepIndex:
     # where the envs are; draws a new block of noise where an episode enters it (k = B, 2B, …)
     k = state.k
     k0 = int(k[0])
-    B = c.noise_block
+    B = compiled.noise_block
     if len(k) == 1 or bool((k == k0).all()):
         if k0 > 0 and k0 % B == 0:
             _draw_blocks(state, range(len(k)))
-        return StepIndex(k=k0, row=k0 % B)
+        return StepIndex(k0, k0 % B)
     _draw_blocks(state, np.flatnonzero((k > 0) & (k % B == 0)))
     # flat row of env i's noise for its step k_i: i·B + k_i mod B (k is advanced in place later)
-    return StepIndex(k=k.copy(), row=np.arange(len(k)) * B + k % B)
+    return StepIndex(k.copy(), np.arange(len(k)) * B + k % B)
 
 
 def _draw_blocks(state: BatchState, envs: Sequence[int] | NDArray[np.int64]) -> None:
@@ -152,25 +154,27 @@ def _draw_blocks(state: BatchState, envs: Sequence[int] | NDArray[np.int64]) -> 
             state.fault_rngs[int(i)].standard_normal(out=state.fault_noise[i])
 
 
-def step_batch(c: CompiledScenario, state: BatchState, u: Array) -> tuple[BatchState, StepResult]:
+def step_batch(
+    compiled: CompiledScenario, state: BatchState, u: Array
+) -> tuple[BatchState, StepResult]:
     """Advance every env one step under corrections ``u`` (N, 3) [SI]; updates ``state`` in place.
 
     The caller must not step an env whose k has reached T (its episode is over).
     """
-    at = _step_index(c, state)
+    at = _step_index(compiled, state)
     # what the truth adds beyond the linear step: the mismatch input on [x⁺; y], the faults on y
     dx = dy = outlier = None
-    if c.truth_offset is not None:
-        offset = take_rows(c.truth_offset, at.k)
+    if compiled.truth_offset is not None:
+        offset = take_rows(compiled.truth_offset, at.k)
         dx, dy = offset[..., :N_STATES], offset[..., N_STATES:]
-    if c.faults is not None:
+    if compiled.faults is not None:
         assert state.gnss_error is not None and state.fault_noise is not None
-        f = fault_step(c.faults, state.gnss_error, noise_rows(state.fault_noise, at.row))
+        f = fault_step(compiled.faults, state.gnss_error, noise_rows(state.fault_noise, at.row))
         state.gnss_error[:] = f.error
         dy, outlier = (f.dy if dy is None else dy + f.dy), f.outlier
-    p = c.propagate(c, state, u, at, dy)
-    nu = p.nu if c.nu_mask is None else p.nu * take_rows(c.nu_mask, at.k)
-    upd = c.update(c, state, p.x_prior, nu, at.k)
+    p = compiled.propagate(compiled, state, u, at, dy)
+    nu = p.nu if compiled.nu_mask is None else p.nu * take_rows(compiled.nu_mask, at.k)
+    upd = compiled.update(compiled, state, p.x_prior, nu, at.k)
     state.x[:] = p.x_next if dx is None else p.x_next + dx
     state.x_hat[:] = upd.x
     np.add(state.k, 1, out=state.k)
@@ -180,7 +184,7 @@ def step_batch(c: CompiledScenario, state: BatchState, u: Array) -> tuple[BatchS
 
 
 def observe(
-    c: CompiledScenario, state: BatchState, rows: NDArray[np.int64] | None = None
+    compiled: CompiledScenario, state: BatchState, rows: NDArray[np.int64] | None = None
 ) -> NDArray[np.float32]:
     """Observations (N, 25) float32 at each env's step (:func:`dg_env.observation.observation`).
 
@@ -189,7 +193,7 @@ def observe(
     k = state.k if rows is None else state.k[rows]
     x_hat = state.x_hat if rows is None else state.x_hat[rows]
     # one env: index its row (cheaper than a gather of one)
-    static = take_rows(c.static_obs, int(k[0]) if len(k) == 1 else k)
+    static = take_rows(compiled.static_obs, int(k[0]) if len(k) == 1 else k)
     sigma = None
     if state.P is not None:
         # σ from each env's own P (a gate makes it data-dependent)
@@ -202,8 +206,8 @@ def observe(
     return observation(x_hat, static, sigma, motion)
 
 
-def filter_sigma(c: CompiledScenario, state: BatchState) -> Array:
+def filter_sigma(compiled: CompiledScenario, state: BatchState) -> Array:
     """(N, 9) the filter's posterior σ of each env: √diag of its own P, or the shared one."""
     if state.P is None:
-        return take_rows(c.cov.sigma_post, state.k)
+        return take_rows(compiled.cov.sigma_post, state.k)
     return np.sqrt(np.einsum("nii->ni", state.P))

@@ -58,16 +58,16 @@ class Transition(NamedTuple):
 _ONES = np.ones(ACTION_DIM, dtype=np.int64)
 
 
-def transition(c: CompiledScenario, state: BatchState, raw_action: Array) -> Transition:
+def transition(compiled: CompiledScenario, state: BatchState, raw_action: Array) -> Transition:
     """Clip the actions (N, 3) to [−1, 1], map them to corrections, step truth and filter,
     observe."""
     a = np.minimum(np.maximum(raw_action, -1.0), 1.0)
     # entries clipped: a product with ones (numpy reduces a 3-long last axis far slower)
     n_clipped = (a != raw_action) @ _ONES
-    u = action_to_control(a, c.u_max)
-    state, result = step_batch(c, state, u)
+    u = action_to_control(a, compiled.u_max)
+    state, result = step_batch(compiled, state, u)
     return Transition(
-        obs=observe(c, state), action=a, n_clipped=n_clipped, control=u, result=result
+        obs=observe(compiled, state), action=a, n_clipped=n_clipped, control=u, result=result
     )
 
 
@@ -115,11 +115,11 @@ def _step_scalars(tr: Transition | None, terms: RewardTerms | None) -> tuple[Any
     return (tr.result.nis, tr.n_clipped, terms.heading, terms.tilt, terms.action)
 
 
-def _sigma_arcmin(c: CompiledScenario, state: BatchState) -> Array:
+def _sigma_arcmin(compiled: CompiledScenario, state: BatchState) -> Array:
     # (N, 2) filter σ_β, σ_γ [arcmin]: the shared sequence's, or each env's own P's (a gate)
     if state.P is None:
-        return c.sigma_arcmin.take(state.k, axis=0)
-    return tilt_heading_sigma_arcmin(filter_sigma(c, state))
+        return compiled.sigma_arcmin.take(state.k, axis=0)
+    return tilt_heading_sigma_arcmin(filter_sigma(compiled, state))
 
 
 def _fault_info(state: BatchState, tr: Transition | None) -> dict[str, NDArray[Any]]:
@@ -137,7 +137,7 @@ def _fault_info(state: BatchState, tr: Transition | None) -> dict[str, NDArray[A
 
 
 def batch_info(
-    c: CompiledScenario,
+    compiled: CompiledScenario,
     state: BatchState,
     tr: Transition | None = None,
     terms: RewardTerms | None = None,
@@ -149,7 +149,7 @@ def batch_info(
     step writes into it).
     """
     x = state.x
-    sigma = _sigma_arcmin(c, state)
+    sigma = _sigma_arcmin(compiled, state)
     x_head = (x[:, StateIndex.BETA], x[:, StateIndex.GAMMA], x[:, StateIndex.DV_N].copy())
     info = _scalar_info(
         x_head, (sigma[:, 0], sigma[:, 1]), state.k.copy(), _step_scalars(tr, terms)
@@ -162,14 +162,18 @@ def batch_info(
 
 
 def env_info(
-    c: CompiledScenario,
+    compiled: CompiledScenario,
     state: BatchState,
     tr: Transition | None = None,
     terms: RewardTerms | None = None,
 ) -> dict[str, Any]:
     """:func:`batch_info` of a batch of one, with Python numbers for the scalars and (n,) arrays
     (``terms`` as Python numbers or one-element arrays)."""
-    sigma = c.sigma_arcmin[int(state.k[0])] if state.P is None else _sigma_arcmin(c, state)[0]
+    sigma = (
+        compiled.sigma_arcmin[int(state.k[0])]
+        if state.P is None
+        else _sigma_arcmin(compiled, state)[0]
+    )
     step = _step_scalars(tr, terms)
     info = _scalar_info(
         state.x[0, : StateIndex.DV_N + 1].tolist(),

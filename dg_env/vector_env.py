@@ -108,13 +108,13 @@ class DirectionalGyroVectorEnv(VectorEnv):
     ]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        c, state = self._compiled, self._state
-        tr = transition(c, state, check_action(actions, (self.num_envs, ACTION_DIM)))
-        terms = reward_terms(c.cost, state.x, tr.action)
-        terminated = diverged(c.divergence_limit, state.x)
+        compiled, state = self._compiled, self._state
+        tr = transition(compiled, state, check_action(actions, (self.num_envs, ACTION_DIM)))
+        terms = reward_terms(compiled.cost, state.x, tr.action)
+        terminated = diverged(compiled.divergence_limit, state.x)
         truncated = (state.k >= self.horizon) & ~terminated
         self._clipped_total += tr.n_clipped
-        info = batch_info(c, state, tr, terms)
+        info = batch_info(compiled, state, tr, terms)
         info["n_clipped_total"] = self._clipped_total.copy()
         obs = tr.obs
         done = terminated | truncated

@@ -181,33 +181,33 @@ class ReferenceEnv:
 
     Draws its episodes exactly as the env does, on a generator seeded like
     ``env.reset(seed=...)``: the initial state (:func:`dg_env.truth.draw_initial`), then the
-    noise in blocks of ``core.noise_block`` steps as the episode reaches them
+    noise in blocks of ``compiled.noise_block`` steps as the episode reaches them
     (:func:`dg_env.truth.draw_noise`), so it is comparable step for step.
     """
 
-    def __init__(self, core: CompiledScenario, seed: int) -> None:
-        self.core = core
+    def __init__(self, compiled: CompiledScenario, seed: int) -> None:
+        self.compiled = compiled
         self.rng = seeding.np_random(seed)[0]
-        self.noise = np.empty((core.noise_block, truth.NOISE_PER_STEP))
+        self.noise = np.empty((compiled.noise_block, truth.NOISE_PER_STEP))
         self.reset()
 
     def reset(self) -> None:
-        core, m = self.core, self.core.model
-        self.x = truth.draw_initial(self.rng, core.law)
+        compiled, m = self.compiled, self.compiled.model
+        self.x = truth.draw_initial(self.rng, compiled.law)
         truth.draw_noise(self.rng, self.noise)
         self.k = 0
         self.kf: KalmanFilter = filterpy_reference.make_filterpy(
-            core.law.x0_filter, core.law.P0, m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
+            compiled.law.x0_filter, compiled.law.P0, m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
         )
 
     def step(self, action: Array) -> tuple[Array, float, bool]:
         """Observation estimates (9,), reward and episode end for a raw action (3,)."""
-        core, m, k = self.core, self.core.model, self.k
+        compiled, m, k = self.compiled, self.compiled.model, self.k
         a = np.clip(action, -1.0, 1.0)
-        u = action_to_control(a, core.u_max)
-        if k > 0 and k % core.noise_block == 0:
+        u = action_to_control(a, compiled.u_max)
+        if k > 0 and k % compiled.noise_block == 0:
             truth.draw_noise(self.rng, self.noise)
-        z, e = self.noise[k % core.noise_block, :9], self.noise[k % core.noise_block, 9:]
+        z, e = self.noise[k % compiled.noise_block, :9], self.noise[k % compiled.noise_block, 9:]
         # x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y ∘ e
         self.x = m.Phi[k] @ self.x + m.Gamma[k] @ u + m.L[k] @ z
         y = m.H[k] @ self.x + m.R_sqrt * e
@@ -215,19 +215,21 @@ class ReferenceEnv:
         filterpy_reference.filterpy_step(self.kf, u, y)
         self.k += 1
         est = np.clip(self.kf.x[:, 0] * OBS_STATE_SCALE, -ESTIMATE_BOUND, ESTIMATE_BOUND)
-        reward = float(reward_terms(core.cost, self.x[None], a[None]).reward[0])
-        done = bool(diverged(core.divergence_limit, self.x[None])[0]) or self.k >= core.n_steps
+        reward = float(reward_terms(compiled.cost, self.x[None], a[None]).reward[0])
+        done = (
+            bool(diverged(compiled.divergence_limit, self.x[None])[0]) or self.k >= compiled.n_steps
+        )
         if done:
             self.reset()
         return est, reward, done
 
 
-def reference_run(core: CompiledScenario, seed: int, actions: Array) -> Callable[[], int]:
+def reference_run(compiled: CompiledScenario, seed: int, actions: Array) -> Callable[[], int]:
     """Steps ``N`` reference envs through ``actions`` (steps, N, 3), env by env per step."""
     n_envs = actions.shape[1]
 
     def run() -> int:
-        envs = [ReferenceEnv(core, seed + i) for i in range(n_envs)]
+        envs = [ReferenceEnv(compiled, seed + i) for i in range(n_envs)]
         for a in actions:
             for i, env in enumerate(envs):
                 env.step(a[i])
@@ -237,12 +239,12 @@ def reference_run(core: CompiledScenario, seed: int, actions: Array) -> Callable
 
 
 def check_reference(
-    core: CompiledScenario, scenario: str, seed: int, actions: NDArray[np.float32]
+    compiled: CompiledScenario, scenario: str, seed: int, actions: NDArray[np.float32]
 ) -> float:
     """Largest relative difference between the reference and the native env's estimates and
     rewards over ``actions`` (steps, N, 3), both seeded seed + i; raises if they disagree."""
     n_envs = actions.shape[1]
-    refs = [ReferenceEnv(core, seed + i) for i in range(n_envs)]
+    refs = [ReferenceEnv(compiled, seed + i) for i in range(n_envs)]
     venv = DirectionalGyroVectorEnv(num_envs=n_envs, scenario=scenario)
     venv.reset(seed=seed)
     worst = 0.0
@@ -369,15 +371,15 @@ def training_throughput(args: Args) -> list[str]:
 
 
 def env_runs(
-    args: Args, core: CompiledScenario, draw: Callable[..., NDArray[np.float32]]
+    args: Args, compiled: CompiledScenario, draw: Callable[..., NDArray[np.float32]]
 ) -> list[tuple[str, Callable[[], int]]]:
     """The configurations timed, by name, the filterpy reference first."""
-    horizon = core.n_steps
+    horizon = compiled.n_steps
     runs: list[tuple[str, Callable[[], int]]] = [
         (
             f"filterpy reference loop ({args.reference_envs} envs, one KalmanFilter each)",
             reference_run(
-                core, args.seed, draw(horizon, args.reference_envs, 3).astype(np.float64)
+                compiled, args.seed, draw(horizon, args.reference_envs, 3).astype(np.float64)
             ),
         ),
         (
@@ -445,15 +447,15 @@ def report(args: Args, horizon: int, worst: float, body: list[str]) -> str:
 
 def main(args: Args) -> None:
     sc = load_scenario(args.scenario)
-    core = compile_scenario(sc)
+    compiled = compile_scenario(sc)
     rng = np.random.default_rng(args.seed)
 
     def draw(*shape: int, scale: float = args.action_scale) -> NDArray[np.float32]:
         return (rng.uniform(-1.0, 1.0, size=shape) * scale).astype(np.float32)
 
-    worst = check_reference(core, args.scenario, args.seed, draw(core.n_steps, 4, 3))
+    worst = check_reference(compiled, args.scenario, args.seed, draw(compiled.n_steps, 4, 3))
     print(f"reference check: filterpy loop ≡ native env to rel. {worst:.1e}")
-    runs = env_runs(args, core, draw)
+    runs = env_runs(args, compiled, draw)
     figures: dict[str, Figure] = {}
     for name, run in runs:
         rate, n_steps = best_rate(run, args.repeats)
@@ -468,7 +470,7 @@ def main(args: Args) -> None:
     if args.train_steps > 0:
         body += ["", "## Training throughput", "", *training_throughput(args)]
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(report(args, core.n_steps, worst, body))
+    args.output.write_text(report(args, compiled.n_steps, worst, body))
     print(f"wrote {args.output}")
 
 
