@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from dg_env.model import N_STATES
 from dg_env.spaces import ACTION_DIM, OBS_DIM
 
 Array = NDArray[np.float64]
@@ -67,6 +68,12 @@ class Agent(abc.ABC):
     def step(self, obs: Array, state: Any, episode_start: Starts) -> tuple[Array, Any]:
         """Unclipped actions and the next recurrent state (stateless: :meth:`act`, state kept)."""
         return self.act(obs), state
+
+    def linear_gains(self, n_steps: int) -> Array | None:
+        """(T, 3, 9) G_k of a linear law a_k = −G_k x̂_k (before clipping), in action units per
+        SI state; None for a law that is not linear. Exact expected costs and the evaluation's
+        control variates use it (:mod:`dg_env.moments`)."""
+        return None
 
     def predict(
         self,
@@ -112,3 +119,7 @@ class ZeroAgent(Agent):
     def act(self, obs: Array) -> Array:
         """Zeros (N, 3)."""
         return np.zeros((len(obs), ACTION_DIM))
+
+    def linear_gains(self, n_steps: int) -> Array:
+        """G_k = 0: the zero law is linear."""
+        return np.zeros((n_steps, ACTION_DIM, N_STATES))

@@ -25,9 +25,14 @@ from __future__ import annotations
 import numpy as np
 
 from agents.base import Agent, Array
-from dg_env.model import StateIndex
+from dg_env.model import N_STATES, StateIndex
 from dg_env.params import ControlLimits
-from dg_env.spaces import control_to_action, estimate_from_observation
+from dg_env.spaces import (
+    ACTION_DIM,
+    control_limits_vector,
+    control_to_action,
+    estimate_from_observation,
+)
 
 PAPER_GAINS_PER_S = (-0.2, -0.2, -0.1)
 """k1, k2, k3 of the paper's Fig. 4 [1/s]."""
@@ -83,6 +88,25 @@ class FixedGainAgent(Agent):
         # integrator correction = k3 δV̂_N
         u[:, 2] = k3 * x_hat[:, StateIndex.DV_N]
         return u
+
+    def linear_gains(self, n_steps: int) -> Array:
+        """G_k (T, 3, 9) of a = −G x̂ = u / u_max: the same G at every step.
+
+        >>> from dg_env.params import DEG
+        >>> G = FixedGainAgent(ControlLimits()).linear_gains(2)
+        >>> round(float(G[0, 1, StateIndex.GAMMA] * DEG), 6)  # −k2 / ω_z,max, per rad
+        0.2
+        """
+        u_max = control_limits_vector(self.limits)
+        k1, k2, k3 = self.gains_per_s
+        G = np.zeros((ACTION_DIM, N_STATES))
+        # a = u / u_max with u = [k1 β̂, k2 γ̂ − c ω̂_z^s, k3 δV̂_N], a = −G x̂
+        G[0, StateIndex.BETA] = -k1 / u_max[0]
+        G[1, StateIndex.GAMMA] = -k2 / u_max[1]
+        if self.z_compensation:
+            G[1, StateIndex.OMEGA_Z_S] = 1.0 / u_max[1]
+        G[2, StateIndex.DV_N] = -k3 / u_max[2]
+        return np.broadcast_to(G, (n_steps, ACTION_DIM, N_STATES)).copy()
 
     def act(self, obs: Array) -> Array:
         """a = u / u_max (unclipped) from the estimates in the observations."""

@@ -73,6 +73,7 @@ from numpy.typing import NDArray
 from agents.base import Agent, Array
 from dg_env.cost import cost_matrices
 from dg_env.discretize import model_sequence
+from dg_env.moments import expected_cost
 from dg_env.params import ControlLimits, Scenario
 from dg_env.spaces import OBS_ELAPSED, control_limits_vector, estimate_from_observation
 
@@ -171,7 +172,16 @@ def expected_lqg_cost(
     x0_cov: Array,
     P_filter: Array,
 ) -> float:
-    """E J of the unclipped certainty-equivalent law a_k = −K_k x̂_k (module Notes).
+    """E J of the unclipped certainty-equivalent law a_k = −K_k x̂_k, where the filter is exact.
+
+    The closed form of the module Notes: it holds only where the filter's estimate is the
+    conditional mean and ``P_filter`` is the covariance of its error, that is where
+    ``scenario.filter_is_exact`` (every initial state drawn from the filter's own prior, no
+    mismatch, faults, gate or randomization). Elsewhere it is not the law's cost: on
+    ``paper`` (systematic errors fixed at their values, not drawn from P0) it returns
+    nominal's 226.85 while the law's exact cost is 227.72. The cost on any linear scenario is
+    :func:`unclipped_lqg_cost` (moment propagation, :func:`dg_env.moments.expected_cost`);
+    this closed form is kept as the independent check of it where both hold.
 
     Parameters
     ----------
@@ -193,6 +203,66 @@ def expected_lqg_cost(
         weight = K[k].T @ (R + B[k].T @ P[k + 1] @ B[k]) @ K[k]
         cost += float(np.einsum("ij,ji->", weight, P_filter[k]))
     return cost
+
+
+def unclipped_lqg_cost(scenario: Scenario) -> float:
+    """Exact E J of the unclipped law a_k = −K_k x̂_k on any linear scenario.
+
+    By moment propagation of truth and filter (:func:`dg_env.moments.expected_cost`), with
+    the gains of :func:`lqg_solution`; equal to :func:`expected_lqg_cost` where the filter is
+    exact, and right also where it is not (fixed systematic values, a mismatched truth).
+
+    Raises
+    ------
+    ValueError
+        If the scenario is not linear (:func:`dg_env.moments.linearity_error`).
+
+    Examples
+    --------
+    >>> from dg_env.config import load_scenario
+    >>> round(unclipped_lqg_cost(load_scenario("paper")), 2)
+    227.72
+    """
+    return expected_cost(scenario, lqg_solution(scenario).K).total
+
+
+def lower_bound(scenario: Scenario) -> float | None:
+    r"""A proven lower bound on every admissible policy's E J where the filter is exact, else
+    None: the exact cost of the unclipped LQG law (:func:`unclipped_lqg_cost`).
+
+    Notes
+    -----
+    Where ``scenario.filter_is_exact``, the Kalman filter's x̂_k is the conditional mean of
+    x_k given the measurements, and by the separation principle the law a_k = −K_k x̂_k
+    minimizes E J over every causal policy, a_k any function (randomized or not) of
+    y_1 … y_k and a_0 … a_{k−1}, with a_k unbounded. An admissible policy of the env is one
+    of these: it sees observations that are functions of that history, and the env applies
+    its action clipped to the box [−1, 1]³, which only removes policies. So
+
+    .. math::
+
+        \min_{\pi\ \text{causal}} E J \;\le\;
+        \min_{\pi\ \text{causal},\ |a_k| \le 1} E J \;\le\; E J(\pi)
+        \quad \text{for every admissible } \pi .
+
+    J counts all T steps (as :func:`dg_env.moments.expected_cost` does). The env ends an
+    episode whose |β| or |γ| passes the divergence limit and charges nothing after it, so the
+    bound covers the env's cost of policies whose episodes run to T; one that diverges is not
+    covered by this argument, though on ``nominal`` the step that crosses the limit alone
+    costs (10 deg / 10 arcmin)² = 3600, sixteen times the bound. Where the filter is not
+    exact (fixed systematic values, a mismatch, faults, a gate, randomization) the filter's x̂
+    is not the conditional mean, a better estimator could beat this law, and there is no
+    bound: None.
+
+    Examples
+    --------
+    >>> from dg_env.config import load_scenario
+    >>> round(lower_bound(load_scenario("nominal")), 2), lower_bound(load_scenario("paper"))
+    (226.85, None)
+    """
+    if not scenario.filter_is_exact:
+        return None
+    return unclipped_lqg_cost(scenario)
 
 
 def elapsed_steps(obs: Array, n_steps: int) -> NDArray[np.int64]:
@@ -242,6 +312,12 @@ class LQGAgent(Agent):
         """(3, 9) gain of step k in SI, u = −G x̂ with G = diag(u_max) K_k [1/s on β, γ]."""
         # u = diag(u_max) a = −diag(u_max) K_k x̂
         return control_limits_vector(self.scenario.limits)[:, None] * self.gains[k]
+
+    def linear_gains(self, n_steps: int) -> Array:
+        """G_k = K_k (T, 3, 9): the unclipped law a_k = −K_k x̂_k."""
+        if n_steps != self.n_steps:
+            raise ValueError(f"lqg gains are for T = {self.n_steps} steps, asked for {n_steps}")
+        return np.array(self.gains)
 
     def act(self, obs: Array) -> Array:
         """a = −K_k x̂ (unclipped), k read from the observation; at k = T, K_{T−1}."""

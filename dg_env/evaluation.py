@@ -16,24 +16,45 @@ The paper's metric, |mean γ| over the last 50 s of a run, is defined once here
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 from tqdm import tqdm
 
+from dg_env.normalized_score import reference_costs
 from dg_env.params import Scenario
+from dg_env.references import ScenarioReferences, control_costs, scenario_references
 from dg_env.rollout import Predictor, Rollout, rollout
-from dg_env.statistics import CONFIDENCE, Estimate, bootstrap, optimality_gap
+from dg_env.statistics import (
+    CONFIDENCE,
+    NORMAL_Z,
+    ControlVariateEstimate,
+    Estimate,
+    bootstrap,
+    control_variate_mean,
+    optimality_gap,
+)
 
 Array = NDArray[np.float64]
-SCHEMA = "dg-env/evaluation/v1"
+SCHEMA = "dg-env/evaluation/v2"
 REFERENCE = "fixed-gain"
 """Agent every other is compared with, paired."""
 OPTIMUM = "lqg"
-"""Agent whose expected cost defines the optimality gap."""
+"""Agent the paired gap ``gap_to_lqg`` is measured against (the clipped LQG law: the proven
+optimum is the lower bound, where there is one)."""
+LINEAR_REFERENCES = ("fixed-gain", "lqg")
+"""Agents whose unclipped linear laws serve as control variates (:mod:`dg_env.references`)."""
+PILOT_EPISODES = 200
+"""Episodes of the pilot that sizes an evaluation run without a fixed episode count."""
+MAX_EPISODES = 4000
+"""The most episodes the sizing asks for."""
+TARGET_HALF_WIDTH = 0.01
+"""Target 95 % half-width of the fixed-gain agent's gap (to the bound or best reference), as
+a fraction of the top cost: 1 percentage point."""
 LAST_WINDOW_S = 50.0
 """The paper's metric averages γ over the last 50 s of the run."""
 
@@ -84,24 +105,85 @@ def _rms(x: Array) -> Array:
 
 
 def episode_metrics(r: Rollout) -> dict[str, Array]:
-    """Per-episode metrics (E,): return, heading RMS, the paper's metric, saturation.
+    """Per-episode metrics (E,): return, cost, heading RMS, the paper's metric, saturation.
 
     An episode that diverged at step e is scored on the steps it ran: its paper metric
     averages γ over its last 50 s before e, and its final γ is the one at e (beyond the
     divergence limit), so a diverged episode never counts as ending with a small error.
+    ``heading_sq_sum`` and ``n_run`` (Σ γ² [arcmin²] and the steps run) make the pooled RMS.
     """
     g = r.gamma_arcmin
     g0 = np.nan_to_num(g, nan=0.0)
     # alive is True on a prefix of each row: the episode ran n_run[i] steps
     n_run = np.maximum(r.alive.sum(axis=1), 1)
+    sq_sum = (g0 * g0).sum(axis=1)
+    ret = r.rewards.sum(axis=1)
     return {
-        "return": r.rewards.sum(axis=1),
-        "heading_rms_arcmin": np.sqrt((g0 * g0).sum(axis=1) / n_run),
+        "return": ret,
+        "cost": -ret,
+        "heading_rms_arcmin": np.sqrt(sq_sum / n_run),
+        "heading_sq_sum": sq_sum,
+        "n_run": n_run.astype(float),
         "paper_metric_arcmin": paper_metric(g0, r.dt_s, n_run),
         "final_gamma_arcmin": g0[np.arange(len(g)), n_run - 1],
         "saturated_fraction": r.saturated.sum(axis=1) / np.maximum(r.alive.sum(axis=1), 1),
         "diverged": (~r.alive[:, -1]).astype(float),
     }
+
+
+class Precision(NamedTuple):
+    """What a scenario's summary is measured against (:func:`summarize`)."""
+
+    controls: Array | None = None
+    """(E, m) per-episode costs of the linear references on the same seeds, or None."""
+    control_means: Array | None = None
+    """(m,) their exact expected costs."""
+    lower_bound: float | None = None
+    """The proven lower bound on the expected cost, or None."""
+    top: tuple[str, float] | None = None
+    """(what, J) of score 100: ``lower bound`` or the best reference's name, or None."""
+    fixed_gain_cost: float | None = None
+    """J of score 0 (the reference table's fixed-gain cost), or None."""
+
+
+def _pooled_rms(sq_sum: Array, n_run: Array) -> Array:
+    # √(Σ over episodes and steps of γ² / steps), for bootstrap stacks (B, E)
+    return np.sqrt(sq_sum.sum(axis=1) / n_run.sum(axis=1))
+
+
+def expected_cost(cost: Array, precision: Precision) -> ControlVariateEstimate:
+    """E[cost] of an agent: with the control variates where there are some, else the mean."""
+    if precision.controls is None or precision.control_means is None:
+        return control_variate_mean(cost, np.zeros((len(cost), 0)), np.zeros(0))
+    return control_variate_mean(cost, precision.controls, precision.control_means)
+
+
+def _relative(est: ControlVariateEstimate, to: float, scale: float = 1.0) -> dict[str, float]:
+    # (J − to) / to ·scale with J's normal 95 % interval (``to`` exact or a constant)
+    half = NORMAL_Z * est.se
+    lo, hi = sorted(((est.mean - half - to) / to * scale, (est.mean + half - to) / to * scale))
+    return {"value": (est.mean - to) / to * scale, "ci_low": lo, "ci_high": hi}
+
+
+def _reference_rows(est: ControlVariateEstimate, precision: Precision) -> dict[str, Any]:
+    # the cost's gaps to the bound and to the best reference, and the normalized score
+    row: dict[str, Any] = {"expected_cost": est.as_dict()}
+    if precision.lower_bound is not None:
+        row["gap_to_bound"] = _relative(est, precision.lower_bound)
+    if precision.top is not None:
+        what, j_top = precision.top
+        if what != "lower bound":
+            row["gap_to_best_reference"] = _relative(est, j_top)
+        if precision.fixed_gain_cost is not None:
+            j_fix = precision.fixed_gain_cost
+            # score = 100 (J_fixed − J) / (J_fixed − J_top)
+            lo, hi = est.mean - NORMAL_Z * est.se, est.mean + NORMAL_Z * est.se
+            row["score"] = {
+                "value": 100 * (j_fix - est.mean) / (j_fix - j_top),
+                "ci_low": 100 * (j_fix - hi) / (j_fix - j_top),
+                "ci_high": 100 * (j_fix - lo) / (j_fix - j_top),
+            }
+    return row
 
 
 def summarize(
@@ -110,47 +192,48 @@ def summarize(
     reference: str = "fixed-gain",
     optimum: str = "lqg",
     n_boot: int = 2000,
+    precision: Precision | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Per-agent statistics of one scenario, paired against ``reference`` and ``optimum``.
 
-    Returns, per agent: mean and IQM return, heading RMS over the episode, the paper's metric
-    (|mean γ| over the last 50 s), the RMS of γ at the last step (over episodes), the fraction
-    of saturated steps, the optimality gap (J − J_opt)/|J_opt| with J = −E[return], the paired
-    return difference to the reference and the probability of improving on it. Each value is
-    an :class:`Estimate` with a 95% bootstrap interval.
+    Returns, per agent, as :class:`Estimate` with 95% bootstrap intervals: mean and IQM
+    return, the pooled heading RMS √(mean over episodes and steps of γ²), the mean over
+    episodes of each episode's RMS, the paper's metric (|mean γ| over the last 50 s), the RMS
+    of γ at the last step (over episodes), the fraction of saturated steps, the paired gap
+    (J − J_lqg)/|J_lqg| to the clipped LQG agent (J = −E[return]), the paired return
+    difference to the reference and the probability of improving on it; and, from
+    ``precision``: the expected cost (with control variates where the scenario has them), its
+    gap to the proven bound and to the best reference, and the normalized score.
     """
+    precision = Precision() if precision is None else precision
     metrics = {name: episode_metrics(r) for name, r in rollouts.items()}
     out: dict[str, dict[str, Any]] = {}
     for name, m in metrics.items():
+
+        def boot(stat: Callable[..., Array], *samples: Array) -> Estimate:
+            return bootstrap(stat, *samples, rng=rng, n_boot=n_boot)
+
         row: dict[str, Any] = {
-            "return": bootstrap(_mean, m["return"], rng=rng, n_boot=n_boot),
-            "return_iqm": bootstrap(_iqm, m["return"], rng=rng, n_boot=n_boot),
-            "heading_rms_arcmin": bootstrap(_mean, m["heading_rms_arcmin"], rng=rng, n_boot=n_boot),
-            "paper_metric_arcmin": bootstrap(
-                _mean, m["paper_metric_arcmin"], rng=rng, n_boot=n_boot
-            ),
-            "final_rms_arcmin": bootstrap(_rms, m["final_gamma_arcmin"], rng=rng, n_boot=n_boot),
-            "saturated_fraction": bootstrap(_mean, m["saturated_fraction"], rng=rng, n_boot=n_boot),
+            "return": boot(_mean, m["return"]),
+            "return_iqm": boot(_iqm, m["return"]),
+            "heading_rms_pooled_arcmin": boot(_pooled_rms, m["heading_sq_sum"], m["n_run"]),
+            "heading_rms_episode_mean_arcmin": boot(_mean, m["heading_rms_arcmin"]),
+            "paper_metric_arcmin": boot(_mean, m["paper_metric_arcmin"]),
+            "final_rms_arcmin": boot(_rms, m["final_gamma_arcmin"]),
+            "saturated_fraction": boot(_mean, m["saturated_fraction"]),
             "diverged_fraction": float(m["diverged"].mean()),
         }
         if optimum in metrics:
-            opt = metrics[optimum]["return"]
-
-            row["optimality_gap"] = bootstrap(
-                optimality_gap, m["return"], opt, rng=rng, n_boot=n_boot
-            )
+            row["gap_to_lqg"] = boot(optimality_gap, m["return"], metrics[optimum]["return"])
         if reference in metrics:
             ref = metrics[reference]["return"]
-            row["return_minus_reference"] = bootstrap(
-                lambda a, b: (a - b).mean(axis=1), m["return"], ref, rng=rng, n_boot=n_boot
+            row["return_minus_reference"] = boot(
+                lambda a, b: (a - b).mean(axis=1), m["return"], ref
             )
-            row["prob_improvement"] = bootstrap(
-                lambda a, b: ((a > b) + 0.5 * (a == b)).mean(axis=1),
-                m["return"],
-                ref,
-                rng=rng,
-                n_boot=n_boot,
+            row["prob_improvement"] = boot(
+                lambda a, b: ((a > b) + 0.5 * (a == b)).mean(axis=1), m["return"], ref
             )
+        row.update(_reference_rows(expected_cost(m["cost"], precision), precision))
         out[name] = row
     return out
 
@@ -178,11 +261,79 @@ def to_jsonable(summary: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str,
     }
 
 
+def _fingerprint(scenario: Scenario) -> str:
+    # the scenario's content (its frozen dataclass repr), so a table row is never used for a
+    # different scenario that shares its name
+    return hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
+
+
+def _table_row(scenario: Scenario) -> dict[str, Any] | None:
+    # the committed reference-cost row of this very scenario, or None
+    try:
+        row = reference_costs().get(scenario.name)
+    except (FileNotFoundError, ValueError):
+        return None
+    if row is None or row.get("fingerprint") != _fingerprint(scenario):
+        return None
+    return dict(row)
+
+
+def scenario_precision(
+    make_agent: Callable[[str, Scenario], Predictor], scenario: Scenario
+) -> tuple[ScenarioReferences, Precision]:
+    """The exact references of ``scenario`` (from the agents' linear laws) and the table's
+    score ends; control variates are filled in per run (:func:`with_controls`)."""
+    laws: dict[str, Array] = {}
+    for name in LINEAR_REFERENCES:
+        gains = getattr(make_agent(name, scenario), "linear_gains", None)
+        law = gains(scenario.n_steps) if gains is not None else None
+        if law is not None:
+            laws[name] = law
+    refs = scenario_references(scenario, laws)
+    row = _table_row(scenario)
+    top = fixed = None
+    if row is not None:
+        top = (str(row["top"]["what"]), float(row["top"]["cost"]))
+        fixed = float(row["fixed_gain"]["cost"])
+    elif refs.lower_bound is not None:
+        top = ("lower bound", refs.lower_bound)
+    return refs, Precision(lower_bound=refs.lower_bound, top=top, fixed_gain_cost=fixed)
+
+
+def with_controls(
+    scenario: Scenario, refs: ScenarioReferences, precision: Precision, episodes: int, seed: int
+) -> Precision:
+    """``precision`` with the control variates of ``episodes`` episodes from ``seed``."""
+    if not refs.linear:
+        return precision
+    controls, means = control_costs(scenario, refs, episodes, seed)
+    return precision._replace(controls=controls, control_means=means)
+
+
+def episodes_needed(
+    make_agent: Callable[[str, Scenario], Predictor],
+    scenario: Scenario,
+    seed: int,
+    target: float = TARGET_HALF_WIDTH,
+) -> int:
+    """Episodes for a 95 % half-width ≤ ``target`` (relative to the top cost) of the
+    fixed-gain agent's expected cost, from a pilot of :data:`PILOT_EPISODES` episodes, within
+    [PILOT_EPISODES, MAX_EPISODES]. The half-width shrinks as 1/√E."""
+    refs, precision = scenario_precision(make_agent, scenario)
+    pilot = with_controls(scenario, refs, precision, PILOT_EPISODES, seed)
+    r = rollout(make_agent(REFERENCE, scenario), scenario, PILOT_EPISODES, seed)
+    est = expected_cost(episode_metrics(r)["cost"], pilot)
+    j_top = precision.top[1] if precision.top is not None else est.mean
+    half = NORMAL_Z * est.se / abs(j_top)
+    needed = int(np.ceil(PILOT_EPISODES * (half / target) ** 2))
+    return int(np.clip(needed, PILOT_EPISODES, MAX_EPISODES))
+
+
 def evaluate(
     make_agent: Callable[[str, Scenario], Predictor],
     agent_names: list[str],
     scenarios: list[Scenario],
-    episodes: int,
+    episodes: int | None,
     seed: int,
     n_boot: int = 2000,
     progress: bool = False,
@@ -190,26 +341,42 @@ def evaluate(
     """Run every agent on every scenario (paired) and return the JSON-able results.
 
     ``make_agent(name, scenario)`` builds each agent (``agents.make_agent``); ``lqg`` and
-    ``fixed-gain`` are also run as references when not listed, for the optimality gap and the
-    paired comparison. The result's layout is documented in the README ("Evaluation JSON").
+    ``fixed-gain`` are also run as references when not listed, for the paired comparisons.
+    ``episodes`` None sizes each scenario's run for a 1-point half-width of the fixed-gain
+    gap (:func:`episodes_needed`). The result's layout is documented in the README
+    ("Evaluation JSON").
     """
     names = list(dict.fromkeys(agent_names))
     reference_only = [n for n in (OPTIMUM, REFERENCE) if n not in names]
+    sizes = {
+        sc.name: episodes if episodes is not None else episodes_needed(make_agent, sc, seed)
+        for sc in scenarios
+    }
     total_steps = sum(sc.n_steps for sc in scenarios) * (len(names) + len(reference_only))
     bar = tqdm(total=total_steps, desc="evaluate", unit="step", disable=not progress)
     results: dict[str, Any] = {}
     rng = np.random.default_rng(seed)
     for sc in scenarios:
+        n = sizes[sc.name]
+        refs, precision = scenario_precision(make_agent, sc)
+        precision = with_controls(sc, refs, precision, n, seed)
         rollouts: dict[str, Rollout] = {}
         for name in names + reference_only:
             bar.set_postfix_str(f"{sc.name}: {name}")
-            rollouts[name] = rollout(make_agent(name, sc), sc, episodes, seed, bar.update)
-        summary = summarize(rollouts, rng, reference=REFERENCE, optimum=OPTIMUM, n_boot=n_boot)
+            rollouts[name] = rollout(make_agent(name, sc), sc, n, seed, bar.update)
+        summary = summarize(rollouts, rng, REFERENCE, OPTIMUM, n_boot, precision)
         results[sc.name] = {
-            "proven_optimum": sc.filter_is_exact,
-            "agents": {n: to_jsonable({n: summary[n]})[n] for n in names},
-            "reference_agents": {n: to_jsonable({n: summary[n]})[n] for n in reference_only},
-            "curves": {n: rms_curve(rollouts[n], rng) for n in names},
+            "episodes": n,
+            "optimum_proven": refs.lower_bound is not None,
+            "lower_bound": refs.lower_bound,
+            "top": None
+            if precision.top is None
+            else dict(zip(("what", "cost"), precision.top, strict=True)),
+            "control_variates": [r.name for r in refs.linear],
+            "not_linear": refs.not_linear,
+            "agents": {k: to_jsonable({k: summary[k]})[k] for k in names},
+            "reference_agents": {k: to_jsonable({k: summary[k]})[k] for k in reference_only},
+            "curves": {k: rms_curve(rollouts[k], rng) for k in names},
         }
     bar.close()
     return {
@@ -220,57 +387,3 @@ def evaluate(
         "optimum": OPTIMUM,
         "scenarios": results,
     }
-
-
-def _fmt(est: dict[str, float] | None, digits: int = 2) -> str:
-    if est is None:
-        return "—"
-    v, lo, hi = est["value"], est["ci_low"], est["ci_high"]
-    return f"{v:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
-
-
-def markdown_table(results: dict[str, Any], command: str | None = None) -> str:
-    """The results as Markdown: one table per scenario, values with 95% CIs.
-
-    Numbers only, under a line naming ``command`` when given; the columns are defined in the
-    README ("Evaluation JSON") and read in ``docs/results_notes.md``.
-    """
-    lines = [
-        f"# Evaluation ({results['episodes']} paired episodes per agent, seeds "
-        f"{results['seed']}..{results['seed'] + results['episodes'] - 1})",
-        "",
-    ]
-    if command is not None:
-        lines += [f"Generated by `{command}`.", ""]
-    lines += [
-        "Mean [95 % percentile-bootstrap CI] over episodes; Δ return and P(improve) paired "
-        f"against `{results['reference']}`; optimality gap (J − J_{results['optimum']})/"
-        f"|J_{results['optimum']}|, J = −mean return.",
-        "",
-    ]
-    for sc_name, sc in results["scenarios"].items():
-        proven = "yes" if sc["proven_optimum"] else "no"
-        lines += [
-            f"## {sc_name}",
-            "",
-            f"Proven optimum `{results['optimum']}` (truth drawn from the filter's prior): "
-            f"{proven}.",
-            "",
-            "| agent | return | return IQM | Δ return vs fixed-gain | P(improve) | "
-            "optimality gap | heading RMS [′] | paper metric [′] | final RMS [′] | "
-            "saturated | diverged |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for name, row in sc["agents"].items():
-            lines.append(
-                f"| {name} | {_fmt(row['return'])} | {_fmt(row['return_iqm'])} | "
-                f"{_fmt(row.get('return_minus_reference'))} | "
-                f"{_fmt(row.get('prob_improvement'))} | "
-                f"{_fmt(row.get('optimality_gap'), 4)} | {_fmt(row['heading_rms_arcmin'])} | "
-                f"{_fmt(row['paper_metric_arcmin'])} | {_fmt(row['final_rms_arcmin'])} | "
-                f"{_fmt(row['saturated_fraction'], 4)} | {row['diverged_fraction']:.3f} |"
-            )
-        if sc["reference_agents"]:
-            lines += ["", f"(also run as references: {', '.join(sc['reference_agents'])})"]
-        lines.append("")
-    return "\n".join(lines)

@@ -135,7 +135,7 @@ def plot_rms_curves(results: dict[str, Any], path: Path) -> Path:
             ax.plot(c["t_s"], c["rms"], color=f"C{i}", label=agent)
             ax.fill_between(c["t_s"], c["lo"], c["hi"], color=f"C{i}", alpha=0.2)
         ax.set_yscale("log")
-        ax.set_title(f"{name}" + (" (proven optimum: lqg)" if sc["proven_optimum"] else ""))
+        ax.set_title(f"{name}" + (" (proven lower bound)" if sc["optimum_proven"] else ""))
         ax.set_xlabel("time [s]")
         ax.set_ylabel("RMS true heading error γ [arcmin]")
         ax.grid(alpha=0.3, which="both")

@@ -126,3 +126,73 @@ def optimality_gap(ret: Array, ret_opt: Array) -> Array:
     # J = −mean return over episodes
     j, j_opt = -np.mean(ret, axis=-1), -np.mean(ret_opt, axis=-1)
     return (j - j_opt) / np.abs(j_opt)
+
+
+class ControlVariateEstimate(NamedTuple):
+    """A mean estimated with control variates of known mean (:func:`control_variate_mean`)."""
+
+    mean: float
+    se: float
+    """Its standard error."""
+    beta: Array
+    """(m,) the fitted coefficients."""
+    variance_ratio: float
+    """Residual variance over the plain sample variance (1: no reduction)."""
+
+    def as_dict(self) -> dict[str, float]:
+        """``{"value", "se", "ci_low", "ci_high", "variance_ratio"}`` for JSON (normal 95 %)."""
+        half = NORMAL_Z * self.se
+        return {
+            "value": self.mean,
+            "se": self.se,
+            "ci_low": self.mean - half,
+            "ci_high": self.mean + half,
+            "variance_ratio": self.variance_ratio,
+        }
+
+
+def control_variate_mean(
+    y: ArrayLike, controls: ArrayLike, control_means: ArrayLike
+) -> ControlVariateEstimate:
+    r"""E[y] from paired samples y (E,) and controls c (E, m) whose exact means μ (m,) are known.
+
+    Notes
+    -----
+    The regression estimator (Glasserman, *Monte Carlo Methods in Financial Engineering*,
+    §4.1):
+
+    .. math::
+
+        \hat\mu_y = \bar y - \hat\beta^T (\bar c - \mu), \qquad
+        \hat\beta = \arg\min_\beta \sum_i \left((y_i - \bar y) - (c_i - \bar c)^T\beta\right)^2,
+
+    with standard error :math:`s_e/\sqrt{E}`, :math:`s_e^2` the residual variance on
+    E − m − 1 degrees of freedom. With m = 0 controls it is the plain mean and its standard
+    error. Its variance is that of y times 1 − R², R² of the regression: a control that moves
+    with y (the same episode's cost under a linear law, on common random numbers) removes most
+    of the Monte Carlo error.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> c = rng.standard_normal(1000)
+    >>> est = control_variate_mean(3.0 + c, c[:, None], [0.0])
+    >>> round(est.mean, 12), est.se < 1e-12
+    (3.0, True)
+    """
+    y = np.asarray(y, dtype=float)
+    c = np.asarray(controls, dtype=float).reshape(len(y), -1)
+    mu = np.asarray(control_means, dtype=float).reshape(-1)
+    n, m = c.shape
+    if n < m + 2:
+        raise ValueError(f"control_variate_mean: need at least {m + 2} samples, got {n}")
+    yc, cc = y - y.mean(), c - c.mean(axis=0)
+    # β = argmin ‖(y − ȳ) − (c − c̄) β‖²
+    beta = np.linalg.lstsq(cc, yc, rcond=None)[0] if m else np.zeros(0)
+    resid = yc - cc @ beta
+    # μ̂ = ȳ − βᵀ (c̄ − μ);  se² = Σ e² / (E − m − 1) / E
+    mean = float(y.mean() - beta @ (c.mean(axis=0) - mu))
+    var_resid = float(resid @ resid) / (n - m - 1)
+    var_y = float(yc @ yc) / (n - 1)
+    ratio = var_resid / var_y if var_y > 0 else 0.0
+    return ControlVariateEstimate(mean, float(np.sqrt(var_resid / n)), beta, ratio)

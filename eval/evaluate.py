@@ -2,20 +2,22 @@
 
 Every agent sees the same seeds and hence the same initial errors and noise (sub-env i of the
 native vector env is seeded seed + i), so differences between agents are paired. Per agent ×
-scenario it reports the mean and IQM return, the RMS true heading error over the episode, the
-paper's metric (|mean γ| over the last 50 s), the RMS of γ at the last step, the optimality gap
-(J − J_lqg)/|J_lqg| (J = expected cost = −mean return), the fraction of saturated steps, and
-the paired return difference and probability of improvement over ``fixed-gain``; each with a
-95% bootstrap confidence interval.
+scenario it reports the mean and IQM return, the expected cost J = −mean return (with control
+variates: the same episodes under the unclipped linear laws, whose exact expected costs are
+known), its gap to the proven lower bound (where the filter is exact, ``nominal``) and to the
+best reference (``docs/reference_costs.json``), the normalized score (0 = fixed gains, 100 = the
+bound or best reference), the pooled RMS true heading error, the paper's metric (|mean γ| over
+the last 50 s), the RMS of γ at the last step, the fraction of saturated steps, the paired gap
+to the clipped LQG agent, and the paired return difference and probability of improvement over
+``fixed-gain``; each with a 95 % confidence interval.
 
-The optimality gap is against a proven optimum only on scenarios whose truth is drawn from the
-filter's own prior (``nominal``); elsewhere (``paper``: systematic errors fixed at one value
-every episode) a policy can learn those constants and beat ``lqg``, and the table says so.
+Without ``--episodes`` each scenario runs as many episodes as a 1-point half-width of the
+fixed-gain gap needs (a pilot of 200 sizes it).
 
 Usage::
 
     python eval/evaluate.py --agents fixed-gain,lqg,sb3:runs/.../model.zip \\
-        --scenarios paper,paper-heading-1deg --episodes 200 --seed 1000
+        --scenarios paper,paper-heading-1deg --seed 1000
 
 Writes ``<out-dir>/evaluation.md`` (the tables, under a line naming the command),
 ``evaluation.json`` (schema in the README) and ``evaluation.png``. How to read the tables is
@@ -35,9 +37,10 @@ from typing import Any
 from agents import AGENT_NAMES, make_agent
 from dg_env.cli import parse_args
 from dg_env.config import ScenarioError, load_scenario
-from dg_env.evaluation import evaluate, markdown_table
+from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
 from dg_env.plots import plot_rms_curves
+from dg_env.report import markdown_table
 
 
 @dataclass
@@ -48,8 +51,9 @@ class Args:
     """comma-separated agents: fixed-gain, fixed-gain-zcomp, lqg, zero, sb3:PATH"""
     scenarios: str = "nominal,paper"
     """comma-separated bundled scenario names or YAML paths"""
-    episodes: int = 200
-    """paired episodes per agent and scenario"""
+    episodes: int = 0
+    """paired episodes per agent and scenario; 0: per scenario, as many as a 1-point 95 %
+    half-width of the fixed-gain gap needs (200–4000, with control variates)"""
     seed: int = 1000
     """seed of episode 0 (episode i uses seed + i)"""
     n_boot: int = 2000
@@ -93,8 +97,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     names = parse_list(args.agents, "agents")
     check_agents(names)
     scenarios = load_scenarios(parse_list(args.scenarios, "scenarios"))
-    if args.episodes < 2:
-        raise SystemExit("--episodes: need at least 2 episodes for confidence intervals")
+    if args.episodes != 0 and args.episodes < 5:
+        raise SystemExit(
+            "--episodes: need at least 5 episodes for confidence intervals (0: sized per "
+            f"scenario), got {args.episodes}"
+        )
     try:  # load saved models once up front, so a bad path fails before any rollout
         for n in names:
             if n.startswith("sb3:"):
@@ -103,8 +110,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise SystemExit(f"--agents: {exc}") from exc
     t0 = time.perf_counter()
     try:
+        episodes = args.episodes if args.episodes > 0 else None
         results = evaluate(
-            make_agent, names, scenarios, args.episodes, args.seed, args.n_boot, args.progress
+            make_agent, names, scenarios, episodes, args.seed, args.n_boot, args.progress
         )
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"--agents: {exc}") from exc

@@ -38,9 +38,10 @@ from agents import make_agent
 from agents.lqg import LQGAgent
 from dg_env.cli import parse_args
 from dg_env.config import bundled_scenarios, load_scenario
-from dg_env.evaluation import evaluate, markdown_table
+from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
 from dg_env.plots import plot_learning_curves
+from dg_env.report import markdown_table
 from dg_env.spaces import OBS_STATE_SCALE, action_to_control, control_limits_vector
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
@@ -162,7 +163,7 @@ def acceptance_table(results: dict[str, Any]) -> list[str]:
                 if sc_name not in results["scenarios"]:
                     continue
                 row = results["scenarios"][sc_name]["agents"][name]
-                d, g = row["return_minus_reference"], row["optimality_gap"]
+                d, g = row["return_minus_reference"], row["gap_to_lqg"]
                 ok = "yes (CI overlaps 0)" if d["ci_high"] >= 0 else "**no**"
                 ok = "yes" if d["ci_low"] >= 0 else ok
                 gap_ok = "point estimate only" if g["value"] <= 0.10 else "**no**"
@@ -182,7 +183,7 @@ def seed_mean_table(results: dict[str, Any]) -> list[str]:
     for sc_name, sc in results["scenarios"].items():
         for algo, names in policies(results).items():
             rets = [sc["agents"][n]["return"]["value"] for n in names]
-            gaps = [sc["agents"][n]["optimality_gap"]["value"] for n in names]
+            gaps = [sc["agents"][n]["gap_to_lqg"]["value"] for n in names]
             lines.append(
                 f"| {sc_name} | {algo} ({len(names)} seeds) | {np.mean(rets):.1f} | "
                 f"{min(rets):.1f} … {max(rets):.1f} | {100 * np.mean(gaps):.1f} % |"
@@ -191,7 +192,7 @@ def seed_mean_table(results: dict[str, Any]) -> list[str]:
             row = sc["agents"][b]
             lines.append(
                 f"| {sc_name} | {b} | {row['return']['value']:.1f} | — | "
-                f"{100 * row['optimality_gap']['value']:.1f} % |"
+                f"{100 * row['gap_to_lqg']['value']:.1f} % |"
             )
     return lines
 
@@ -227,7 +228,7 @@ def summary_table(results: dict[str, Any]) -> list[str]:
         gap, above, nominal = "—", "—", "—"
         if "nominal" in sc:
             rows = [sc["nominal"]["agents"][n] for n in names]
-            gaps = [100 * r["optimality_gap"]["value"] for r in rows]
+            gaps = [100 * r["gap_to_lqg"]["value"] for r in rows]
             gap = f"{min(gaps):.1f}–{max(gaps):.1f} % ({np.mean(gaps):.1f} %)"
             n_above = sum(r["return_minus_reference"]["ci_low"] >= 0 for r in rows)
             above = f"{n_above} of {len(names)}"

@@ -434,7 +434,7 @@ def test_evaluate_script_writes_its_documented_outputs(tmp_path: Path) -> None:
             "--scenarios",
             "nominal,paper",
             "--episodes",
-            "3",
+            "5",
             "--n-boot",
             "20",
             "--out-dir",
@@ -450,30 +450,36 @@ def test_evaluate_script_writes_its_documented_outputs(tmp_path: Path) -> None:
     for suffix in ("md", "json", "png"):
         assert (tmp_path / f"evaluation.{suffix}").stat().st_size > 0
     doc = json.loads((tmp_path / "evaluation.json").read_text())
-    assert doc["schema"] == "dg-env/evaluation/v1"
-    assert (doc["episodes"], doc["seed"]) == (3, 1000)
+    assert doc["schema"] == "dg-env/evaluation/v2"
+    assert (doc["episodes"], doc["seed"]) == (5, 1000)
     assert (doc["reference"], doc["optimum"]) == ("fixed-gain", "lqg")
     assert list(doc["scenarios"]) == ["nominal", "paper"]
     estimates = (
         "return",
         "return_iqm",
-        "heading_rms_arcmin",
+        "heading_rms_pooled_arcmin",
+        "heading_rms_episode_mean_arcmin",
         "paper_metric_arcmin",
         "final_rms_arcmin",
         "saturated_fraction",
-        "optimality_gap",
+        "gap_to_lqg",
         "return_minus_reference",
         "prob_improvement",
     )
     for name, proven in (("nominal", True), ("paper", False)):
         sc = doc["scenarios"][name]
-        assert sc["proven_optimum"] is proven
+        assert sc["optimum_proven"] is proven and sc["episodes"] == 5
+        assert (sc["lower_bound"] is not None) is proven
+        assert sc["control_variates"] == ["fixed-gain", "lqg"]
         assert list(sc["agents"]) == agents and list(sc["reference_agents"]) == ["lqg"]
         for row in sc["agents"].values():
             for key in estimates:
                 est = row[key]
                 assert set(est) == {"value", "ci_low", "ci_high"}, key
                 assert all(np.isfinite(v) for v in est.values()), (key, est)
+            cost = row["expected_cost"]
+            assert cost["ci_low"] <= cost["value"] <= cost["ci_high"] and cost["se"] >= 0
+            assert ("gap_to_bound" in row) is proven
             assert 0.0 <= row["diverged_fraction"] <= 1.0
         for curve in (sc["curves"][a] for a in agents):
             assert set(curve) == {"t_s", "rms", "lo", "hi"}

@@ -27,12 +27,14 @@ from scipy import stats
 import dg_env.vector_env  # importing dg_env registers DirectionalGyro-v0
 from agents import AGENT_NAMES, make_agent
 from agents.fixed_gain import FixedGainAgent
+from agents.lqg import lower_bound
+from dg_env import moments
 from dg_env.config import bundled_scenarios, load_scenario
-from dg_env.evaluation import episode_metrics, paper_metric, summarize
+from dg_env.evaluation import episode_metrics, evaluate, paper_metric, summarize
 from dg_env.model import StateIndex
 from dg_env.params import ARCMIN
 from dg_env.rollout import ClosedLoopRun, Rollout, closed_loop, rollout
-from dg_env.statistics import bootstrap, mean_ci, paired_difference
+from dg_env.statistics import bootstrap, control_variate_mean, mean_ci, paired_difference
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -105,7 +107,7 @@ def test_probability_of_improvement_of_identical_samples_is_one_half() -> None:
         assert tuple(out[name]["return_minus_reference"]) == (0.0, 0.0, 0.0)
     assert tuple(out["better"]["prob_improvement"]) == (1.0, 1.0, 1.0)
     # the optimum's own gap is (J − J)/|J| = 0 in every resample
-    assert tuple(out["better"]["optimality_gap"]) == (0.0, 0.0, 0.0)
+    assert tuple(out["better"]["gap_to_lqg"]) == (0.0, 0.0, 0.0)
 
 
 def test_diverged_episode_is_scored_on_the_steps_it_ran() -> None:
@@ -274,7 +276,7 @@ class CliResult:
 
 def _cli_argv(tmp_path: Path, agents: str, scenarios: str) -> list[str]:
     # 2 episodes, 10 bootstrap resamples, into tmp_path/out
-    argv = ["--agents", agents, "--scenarios", scenarios, "--episodes", "2", "--n-boot", "10"]
+    argv = ["--agents", agents, "--scenarios", scenarios, "--episodes", "5", "--n-boot", "10"]
     return [*argv, "--out-dir", str(tmp_path / "out"), "--no-progress"]
 
 
@@ -377,3 +379,46 @@ def test_a_saved_model_is_evaluated_like_any_agent(tmp_path: Path, run_cli: RunC
 def test_paired_difference_rejects_unpaired_samples() -> None:
     with pytest.raises(ValueError, match=r"a and b must be 1-D of one length >= 2.*\(3,\), \(2,\)"):
         paired_difference(np.zeros(3), np.zeros(2))
+
+
+def test_pooled_heading_rms_is_the_rms_over_every_step_run() -> None:
+    # the Rollout of the divergence test: Σγ² = 30 over 4 steps, 360010 over 3
+    r = Rollout(
+        rewards=np.array([[-1.0, -1, -1, -1], [-1, -2, -9, 0]]),
+        gamma_arcmin=np.array([[1.0, 2, 3, 4], [1, 3, 600, np.nan]]),
+        saturated=np.zeros((2, 4), dtype=bool),
+        alive=np.array([[1, 1, 1, 1], [1, 1, 1, 0]], dtype=bool),
+        dt_s=25.0,
+    )
+    row = summarize({"a": r}, np.random.default_rng(0), n_boot=20)["a"]
+    assert row["heading_rms_pooled_arcmin"].value == pytest.approx(np.sqrt(360040 / 7))
+    assert row["heading_rms_episode_mean_arcmin"].value == pytest.approx(
+        np.mean(np.sqrt([30 / 4, 360010 / 3]))
+    )
+
+
+def test_control_variates_keep_the_mean_and_shrink_its_error() -> None:
+    # y = 2 c + small noise, c of known mean 0: the estimate is within 4 se of E[y] = 5
+    # (false-alarm rate 6e-5) and its se is far below the plain mean's
+    rng = np.random.default_rng(12)
+    c = rng.standard_normal((400, 2))
+    y = 5.0 + 2.0 * c[:, 0] - c[:, 1] + 0.1 * rng.standard_normal(400)
+    est = control_variate_mean(y, c, [0.0, 0.0])
+    plain = control_variate_mean(y, np.zeros((400, 0)), np.zeros(0))
+    assert abs(est.mean - 5.0) < 4 * est.se
+    assert est.se < 0.1 * plain.se and est.variance_ratio < 0.01
+    np.testing.assert_allclose(est.beta, [2.0, -1.0], atol=0.05)
+
+
+def test_default_evaluation_measures_the_fixed_gain_gap_to_the_bound_within_a_point() -> None:
+    # the acceptance figure: on nominal, the sized evaluation's fixed-gain gap to the proven
+    # bound is within ±1 point of its exact value, with a 95 % half-width ≤ 1 point
+    nominal = load_scenario("nominal")
+    agent = make_agent("fixed-gain", nominal)
+    exact = moments.expected_cost(nominal, agent.linear_gains(nominal.n_steps)).total
+    bound = lower_bound(nominal)
+    assert bound is not None
+    results = evaluate(make_agent, ["fixed-gain"], [nominal], None, 1000, n_boot=50)
+    gap = results["scenarios"]["nominal"]["agents"]["fixed-gain"]["gap_to_bound"]
+    assert abs(gap["value"] - (exact - bound) / bound) <= 0.01
+    assert (gap["ci_high"] - gap["ci_low"]) / 2 <= 0.01

@@ -20,8 +20,9 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 from agents import make_agent
 from agents.sb3_agent import VECNORMALIZE_FILE
 from dg_env.config import load_scenario
-from dg_env.evaluation import evaluate, markdown_table
+from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
+from dg_env.report import markdown_table
 from dg_env.training.args import TrainArgs
 from dg_env.training.callbacks import PairedEvalCallback
 from dg_env.training.checkpoints import (
@@ -67,17 +68,21 @@ def final_evaluation(run: Path, algo: str, scenarios: list[str], episodes: int) 
 
 
 def summary_lines(results: dict[str, Any], algo: str) -> list[str]:
-    """One line per scenario: the policy's return vs fixed-gain (paired) and its gap to lqg."""
+    """One line per scenario: the policy's return vs fixed-gain (paired), its gap to lqg
+    (paired) and its normalized score where the scenario has one."""
     lines = []
     for name, sc in results["scenarios"].items():
         row = sc["agents"][algo]
-        d, g = row["return_minus_reference"], row["optimality_gap"]
-        lines.append(
+        d, g = row["return_minus_reference"], row["gap_to_lqg"]
+        line = (
             f"{name:>10s}: {algo} − fixed-gain = {d['value']:+.1f} [{d['ci_low']:+.1f}, "
             f"{d['ci_high']:+.1f}]  gap to lqg = {100 * g['value']:.1f}% "
             f"[{100 * g['ci_low']:.1f}, {100 * g['ci_high']:.1f}]"
-            + ("" if sc["proven_optimum"] else "  (no proven optimum here)")
         )
+        if "score" in row:
+            s = row["score"]
+            line += f"  score = {s['value']:.1f} [{s['ci_low']:.1f}, {s['ci_high']:.1f}]"
+        lines.append(line)
     return lines
 
 
