@@ -261,9 +261,9 @@ def to_jsonable(summary: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str,
     }
 
 
-def _fingerprint(scenario: Scenario) -> str:
-    # the scenario's content (its frozen dataclass repr), so a table row is never used for a
-    # different scenario that shares its name
+def scenario_fingerprint(scenario: Scenario) -> str:
+    """A digest of the scenario's content (its frozen dataclass repr): a reference-table row is
+    never used for a different scenario that shares its name."""
     return hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
 
 
@@ -273,7 +273,7 @@ def _table_row(scenario: Scenario) -> dict[str, Any] | None:
         row = reference_costs().get(scenario.name)
     except (FileNotFoundError, ValueError):
         return None
-    if row is None or row.get("fingerprint") != _fingerprint(scenario):
+    if row is None or row.get("fingerprint") != scenario_fingerprint(scenario):
         return None
     return dict(row)
 

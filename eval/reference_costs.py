@@ -1,0 +1,181 @@
+"""Reference costs of every bundled scenario: the table behind the optimality gaps and the score.
+
+Per scenario, the expected episode cost J = −E[return] of
+- ``zero``, ``fixed-gain`` (the paper's law), ``lqg`` (the unconstrained LQG law clipped to the
+  action box) and ``mpc`` (constrained receding-horizon LQ), each as run in the env: Monte
+  Carlo on ``--episodes`` paired episodes, with control variates where the scenario's loop is
+  linear (the same episodes under the unclipped fixed-gain and LQG laws, whose exact expected
+  costs are known: :mod:`dg_env.references`), with its 95 % interval;
+- the unclipped linear laws' exact costs (moment propagation, :mod:`dg_env.moments`) where the
+  loop is linear;
+- the proven lower bound where the filter's model is exact (the exact cost of unconstrained
+  LQG: no admissible policy beats it), the best reference (the better of ``lqg`` and ``mpc``,
+  with their paired difference), and the top of the normalized score (the bound where proven,
+  else the best reference).
+
+Writes ``--out-dir``/reference_costs.json (read by :func:`dg_env.score`) and
+reference_costs.md; a scenario's row carries a fingerprint of its content, so an evaluation
+never scores a different scenario that shares its name.
+
+Usage: ``python eval/reference_costs.py`` (about a minute per scenario with ``mpc``).
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from agents import make_agent
+from dg_env import moments
+from dg_env.cli import parse_args
+from dg_env.config import bundled_scenarios, load_scenario
+from dg_env.evaluation import (
+    episode_metrics,
+    expected_cost,
+    scenario_fingerprint,
+    scenario_precision,
+    with_controls,
+)
+from dg_env.normalized_score import SCHEMA
+from dg_env.params import Scenario
+from dg_env.rollout import rollout
+from dg_env.statistics import NORMAL_Z, paired_difference
+
+AGENTS = ("zero", "fixed-gain", "lqg", "mpc")
+"""The agents whose costs the table holds."""
+
+
+@dataclass
+class Args:
+    """Reference costs of the bundled scenarios (exact where linear, else Monte Carlo)."""
+
+    scenarios: str = ""
+    """comma-separated scenarios (default: every bundled one)"""
+    episodes: int = 1000
+    """paired Monte Carlo episodes per agent and scenario"""
+    seed: int = 7_000_000
+    """seed of episode 0 (held out from training, 0–2 999 999, and evaluation, 1000…)"""
+    out_dir: Path = Path("docs")
+    """folder for reference_costs.json and reference_costs.md"""
+
+
+def _mc(cost: np.ndarray, precision: Any, linear: bool) -> dict[str, Any]:
+    # one agent's Monte Carlo cost, with the control variates where there are some
+    est = expected_cost(cost, precision).as_dict()
+    method = "monte carlo, control variates" if linear else "monte carlo"
+    return {"cost": est.pop("value"), **est, "method": method}
+
+
+def scenario_row(sc: Scenario, episodes: int, seed: int) -> dict[str, Any]:
+    """The table's row of one scenario (module docstring)."""
+    refs, precision = scenario_precision(make_agent, sc)
+    precision = with_controls(sc, refs, precision, episodes, seed)
+    linear = bool(refs.linear)
+    costs = {
+        n: episode_metrics(rollout(make_agent(n, sc), sc, episodes, seed))["cost"] for n in AGENTS
+    }
+    row: dict[str, Any] = {
+        "fingerprint": scenario_fingerprint(sc),
+        "episodes": episodes,
+        "not_linear": refs.not_linear,
+    }
+    for name in AGENTS:
+        row[name.replace("-", "_")] = _mc(costs[name], precision, linear)
+    for r in refs.linear:
+        row[f"{r.name.replace('-', '_')}_unclipped"] = {"cost": r.exact_cost, "method": "exact"}
+    if linear:
+        zero = moments.expected_cost(sc, make_agent("zero", sc).linear_gains(sc.n_steps)).total
+        row["zero_unclipped"] = {"cost": zero, "method": "exact"}
+    d = paired_difference(costs["mpc"], costs["lqg"])
+    best = "mpc" if row["mpc"]["cost"] < row["lqg"]["cost"] else "lqg"
+    row["mpc_minus_lqg"] = {
+        "value": d.mean,
+        "ci_low": d.mean - NORMAL_Z * d.se,
+        "ci_high": d.mean + NORMAL_Z * d.se,
+        "method": "paired monte carlo",
+    }
+    row["best_reference"] = best
+    row["lower_bound"] = (
+        None
+        if refs.lower_bound is None
+        else {"cost": refs.lower_bound, "method": "exact: unclipped LQG, filter exact"}
+    )
+    if refs.lower_bound is not None:
+        row["top"] = {"what": "lower bound", "cost": refs.lower_bound}
+    else:
+        row["top"] = {"what": best, "cost": row[best]["cost"]}
+    return row
+
+
+def _cell(entry: dict[str, Any] | None) -> str:
+    if entry is None:
+        return "—"
+    if "ci_low" in entry:
+        return f"{entry['cost']:.2f} [{entry['ci_low']:.2f}, {entry['ci_high']:.2f}]"
+    return f"{entry['cost']:.2f} (exact)"
+
+
+def markdown(table: dict[str, Any], command: str) -> str:
+    """The table as Markdown, numbers only."""
+    lines = [
+        "# Reference costs J = −E[return] of the bundled scenarios",
+        "",
+        f"Generated by `{command}`: {table['episodes']} paired episodes per agent from seed "
+        f"{table['seed']}. Monte Carlo values: mean [95 % normal interval], with control "
+        "variates where the loop is linear; exact values by moment propagation.",
+        "",
+        "| scenario | zero | fixed-gain | fixed-gain unclipped | lqg (clipped) | lqg unclipped "
+        "| mpc | mpc − lqg (paired) | lower bound | best reference | score 100 at |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in table["scenarios"].items():
+        d = r["mpc_minus_lqg"]
+        lines.append(
+            f"| {name} | {_cell(r['zero'])} | {_cell(r['fixed_gain'])} | "
+            f"{_cell(r.get('fixed_gain_unclipped'))} | {_cell(r['lqg'])} | "
+            f"{_cell(r.get('lqg_unclipped'))} | {_cell(r['mpc'])} | "
+            f"{d['value']:+.2f} [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}] | "
+            f"{_cell(r['lower_bound'])} | {r['best_reference']} | "
+            f"{r['top']['what']} ({r['top']['cost']:.2f}) |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Compute every row, write the JSON and the Markdown."""
+    argv = sys.argv[1:] if argv is None else argv
+    args = parse_args(Args, argv)
+    if args.episodes < 10:
+        raise SystemExit(f"--episodes: need at least 10, got {args.episodes}")
+    names = [n.strip() for n in args.scenarios.split(",") if n.strip()] or list(bundled_scenarios())
+    scenarios = [load_scenario(n) for n in names]
+    t0 = time.perf_counter()
+    rows = {}
+    for sc in tqdm(scenarios, desc="reference costs", unit="scenario"):
+        rows[sc.name] = scenario_row(sc, args.episodes, args.seed)
+    table = {
+        "schema": SCHEMA,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "wall_s": time.perf_counter() - t0,
+        "scenarios": rows,
+    }
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    (args.out_dir / "reference_costs.json").write_text(json.dumps(table, indent=1) + "\n")
+    md = markdown(table, shlex.join(["python", "eval/reference_costs.py", *argv]))
+    (args.out_dir / "reference_costs.md").write_text(md + "\n")
+    print(md)
+    print(f"wrote {args.out_dir}/reference_costs.{{json,md}} in {table['wall_s']:.0f} s")
+    return table
+
+
+if __name__ == "__main__":
+    main()
