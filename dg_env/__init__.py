@@ -19,6 +19,7 @@ import gymnasium as gym
 from gymnasium.envs.registration import register, registry
 
 from dg_env.config import ScenarioError, bundled_scenarios, load_scenario
+from dg_env.normalized_score import score
 from dg_env.params import Scenario
 
 __version__ = "0.1.0"
@@ -41,4 +42,12 @@ def make(scenario: str | Path | Scenario = "paper", **kwargs: Any) -> gym.Env:
     return gym.make(ENV_ID, scenario=scenario, **kwargs)
 
 
-__all__ = ["ENV_ID", "Scenario", "ScenarioError", "bundled_scenarios", "load_scenario", "make"]
+__all__ = [
+    "ENV_ID",
+    "Scenario",
+    "ScenarioError",
+    "bundled_scenarios",
+    "load_scenario",
+    "make",
+    "score",
+]
