@@ -7,6 +7,7 @@ name                controller
 ``fixed-gain``      the paper's law u = [k1 β̂, k2 γ̂, k3 δV̂_N], k = (−0.2, −0.2, −0.1) 1/s
 ``fixed-gain-zcomp`` the same, with the estimated systematic Z drift fed forward
 ``lqg``             finite-horizon LQG optimum of the env's quadratic reward
+``mpc``             receding-horizon constrained LQ on the estimate, the exact box (OSQP)
 ``zero``            no feedback
 ``sb3:PATH``        a saved Stable-Baselines3 model (with ``vecnormalize.pkl`` beside it)
 ==================  ==========================================================================
@@ -26,11 +27,19 @@ from pathlib import Path
 from agents.base import Agent, ZeroAgent
 from agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
 from agents.lqg import LQGAgent
+from agents.mpc import MPCAgent
 from dg_env.config import load_scenario
 from dg_env.params import Scenario
 
 SB3_PREFIX = "sb3:"
-AGENT_NAMES: tuple[str, ...] = ("fixed-gain", "fixed-gain-zcomp", "lqg", "zero", "sb3:PATH")
+AGENT_NAMES: tuple[str, ...] = (
+    "fixed-gain",
+    "fixed-gain-zcomp",
+    "lqg",
+    "mpc",
+    "zero",
+    "sb3:PATH",
+)
 """Valid agent names (``sb3:PATH`` stands for any path to a saved SB3 model)."""
 
 __all__ = [
@@ -39,6 +48,7 @@ __all__ = [
     "Agent",
     "FixedGainAgent",
     "LQGAgent",
+    "MPCAgent",
     "ZeroAgent",
     "make_agent",
 ]
@@ -62,6 +72,8 @@ def make_agent(name: str, scenario: str | Path | Scenario) -> Agent:
         return FixedGainAgent(sc.limits, z_compensation=True)
     if name == "lqg":
         return LQGAgent(sc)
+    if name == "mpc":
+        return MPCAgent(sc)
     if name == "zero":
         return ZeroAgent()
     if name.startswith(SB3_PREFIX):

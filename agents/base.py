@@ -69,6 +69,11 @@ class Agent(abc.ABC):
         """Unclipped actions and the next recurrent state (stateless: :meth:`act`, state kept)."""
         return self.act(obs), state
 
+    def counters(self) -> dict[str, int]:
+        """What the agent counted while acting (solver calls, fallbacks); the evaluation JSON
+        records it per agent. None here."""
+        return {}
+
     def linear_gains(self, n_steps: int) -> Array | None:
         """(T, 3, 9) G_k of a linear law a_k = −G_k x̂_k (before clipping), in action units per
         SI state; None for a law that is not linear. Exact expected costs and the evaluation's

@@ -361,10 +361,16 @@ def evaluate(
         refs, precision = scenario_precision(make_agent, sc)
         precision = with_controls(sc, refs, precision, n, seed)
         rollouts: dict[str, Rollout] = {}
+        counters: dict[str, dict[str, int]] = {}
         for name in names + reference_only:
             bar.set_postfix_str(f"{sc.name}: {name}")
-            rollouts[name] = rollout(make_agent(name, sc), sc, n, seed, bar.update)
+            agent = make_agent(name, sc)
+            rollouts[name] = rollout(agent, sc, n, seed, bar.update)
+            counters[name] = dict(getattr(agent, "counters", dict)())
         summary = summarize(rollouts, rng, REFERENCE, OPTIMUM, n_boot, precision)
+        for name, counted in counters.items():
+            if counted:
+                summary[name]["counters"] = counted
         results[sc.name] = {
             "episodes": n,
             "optimum_proven": refs.lower_bound is not None,

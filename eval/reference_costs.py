@@ -92,7 +92,7 @@ def scenario_row(sc: Scenario, episodes: int, seed: int) -> dict[str, Any]:
     for r in refs.linear:
         row[f"{r.name.replace('-', '_')}_unclipped"] = {"cost": r.exact_cost, "method": "exact"}
     if linear:
-        zero = moments.expected_cost(sc, make_agent("zero", sc).linear_gains(sc.n_steps)).total
+        zero = moments.expected_cost(sc, np.zeros((sc.n_steps, 3, 9))).total
         row["zero_unclipped"] = {"cost": zero, "method": "exact"}
     d = paired_difference(costs["mpc"], costs["lqg"])
     best = "mpc" if row["mpc"]["cost"] < row["lqg"]["cost"] else "lqg"
