@@ -142,8 +142,8 @@ class Precision(NamedTuple):
     """The proven lower bound on the expected cost, or None."""
     top: tuple[str, float] | None = None
     """(what, J) of score 100: ``lower bound`` or the best reference's name, or None."""
-    fixed_gain_cost: float | None = None
-    """J of score 0 (the reference table's fixed-gain cost), or None."""
+    score_range: float | None = None
+    """J_fixed − J_top of the reference table where it resolves it (the score's unit), or None."""
 
 
 def _pooled_rms(sq_sum: Array, n_run: Array) -> Array:
@@ -165,24 +165,39 @@ def _relative(est: ControlVariateEstimate, to: float, scale: float = 1.0) -> dic
     return {"value": (est.mean - to) / to * scale, "ci_low": lo, "ci_high": hi}
 
 
-def _reference_rows(est: ControlVariateEstimate, precision: Precision) -> dict[str, Any]:
-    # the cost's gaps to the bound and to the best reference, and the normalized score
+def _paired(cost: Array, base: Array, precision: Precision) -> ControlVariateEstimate:
+    # E[cost − base] over the same episodes, with the control variates where there are some
+    return expected_cost(cost - base, precision)
+
+
+def _ratio(est: ControlVariateEstimate, to: float, scale: float = 1.0) -> dict[str, float]:
+    # est / to · scale with est's normal 95 % interval (``to`` a constant)
+    lo, hi = sorted(((est.mean - NORMAL_Z * est.se) / to, (est.mean + NORMAL_Z * est.se) / to))
+    return {"value": scale * est.mean / to, "ci_low": scale * lo, "ci_high": scale * hi}
+
+
+def _reference_rows(
+    name: str, costs: Mapping[str, Array], precision: Precision, reference: str
+) -> dict[str, Any]:
+    # the agent's expected cost, its gaps to the bound and to the best reference, and the
+    # normalized score, paired with the references run on the same episodes where they are
+    cost = costs[name]
+    est = expected_cost(cost, precision)
     row: dict[str, Any] = {"expected_cost": est.as_dict()}
     if precision.lower_bound is not None:
         row["gap_to_bound"] = _relative(est, precision.lower_bound)
-    if precision.top is not None:
-        what, j_top = precision.top
-        if what != "lower bound":
-            row["gap_to_best_reference"] = _relative(est, j_top)
-        if precision.fixed_gain_cost is not None:
-            j_fix = precision.fixed_gain_cost
-            # score = 100 (J_fixed − J) / (J_fixed − J_top)
-            lo, hi = est.mean - NORMAL_Z * est.se, est.mean + NORMAL_Z * est.se
-            row["score"] = {
-                "value": 100 * (j_fix - est.mean) / (j_fix - j_top),
-                "ci_low": 100 * (j_fix - hi) / (j_fix - j_top),
-                "ci_high": 100 * (j_fix - lo) / (j_fix - j_top),
-            }
+    if precision.top is not None and precision.top[0] != "lower bound":
+        best, j_best = precision.top
+        if best in costs:
+            # (J − J_best) / J_best, paired: the difference over the same episodes
+            j_best = expected_cost(costs[best], precision).mean
+            row["gap_to_best_reference"] = _ratio(_paired(cost, costs[best], precision), j_best)
+        else:
+            row["gap_to_best_reference"] = _relative(est, j_best)
+    if precision.score_range is not None and reference in costs:
+        # score = 100 (J_fixed − J) / (J_fixed − J_top), J_fixed − J paired on these episodes
+        gain = _paired(costs[reference], cost, precision)
+        row["score"] = _ratio(gain, precision.score_range, scale=100.0)
     return row
 
 
@@ -207,6 +222,7 @@ def summarize(
     """
     precision = Precision() if precision is None else precision
     metrics = {name: episode_metrics(r) for name, r in rollouts.items()}
+    costs = {name: m["cost"] for name, m in metrics.items()}
     out: dict[str, dict[str, Any]] = {}
     for name, m in metrics.items():
 
@@ -233,7 +249,7 @@ def summarize(
             row["prob_improvement"] = boot(
                 lambda a, b: ((a > b) + 0.5 * (a == b)).mean(axis=1), m["return"], ref
             )
-        row.update(_reference_rows(expected_cost(m["cost"], precision), precision))
+        row.update(_reference_rows(name, costs, precision, reference))
         out[name] = row
     return out
 
@@ -291,13 +307,14 @@ def scenario_precision(
             laws[name] = law
     refs = scenario_references(scenario, laws)
     row = _table_row(scenario)
-    top = fixed = None
+    top = score_range = None
     if row is not None:
         top = (str(row["top"]["what"]), float(row["top"]["cost"]))
-        fixed = float(row["fixed_gain"]["cost"])
+        if row["scored"]:
+            score_range = float(row["score_range"]["value"])
     elif refs.lower_bound is not None:
         top = ("lower bound", refs.lower_bound)
-    return refs, Precision(lower_bound=refs.lower_bound, top=top, fixed_gain_cost=fixed)
+    return refs, Precision(lower_bound=refs.lower_bound, top=top, score_range=score_range)
 
 
 def with_controls(

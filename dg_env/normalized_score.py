@@ -11,7 +11,10 @@ with :math:`J_{\\text{fixed}}` the expected cost of the paper's fixed-gain agent
 :math:`J_{\\text{top}}` the proven lower bound where the filter's model is exact (the exact cost
 of unconstrained LQG, which no admissible policy beats), elsewhere the best reference (the
 better of ``lqg`` and ``mpc``). A negative score is worse than the paper; 100 is the optimum
-where it is proven (a policy that respects the action box gets close to it, not above).
+where it is proven (a policy that respects the action box gets close to it, not above). The
+unit J_fixed − J_top is measured paired; a scenario whose references are not resolved apart
+(its 95 % half-width above 10 % of it: ``torquer-limited``, where every law saturates) has no
+score, and :func:`score` says so rather than return noise.
 
 The reference values come from the committed table ``docs/reference_costs.json``, written by
 ``python eval/reference_costs.py`` (each value says how it was obtained: exact moment
@@ -30,7 +33,7 @@ from dg_env.params import Scenario
 
 REFERENCE_COSTS = Path(__file__).resolve().parent.parent / "docs" / "reference_costs.json"
 """The committed table of reference costs (``python eval/reference_costs.py`` writes it)."""
-SCHEMA = "dg-env/reference-costs/v1"
+SCHEMA = "dg-env/reference-costs/v2"
 
 
 class ScoreReference(NamedTuple):
@@ -42,13 +45,22 @@ class ScoreReference(NamedTuple):
     """J of the proven bound or the best reference (score 100)."""
     top: str
     """What the top is: ``lower bound`` or the best reference's name."""
+    span: float
+    """J_fixed − J_top, measured paired (the score's unit: 100 points)."""
+
+
+def reference_costs(path: Path = REFERENCE_COSTS) -> dict[str, Any]:
+    """The reference-cost table (``docs/reference_costs.json``), checked for its schema."""
+    return _read_table(
+        Path(path).resolve(), Path(path).stat().st_mtime_ns if Path(path).exists() else 0
+    )
 
 
 @functools.lru_cache(maxsize=4)
-def reference_costs(path: Path = REFERENCE_COSTS) -> dict[str, Any]:
-    """The reference-cost table (``docs/reference_costs.json``), checked for its schema."""
+def _read_table(path: Path, mtime_ns: int) -> dict[str, Any]:
+    # cached per file and modification time, so a regenerated table is read again
     try:
-        table = json.loads(Path(path).read_text())
+        table = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise FileNotFoundError(
             f"reference costs {path}: cannot read it ({exc}); regenerate it with "
@@ -72,10 +84,18 @@ def score_reference(
             f"{', '.join(sorted(table))}"
         )
     row = table[name]
+    span = row["score_range"]
+    if not row["scored"]:
+        raise ValueError(
+            f"scenario {name!r} has no normalized score: its references are not resolved "
+            f"apart (J_fixed − J_top = {span['value']:.3g} [{span['ci_low']:.3g}, "
+            f"{span['ci_high']:.3g}], paired); compare expected costs there instead"
+        )
     return ScoreReference(
         fixed_gain_cost=float(row["fixed_gain"]["cost"]),
-        top_cost=float(row["top"]["cost"]),
+        top_cost=float(row["fixed_gain"]["cost"]) - float(span["value"]),
         top=str(row["top"]["what"]),
+        span=float(span["value"]),
     )
 
 
@@ -87,7 +107,7 @@ def score(
     Examples
     --------
     >>> ref = score_reference("nominal")
-    >>> score("nominal", -ref.fixed_gain_cost), score("nominal", -ref.top_cost)
+    >>> score("nominal", -ref.fixed_gain_cost), round(score("nominal", -ref.top_cost), 9)
     (0.0, 100.0)
     """
     ref = score_reference(scenario, path)

@@ -9,6 +9,7 @@ bound would have over fresh seeds.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import runpy
@@ -24,6 +25,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+import dg_env
 import dg_env.vector_env  # importing dg_env registers DirectionalGyro-v0
 from agents import AGENT_NAMES, make_agent
 from agents.fixed_gain import FixedGainAgent
@@ -422,3 +424,24 @@ def test_default_evaluation_measures_the_fixed_gain_gap_to_the_bound_within_a_po
     gap = results["scenarios"]["nominal"]["agents"]["fixed-gain"]["gap_to_bound"]
     assert abs(gap["value"] - (exact - bound) / bound) <= 0.01
     assert (gap["ci_high"] - gap["ci_low"]) / 2 <= 0.01
+
+
+def test_score_is_undefined_where_the_references_are_not_resolved_apart() -> None:
+    # torquer-limited: fixed-gain and the best reference differ by 0.44 [0.27, 0.62] per
+    # episode (docs/reference_costs.md): a score there would be noise, and score() says so
+    with pytest.raises(ValueError, match="'torquer-limited' has no normalized score"):
+        dg_env.score("torquer-limited", -1300.0)
+    assert dg_env.score("nominal", -289.8992278873) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_evaluation_scores_paired_and_only_the_scenario_of_the_table_row() -> None:
+    # fixed-gain scores 0 exactly (its own paired difference); a scenario named nominal
+    # whose content differs from the table's row gets no score (fingerprint)
+    nominal = load_scenario("nominal")
+    out = evaluate(make_agent, ["fixed-gain", "lqg"], [nominal], 20, 1000, n_boot=20)
+    agents = out["scenarios"]["nominal"]["agents"]
+    assert agents["fixed-gain"]["score"]["value"] == 0.0
+    assert 80.0 < agents["lqg"]["score"]["value"] < 110.0
+    changed = nominal.replace(reward=dataclasses.replace(nominal.reward, action_weight=0.02))
+    out = evaluate(make_agent, ["fixed-gain"], [changed], 20, 1000, n_boot=20)
+    assert "score" not in out["scenarios"]["nominal"]["agents"]["fixed-gain"]
