@@ -333,14 +333,22 @@ def episodes_needed(
     seed: int,
     target: float = TARGET_HALF_WIDTH,
 ) -> int:
-    """Episodes for a 95 % half-width ≤ ``target`` (relative to the top cost) of the
-    fixed-gain agent's expected cost, from a pilot of :data:`PILOT_EPISODES` episodes, within
-    [PILOT_EPISODES, MAX_EPISODES]. The half-width shrinks as 1/√E."""
+    """Episodes for a 95 % half-width ≤ ``target`` of the fixed-gain agent's gap, from a pilot
+    of :data:`PILOT_EPISODES` episodes, within [PILOT_EPISODES, MAX_EPISODES]: its gap to the
+    proven bound (J_fixed's half-width over the bound) where there is one, else its gap to
+    ``lqg`` paired on the pilot's episodes (the best reference is ``lqg`` or ``mpc``, equal to
+    1e-7 on the bundled scenarios). The half-width shrinks as 1/√E."""
     refs, precision = scenario_precision(make_agent, scenario)
     pilot = with_controls(scenario, refs, precision, PILOT_EPISODES, seed)
-    r = rollout(make_agent(REFERENCE, scenario), scenario, PILOT_EPISODES, seed)
-    est = expected_cost(episode_metrics(r)["cost"], pilot)
-    j_top = precision.top[1] if precision.top is not None else est.mean
+    cost = {
+        n: episode_metrics(rollout(make_agent(n, scenario), scenario, PILOT_EPISODES, seed))["cost"]
+        for n in (REFERENCE, OPTIMUM)
+    }
+    if precision.lower_bound is not None:
+        est, j_top = expected_cost(cost[REFERENCE], pilot), precision.lower_bound
+    else:
+        est = _paired(cost[REFERENCE], cost[OPTIMUM], pilot)
+        j_top = expected_cost(cost[OPTIMUM], pilot).mean
     half = NORMAL_Z * est.se / abs(j_top)
     needed = int(np.ceil(PILOT_EPISODES * (half / target) ** 2))
     return int(np.clip(needed, PILOT_EPISODES, MAX_EPISODES))
