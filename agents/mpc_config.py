@@ -19,7 +19,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-import yaml
+from dg_env.yaml_files import read_yaml_mapping
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "agents" / "mpc.yaml"
 """The agent's configuration file."""
@@ -99,16 +99,7 @@ def load_mpc_config(path: str | Path = DEFAULT_CONFIG) -> MPCConfig:
         wrong type or an out-of-range value.
     """
     path = Path(path)
-    if not path.is_file():
-        raise MPCConfigError(f"MPC configuration {path} does not exist")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise MPCConfigError(f"{path}: malformed YAML: {exc}") from exc
-    if raw is None:
-        raw = {}
-    if not isinstance(raw, dict):
-        raise MPCConfigError(f"{path}: expected a mapping of settings")
+    raw = read_yaml_mapping(path, MPCConfigError, "MPC settings")
     fields = {f.name: f for f in dataclasses.fields(MPCConfig)}
     kinds = {"horizon_steps": int, "eps_abs": float, "eps_rel": float, "max_iter": int}
     kwargs: dict[str, Any] = {}

@@ -28,9 +28,8 @@ import typing
 from pathlib import Path
 from typing import Any, get_args, get_origin
 
-import yaml
-
 from dg_env.params import DEG, MAX_LATITUDE_DEG, Episode, Scenario, Vehicle
+from dg_env.yaml_files import read_yaml_mapping
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
 """Folder of the bundled scenario files."""
@@ -69,15 +68,7 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
 
 
 def _read_yaml(path: Path) -> dict[str, Any]:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: malformed YAML: {exc}") from exc
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: top level must be a mapping, got {type(data).__name__}")
-    return data
+    return read_yaml_mapping(path, ScenarioError, "scenario")
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:

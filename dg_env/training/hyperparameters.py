@@ -10,11 +10,11 @@ from pathlib import Path
 from typing import Any
 
 import torch
-import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dg_env.training.errors import TrainingError
+from dg_env.yaml_files import read_yaml_mapping
 
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")
 """rl-zoo3's keys that are not algorithm keyword arguments."""
@@ -97,15 +97,7 @@ def _normalize_kwargs(normalize: Any, path: Path) -> dict[str, Any] | None:
 
 def _read_mapping(path: Path) -> dict[str, Any]:
     """The YAML mapping in ``path``."""
-    if not path.is_file():
-        raise TrainingError(f"hyperparameter file {path} does not exist")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise TrainingError(f"{path}: malformed YAML: {exc}") from exc
-    if not isinstance(raw, dict):
-        raise TrainingError(f"{path}: expected a mapping of hyperparameters")
-    return raw
+    return read_yaml_mapping(path, TrainingError, "hyperparameter")
 
 
 def load_hyperparameters(path: Path, algo: type[BaseAlgorithm]) -> Hyperparameters:
