@@ -158,11 +158,10 @@ def expected_cost(cost: Array, precision: Precision) -> ControlVariateEstimate:
     return control_variate_mean(cost, precision.controls, precision.control_means)
 
 
-def _relative(est: ControlVariateEstimate, to: float, scale: float = 1.0) -> dict[str, float]:
-    # (J − to) / to ·scale with J's normal 95 % interval (``to`` exact or a constant)
-    half = NORMAL_Z * est.se
-    lo, hi = sorted(((est.mean - half - to) / to * scale, (est.mean + half - to) / to * scale))
-    return {"value": (est.mean - to) / to * scale, "ci_low": lo, "ci_high": hi}
+def _ratio(est: ControlVariateEstimate, to: float, scale: float = 1.0) -> dict[str, float]:
+    # est / to · scale with est's normal 95 % interval (``to`` a constant)
+    lo, hi = sorted(((est.mean - NORMAL_Z * est.se) / to, (est.mean + NORMAL_Z * est.se) / to))
+    return {"value": scale * est.mean / to, "ci_low": scale * lo, "ci_high": scale * hi}
 
 
 def _paired(cost: Array, base: Array, precision: Precision) -> ControlVariateEstimate:
@@ -170,10 +169,9 @@ def _paired(cost: Array, base: Array, precision: Precision) -> ControlVariateEst
     return expected_cost(cost - base, precision)
 
 
-def _ratio(est: ControlVariateEstimate, to: float, scale: float = 1.0) -> dict[str, float]:
-    # est / to · scale with est's normal 95 % interval (``to`` a constant)
-    lo, hi = sorted(((est.mean - NORMAL_Z * est.se) / to, (est.mean + NORMAL_Z * est.se) / to))
-    return {"value": scale * est.mean / to, "ci_low": scale * lo, "ci_high": scale * hi}
+def _relative(est: ControlVariateEstimate, to: float) -> dict[str, float]:
+    # (J − to) / to with J's normal 95 % interval (``to`` exact or a constant)
+    return _ratio(est._replace(mean=est.mean - to), to)
 
 
 def _reference_rows(

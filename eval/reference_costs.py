@@ -176,11 +176,6 @@ def markdown(table: dict[str, Any], command: str) -> str:
     return "\n".join(lines)
 
 
-def render(table_path: Path, command: str) -> str:
-    """The Markdown of a written table (no computation)."""
-    return markdown(json.loads(table_path.read_text()), command)
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Compute every row, write the JSON and the Markdown."""
     argv = sys.argv[1:] if argv is None else argv
