@@ -28,11 +28,9 @@ import typing
 from pathlib import Path
 from typing import Any, get_args, get_origin
 
+from dg_env.package_data import SCENARIO_DIR
 from dg_env.params import DEG, MAX_LATITUDE_DEG, Episode, Scenario, Vehicle
 from dg_env.yaml_files import read_yaml_mapping
-
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
-"""Folder of the bundled scenario files."""
 
 
 class ScenarioError(ValueError):
@@ -92,9 +90,22 @@ def _raw_with_bases(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
         return data
     if not isinstance(base_ref, str):
         raise ScenarioError(f"{path}: key 'extends' must be a scenario name or path")
-    candidate = path.parent / base_ref
-    base_path = candidate if candidate.is_file() else resolve_scenario_path(base_ref)
-    return _merge(_raw_with_bases(base_path, (*seen, path)), data)
+    return _merge(_raw_with_bases(_base_path(path, base_ref), (*seen, path)), data)
+
+
+def _base_path(path: Path, base_ref: str) -> Path:
+    # a sibling of the extending file (with or without its suffix), then a bundled name; never
+    # the current directory, so a file loads the same from wherever it is loaded
+    for candidate in (path.parent / base_ref, path.parent / f"{base_ref}.yaml"):
+        if candidate.is_file():
+            return candidate
+    bundled = bundled_scenarios()
+    if base_ref in bundled:
+        return bundled[base_ref]
+    raise ScenarioError(
+        f"{path}: 'extends: {base_ref}' is neither a file beside it nor a bundled scenario "
+        f"({', '.join(sorted(bundled))})"
+    )
 
 
 def _anchor_csv(data: dict[str, Any], path: Path) -> None:

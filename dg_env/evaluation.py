@@ -363,7 +363,7 @@ def evaluate(
 ) -> dict[str, Any]:
     """Run every agent on every scenario (paired) and return the JSON-able results.
 
-    ``make_agent(name, scenario)`` builds each agent (``agents.make_agent``); ``lqg`` and
+    ``make_agent(name, scenario)`` builds each agent (``dg_env.agents.make_agent``); ``lqg`` and
     ``fixed-gain`` are also run as references when not listed, for the paired comparisons.
     ``episodes`` None sizes each scenario's run for a 1-point half-width of the fixed-gain
     gap (:func:`episodes_needed`). The result's layout is documented in the README

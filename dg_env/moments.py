@@ -10,9 +10,9 @@ a control variate for evaluations that share those seeds.
 
 Where the law and the scenario are linear, nothing here is approximate: no sampling, no
 linearization. The reference laws live in :mod:`agents` (this package does not import it):
-the LQG gains are ``agents.lqg.lqg_solution(scenario).K``, already in action units, and the
+the LQG gains are ``dg_env.agents.lqg.lqg_solution(scenario).K``, already in action units, and the
 paper's law :math:`u = [k_1 \\hat\\beta,\\ k_2 \\hat\\gamma,\\ k_3 \\widehat{\\delta V}_N]`
-(``agents.fixed_gain.PAPER_GAINS_PER_S``) is linear in x̂ with SI gains that
+(``dg_env.agents.fixed_gain.PAPER_GAINS_PER_S``) is linear in x̂ with SI gains that
 :func:`law_gains_from_si` turns into action units.
 """
 
@@ -166,7 +166,7 @@ def expected_cost(scenario: Scenario, gains: ArrayLike) -> ExpectedCost:
         trajectories, GNSS outages and a mismatched truth are exact.
     gains : ndarray, shape (T, 3, 9) or (3, 9)
         G_k in action units per SI state (a (3, 9) gain is held at every step). The LQG
-        law's are ``agents.lqg.lqg_solution(scenario).K``; SI gains convert with
+        law's are ``dg_env.agents.lqg.lqg_solution(scenario).K``; SI gains convert with
         :func:`law_gains_from_si`.
 
     Returns

@@ -29,9 +29,10 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from dg_env.config import load_scenario
+from dg_env.package_data import DATA_DIR
 from dg_env.params import Scenario
 
-REFERENCE_COSTS = Path(__file__).resolve().parent.parent / "docs" / "reference_costs.json"
+REFERENCE_COSTS = DATA_DIR / "reference_costs.json"
 """The committed table of reference costs (``python eval/reference_costs.py`` writes it)."""
 SCHEMA = "dg-env/reference-costs/v2"
 

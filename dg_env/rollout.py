@@ -109,10 +109,11 @@ def closed_loop(
     """Run ``runs`` seeded episodes of the feedback u = control(x̂) as one batch, with the truth.
 
     The law maps the estimates x̂ (N, 9) [SI] to the physical corrections u (N, 3) applied as
-    they are (no action clipping: the paper's loop, :func:`agents.fixed_gain.FixedGainAgent`'s
-    ``control``). Run i draws from ``np.random.default_rng(SeedSequence(seed).spawn(runs)[i])``,
-    so two laws given the same seed see the same truth and noise (common random numbers).
-    Unlike :func:`rollout` it records every state, and runs to the horizon (no divergence end).
+    they are (no action clipping: the paper's loop,
+    :func:`dg_env.agents.fixed_gain.FixedGainAgent`'s ``control``). Run i draws from
+    ``np.random.default_rng(SeedSequence(seed).spawn(runs)[i])``, so two laws given the same seed
+    see the same truth and noise (common random numbers). Unlike :func:`rollout` it records every
+    state, and runs to the horizon (no divergence end).
     """
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")

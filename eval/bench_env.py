@@ -14,7 +14,7 @@ timed), each figure the best of ``--repeats`` timed runs after one untimed warm-
   Before timing, the script checks that this reference reproduces the native env's
   observations and rewards for the same seeds and actions (to rounding).
 
-Then, from the same run, training throughput: PPO with ``configs/train/ppo.yaml``'s
+Then, from the same run, training throughput: PPO with ``dg_env/configs/train/ppo.yaml``'s
 hyperparameters (``--train-steps`` env steps) on the native batched env through its SB3
 adapter, and on SB3's ``DummyVecEnv`` of as many single ``gym.make`` envs; each reported as
 PPO fps (env steps per second of ``learn``, updates included) beside the env-only steps/s of
@@ -55,6 +55,7 @@ from dg_env.cli import parse_args
 from dg_env.compiled import CompiledScenario, compile_scenario
 from dg_env.config import load_scenario
 from dg_env.cost import diverged, reward_terms
+from dg_env.package_data import TRAIN_CONFIG_DIR
 from dg_env.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE, action_to_control
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
@@ -94,7 +95,7 @@ class Args:
     """N of the randomized-scenario run (per-env matrices; 0 skips it)"""
     train_steps: int = 65_536
     """env steps of each PPO training-throughput run (0 skips the training section)"""
-    hyperparameters: Path = Path("configs/train/ppo.yaml")
+    hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo.yaml"
     """PPO hyperparameters of the training-throughput runs"""
     output: Path = Path("docs/performance.md")
     """markdown file the table and the machine description are written to"""

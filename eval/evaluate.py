@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents import AGENT_NAMES, make_agent
+from dg_env.agents import AGENT_NAMES, make_agent
 from dg_env.cli import parse_args
 from dg_env.config import ScenarioError, load_scenario
 from dg_env.evaluation import evaluate

@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from agents import make_agent
 from dg_env import moments
+from dg_env.agents import make_agent
 from dg_env.cli import parse_args
 from dg_env.config import bundled_scenarios, load_scenario
 from dg_env.evaluation import (

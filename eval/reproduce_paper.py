@@ -1,6 +1,6 @@
 """Reproduce the paper's results: a seeded Monte Carlo of its closed loop, figures and a table.
 
-The paper's correction law (:class:`agents.fixed_gain.FixedGainAgent`'s ``control``: feedback
+The paper's correction law (:class:`dg_env.agents.fixed_gain.FixedGainAgent`'s ``control``: feedback
 of the Kalman estimates, u = [k1 β̂, k2 γ̂, k3 δV̂_N] with k = (−0.2, −0.2, −0.1) 1/s; the
 improved variant also feeds the estimated systematic Z drift forward, u_z = k2 γ̂ − ω̂_z^s) runs
 on every scenario of the table through :func:`dg_env.rollout.closed_loop` (one batch, no
@@ -32,7 +32,7 @@ import yaml
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
+from dg_env.agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
 from dg_env.cli import parse_args
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario

@@ -3,7 +3,7 @@
 For each heading (a coarse grid plus a fine one around 0 and 180 deg, where the paper reports
 that the error reaches about 0.5 deg because V_E and with it the term −V_E γ in y2 vanish) and
 each latitude, the scenario's vehicle is set to it, the ``fixed-gain`` agent (the paper's law,
-:func:`agents.make_agent`) runs ``--episodes`` seeded episodes through
+:func:`dg_env.agents.make_agent`) runs ``--episodes`` seeded episodes through
 :func:`dg_env.rollout.rollout`, and two metrics are taken per episode: the RMS of the true γ
 over the last 50 s (:func:`last_window_rms`, plotted) and the paper's metric, |mean γ| over
 the same window (:func:`dg_env.evaluation.paper_metric`); each is averaged over episodes with
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents import make_agent
+from dg_env.agents import make_agent
 from dg_env.cli import parse_args
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
@@ -51,7 +51,7 @@ class Args:
     scenario: str = "paper"
     """scenario swept (its vehicle heading, then its latitude, is replaced)"""
     agent: str = "fixed-gain"
-    """agent run at each point (agents.make_agent name)"""
+    """agent run at each point (dg_env.agents.make_agent name)"""
     episodes: int = 64
     """seeded episodes per point (the same seeds at every point)"""
     seed: int = 0

@@ -387,8 +387,8 @@ def test_sb3_adapter_seed_then_reset_is_deterministic() -> None:
 
 def test_ppo_learns_on_sb3_adapter() -> None:
     # (imported here: the rest of this file needs neither the agents nor the evaluation)
-    from agents import make_agent
-    from agents.sb3_agent import SB3Agent
+    from dg_env.agents import make_agent
+    from dg_env.agents.sb3_agent import SB3Agent
     from dg_env.rollout import rollout
     from dg_env.statistics import paired_difference
 
@@ -401,7 +401,7 @@ def test_ppo_learns_on_sb3_adapter() -> None:
         n_steps=64,
         batch_size=128,
         learning_rate=1e-3,
-        gamma=0.6,  # as configs/train/ppo.yaml: a correction acts on the next step's error
+        gamma=0.6,  # as dg_env/configs/train/ppo.yaml: a correction acts on the next step's error
         gae_lambda=0.9,
         policy_kwargs={"log_std_init": -1.0, "net_arch": [32, 32]},
         seed=0,

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-CONF = REPO / "configs" / "rl_zoo3" / "ppo.yml"
+CONF = REPO / "dg_env" / "configs" / "rl_zoo3" / "ppo.yml"
 ENV_ID = "DirectionalGyro-v0"
 
 

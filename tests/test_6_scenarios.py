@@ -484,7 +484,7 @@ def test_new_scenarios_are_bundled() -> None:
 
 def test_torquer_limits_bind_for_the_paper_gains() -> None:
     # 1 deg/min on the Z torquer: k2 γ̂ = 0.2/s · γ̂ passes it while |γ̂| > 5 arcmin
-    from agents import make_agent
+    from dg_env.agents import make_agent
 
     venv = gym.make_vec(ENV_ID, num_envs=64, scenario="torquer-limited")
     agent = make_agent("fixed-gain", "torquer-limited")

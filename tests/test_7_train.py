@@ -29,7 +29,7 @@ import torch
 import yaml
 from stable_baselines3 import PPO, SAC
 
-from agents import make_agent
+from dg_env.agents import make_agent
 from dg_env.config import load_scenario
 from dg_env.rollout import rollout
 from dg_env.training import (
@@ -46,8 +46,8 @@ from dg_env.training import (
 ROOT = Path(__file__).resolve().parents[1]
 torch.set_num_threads(1)
 
-PPO_YAML = ROOT / "configs/train/ppo.yaml"
-SAC_YAML = ROOT / "configs/train/sac.yaml"
+PPO_YAML = ROOT / "dg_env/configs/train/ppo.yaml"
+SAC_YAML = ROOT / "dg_env/configs/train/sac.yaml"
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
 TINY = [
     "--n-envs",
@@ -252,7 +252,11 @@ def _resume_without_checkpoint(tmp: Path) -> tuple[list[str], list[str]]:
 
 def _resume_corrupt_checkpoint(tmp: Path) -> tuple[list[str], list[str]]:
     (tmp / "run" / "checkpoints").mkdir(parents=True)
-    args = {"hyperparameters": "configs/train/ppo.yaml", "n_envs": 4, "total_timesteps": 4096}
+    args = {
+        "hyperparameters": "dg_env/configs/train/ppo.yaml",
+        "n_envs": 4,
+        "total_timesteps": 4096,
+    }
     (tmp / "run" / "run.json").write_text(json.dumps({"algo": "ppo", "args": args}))
     ckpt = tmp / "run" / "checkpoints" / "model_2048_steps.zip"
     ckpt.write_bytes(b"PK\x03\x04 this is not a zip file")

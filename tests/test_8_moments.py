@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from agents.fixed_gain import FixedGainAgent
-from agents.lqg import (
+from dg_env.agents.fixed_gain import FixedGainAgent
+from dg_env.agents.lqg import (
     action_input_matrix,
     expected_lqg_cost,
     lower_bound,

@@ -15,9 +15,9 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 
-from agents import AGENT_NAMES, LQGAgent, make_agent
-from agents.base import Starts
-from agents.mpc import (
+from dg_env.agents import AGENT_NAMES, LQGAgent, make_agent
+from dg_env.agents.base import Starts
+from dg_env.agents.mpc import (
     DEFAULT_CONFIG,
     MPCAgent,
     MPCConfig,

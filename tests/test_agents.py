@@ -18,8 +18,8 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 
-from agents import AGENT_NAMES, FixedGainAgent, LQGAgent, ZeroAgent, make_agent
-from agents.lqg import (
+from dg_env.agents import AGENT_NAMES, FixedGainAgent, LQGAgent, ZeroAgent, make_agent
+from dg_env.agents.lqg import (
     action_input_matrix,
     expected_lqg_cost,
     lqg_solution,
@@ -366,7 +366,7 @@ def _tiny_ppo(env: Any) -> Any:
 def test_sb3_agent_loads_model_and_vecnormalize(tmp_path: Path) -> None:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    from agents.sb3_agent import SB3Agent
+    from dg_env.agents.sb3_agent import SB3Agent
 
     venv = VecNormalize(DummyVecEnv([_StubEnv]), clip_obs=2.0, epsilon=0.5)
     venv.seed(0)
@@ -398,7 +398,7 @@ def test_sb3_agent_loads_model_and_vecnormalize(tmp_path: Path) -> None:
 
 
 def test_sb3_agent_names_a_missing_corrupt_or_mismatched_model(tmp_path: Path) -> None:
-    from agents.sb3_agent import SB3Agent
+    from dg_env.agents.sb3_agent import SB3Agent
 
     with pytest.raises(FileNotFoundError, match="nothing-here"):
         make_agent(f"sb3:{tmp_path / 'nothing-here.zip'}", NOMINAL)

@@ -27,10 +27,10 @@ from scipy import stats
 
 import dg_env
 import dg_env.vector_env  # importing dg_env registers DirectionalGyro-v0
-from agents import AGENT_NAMES, make_agent
-from agents.fixed_gain import FixedGainAgent
-from agents.lqg import lower_bound
 from dg_env import moments
+from dg_env.agents import AGENT_NAMES, make_agent
+from dg_env.agents.fixed_gain import FixedGainAgent
+from dg_env.agents.lqg import lower_bound
 from dg_env.config import bundled_scenarios, load_scenario
 from dg_env.evaluation import episode_metrics, evaluate, paper_metric, summarize
 from dg_env.model import StateIndex

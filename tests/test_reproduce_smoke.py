@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.fixed_gain import FixedGainAgent
 from dg_env import cli as _cli
+from dg_env.agents.fixed_gain import FixedGainAgent
 from dg_env.config import load_scenario
 from dg_env.model import StateIndex
 from dg_env.rollout import ClosedLoopRun, closed_loop

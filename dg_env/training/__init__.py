@@ -14,10 +14,10 @@ module                      what it holds
 ``errors``                  :class:`TrainingError`, what every bad input raises
 ==========================  =====================================================================
 
-Layering: this subpackage is the layer above ``agents`` (it evaluates through
-``agents.make_agent`` and loads policies with ``agents.sb3_agent``), which is itself above the
-core ``dg_env`` modules. The core modules never import ``agents``, and ``dg_env/__init__.py``
-never imports ``dg_env.training`` (``import dg_env`` stays free of torch).
+Layering: this subpackage is the layer above ``dg_env.agents`` (it evaluates through
+``dg_env.agents.make_agent`` and loads policies with ``dg_env.agents.sb3_agent``), which is
+itself above the core ``dg_env`` modules. The core modules never import ``dg_env.agents``, and
+``dg_env/__init__.py`` never imports ``dg_env.training`` (``import dg_env`` stays free of torch).
 """
 
 from __future__ import annotations

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from dg_env.package_data import TRAIN_CONFIG_DIR
+
 
 @dataclass
 class TrainArgs:
@@ -12,7 +14,7 @@ class TrainArgs:
 
     scenario: str = "nominal"
     """scenario to train on: a bundled name or a YAML path"""
-    hyperparameters: Path = Path("configs/train/ppo.yaml")
+    hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo.yaml"
     """hyperparameter YAML (keys are SB3 keyword arguments; rl-zoo3 layout)"""
     seed: int = 0
     """training seed (algorithm and env seeds derive from it); must be < 100"""

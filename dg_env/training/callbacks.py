@@ -11,8 +11,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import unwrap_vec_normalize
 
-from agents import make_agent
-from agents.sb3_agent import SB3Agent
+from dg_env.agents import make_agent
+from dg_env.agents.sb3_agent import SB3Agent
 from dg_env.evaluation import OPTIMUM, REFERENCE
 from dg_env.params import Scenario
 from dg_env.rollout import rollout

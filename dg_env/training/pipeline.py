@@ -17,8 +17,8 @@ from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import configure as configure_logger
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
-from agents import make_agent
-from agents.sb3_agent import VECNORMALIZE_FILE
+from dg_env.agents import make_agent
+from dg_env.agents.sb3_agent import VECNORMALIZE_FILE
 from dg_env.config import load_scenario
 from dg_env.evaluation import evaluate
 from dg_env.params import Scenario

@@ -70,7 +70,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import Agent, Array
+from dg_env.agents.base import Agent, Array
 from dg_env.cost import cost_matrices
 from dg_env.discretize import model_sequence
 from dg_env.moments import expected_cost

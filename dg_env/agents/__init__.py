@@ -24,10 +24,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from agents.base import Agent, ZeroAgent
-from agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
-from agents.lqg import LQGAgent
-from agents.mpc import MPCAgent
+from dg_env.agents.base import Agent, ZeroAgent
+from dg_env.agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
+from dg_env.agents.lqg import LQGAgent
+from dg_env.agents.mpc import MPCAgent
 from dg_env.config import load_scenario
 from dg_env.params import Scenario
 
@@ -80,7 +80,7 @@ def make_agent(name: str, scenario: str | Path | Scenario) -> Agent:
         path = name[len(SB3_PREFIX) :]
         if not path:
             raise ValueError(f"agent {name!r}: give the model's path after 'sb3:'")
-        from agents.sb3_agent import SB3Agent  # torch is imported only when needed
+        from dg_env.agents.sb3_agent import SB3Agent  # torch is imported only when needed
 
         return SB3Agent(path)
     raise ValueError(f"unknown agent {name!r}; valid agents: {', '.join(AGENT_NAMES)}")

@@ -56,8 +56,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.base import Array
-from agents.lqg import RiccatiSolution, action_input_matrix, lqg_solution
+from dg_env.agents.base import Array
+from dg_env.agents.lqg import RiccatiSolution, action_input_matrix, lqg_solution
 from dg_env.cost import cost_matrices
 from dg_env.discretize import model_sequence
 from dg_env.params import Scenario

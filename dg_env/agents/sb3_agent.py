@@ -29,7 +29,7 @@ from stable_baselines3 import A2C, DDPG, DQN, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.base import Agent, Array, Starts
+from dg_env.agents.base import Agent, Array, Starts
 from dg_env.spaces import ACTION_DIM, OBS_DIM
 
 VECNORMALIZE_FILE = "vecnormalize.pkl"

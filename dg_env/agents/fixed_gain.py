@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.base import Agent, Array
+from dg_env.agents.base import Agent, Array
 from dg_env.model import N_STATES, StateIndex
 from dg_env.params import ControlLimits
 from dg_env.spaces import (

@@ -1,7 +1,7 @@
 """Receding-horizon constrained LQ control (MPC) on the filter's estimate, solved with OSQP.
 
 At step k the agent reads the filter estimate :math:`\\hat x_k` from the observation and solves
-the finite-horizon problem of the env's own cost (:mod:`dg_env.cost`, :mod:`agents.lqg`) over
+the finite-horizon problem of the env's own cost (:mod:`dg_env.cost`, :mod:`dg_env.agents.lqg`) over
 the next :math:`H_k = \\min(H, T - k)` steps, with the action box of the scenario,
 
 .. math::
@@ -14,16 +14,16 @@ the next :math:`H_k = \\min(H, T - k)` steps, with the action box of the scenari
 
 and applies :math:`a_k`. :math:`\\Phi_j` and :math:`B_j = \\Gamma_j \\operatorname{diag}(u_{\\max})`
 are the scenario's model sequence (time-varying where the scenario is; for ``randomized``, the
-nominal model, as :class:`agents.lqg.LQGAgent` uses), and :math:`P_j` the finite-horizon
-Riccati value matrices of :func:`agents.lqg.lqg_solution` (:math:`P_T = Q`, so the terminal
+nominal model, as :class:`dg_env.agents.lqg.LQGAgent` uses), and :math:`P_j` the finite-horizon
+Riccati value matrices of :func:`dg_env.agents.lqg.lqg_solution` (:math:`P_T = Q`, so the terminal
 term vanishes where the horizon is truncated at T). The terminal term makes the problem the
 Bellman tail of the unconstrained LQ problem: where no constraint binds, its solution is the
 LQG law, :math:`a_k = -K_k \\hat x_k` exactly. The env's reward at step k is
 :math:`-(x_{k+1}^T Q x_{k+1} + a_k^T R a_k)`, so the problem's first stage is the reward of the
 step the action is applied to.
 
-The condensed problem and its exact shortcut are in :mod:`agents.mpc_qp`; the configuration in
-:mod:`agents.mpc_config`.
+The condensed problem and its exact shortcut are in :mod:`dg_env.agents.mpc_qp`; the
+configuration in :mod:`dg_env.agents.mpc_config`.
 
 Notes
 -----
@@ -59,10 +59,10 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from agents.base import Agent, Array, Starts
-from agents.lqg import elapsed_steps
-from agents.mpc_config import DEFAULT_CONFIG, MPCConfig, MPCConfigError, load_mpc_config
-from agents.mpc_qp import mpc_problem, prediction_matrices
+from dg_env.agents.base import Agent, Array, Starts
+from dg_env.agents.lqg import elapsed_steps
+from dg_env.agents.mpc_config import DEFAULT_CONFIG, MPCConfig, MPCConfigError, load_mpc_config
+from dg_env.agents.mpc_qp import mpc_problem, prediction_matrices
 from dg_env.params import Scenario
 from dg_env.spaces import ACTION_DIM, estimate_from_observation
 
@@ -104,7 +104,7 @@ class MPCAgent(Agent):
     scenario : Scenario
         Its nominal model gives Φ_k, Γ_k; its reward Q, R; its limits B_k; its T the end.
     config : MPCConfig, optional
-        Horizon and OSQP settings; default: ``configs/agents/mpc.yaml``
+        Horizon and OSQP settings; default: ``dg_env/configs/agents/mpc.yaml``
         (:func:`load_mpc_config`). Keys: ``horizon_steps`` (H), ``eps_abs``, ``eps_rel``,
         ``max_iter``, ``polish``.
 

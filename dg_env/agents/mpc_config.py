@@ -1,6 +1,6 @@
-"""The ``mpc`` agent's configuration: ``configs/agents/mpc.yaml``, read strictly.
+"""The ``mpc`` agent's configuration: ``dg_env/configs/agents/mpc.yaml``, read strictly.
 
-Configuration (``configs/agents/mpc.yaml``, read strictly by :func:`load_mpc_config`):
+Configuration (``dg_env/configs/agents/mpc.yaml``, read strictly by :func:`load_mpc_config`):
 
 ================  ==========================================================================
 key               meaning
@@ -19,9 +19,10 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
+from dg_env.package_data import AGENT_CONFIG_DIR
 from dg_env.yaml_files import read_yaml_mapping
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "agents" / "mpc.yaml"
+DEFAULT_CONFIG = AGENT_CONFIG_DIR / "mpc.yaml"
 """The agent's configuration file."""
 
 
@@ -31,7 +32,7 @@ class MPCConfigError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class MPCConfig:
-    """The MPC agent's horizon and OSQP settings (``configs/agents/mpc.yaml``)."""
+    """The MPC agent's horizon and OSQP settings (``dg_env/configs/agents/mpc.yaml``)."""
 
     horizon_steps: int = 30
     """H: steps predicted from step k, truncated at the episode's end T."""
