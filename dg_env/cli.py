@@ -19,7 +19,9 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
+import datetime
 import inspect
+import os
 import textwrap
 import typing
 from collections.abc import Sequence
@@ -69,7 +71,7 @@ def build_parser(cls: type, description: str | None = None) -> argparse.Argument
     """
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"{cls!r} is not a dataclass")
-    doc = description if description is not None else inspect.getdoc(cls)
+    doc = description if description is not None else _description(cls)
     parser = argparse.ArgumentParser(
         description=doc, formatter_class=argparse.ArgumentDefaultsHelpFormatter
     )
@@ -98,6 +100,46 @@ def build_parser(cls: type, description: str | None = None) -> argparse.Argument
             raise TypeError(f"{cls.__name__}.{fld.name}: unsupported field type {kind}")
         parser.add_argument(flag, dest=fld.name, **kwargs)
     return parser
+
+
+def _description(cls: type) -> str | None:
+    # a dataclass without a docstring gets its signature as __doc__: use the script's instead
+    doc = inspect.getdoc(cls)
+    if doc is None or doc.startswith(f"{cls.__name__}("):
+        module = inspect.getmodule(cls)
+        doc = inspect.getdoc(module) if module is not None else None
+        return doc.split("\n\n")[0] if doc else None
+    return doc
+
+
+TIME_FIELD = "{time}"
+"""Placeholder of an output path: replaced by the UTC time of the run (``20261216-163000``)."""
+
+
+def output_folder(path: Path, argument: str = "--out-dir") -> Path:
+    """The output folder ``path`` with ``{time}`` filled in, created and checked writable.
+
+    Scripts default to ``runs/<script>/{time}`` so that nothing they write lands in tracked
+    files; this runs before any work, so an unwritable folder fails at once, naming
+    ``argument``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> out = output_folder(Path(tempfile.mkdtemp()) / "eval" / "{time}")
+    >>> out.is_dir(), "{time}" in str(out)
+    (True, False)
+    """
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%d-%H%M%S")
+    folder = Path(str(path).replace(TIME_FIELD, stamp))
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise SystemExit(f"{argument}: cannot write to {folder}: {exc.strerror or exc}") from exc
+    return folder
 
 
 def parse_args(cls: type[T], argv: Sequence[str] | None = None) -> T:
