@@ -25,6 +25,7 @@ import dataclasses
 import math
 import types
 import typing
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, get_args, get_origin
 
@@ -289,8 +290,12 @@ def _build(cls: type, raw: Any, where: str, unit: tuple[str, float] | None = Non
         raise ScenarioError(f"{where}: {exc}") from exc
 
 
-def load_scenario(name_or_path: str | Path | Scenario) -> Scenario:
+def load_scenario(name_or_path: str | Path | Scenario | Mapping[str, Any]) -> Scenario:
     """Load a scenario from a bundled name, a YAML path, or pass a :class:`Scenario` through.
+
+    A mapping is read as ``dataclasses.asdict`` of a :class:`Scenario` (SI field names, not
+    the YAML's keys): the form a Gymnasium ``EnvSpec`` takes through ``to_json``, so that
+    ``gym.make(EnvSpec.from_json(env.spec.to_json()))`` rebuilds the same env.
 
     Raises
     ------
@@ -300,6 +305,8 @@ def load_scenario(name_or_path: str | Path | Scenario) -> Scenario:
     """
     if isinstance(name_or_path, Scenario):
         return name_or_path
+    if isinstance(name_or_path, Mapping):
+        return scenario_from_dict(name_or_path)
     path = resolve_scenario_path(name_or_path)
     raw = _raw_with_bases(path)
     name = raw.pop("name", path.stem)
@@ -318,6 +325,66 @@ def load_scenario(name_or_path: str | Path | Scenario) -> Scenario:
         return Scenario(name=name, description=description, **body)
     except ValueError as exc:  # cross-section checks in Scenario.__post_init__
         raise ScenarioError(f"{path}: {exc}") from exc
+
+
+def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
+    """The :class:`Scenario` whose ``dataclasses.asdict`` is ``data`` (lists read as tuples).
+
+    Every field is required and checked for its type, and the dataclasses' own checks run, so
+    a mapping that ``asdict`` could not have produced is refused, naming the field.
+
+    Examples
+    --------
+    >>> import json
+    >>> sc = load_scenario("urban")
+    >>> scenario_from_dict(json.loads(json.dumps(dataclasses.asdict(sc)))) == sc
+    True
+    """
+    out = _from_dict(Scenario, data, "scenario")
+    assert isinstance(out, Scenario)
+    return out
+
+
+def _from_dict(kind: Any, value: Any, where: str) -> Any:
+    origin, args = get_origin(kind), get_args(kind)
+    if dataclasses.is_dataclass(kind) and isinstance(kind, type):
+        if not isinstance(value, Mapping):
+            raise ScenarioError(f"{where}: expected a mapping, got {type(value).__name__}")
+        hints = typing.get_type_hints(kind)
+        names = [f.name for f in dataclasses.fields(kind)]
+        unknown = sorted(set(value) - set(names))
+        missing = [n for n in names if n not in value]
+        if unknown or missing:
+            raise ScenarioError(
+                f"{where}: unknown fields {unknown} / missing fields {missing} of {kind.__name__}"
+            )
+        fields = {n: _from_dict(hints[n], value[n], f"{where}.{n}") for n in names}
+        try:
+            return kind(**fields)
+        except ValueError as exc:
+            raise ScenarioError(f"{where}: {exc}") from exc
+    if origin in (types.UnionType, typing.Union):
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _from_dict(inner, value, where)
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ScenarioError(f"{where}: expected a list, got {type(value).__name__}")
+        items = args[:1] * len(value) if len(args) == 2 and args[1] is Ellipsis else args
+        if len(items) != len(value):
+            raise ScenarioError(f"{where}: expected {len(items)} items, got {len(value)}")
+        pairs = enumerate(zip(items, value, strict=True))
+        return tuple(_from_dict(t, v, f"{where}[{i}]") for i, (t, v) in pairs)
+    if origin is typing.Literal:
+        if value not in args:
+            raise ScenarioError(f"{where}: expected one of {list(args)}, got {value!r:.80}")
+        return value
+    if kind is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if kind in (int, bool, str) and type(value) is kind:
+        return value
+    raise ScenarioError(f"{where}: expected {getattr(kind, '__name__', kind)}, got {value!r:.80}")
 
 
 def _build_scenario_body(raw: dict[str, Any], where: str) -> dict[str, Any]:
@@ -348,4 +415,5 @@ __all__ = [
     "bundled_scenarios",
     "load_scenario",
     "resolve_scenario_path",
+    "scenario_from_dict",
 ]

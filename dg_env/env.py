@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 from numpy.typing import NDArray
 
 from dg_env.batch_state import BatchState
 from dg_env.compiled import compile_scenario
-from dg_env.config import load_scenario
+from dg_env.config import bundled_scenarios, load_scenario, resolve_scenario_path
 from dg_env.cost import beyond_limit, cost_terms
 from dg_env.model import StateIndex
 from dg_env.params import Scenario
@@ -90,8 +92,10 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Episode End
 
-    Truncated after ``duration_s / dt_s`` steps (300 by default) by ``TimeLimit``; the raw env
-    also reports ``truncated`` at that step, its horizon. Terminated when the true |γ| or |β|
+    Truncated after the scenario's ``duration_s / dt_s`` steps (300 by default): the env
+    truncates itself (the registrations add no ``TimeLimit``, so ``gym.make`` and
+    ``gym.make_vec`` keep each scenario's length; a ``max_episode_steps=`` given to them ends
+    episodes earlier). Terminated when the true |γ| or |β|
     exceeds ``episode.divergence_limit_deg`` (10 deg).
 
     ## Arguments
@@ -129,6 +133,24 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 30}
+
+    @property  # type: ignore[override]
+    def spec(self) -> EnvSpec | None:
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        # gym.make records the kwargs as given; a path becomes an absolute string so that
+        # spec.to_json() works and the spec makes the same env from any directory
+        scenario = None if value is None else value.kwargs.get("scenario")
+        if (
+            value is not None
+            and isinstance(scenario, str | Path)
+            and str(scenario) not in bundled_scenarios()
+        ):
+            path = str(resolve_scenario_path(scenario).resolve())
+            value = dataclasses.replace(value, kwargs={**value.kwargs, "scenario": path})
+        self._spec = value
 
     def __init__(
         self, scenario: str | Path | Scenario = "paper", render_mode: str | None = None

@@ -31,7 +31,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import dg_env
 from dg_env import ENV_ID
-from dg_env.config import ScenarioError, load_scenario
+from dg_env.config import ScenarioError, bundled_scenarios, load_scenario
 from dg_env.env import DirectionalGyroEnv
 from dg_env.model import StateIndex
 from dg_env.sb3 import DirectionalGyroSB3VecEnv
@@ -181,7 +181,8 @@ def test_outputs_are_fresh_and_typed() -> None:
 
 def test_episode_truncates_at_step_300_and_not_before() -> None:
     env = gym.make(ENV_ID)
-    assert env.spec is not None and env.spec.max_episode_steps == HORIZON
+    # no TimeLimit from the registration: the env ends the episode at its scenario's length
+    assert env.spec is not None and env.spec.max_episode_steps is None
     env.reset(seed=0)
     flags = [env.step(np.zeros(3, np.float32))[2:4] for _ in range(HORIZON)]
     assert flags[:-1] == [(False, False)] * (HORIZON - 1)
@@ -204,6 +205,40 @@ def test_spec_to_json_round_trips() -> None:
     assert _raw(gym.make(EnvSpec.from_json(text))).scenario.name == "nominal"
 
 
+def test_spec_round_trips_for_every_way_of_passing_a_scenario(
+    write_yaml: Callable[..., Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = write_yaml("extends: urban\nvehicle:\n  heading_deg: 30.0\n", "urban30.yaml")
+    monkeypatch.chdir(path.parent)
+    ways: list[tuple[str, dict[str, Any]]] = [
+        (ENV_ID, {}),
+        (ENV_ID, {"scenario": "urban"}),
+        (ENV_ID, {"scenario": load_scenario("urban")}),
+        (ENV_ID, {"scenario": Path(path.name)}),  # relative: resolved at make time
+        (ENV_ID, {"scenario": path.name}),
+        (dg_env.SCENARIO_IDS["urban"], {}),
+    ]
+    for env_id, kwargs in ways:
+        env = gym.make(env_id, **kwargs)
+        assert env.spec is not None
+        text = env.spec.to_json()
+        obs = env.reset(seed=3)[0]
+        monkeypatch.chdir(tmp_path)  # the spec makes the same env from another directory
+        for spec in (env.spec, EnvSpec.from_json(text)):
+            again = gym.make(spec)
+            assert _raw(again).scenario == _raw(env).scenario, (env_id, kwargs)
+            assert np.array_equal(again.reset(seed=3)[0], obs)
+        monkeypatch.chdir(path.parent)
+
+
+def test_one_id_per_bundled_scenario() -> None:
+    assert set(dg_env.SCENARIO_IDS) == set(bundled_scenarios())
+    for name, env_id in dg_env.SCENARIO_IDS.items():
+        assert env_id.startswith("dg_env/") and env_id.endswith("-v0")
+        assert gym.spec(env_id).namespace == "dg_env"
+        assert _raw(gym.make(env_id)).scenario == load_scenario(name)
+
+
 # ------------------------------------------------------------------ registration
 
 
@@ -213,7 +248,7 @@ def test_fresh_interpreter_makes_env_by_module_prefix(tmp_path: Path) -> None:
         "assert 'dg_env' not in sys.modules\n"
         "env = gym.make('dg_env:DirectionalGyro-v0', scenario='paper')\n"
         "obs, info = env.reset(seed=0)\n"
-        "print(type(env.unwrapped).__name__, obs.shape, env.spec.max_episode_steps)\n"
+        "print(type(env.unwrapped).__name__, obs.shape, env.unwrapped.scenario.n_steps)\n"
     )
     done = subprocess.run(
         [sys.executable, "-W", "error", "-c", code],
@@ -252,15 +287,19 @@ def test_scenario_by_name_path_or_object_is_the_one_used(write_yaml: Callable[..
     assert by_name.reset(seed=0)[0][21] == pytest.approx(np.sqrt(0.5), rel=1e-6)
 
 
-def test_dg_env_make_uses_scenario_episode_length(write_yaml: Callable[..., Path]) -> None:
-    paper = dg_env.make("paper")
-    assert paper.spec is not None and paper.spec.max_episode_steps == HORIZON
-    short = write_yaml("extends: paper\nepisode:\n  duration_s: 120.0\n", "short.yaml")
-    env = dg_env.make(short)
-    assert env.spec is not None and env.spec.max_episode_steps == 120
-    env.reset(seed=0)
-    flags = [env.step(np.zeros(3, np.float32))[3] for _ in range(120)]
-    assert flags == [False] * 119 + [True]
+def test_every_maker_keeps_the_scenarios_episode_length(write_yaml: Callable[..., Path]) -> None:
+    for duration in (120.0, 600.0):
+        path = write_yaml(f"extends: paper\nepisode:\n  duration_s: {duration}\n", "len.yaml")
+        steps = int(duration)
+        for env in (gym.make(ENV_ID, scenario=str(path)), dg_env.make(path)):
+            env.reset(seed=0)
+            flags = [env.step(np.zeros(3, np.float32))[3] for _ in range(steps)]
+            assert flags == [False] * (steps - 1) + [True]
+        for mode in ("vector_entry_point", "sync"):
+            venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode=mode, scenario=str(path))
+            venv.reset(seed=0)
+            ends = [venv.step(np.zeros((2, 3), np.float32))[3] for _ in range(steps)]
+            assert not np.any(ends[:-1]) and np.all(ends[-1]), (duration, mode)
 
 
 # ------------------------------------------------------------------ rendering
