@@ -26,7 +26,8 @@ as one more native configuration; ``eval/bench_randomized.py`` measures it alone
 
 Prints the tables (env-steps/s and the ratio to the reference) and writes them, with the
 targets met or not and the machine (CPU, cores, numpy and its BLAS, date), to ``--output``
-(default ``docs/performance.md``) under a one-line header naming the settings; what the
+(default ``runs/bench/<time>/performance.md``; ``docs/performance.md`` through
+``tools/regenerate_docs.py``) under a one-line header naming the settings; what the
 figures mean is written by hand in ``docs/performance_notes.md``.
 
 Usage: ``python eval/bench_env.py`` (``--help`` for all options).
@@ -51,7 +52,7 @@ from numpy.typing import NDArray
 
 import dg_env
 from dg_env import ENV_ID, filterpy_reference, truth
-from dg_env.cli import parse_args
+from dg_env.cli import output_folder, parse_args
 from dg_env.compiled import CompiledScenario, compile_scenario
 from dg_env.config import load_scenario
 from dg_env.cost import diverged, reward_terms
@@ -97,7 +98,7 @@ class Args:
     """env steps of each PPO training-throughput run (0 skips the training section)"""
     hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo.yaml"
     """PPO hyperparameters of the training-throughput runs"""
-    output: Path = Path("docs/performance.md")
+    output: Path = Path("runs/bench/{time}/performance.md")
     """markdown file the table and the machine description are written to"""
 
 
@@ -447,6 +448,7 @@ def report(args: Args, horizon: int, worst: float, body: list[str]) -> str:
 
 
 def main(args: Args) -> None:
+    args.output = output_folder(args.output.parent, "--output") / args.output.name
     sc = load_scenario(args.scenario)
     compiled = compile_scenario(sc)
     rng = np.random.default_rng(args.seed)
@@ -470,7 +472,6 @@ def main(args: Args) -> None:
     body = [text, "", "## Targets", "", *verdicts]
     if args.train_steps > 0:
         body += ["", "## Training throughput", "", *training_throughput(args)]
-    args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(report(args, compiled.n_steps, worst, body))
     print(f"wrote {args.output}")
 

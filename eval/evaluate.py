@@ -1,15 +1,15 @@
 """Paired Monte Carlo evaluation of any agents on any scenarios: a table, a JSON and a plot.
 
-Every agent sees the same seeds and hence the same initial errors and noise (sub-env i of the
-native vector env is seeded seed + i), so differences between agents are paired. Per agent ×
-scenario it reports the mean and IQM return, the expected cost J = −mean return (with control
-variates: the same episodes under the unclipped linear laws, whose exact expected costs are
-known), its gap to the proven lower bound (where the filter is exact, ``nominal``) and to the
-best reference (``docs/reference_costs.json``), the normalized score (0 = fixed gains, 100 = the
-bound or best reference), the pooled RMS true heading error, the paper's metric (|mean γ| over
-the last 50 s), the RMS of γ at the last step, the fraction of saturated steps, the paired gap
-to the clipped LQG agent, and the paired return difference and probability of improvement over
-``fixed-gain``; each with a 95 % confidence interval.
+Every agent sees the same seeds and hence the same initial errors and noise (sub-env i of the native
+vector env is seeded seed + i), so differences between agents are paired. Per agent × scenario it
+reports the mean and IQM return, the expected cost J = −mean return (with control variates: the same
+episodes under the unclipped linear laws, whose exact expected costs are known), its gap to the
+proven lower bound (where the filter is exact, ``nominal``) and to the best reference
+(``dg_env/data/reference_costs.json``), the normalized score (0 = fixed gains, 100 = the bound or
+best reference), the pooled RMS true heading error, the paper's metric (|mean γ| over the last 50
+s), the RMS of γ at the last step, the fraction of saturated steps, the paired gap to the clipped
+LQG agent, and the paired return difference and probability of improvement over ``fixed-gain``; each
+with a 95 % confidence interval.
 
 Without ``--episodes`` each scenario runs as many episodes as a 1-point half-width of the
 fixed-gain gap needs (a pilot of 200 sizes it).
@@ -19,9 +19,9 @@ Usage::
     python eval/evaluate.py --agents fixed-gain,lqg,sb3:runs/.../model.zip \\
         --scenarios paper,paper-heading-1deg --seed 1000
 
-Writes ``<out-dir>/evaluation.md`` (the tables, under a line naming the command),
-``evaluation.json`` (schema in the README) and ``evaluation.png``. How to read the tables is
-written by hand in ``docs/results_notes.md``.
+Writes ``<out-dir>/evaluation.md`` (default ``runs/evaluate/<time>/``) (the tables, under a line
+naming the command), ``evaluation.json`` (schema in the README) and ``evaluation.png``. How to read
+the tables is written by hand in ``docs/results_notes.md``.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from dg_env.agents import AGENT_NAMES, make_agent
-from dg_env.cli import parse_args
+from dg_env.cli import output_folder, parse_args
 from dg_env.config import ScenarioError, load_scenario
 from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
@@ -58,7 +58,7 @@ class Args:
     """seed of episode 0 (episode i uses seed + i)"""
     n_boot: int = 2000
     """bootstrap resamples for the confidence intervals"""
-    out_dir: Path = Path("docs/evaluation")
+    out_dir: Path = Path("runs/evaluate/{time}")
     """folder for evaluation.md, evaluation.json and evaluation.png"""
     progress: bool = True
     """show a progress bar"""
@@ -97,6 +97,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     names = parse_list(args.agents, "agents")
     check_agents(names)
     scenarios = load_scenarios(parse_list(args.scenarios, "scenarios"))
+    out_dir = output_folder(args.out_dir)
     if args.episodes != 0 and args.episodes < 5:
         raise SystemExit(
             "--episodes: need at least 5 episodes for confidence intervals (0: sized per "
@@ -117,13 +118,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"--agents: {exc}") from exc
     results["wall_s"] = time.perf_counter() - t0
-    args.out_dir.mkdir(parents=True, exist_ok=True)
     md = markdown_table(results, command=shlex.join(["python", "eval/evaluate.py", *argv]))
-    (args.out_dir / "evaluation.md").write_text(md + "\n")
-    (args.out_dir / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
-    plot_rms_curves(results, args.out_dir / "evaluation.png")
+    (out_dir / "evaluation.md").write_text(md + "\n")
+    (out_dir / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
+    plot_rms_curves(results, out_dir / "evaluation.png")
     print(md)
-    print(f"wrote {args.out_dir}/evaluation.{{md,json,png}} in {results['wall_s']:.1f} s")
+    print(f"wrote {out_dir}/evaluation.{{md,json,png}} in {results['wall_s']:.1f} s")
     return results
 
 

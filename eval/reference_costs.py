@@ -13,9 +13,11 @@ Per scenario, the expected episode cost J = −E[return] of
   with their paired difference), and the top of the normalized score (the bound where proven,
   else the best reference).
 
-Writes ``--out-dir``/reference_costs.json (read by :func:`dg_env.score`) and
-reference_costs.md; a scenario's row carries a fingerprint of its content, so an evaluation
-never scores a different scenario that shares its name.
+Writes ``--out-dir``/reference_costs.md and reference_costs.json (default
+``runs/reference-costs/<time>/``), the JSON to ``--table`` instead if given (the table that
+:func:`dg_env.score` reads is ``dg_env/data/reference_costs.json``; ``tools/regenerate_docs.py``
+rewrites it and ``docs/reference_costs.md``); a scenario's row carries a fingerprint of its content,
+so an evaluation never scores a different scenario that shares its name.
 
 Usage: ``python eval/reference_costs.py`` (about a minute per scenario with ``mpc``).
 """
@@ -31,11 +33,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from dg_env import moments
 from dg_env.agents import make_agent
-from dg_env.cli import parse_args
+from dg_env.cli import output_folder, parse_args
 from dg_env.config import bundled_scenarios, load_scenario
 from dg_env.evaluation import (
     episode_metrics,
@@ -46,6 +47,7 @@ from dg_env.evaluation import (
 )
 from dg_env.normalized_score import SCHEMA
 from dg_env.params import Scenario
+from dg_env.progress import track
 from dg_env.rollout import rollout
 from dg_env.statistics import NORMAL_Z, paired_difference
 
@@ -69,8 +71,11 @@ class Args:
     with as many episodes as that needs, if it needs at most this many"""
     seed: int = 7_000_000
     """seed of episode 0 (held out from training, 0–2 999 999, and evaluation, 1000…)"""
-    out_dir: Path = Path("docs")
-    """folder for reference_costs.json and reference_costs.md"""
+    out_dir: Path = Path("runs/reference-costs/{time}")
+    """folder for reference_costs.md and reference_costs.json"""
+    table: Path = Path("")
+    """write the JSON table here instead of --out-dir (the one dg_env.score reads:
+    dg_env/data/reference_costs.json)"""
 
 
 def _mc(cost: np.ndarray, precision: Any, linear: bool) -> dict[str, Any]:
@@ -182,11 +187,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(Args, argv)
     if args.episodes < 10:
         raise SystemExit(f"--episodes: need at least 10, got {args.episodes}")
+    out_dir = output_folder(args.out_dir)
+    if str(args.table) not in ("", "."):
+        output_folder(args.table.parent, "--table")
     names = [n.strip() for n in args.scenarios.split(",") if n.strip()] or list(bundled_scenarios())
     scenarios = [load_scenario(n) for n in names]
     t0 = time.perf_counter()
     rows = {}
-    for sc in tqdm(scenarios, desc="reference costs", unit="scenario"):
+    for sc in track(scenarios, "reference costs", "scenario"):
         row = scenario_row(sc, args.episodes, args.seed)
         rel = row["score_range"]["relative_half_width"]
         # the half-width falls as 1/√E: aim at 80 % of the limit
@@ -201,12 +209,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "wall_s": time.perf_counter() - t0,
         "scenarios": rows,
     }
-    args.out_dir.mkdir(parents=True, exist_ok=True)
-    (args.out_dir / "reference_costs.json").write_text(json.dumps(table, indent=1) + "\n")
+    json_path = args.table if str(args.table) not in ("", ".") else out_dir / "reference_costs.json"
+    json_path.write_text(json.dumps(table, indent=1) + "\n")
+    print(f"wrote {json_path}")
     md = markdown(table, shlex.join(["python", "eval/reference_costs.py", *argv]))
-    (args.out_dir / "reference_costs.md").write_text(md + "\n")
+    (out_dir / "reference_costs.md").write_text(md + "\n")
     print(md)
-    print(f"wrote {args.out_dir}/reference_costs.{{json,md}} in {table['wall_s']:.0f} s")
+    print(f"wrote {out_dir}/reference_costs.md in {table['wall_s']:.0f} s")
     return table
 
 

@@ -8,7 +8,8 @@ loop over runs). Heading results are the paper's metric, |γ averaged over the l
 (:func:`dg_env.evaluation.paper_metric`), with 95 % normal intervals
 (:func:`dg_env.statistics.mean_ci`); the paper's values come from ``--paper-values``.
 
-Writes to ``--out-dir`` (default ``docs/paper/``): ``fig4.png`` (γ, β, δV_N against time),
+Writes to ``--out-dir`` (default ``runs/reproduce/<time>/``; ``docs/paper/`` through
+``tools/regenerate_docs.py``): ``fig4.png`` (γ, β, δV_N against time),
 ``fig5.png`` (the six instrument-error estimates against truth, one run, 0–200 s),
 ``reproduction.json`` (per result: ours, the paper's, the criterion, agreement and the numbers
 behind them) and ``reproduction.md`` (the same as a table). What the numbers mean is written
@@ -30,10 +31,9 @@ from typing import Any
 import numpy as np
 import yaml
 from numpy.typing import NDArray
-from tqdm import tqdm
 
 from dg_env.agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
-from dg_env.cli import parse_args
+from dg_env.cli import output_folder, parse_args
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
 from dg_env.evaluation import paper_metric
@@ -48,11 +48,15 @@ from dg_env.observability import gramian_report, prior_floor, rank_report
 from dg_env.observation import tilt_heading_sigma_arcmin
 from dg_env.params import ARCMIN, DEG_PER_H, Scenario
 from dg_env.plots import plot_error_histories, plot_estimates_vs_truth
+from dg_env.progress import track
 from dg_env.rollout import ClosedLoopRun, closed_loop
 from dg_env.spaces import OBS_STATE_SCALE, OBS_STATE_UNITS
 from dg_env.statistics import mean_ci
 
 Array = NDArray[np.float64]
+
+ROOT = Path(__file__).resolve().parent.parent
+"""The repository (the paper's reported values are a file of its docs/)."""
 
 SCHEMA_VERSION = 2
 """2: rows carry no prose ``explanation`` (docs/paper/README.md has it); more numbers in data."""
@@ -89,11 +93,11 @@ class Args:
     """Monte Carlo runs per scenario (all advanced together as one batch)"""
     seed: int = 0
     """root seed; run i of every scenario uses child i of numpy's SeedSequence(seed)"""
-    out_dir: Path = Path("docs/paper")
+    out_dir: Path = Path("runs/reproduce/{time}")
     """folder for fig4.png, fig5.png, reproduction.md and reproduction.json"""
     gains: tuple[float, ...] = PAPER_GAINS_PER_S
     """feedback gains k1 k2 k3 [1/s] on the estimates of β, γ, δV_N"""
-    paper_values: Path = Path("docs/paper/paper_values.yaml")
+    paper_values: Path = ROOT / "docs" / "paper" / "paper_values.yaml"
     """the paper's reported results (YAML) the table compares against"""
 
 
@@ -333,7 +337,7 @@ def build_results(args: Args) -> tuple[dict[str, Any], dict[str, ClosedLoopRun]]
     """Run every scenario of the table and assemble the JSON document."""
     paper = load_paper_values(args.paper_values)
     runs: dict[str, ClosedLoopRun] = {}
-    for key, (name, zcomp) in tqdm(JOBS.items(), desc="Monte Carlo", unit="scenario"):
+    for key, (name, zcomp) in track(JOBS.items(), "Monte Carlo", "scenario"):
         runs[key] = run_paper_closed_loop(name, zcomp, args.runs, args.seed, args.gains)
     rows = [
         heading_error_row(runs, paper),
@@ -409,12 +413,12 @@ def write_figures(runs: dict[str, ClosedLoopRun], out_dir: Path) -> None:
 
 def main(args: Args) -> dict[str, Any]:
     start = time.perf_counter()
-    args.out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = output_folder(args.out_dir)
     doc, runs = build_results(args)
-    write_figures(runs, args.out_dir)
-    (args.out_dir / "reproduction.json").write_text(json.dumps(doc, indent=2) + "\n")
-    write_markdown(doc, args.out_dir / "reproduction.md")
-    print(f"wrote {args.out_dir} in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+    write_figures(runs, out_dir)
+    (out_dir / "reproduction.json").write_text(json.dumps(doc, indent=2) + "\n")
+    write_markdown(doc, out_dir / "reproduction.md")
+    print(f"wrote {out_dir} in {time.perf_counter() - start:.1f} s", file=sys.stderr)
     for r in doc["rows"]:
         print(f"{r['id']:>18}: paper {r['paper']}; ours {r['ours']}")
     return doc

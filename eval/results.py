@@ -1,6 +1,6 @@
-"""docs/results.md: PPO and SAC over several training seeds against the baselines.
+"""The results page: PPO and SAC over several training seeds against the baselines.
 
-One command produces the whole page::
+One command produces the whole page (``tools/regenerate_docs.py`` runs it into ``docs/``)::
 
     python eval/results.py            # trains 3 PPO + 3 SAC seeds (two at a time), evaluates
 
@@ -8,16 +8,17 @@ It trains each algorithm with its default hyperparameters (``train/ppo.py``, ``t
 in subprocesses, two at a time on this 2-core machine) unless ``--reuse`` finds finished runs
 of the same algorithm and seed in ``--runs-dir``; then evaluates every trained policy with
 ``fixed-gain``, ``fixed-gain-zcomp``, ``lqg`` and ``zero`` on the bundled scenarios, paired,
-on held-out seeds never used in training, and writes:
+on held-out seeds never used in training, and writes into ``--out-dir`` (default
+``runs/results/<time>/``):
 
-- ``docs/results.json``: the evaluation, the runs, the policies' effective feedback gains
+- ``results.json``: the evaluation, the runs, the policies' effective feedback gains
   (action Jacobian at the start of an episode) and the wall times;
-- ``docs/results.md``: tables of numbers rendered from that JSON alone: acceptance per policy
+- ``results.md``: tables of numbers rendered from that JSON alone: acceptance per policy
   (≥ fixed-gain; gap to lqg ≤ 10 % on nominal), the mean over training seeds, the effective
   gains beside the LQG and paper gains, a per-algorithm summary and the full evaluation tables.
   ``--render-only`` re-renders it from an existing ``results.json`` without training or
   evaluating. What the numbers mean is written by hand in ``docs/results_notes.md``;
-- ``docs/results_curves.png``: evaluation return vs environment steps for every run, with
+- ``results_curves.png``: evaluation return vs environment steps for every run, with
   ``fixed-gain`` and ``lqg`` as horizontal lines.
 """
 
@@ -36,7 +37,7 @@ import numpy as np
 
 from dg_env.agents import make_agent
 from dg_env.agents.lqg import LQGAgent
-from dg_env.cli import parse_args
+from dg_env.cli import output_folder, parse_args
 from dg_env.config import bundled_scenarios, load_scenario
 from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
@@ -53,7 +54,7 @@ BASELINES = ("fixed-gain", "fixed-gain-zcomp", "lqg", "zero")
 
 @dataclass
 class Args:
-    """Train PPO and SAC over several seeds and write docs/results.md."""
+    """Train PPO and SAC over several seeds and write the results page."""
 
     algos: str = "ppo,sac"
     """comma-separated algorithms (train/<algo>.py)"""
@@ -70,28 +71,48 @@ class Args:
     """reuse a finished run of the same algorithm and seed instead of training again"""
     parallel: int = 2
     """training runs at a time"""
-    out: Path = Path("docs/results.md")
-    """the Markdown page (results.json and results_curves.png go beside it)"""
+    total_timesteps: int = 0
+    """override every run's training steps (0: the hyperparameter files'; a tiny value is a
+    smoke test, not results)"""
+    out_dir: Path = Path("runs/results/{time}")
+    """folder for results.md, results.json and results_curves.png"""
     render_only: bool = False
-    """only re-render the page from the results.json beside --out (no training, no evaluation)"""
+    """only re-render results.md from the results.json in --out-dir (no training, no
+    evaluation)"""
 
 
-def finished_run(runs_dir: Path, algo: str, seed: int) -> Path | None:
-    """The newest run folder of ``algo`` and ``seed`` that holds a model and its evaluation."""
+def finished_run(runs_dir: Path, algo: str, seed: int, total_timesteps: int = 0) -> Path | None:
+    """The newest run folder of ``algo`` and ``seed`` that holds a model and its evaluation,
+    trained with the same ``--total-timesteps`` override."""
     runs = sorted(runs_dir.glob(f"*__{algo}__{seed}__*"))
-    runs = [r for r in runs if (r / "model.zip").is_file() and (r / "evaluation.json").is_file()]
+    runs = [
+        r
+        for r in runs
+        if (r / "model.zip").is_file()
+        and (r / "evaluation.json").is_file()
+        and _run_args(r).get("total_timesteps", 0) == total_timesteps
+    ]
     return runs[-1] if runs else None
 
 
-def train(algo: str, seed: int, runs_dir: Path) -> Path:
+def _run_args(run: Path) -> dict[str, Any]:
+    try:
+        args = json.loads((run / "run.json").read_text()).get("args", {})
+    except (OSError, ValueError):
+        return {}
+    return args if isinstance(args, dict) else {}
+
+
+def train(algo: str, seed: int, runs_dir: Path, total_timesteps: int = 0) -> Path:
     """Run ``train/<algo>.py --seed seed`` in a subprocess; return its run folder."""
     log = runs_dir / f"{algo}-{seed}.log"
     cmd = [sys.executable, str(ROOT / "train" / f"{algo}.py"), "--seed", str(seed)]
-    cmd += ["--runs-dir", str(runs_dir), "--final-scenarios", "nominal"]
+    cmd += ["--runs-dir", str(runs_dir.resolve()), "--final-scenarios", "nominal"]
+    cmd += ["--total-timesteps", str(total_timesteps)]
     print(f"training {algo} seed {seed} (log: {log})", flush=True)
     with log.open("w") as f:
         subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, check=True, cwd=ROOT)
-    run = finished_run(runs_dir, algo, seed)
+    run = finished_run(runs_dir, algo, seed, total_timesteps)
     if run is None:
         raise RuntimeError(f"{algo} seed {seed} finished without a model; see {log}")
     return run
@@ -260,7 +281,7 @@ def summary_table(results: dict[str, Any]) -> list[str]:
 
 
 def write_page(results: dict[str, Any]) -> str:
-    """The Markdown of docs/results.md, rendered from results.json's content alone."""
+    """The Markdown of the results page (``docs/results.md``), from results.json alone."""
     names = policies(results)
     seeds = sorted({int(n.rsplit("-s", 1)[1]) for ns in names.values() for n in ns})
     train_min, wall_s = results.get("training_wall_min"), results.get("wall_s")
@@ -308,16 +329,19 @@ def collect_runs(args: Args) -> dict[str, dict[int, Path]]:
     todo = []
     for algo in algos:
         for seed in seeds:
-            found = finished_run(args.runs_dir, algo, seed) if args.reuse else None
+            found = (
+                finished_run(args.runs_dir, algo, seed, args.total_timesteps)
+                if args.reuse
+                else None
+            )
             if found is not None:
                 print(f"reusing {found}")
                 runs[algo][seed] = found
             else:
                 todo.append((algo, seed))
     with ThreadPoolExecutor(max_workers=max(1, args.parallel)) as pool:
-        for (algo, seed), run in zip(
-            todo, pool.map(lambda job: train(job[0], job[1], args.runs_dir), todo), strict=True
-        ):
+        trained = pool.map(lambda j: train(j[0], j[1], args.runs_dir, args.total_timesteps), todo)
+        for (algo, seed), run in zip(todo, trained, strict=True):
             runs[algo][seed] = run
     return {algo: dict(sorted(per_seed.items())) for algo, per_seed in runs.items()}
 
@@ -334,11 +358,14 @@ def training_minutes(runs: dict[str, dict[int, Path]]) -> float:
 
 def main(args: Args) -> None:
     t0 = time.perf_counter()
-    json_path = args.out.with_name("results.json")
     if args.render_only:
-        args.out.write_text(write_page(json.loads(json_path.read_text())))
-        print(f"wrote {args.out} from {json_path}")
+        json_path = args.out_dir / "results.json"
+        if not json_path.is_file():
+            raise SystemExit(f"--render-only: {json_path} does not exist (give --out-dir)")
+        (args.out_dir / "results.md").write_text(write_page(json.loads(json_path.read_text())))
+        print(f"wrote {args.out_dir / 'results.md'} from {json_path}")
         return
+    out_dir = output_folder(args.out_dir)
     runs = collect_runs(args)
     sc_names = [s for s in args.scenarios.split(",") if s] or sorted(bundled_scenarios())
     scenarios = [load_scenario(s) for s in sc_names]
@@ -364,8 +391,7 @@ def main(args: Args) -> None:
     curves = {
         name: json.loads((run_of[name] / "learning_curve.json").read_text()) for name in models
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    plot_learning_curves(curves, args.out.with_name("results_curves.png"))
+    plot_learning_curves(curves, out_dir / "results_curves.png")
     results["runs"] = {name: str(path) for name, path in run_of.items()}
     results["effective_gains"] = {
         name: {str(k): {"gamma": g[0], "beta": g[1]} for k, g in per_k.items()}
@@ -373,9 +399,9 @@ def main(args: Args) -> None:
     }
     results["training_wall_min"] = training_minutes(runs)
     results["wall_s"] = time.perf_counter() - t0
-    json_path.write_text(json.dumps(results, indent=1) + "\n")
-    args.out.write_text(write_page(results))
-    print(f"wrote {args.out}")
+    (out_dir / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    (out_dir / "results.md").write_text(write_page(results))
+    print(f"wrote {out_dir / 'results.md'}")
 
 
 if __name__ == "__main__":

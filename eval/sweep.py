@@ -10,7 +10,8 @@ the same window (:func:`dg_env.evaluation.paper_metric`); each is averaged over 
 a 95 % normal interval (:func:`dg_env.statistics.mean_ci`), beside the filter's own σ_γ at the
 end of the run.
 
-Writes to ``--out-dir`` (default ``docs/sweeps/``): ``sweep.png`` (heading error against
+Writes to ``--out-dir`` (default ``runs/sweep/<time>/``; ``docs/sweeps/`` through
+``tools/regenerate_docs.py``): ``sweep.png`` (heading error against
 heading and against latitude), ``urban_sigma_gamma.png`` (σ_γ over time, ``urban`` against the
 straight ``paper`` run) and ``sweep.json`` (every number plotted). The figures are drawn by
 :func:`dg_env.plots.plot_sweeps` and :func:`dg_env.plots.plot_sigma_gamma`.
@@ -30,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dg_env.agents import make_agent
-from dg_env.cli import parse_args
+from dg_env.cli import output_folder, parse_args
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
 from dg_env.evaluation import last_window_steps, paper_metric
@@ -60,7 +61,7 @@ class Args:
     """step of the coarse heading grid over [0, 360)"""
     latitudes_deg: tuple[float, ...] = (0, 10, 20, 30, 40, 50, 60, 70, 75, 80, 85)
     """latitudes of the latitude sweep (|φ| < 89)"""
-    out_dir: Path = Path("docs/sweeps")
+    out_dir: Path = Path("runs/sweep/{time}")
     """folder for sweep.png, urban_sigma_gamma.png and sweep.json"""
 
 
@@ -105,6 +106,7 @@ def point(args: Args, scenario: Scenario) -> dict[str, float]:
 def main(args: Args) -> dict[str, Any]:
     """Run both sweeps and the σ_γ comparison; write the figures and the JSON."""
     base = load_scenario(args.scenario)
+    out_dir = output_folder(args.out_dir)
     results: dict[str, Any] = {
         "scenario": base.name,
         "agent": args.agent,
@@ -126,10 +128,9 @@ def main(args: Args) -> dict[str, Any]:
         for name in ("paper", "urban")
     }
     results["sigma_gamma_arcmin"] = curves
-    args.out_dir.mkdir(parents=True, exist_ok=True)
-    plot_sweeps(results, args.out_dir / "sweep.png")
-    plot_sigma_gamma(curves, base.episode.dt_s, args.out_dir / "urban_sigma_gamma.png")
-    (args.out_dir / "sweep.json").write_text(json.dumps(results, indent=1))
+    plot_sweeps(results, out_dir / "sweep.png")
+    plot_sigma_gamma(curves, base.episode.dt_s, out_dir / "urban_sigma_gamma.png")
+    (out_dir / "sweep.json").write_text(json.dumps(results, indent=1))
     for key in ("heading", "latitude"):
         worst = max(results[key], key=lambda r: r["gamma_rms_arcmin"])
         best = min(results[key], key=lambda r: r["gamma_rms_arcmin"])
@@ -137,7 +138,7 @@ def main(args: Args) -> dict[str, Any]:
             f"{key}: RMS γ from {best['gamma_rms_arcmin']:.2f} arcmin ({best['x_deg']} deg) to "
             f"{worst['gamma_rms_arcmin']:.2f} arcmin ({worst['x_deg']} deg)"
         )
-    print(f"wrote {args.out_dir / 'sweep.png'}, urban_sigma_gamma.png, sweep.json")
+    print(f"wrote {out_dir / 'sweep.png'}, urban_sigma_gamma.png, sweep.json")
     return results
 
 

@@ -1,0 +1,156 @@
+"""Regenerate the committed, generated files of ``docs/`` (and the reference-cost table).
+
+Every script under ``eval/`` writes to a fresh ``runs/<script>/<time>/`` folder by default, so
+running one never changes a tracked file. This is the one command that does, on purpose: it
+runs each generator with the output folder it owns in the repository and says which files it
+rewrites.
+
+Usage::
+
+    python tools/regenerate_docs.py                  # list the steps and the files each rewrites
+    python tools/regenerate_docs.py --run            # run them all (about 30 minutes here)
+    python tools/regenerate_docs.py --run --only evaluation,sweeps
+
+The hand-written pages that interpret these numbers (``docs/results_notes.md``,
+``docs/performance_notes.md``, ``docs/paper/README.md``, ``docs/optimum.md``) are not generated:
+read them again after a regeneration.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+from dg_env.cli import parse_args
+
+ROOT = Path(__file__).resolve().parent.parent
+EVAL_SCENARIOS = (
+    "aircraft,gnss-faults,high-latitude,highway,mismatch,nominal,paper-drift-2dph,"
+    "paper-heading-179deg,paper-heading-1deg,paper,randomized,torquer-limited,urban"
+)
+
+
+class Step(NamedTuple):
+    """One generator: its name, its command (from the repository root), what it rewrites."""
+
+    name: str
+    command: tuple[str, ...]
+    rewrites: tuple[str, ...]
+    minutes: float
+    """about how long it takes on the 2-core development machine"""
+
+
+STEPS = (
+    Step(
+        "reference-costs",
+        (
+            "eval/reference_costs.py",
+            "--out-dir",
+            "docs",
+            "--table",
+            "dg_env/data/reference_costs.json",
+        ),
+        ("docs/reference_costs.md", "dg_env/data/reference_costs.json"),
+        1.5,
+    ),
+    Step(
+        "evaluation",
+        (
+            "eval/evaluate.py",
+            "--agents",
+            "fixed-gain,fixed-gain-zcomp,lqg,mpc,zero",
+            "--scenarios",
+            EVAL_SCENARIOS,
+            "--no-progress",
+            "--out-dir",
+            "docs/evaluation",
+        ),
+        tuple(f"docs/evaluation/evaluation.{ext}" for ext in ("md", "json", "png")),
+        5,
+    ),
+    Step(
+        "results",
+        ("eval/results.py", "--out-dir", "docs"),
+        ("docs/results.md", "docs/results.json", "docs/results_curves.png"),
+        25,
+    ),
+    Step(
+        "paper",
+        ("eval/reproduce_paper.py", "--runs", "1000", "--seed", "0", "--out-dir", "docs/paper"),
+        tuple(
+            f"docs/paper/{f}"
+            for f in ("reproduction.md", "reproduction.json", "fig4.png", "fig5.png")
+        ),
+        1,
+    ),
+    Step(
+        "sweeps",
+        ("eval/sweep.py", "--episodes", "64", "--seed", "0", "--out-dir", "docs/sweeps"),
+        tuple(f"docs/sweeps/{f}" for f in ("sweep.json", "sweep.png", "urban_sigma_gamma.png")),
+        1,
+    ),
+    Step(
+        "performance",
+        ("eval/bench_env.py", "--output", "docs/performance.md"),
+        ("docs/performance.md",),
+        3,
+    ),
+)
+"""In order: the reference costs first (the evaluation's scores read them)."""
+
+
+@dataclass
+class Args:
+    """Regenerate the generated files of docs/ (lists the steps unless --run)."""
+
+    run: bool = False
+    """run the steps (without it: only list them and the files they rewrite)"""
+    only: str = ""
+    """comma-separated step names (default: all)"""
+
+
+def selected(only: str) -> list[Step]:
+    """The steps named in ``only`` (all when empty), in their order; an unknown name exits."""
+    names = [n.strip() for n in only.split(",") if n.strip()]
+    unknown = sorted(set(names) - {s.name for s in STEPS})
+    if unknown:
+        raise SystemExit(
+            f"--only: unknown step {unknown[0]!r}; steps: {', '.join(s.name for s in STEPS)}"
+        )
+    return [s for s in STEPS if not names or s.name in names]
+
+
+def main(args: Args) -> None:
+    steps = selected(args.only)
+    for step in steps:
+        print(f"{step.name} (~{step.minutes:g} min): python {shlex.join(step.command)}")
+        print(f"    rewrites {', '.join(step.rewrites)}")
+    if not args.run:
+        print("(nothing run: add --run to regenerate these files)")
+        return
+    env = {
+        **os.environ,
+        "OPENBLAS_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+    }
+    env.setdefault("MPLBACKEND", "Agg")
+    t0 = time.perf_counter()
+    for i, step in enumerate(steps, 1):
+        print(
+            f"== [{i}/{len(steps)}] {step.name} ({(time.perf_counter() - t0) / 60:.1f} min so far)",
+            flush=True,
+        )
+        subprocess.run([sys.executable, *step.command], cwd=ROOT, env=env, check=True)
+    files = sum(len(s.rewrites) for s in steps)
+    print(f"regenerated {files} files in {(time.perf_counter() - t0) / 60:.1f} min")
+
+
+if __name__ == "__main__":
+    main(parse_args(Args))
