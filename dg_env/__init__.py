@@ -1,5 +1,5 @@
 """dg-env: a Gymnasium benchmark for learned correction control of a GNSS-corrected
-directional gyroscope (the paper in ``../shared/paper/``).
+directional gyroscope (the model: ``docs/model.md``).
 
 ``import dg_env`` registers ``DirectionalGyro-v0`` (scenario ``paper`` unless ``scenario=`` says
 otherwise) and one id per bundled scenario, ``dg_env/<Name>-v0`` (:data:`SCENARIO_IDS`), each

@@ -86,7 +86,9 @@ def build_parser(cls: type, description: str | None = None) -> argparse.Argument
             raise TypeError(f"{cls.__name__}.{fld.name}: every Args field needs a default")
         flag = "--" + fld.name.replace("_", "-")
         kind = hints[fld.name]
-        kwargs: dict[str, Any] = {"default": default, "help": helps.get(fld.name, " ")}
+        # argparse %-formats help strings: a literal "10 %" must reach it as "10 %%"
+        text = helps.get(fld.name, " ").replace("%", "%%")
+        kwargs: dict[str, Any] = {"default": default, "help": text}
         if kind is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         elif kind in (int, float, str, Path):

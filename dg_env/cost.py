@@ -1,16 +1,16 @@
-"""The quadratic cost: one definition for the reward, the divergence test and the LQG weights.
+r"""The quadratic cost: one definition for the reward, the divergence test and the LQG weights.
 
 The env's reward at step k is the negative cost of the true state after the step and of the
 (clipped) action held over it:
 
 .. math::
 
-    r_k = -\\left[(\\gamma_{k+1}/\\gamma_{ref})^2 + w_\beta (\beta_{k+1}/\beta_{ref})^2
-          + w_u \\lVert a_k \rVert^2\right] = -\\left[x_{k+1}^T Q x_{k+1} + a_k^T R a_k\right],
+    r_k = -\left[(\gamma_{k+1}/\gamma_{ref})^2 + w_\beta (\beta_{k+1}/\beta_{ref})^2
+          + w_u \lVert a_k \rVert^2\right] = -\left[x_{k+1}^T Q x_{k+1} + a_k^T R a_k\right],
 
-with :math:`Q = \\operatorname{diag}(w_\beta/\beta_{ref}^2,\\ 1/\\gamma_{ref}^2,\\ 0, \\dots, 0)`
+with :math:`Q = \operatorname{diag}(w_\beta/\beta_{ref}^2,\ 1/\gamma_{ref}^2,\ 0, \dots, 0)`
 (x in SI) and :math:`R = w_u I_3` (a in [−1, 1]). An episode ends (``terminated``) when
-:math:`|\beta|` or :math:`|\\gamma|` exceeds the scenario's divergence limit.
+:math:`|\beta|` or :math:`|\gamma|` exceeds the scenario's divergence limit.
 
 The functions that evaluate it take (N,) arrays or Python floats alike: the same IEEE
 arithmetic either way, so the single env (which passes Python numbers, sparing numpy's cost

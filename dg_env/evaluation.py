@@ -23,10 +23,10 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
-from tqdm import tqdm
 
 from dg_env.normalized_score import reference_costs
 from dg_env.params import Scenario
+from dg_env.progress import Progress
 from dg_env.references import ScenarioReferences, control_costs, scenario_references
 from dg_env.rollout import Predictor, Rollout, rollout
 from dg_env.statistics import (
@@ -152,8 +152,13 @@ def _pooled_rms(sq_sum: Array, n_run: Array) -> Array:
 
 
 def expected_cost(cost: Array, precision: Precision) -> ControlVariateEstimate:
-    """E[cost] of an agent: with the control variates where there are some, else the mean."""
-    if precision.controls is None or precision.control_means is None:
+    """E[cost] of an agent: with the control variates where there are some and enough episodes
+    to fit them (m + 2 for m controls), else the mean."""
+    if (
+        precision.controls is None
+        or precision.control_means is None
+        or len(cost) < precision.controls.shape[1] + 2
+    ):
         return control_variate_mean(cost, np.zeros((len(cost), 0)), np.zeros(0))
     return control_variate_mean(cost, precision.controls, precision.control_means)
 
@@ -376,7 +381,7 @@ def evaluate(
         for sc in scenarios
     }
     total_steps = sum(sc.n_steps for sc in scenarios) * (len(names) + len(reference_only))
-    bar = tqdm(total=total_steps, desc="evaluate", unit="step", disable=not progress)
+    bar = Progress(total_steps, "evaluate", "step", enabled=progress)
     results: dict[str, Any] = {}
     rng = np.random.default_rng(seed)
     for sc in scenarios:
@@ -386,7 +391,7 @@ def evaluate(
         rollouts: dict[str, Rollout] = {}
         counters: dict[str, dict[str, int]] = {}
         for name in names + reference_only:
-            bar.set_postfix_str(f"{sc.name}: {name}")
+            bar.set_extra(f"{sc.name}: {name}")
             agent = make_agent(name, sc)
             rollouts[name] = rollout(agent, sc, n, seed, bar.update)
             counters[name] = dict(getattr(agent, "counters", dict)())

@@ -30,7 +30,7 @@ second to import).
 
 References
 ----------
-``../shared/paper/MODEL.md``, "Measurements" (the paper estimates X with a discrete KF).
+``docs/model.md``, "Kalman filter" (the paper estimates X with a discrete KF).
 R. E. Kalman, 1960; Bucy & Joseph, 1968 (the Joseph form).
 """
 

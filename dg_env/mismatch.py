@@ -30,8 +30,8 @@ with Φ_t, Γ_t, L_t of the truth's drifts. The fused step
 
 References
 ----------
-``../shared/paper/MODEL.md``, "Equations of motion" (the compensation of ω_ξ and ω_ζ) and the
-accelerometer model "without acceleration".
+``docs/model.md``, "Tilt and heading error" (the compensation of ω_ξ and ω_ζ) and "Velocity
+error and the levelling loop" (the accelerometer model without vehicle acceleration).
 """
 
 from __future__ import annotations

@@ -43,8 +43,8 @@ with :math:`\\omega_\\eta = U\\cos\\varphi + V_E/R` and, nonzero entries only,
 
 References
 ----------
-``../shared/paper/MODEL.md``, "Full system (paper's eq. 2)", "Vector-matrix form",
-"Measurements", and "Frames and kinematics" (trihedron rates).
+``docs/model.md``, "Continuous-time equations", "Vector-matrix form", "Measurements", and
+"Frames and trihedron rates".
 """
 
 from __future__ import annotations

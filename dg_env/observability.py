@@ -6,7 +6,7 @@ Three views of the same question, from the paper's to the one that matters for a
    (``numpy.linalg.matrix_rank``). It reports 6 of 9 for the paper's scenario.
 2. The exact rank of the same M, by Gaussian elimination in rational arithmetic
    (:class:`fractions.Fraction`) on the exact values of the float entries. It is 7 when the
-   three Gauss-Markov dampings differ (MODEL.md's symbolic value) but 6 when they are equal,
+   three Gauss-Markov dampings differ (the symbolic value) but 6 when they are equal,
    as in the bundled scenarios (μ1 = μ2 = μ3 = 0.01 1/s): equal dampings add a third
    unobservable direction v3 (below). The null space of M is the unobservable subspace; the
    analytic directions span it.
@@ -25,7 +25,7 @@ Continuous rank test (time-invariant A, H; n = 9):
     M = \\begin{bmatrix} H \\\\ H A \\\\ \\vdots \\\\ H A^{n-1} \\end{bmatrix}, \\qquad
     \\ker M = \\text{unobservable subspace}.
 
-Analytic unobservable directions (MODEL.md, notes), with
+Analytic unobservable directions (``docs/model.md``, "Observability"), with
 :math:`\\omega' = \\omega_\\eta + V_E / R`, and a third one when the Gauss-Markov dampings
 are equal (:math:`\\mu_1 = \\mu_2 = \\mu_3 = \\mu`, the bundled scenarios' choice):
 
@@ -38,7 +38,7 @@ are equal (:math:`\\mu_1 = \\mu_2 = \\mu_3 = \\mu`, the bundled scenarios' choic
         = (-1/g,\\ \\mu/g,\\ \\omega_\\eta/g,\\ 1),
 
 zero elsewhere; :math:`A v_{1,2} = 0`, :math:`A v_3 = -\\mu v_3`, and :math:`H v_i = 0`.
-So the exact rank is 7 for distinct dampings (MODEL.md's symbolic value) and 6 for equal ones.
+So the exact rank is 7 for distinct dampings (the symbolic value) and 6 for equal ones.
 
 Discrete observability Gramian over K steps, measurement :math:`y_k = H_k x_k + v_k` at
 :math:`t_k = k h`, :math:`\\Phi(k, 0) = \\Phi_{k-1} \\cdots \\Phi_0`:
@@ -56,8 +56,8 @@ singular values are taken from :math:`O_s` (more accurate than an eigen-solve of
 
 References
 ----------
-``../shared/paper/MODEL.md``, "Results the paper reports" (2) and "Notes from checking the
-model". R. E. Kalman, "Mathematical description of linear dynamical systems", 1963.
+``docs/model.md``, "Results the paper reports" (2) and "Observability". R. E. Kalman,
+"Mathematical description of linear dynamical systems", 1963.
 """
 
 from __future__ import annotations
@@ -122,9 +122,9 @@ def exact_observability_matrix(A: Array, H: Array) -> ExactMatrix:
 def analytic_directions(A: Array, H: Array) -> ExactMatrix:
     """The analytic unobservable directions, exactly, from the entries of A and H.
 
-    v1 and v2 are MODEL.md's (they exist for any parameters). When the three Gauss-Markov
-    dampings are equal (μ1 = μ2 = μ3 = μ, as in the bundled scenarios) a third direction
-    exists, an eigenvector of A for −μ inside ker H: the random parts balanced like v2,
+    v1 and v2 exist for any parameters (``docs/model.md``, "Observability"). When the three
+    Gauss-Markov dampings are equal (μ1 = μ2 = μ3 = μ, as in the bundled scenarios) a third
+    direction exists, an eigenvector of A for −μ inside ker H: the random parts balanced like v2,
 
     v3 = (β, ω_x^r, ω_z^r, δa^r) = (−1/g, μ/g, ω_η/g, 1).
 
@@ -180,7 +180,7 @@ class RankReport(NamedTuple):
 
 
 def rank_report(A: Array, H: Array) -> RankReport:
-    """Float and exact rank of M = [H; …; HA⁸], the exact null space and MODEL.md's directions."""
+    """Float and exact rank of M = [H; …; HA⁸], the exact null space, the analytic directions."""
     M_q = exact_observability_matrix(A, H)
     ex = exact_rank(M_q)
     directions = analytic_directions(A, H)
@@ -328,7 +328,8 @@ def format_report(scenario: Scenario, window_s: float | None = None) -> str:
         f"    n{j + 1}: {describe_direction(b, tol=1e-12)}" for j, b in enumerate(rr.null_basis)
     ]
     lines.append(
-        "  analytic directions: MODEL.md's v1, v2 (omega' = omega_eta + V_E/R), and v3 when "
+        "  analytic directions (docs/model.md, Observability): v1, v2 "
+        "(omega' = omega_eta + V_E/R), and v3 when "
         "mu1 = mu2 = mu3:"
     )
     lines += [

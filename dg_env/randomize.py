@@ -23,7 +23,7 @@ gyro and accelerometer noise columns of G. The truth's systematic gyro values an
 
 References
 ----------
-``../shared/paper/MODEL.md``, "Vector-matrix form"; :mod:`dg_env.discretize` (Van Loan).
+``docs/model.md``, "Vector-matrix form"; :mod:`dg_env.discretize` (Van Loan).
 """
 
 from __future__ import annotations

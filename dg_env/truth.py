@@ -19,7 +19,8 @@ scenario draws it from the prior; a Gauss-Markov state ~ N(0, σ_i²), its stati
 
 References
 ----------
-``../shared/paper/MODEL.md``; issue #2, deliverable 4 (values the paper leaves out).
+``docs/model.md``, "Initial state and prior", "Truth simulation" and "Parameters of the paper
+scenario" (the values the paper leaves out).
 """
 
 from __future__ import annotations

@@ -61,7 +61,7 @@ class Args:
     out_dir: Path = Path("runs/evaluate/{time}")
     """folder for evaluation.md, evaluation.json and evaluation.png"""
     progress: bool = True
-    """show a progress bar"""
+    """show progress (a bar on a terminal, else a status line every few seconds)"""
 
 
 def parse_list(text: str, what: str) -> list[str]:
@@ -97,7 +97,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     names = parse_list(args.agents, "agents")
     check_agents(names)
     scenarios = load_scenarios(parse_list(args.scenarios, "scenarios"))
-    out_dir = output_folder(args.out_dir)
     if args.episodes != 0 and args.episodes < 5:
         raise SystemExit(
             "--episodes: need at least 5 episodes for confidence intervals (0: sized per "
@@ -109,6 +108,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 make_agent(n, scenarios[0])
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"--agents: {exc}") from exc
+    out_dir = output_folder(args.out_dir)  # before the evaluation: an unwritable folder fails now
     t0 = time.perf_counter()
     try:
         episodes = args.episodes if args.episodes > 0 else None

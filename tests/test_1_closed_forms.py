@@ -2,7 +2,7 @@
 
 Riccati fixed point of a scalar random walk; zero-noise discretization = expm and ∫ expm;
 Van Loan's identities (semigroup, Lyapunov ODE, the defining integral); Gauss-Markov states;
-the model matrices entry by entry against MODEL.md; the trihedron-rate formulas; the step's
+the model matrices entry by entry against docs/model.md; the trihedron-rate formulas; the step's
 linear algebra (the closed-loop matrix, the blocked product's rows independent of the batch,
 the written-out NIS and gain correction).
 """
@@ -156,7 +156,7 @@ def test_gauss_markov_states_discretize_to_their_closed_form(paper: Scenario, h:
         np.testing.assert_allclose(Qd[i, i], sigma**2 * -math.expm1(-2 * mu * h), rtol=1e-11)
 
 
-# ------------------------------------------------------------ model matrices vs MODEL.md
+# ------------------------------------------------------- model matrices vs docs/model.md
 
 
 def test_model_matrices_match_model_md(paper: Scenario) -> None:

@@ -1,4 +1,4 @@
-"""The scenario suite (issue #6): trajectories, GNSS outages, model mismatch, and their loader.
+"""The scenario suite: trajectories, GNSS outages, model mismatch, and their loader.
 
 Ordered as the rest of the suite: closed forms (leg kinematics against quadrature and finite
 differences, a CSV table against the legs it samples), then seeded statistics (NEES/NIS in
@@ -79,7 +79,7 @@ def test_existing_scenarios_keep_their_kinematics(turn_scenario: Scenario) -> No
     assert paper.time_invariant and not paper.trajectory.is_set
     t = np.arange(301.0)
     kin = kinematics(turn_scenario, t)
-    # ψ(t) = ψ0 + ψ̇ t, V_N = V cos ψ, latitude held (the core issue's model, unchanged)
+    # ψ(t) = ψ0 + ψ̇ t, V_N = V cos ψ, latitude held (the original model, unchanged)
     heading = turn_scenario.vehicle.heading_rad + turn_scenario.vehicle.turn_rate_radps * t
     assert np.array_equal(kin.heading_rad, heading)
     assert np.array_equal(kin.v_north_mps, 20.0 * np.cos(heading))
@@ -353,7 +353,8 @@ def test_each_mismatch_shows_in_nees_or_nis_except_the_absorbed_scale_factor(
 
 def test_urban_turns_bring_sigma_gamma_below_the_straight_paper_run() -> None:
     # On a straight run γ is set by the prior along (γ, δV_N, ω_x^s) ∝ (1/ω', V_E/ω', 1)
-    # (MODEL.md, notes); the turns change V_E and so that direction: σ_γ falls below it.
+    # (docs/model.md, Observability); the turns change V_E and so that direction: σ_γ falls
+    # below it.
     urban = compile_scenario(load_scenario("urban"))
     paper = compile_scenario(load_scenario("paper"))
     last_turn_end = int(sum(leg.duration_s for leg in urban.scenario.trajectory.legs))

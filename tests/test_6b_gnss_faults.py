@@ -1,4 +1,4 @@
-"""GNSS faults and the innovation gate (issue #6, deliverable 2): exact, statistical, API.
+"""GNSS faults and the innovation gate: exact, statistical, API.
 
 - A gate that never rejects (probability 1, threshold inf) runs the per-env covariance path;
   it equals the shared fast path (``compile_scenario``'s recursion) to 1e-10, outage included.

@@ -1,4 +1,4 @@
-"""Domain randomization (issue #6, deliverable 5): per-episode values, per-env matrices.
+"""Domain randomization: per-episode values, per-env matrices.
 
 - Each env's matrices equal :func:`dg_env.discretize.model_sequence` of the scenario with its
   drawn values written in (exact discretization, to rounding).

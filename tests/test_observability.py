@@ -114,13 +114,14 @@ def test_paper_scenario_has_float_and_exact_rank_six(paper: Scenario) -> None:
 
 
 def test_distinct_dampings_give_exact_rank_seven(write_yaml: WriteYaml) -> None:
-    # MODEL.md's symbolic rank 7: two unobservable directions, v1 and v2, which span ker M
+    # the symbolic rank 7 (docs/model.md, Observability): two unobservable directions, v1 and
+    # v2, which span ker M
     sc = load_scenario(write_yaml(DISTINCT_MU, "mu.yaml"))
     cm = continuous_model(sc)
     rr = rank_report(cm.A, cm.H)
     assert rr.exact_rank == 7 and rr.analytic.shape == (2, 9)
     assert rr.analytic_in_null_space and rr.analytic_span_null_space
-    # the analytic directions have MODEL.md's entries: (γ, δV_N, ω_x^s) = (1/ω', V_E/ω', 1)
+    # the analytic directions have docs/model.md's entries: (γ, δV_N, ω_x^s) = (1/ω', V_E/ω', 1)
     v_east = -cm.H[1, StateIndex.GAMMA]
     omega_p = cm.A[StateIndex.GAMMA, StateIndex.BETA] + v_east / EARTH_RADIUS_M
     np.testing.assert_allclose(

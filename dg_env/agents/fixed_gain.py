@@ -16,8 +16,8 @@ paper's :math:`B_{\\gamma,3} = -1`). :math:`u_{\\max}` are the scenario's contro
 
 References
 ----------
-``../shared/paper/MODEL.md``, "Full system (paper's eq. 2)", "Vector-matrix form" and
-"Simulation parameters".
+``docs/model.md``, "Correction inputs", "Vector-matrix form" and "Parameters of the paper
+scenario".
 """
 
 from __future__ import annotations

@@ -58,7 +58,7 @@ longer exactly optimal. It reads k from the observation's elapsed fraction k/T.
 References
 ----------
 D. P. Bertsekas, *Dynamic Programming and Optimal Control*, vol. 1, ch. 4 (finite-horizon
-LQ, certainty equivalence). ``../shared/paper/MODEL.md``, "Results" 6: the paper expects
+LQ, certainty equivalence). ``docs/model.md``, "Results the paper reports" (6): the paper expects
 optimal control to improve on its gains.
 """
 

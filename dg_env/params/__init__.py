@@ -8,7 +8,8 @@ the documentation share one source.
 
 References
 ----------
-``../shared/paper/MODEL.md``: legend of the paper's Fig. 4 and the values the paper leaves out.
+``docs/model.md``, "Parameters of the paper scenario": the legend of the paper's Fig. 4 and the
+values the paper leaves out.
 """
 
 from dg_env.params.episode import ControlLimits, Episode, Reward

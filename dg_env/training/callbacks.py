@@ -1,20 +1,28 @@
 """The evaluation during training: every so many env steps, the policy on held-out seeds,
-paired with the fixed gains and the LQG optimum on the same seeds (the learning curve).
+paired with the fixed gains and the LQG optimum on the same seeds (the learning curve); and
+the training's progress display (:mod:`dg_env.progress`), showing the latest evaluation.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.vec_env import unwrap_vec_normalize
 
 from dg_env.agents import make_agent
 from dg_env.agents.sb3_agent import SB3Agent
 from dg_env.evaluation import OPTIMUM, REFERENCE
 from dg_env.params import Scenario
+from dg_env.progress import Progress
 from dg_env.rollout import rollout
 from dg_env.statistics import optimality_gap, paired_difference
 from dg_env.training.envs import EVAL_SEED
@@ -62,6 +70,17 @@ class PairedEvalCallback(BaseCallback):
             self.evaluate_now()
         return True
 
+    def summary(self) -> str | None:
+        """The latest evaluation in a few words (for the progress display); None before
+        the first."""
+        if not self.curve:
+            return None
+        p = self.curve[-1]
+        return (
+            f"eval@{p['timesteps']}: vs fixed-gain {p['minus_fixed_gain']:+.1f} "
+            f"(se {p['minus_fixed_gain_se']:.1f}), gap to lqg {100 * p['gap_to_lqg']:.1f}%"
+        )
+
     def evaluate_now(self) -> dict[str, float]:
         """Evaluate the policy now (deterministic, the VecNormalize statistics of this step);
         log the point and rewrite ``learning_curve.json``."""
@@ -91,3 +110,92 @@ class PairedEvalCallback(BaseCallback):
         }
         self.out.write_text(json.dumps(curve, indent=1) + "\n")
         return point
+
+
+def final_timesteps(model: BaseAlgorithm, target: int) -> int:
+    """The model's step count when ``learn`` stops at ``target`` (absolute) steps: SB3 runs
+    whole rollouts, so it rounds ``target − num_timesteps`` up to them — ``n_steps × n_envs``
+    for PPO (on-policy), ``train_freq × n_envs`` for SAC (off-policy, steps), else
+    ``n_envs``."""
+    start = model.num_timesteps
+    if target <= start:
+        return start
+    chunk = model.n_envs
+    if isinstance(model, OnPolicyAlgorithm):
+        chunk = model.n_steps * model.n_envs
+    elif isinstance(model, OffPolicyAlgorithm):
+        freq = model.train_freq
+        if isinstance(freq, TrainFreq) and freq.unit == TrainFrequencyUnit.STEP:
+            chunk = freq.frequency * model.n_envs
+    return start + -(-(target - start) // chunk) * chunk
+
+
+class ProgressCallback(BaseCallback):
+    """The training's progress (:class:`dg_env.progress.Progress`, on stderr): a bar on a
+    terminal, else a status line every few seconds and a final one.
+
+    Its total is the step count SB3 will reach (:func:`final_timesteps`), its count starts at
+    the model's (a resumed run starts where it stopped), and ``extra`` (e.g.
+    :meth:`PairedEvalCallback.summary`) is shown after the counts. Put it after the
+    evaluation callback so that it shows an evaluation of the same step; :meth:`close` ends
+    the display where training ends without ``on_training_end`` (Ctrl-C).
+
+    Parameters
+    ----------
+    extra : callable or None
+        Returns the text shown after the counts (or None); called at every step.
+    desc : str
+        The display's label.
+    enabled : bool
+        False: no display.
+    stream : TextIO or None
+        Where to write; None: ``sys.stderr``.
+    """
+
+    def __init__(
+        self,
+        extra: Callable[[], str | None] | None = None,
+        desc: str = "train",
+        enabled: bool = True,
+        stream: TextIO | None = None,
+    ) -> None:
+        super().__init__()
+        self.extra = extra
+        self.desc = desc
+        self.enabled = enabled
+        self.stream = stream
+        self.progress: Progress | None = None
+
+    def _on_training_start(self) -> None:
+        self.close()  # a display left open by an earlier learn
+        total = final_timesteps(self.model, int(self.locals["total_timesteps"]))
+        self.progress = Progress(
+            total,
+            self.desc,
+            "step",
+            initial=self.num_timesteps,
+            enabled=self.enabled,
+            stream=self.stream,
+        )
+        self._show()
+
+    def _on_step(self) -> bool:
+        self._show()
+        return True
+
+    def _on_training_end(self) -> None:
+        self._show()
+        self.close()
+
+    def _show(self) -> None:
+        if self.progress is None:
+            return
+        if self.extra is not None:
+            self.progress.set_extra(self.extra())
+        self.progress.update_to(self.model.num_timesteps)
+
+    def close(self) -> None:
+        """End the display (its final line); nothing if none is open."""
+        if self.progress is not None:
+            self.progress.close()
+            self.progress = None

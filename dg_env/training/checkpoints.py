@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import re
 import signal
-import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_normalize
 
 from dg_env.training.args import TrainArgs
+from dg_env.training.callbacks import ProgressCallback
 from dg_env.training.errors import TrainingError
 from dg_env.training.run_folder import read_run_json
 
@@ -125,27 +125,39 @@ def save_interrupted(model: BaseAlgorithm, venv: VecEnv, run: Path) -> Path:
 
 
 def learn_with_interrupt(
-    model: BaseAlgorithm, steps: int, callback: BaseCallback, run: Path, resume_cmd: str
+    model: BaseAlgorithm,
+    steps: int,
+    callback: BaseCallback,
+    run: Path,
+    resume_cmd: str,
+    progress: ProgressCallback | None = None,
 ) -> bool:
-    """``model.learn``; on Ctrl-C (or SIGTERM) save a checkpoint and return False."""
+    """``model.learn``; on Ctrl-C (or SIGTERM) save a checkpoint and return False.
+
+    ``progress``, if given, runs after ``callback`` and is closed however training ends."""
 
     def _term(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 
+    if progress is not None:
+        callback = CallbackList([callback, progress])
     previous = signal.signal(signal.SIGTERM, _term)
     try:
         model.learn(
             total_timesteps=steps,
             callback=callback,
             reset_num_timesteps=False,
-            progress_bar=sys.stderr.isatty(),
             tb_log_name="tb",
         )
     except KeyboardInterrupt:
+        if progress is not None:
+            progress.close()
         path = save_interrupted(model, model.get_env(), run)  # type: ignore[arg-type]
         print(f"\ninterrupted at {model.num_timesteps} steps; checkpoint {path}")
         print(f"resume with: {resume_cmd}")
         return False
     finally:
+        if progress is not None:
+            progress.close()
         signal.signal(signal.SIGTERM, previous)
     return True

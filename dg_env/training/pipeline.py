@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -24,7 +23,7 @@ from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
 from dg_env.report import markdown_table
 from dg_env.training.args import TrainArgs
-from dg_env.training.callbacks import PairedEvalCallback
+from dg_env.training.callbacks import PairedEvalCallback, ProgressCallback
 from dg_env.training.checkpoints import (
     checkpoint_callback,
     latest_checkpoint,
@@ -58,7 +57,7 @@ def final_evaluation(run: Path, algo: str, scenarios: list[str], episodes: int) 
         [load_scenario(s) for s in scenarios],
         episodes,
         FINAL_EVAL_SEED,
-        progress=sys.stderr.isatty(),
+        progress=True,
     )
     results["model"] = str(run / MODEL_FILE)
     (run / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
@@ -195,7 +194,12 @@ def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str)
     remaining = hyper.n_timesteps - model.num_timesteps
     t0 = time.perf_counter()
     done = remaining <= 0 or learn_with_interrupt(
-        model, remaining, callback, run_dir, f"python {script} --resume {run_dir}"
+        model,
+        remaining,
+        callback,
+        run_dir,
+        f"python {script} --resume {run_dir}",
+        ProgressCallback(evaluation.summary),
     )
     if not done:
         raise SystemExit(130)

@@ -1,7 +1,7 @@
 # The results the paper reports, each number once: what eval/reproduce_paper.py compares its
 # Monte Carlo against (it reads this file) and what docs/paper/README.md cites.
-# Source: ../shared/paper/MODEL.md, "Results the paper reports" (result 1-5) and the legend of
-# the paper's Fig. 4 ("Simulation parameters"). Units are in the key names.
+# Source: docs/model.md, "Results the paper reports" (result 1-5) and the legend of the
+# paper's Fig. 4 ("Parameters of the paper scenario"). Units are in the key names.
 # Per result: `claim` (the quantity, as the table names it), `paper` (the reported value as the
 # table shows it), the number(s) compared, and `source`.
 

@@ -1,6 +1,6 @@
 # The paper's simulation (legend of Fig. 4): one realization of the systematic errors, fixed at
 # the stated values in every episode. Values the paper does not give are marked "not in paper"
-# and were fixed by the core issue (#2); see ../shared/paper/MODEL.md.
+# and were chosen for this project; see docs/model.md, "Parameters of the paper scenario".
 description: >-
   Paper, Fig. 4: latitude 60 deg, heading 45 deg, 20 m/s, systematic drifts 0.2 deg/h and
   accelerometer bias 0.001 m/s² fixed at their values in every episode.

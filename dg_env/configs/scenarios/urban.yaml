@@ -1,6 +1,6 @@
 # City driving: four 90 deg turns at intersections, a red light (brake, stand, pull away) and
-# speed changes. Heading changes make V_E vary, which makes γ observable (MODEL.md, notes):
-# σ_γ after the turns falls below the straight `paper` run's floor.
+# speed changes. Heading changes make V_E vary, which makes γ observable (docs/model.md,
+# Observability): σ_γ after the turns falls below the straight `paper` run's floor.
 extends: paper
 description: >-
   Urban drive, 300 s: 10-14 m/s, four 90 deg turns at 9 deg/s, a 20 s stop at a red light,
