@@ -22,6 +22,8 @@ import dataclasses
 import datetime
 import inspect
 import os
+import shlex
+import sys
 import textwrap
 import typing
 from collections.abc import Sequence
@@ -142,6 +144,23 @@ def output_folder(path: Path, argument: str = "--out-dir") -> Path:
     except OSError as exc:
         raise SystemExit(f"{argument}: cannot write to {folder}: {exc.strerror or exc}") from exc
     return folder
+
+
+def python_command(script: str | Path, *args: str) -> str:
+    """The shell command that runs ``script`` with this interpreter (the ``.venv``'s, not a bare
+    ``python``), paths relative to the current directory where they are inside it.
+
+    >>> python_command("eval/evaluate.py", "--agents", "lqg").split()[1:]
+    ['eval/evaluate.py', '--agents', 'lqg']
+    """
+    return shlex.join([_relative(Path(sys.executable)), _relative(Path(script)), *args])
+
+
+def _relative(path: Path) -> str:
+    try:
+        return str(path.absolute().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
 
 
 def parse_args(cls: type[T], argv: Sequence[str] | None = None) -> T:

@@ -515,7 +515,9 @@ def test_sigint_saves_a_checkpoint_and_exits_130(interrupted: dict[str, Any]) ->
     assert periodic and steps >= max(periodic)
     assert PPO.load(ckpt).num_timesteps == steps
     assert f"interrupted at {steps} steps; checkpoint {ckpt}" in output
-    assert f"resume with: python train/ppo.py --resume {run}" in output
+    # the interpreter that ran it (the .venv's), relative to the directory it ran from
+    python = os.path.relpath(sys.executable, ROOT)
+    assert f"resume with: {python} train/ppo.py --resume {run}" in output
     assert not (run / "model.zip").exists()  # no final model for an interrupted run
 
 

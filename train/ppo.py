@@ -32,6 +32,6 @@ class Args(TrainArgs):
 
 if __name__ == "__main__":
     try:
-        run("ppo", PPO, parse_args(Args), "train/ppo.py")
+        run("ppo", PPO, parse_args(Args), __file__)
     except TrainingError as exc:
         raise SystemExit(f"error: {exc}") from exc

@@ -29,6 +29,6 @@ class Args(TrainArgs):
 
 if __name__ == "__main__":
     try:
-        run("sac", SAC, parse_args(Args), "train/sac.py")
+        run("sac", SAC, parse_args(Args), __file__)
     except TrainingError as exc:
         raise SystemExit(f"error: {exc}") from exc

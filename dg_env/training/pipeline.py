@@ -18,6 +18,7 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
 from dg_env.agents.sb3_agent import VECNORMALIZE_FILE
+from dg_env.cli import python_command
 from dg_env.config import load_scenario
 from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
@@ -198,7 +199,7 @@ def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str)
         remaining,
         callback,
         run_dir,
-        f"python {script} --resume {run_dir}",
+        python_command(script, "--resume", str(run_dir)),
         ProgressCallback(evaluation.summary),
     )
     if not done:
@@ -213,8 +214,10 @@ def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str)
     results = final_evaluation(run_dir, algo_name, scenarios, args.final_episodes)
     print(markdown_table(results))
     print("\n".join(summary_lines(results, algo_name)))
+    evaluate_script = Path(script).parent.parent / "eval" / "evaluate.py"
+    agents = f"sb3:{run_dir / MODEL_FILE},fixed-gain,lqg"
     print(
-        f"saved {run_dir / MODEL_FILE} (evaluate with: python eval/evaluate.py "
-        f"--agents sb3:{run_dir / MODEL_FILE},fixed-gain,lqg)"
+        f"saved {run_dir / MODEL_FILE} (evaluate with: "
+        f"{python_command(evaluate_script, '--agents', agents)})"
     )
     return run_dir
