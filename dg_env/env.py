@@ -41,8 +41,8 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     A directional gyro's spin axis is kept level by an accelerometer and an integrator;
     comparing the integrated velocity with a GNSS receiver's north velocity makes the heading
     error γ observable through the east velocity. A 9-state Kalman filter estimates the tilt β,
-    γ, the velocity error δV_N and the gyro and accelerometer errors (the paper in
-    ``../shared/paper/``, eq. 2). Each step the agent sets the correction rates of the torquers
+    γ, the velocity error δV_N and the gyro and accelerometer errors (the paper's
+    model, ``docs/model.md``). Each step the agent sets the correction rates of the torquers
     and the integrator correction; the truth then propagates one step h (exact
     discretization), the accelerometer and the GNSS give measurements, and the filter predicts
     with the applied correction and updates. The agent sees the filter, never the truth.
@@ -95,8 +95,8 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     Truncated after the scenario's ``duration_s / dt_s`` steps (300 by default): the env
     truncates itself (the registrations add no ``TimeLimit``, so ``gym.make`` and
     ``gym.make_vec`` keep each scenario's length; a ``max_episode_steps=`` given to them ends
-    episodes earlier). Terminated when the true |γ| or |β|
-    exceeds ``episode.divergence_limit_deg`` (10 deg).
+    episodes earlier). Terminated when the true |γ| or |β| exceeds
+    ``episode.divergence_limit_deg`` (10 deg). A step after either end raises: call ``reset``.
 
     ## Arguments
 
@@ -168,6 +168,8 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
         self._state: BatchState | None = None
         self._clipped_total = 0
         self._history: list[dict[str, Any]] = []
+        self._terminated = False
+        self._renderer: Any = None  # dg_env.render.EpisodeRenderer, made at the first frame
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -176,6 +178,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
         # the single env is the batch of one; its buffers are reused across episodes
         self._state = reset_batch(self._compiled, [self.np_random], self._state)
         self._clipped_total = 0
+        self._terminated = False
         info = env_info(self._compiled, self._state)
         self._history = [info] if self.render_mode is not None else []
         return observe(self._compiled, self._state)[0], info
@@ -188,6 +191,11 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError(
                 f"episode is over (its {compiled.n_steps} steps are done): call reset()"
             )
+        if self._terminated:
+            raise RuntimeError(
+                f"episode is over (terminated at step {int(self._state.k[0])}: the true error "
+                "passed the divergence limit): call reset()"
+            )
         tr = transition(compiled, self._state, check_action(action, (ACTION_DIM,)))
         # the cost and the episode's end on Python numbers: the bits of a batch of one
         # (dg_env.cost), without numpy's cost per operation on one-element arrays
@@ -196,6 +204,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
         terms = cost_terms(compiled.cost, beta, gamma, *tr.action[0].tolist())
         terminated = beyond_limit(compiled.divergence_limit, beta, gamma)
         truncated = int(self._state.k[0]) >= compiled.n_steps and not terminated
+        self._terminated = terminated
         self._clipped_total += tr.n_clipped.item()
         info = env_info(compiled, self._state, tr, terms)
         info["n_clipped_total"] = self._clipped_total
@@ -213,4 +222,13 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
 
         if self.render_mode == "ansi":
             return render.status_line(self._history[-1], self._compiled.n_steps)
-        return render.episode_figure(self._history, self.scenario)
+        if self._renderer is None:
+            self._renderer = render.renderer_for(self.scenario)
+        return self._renderer.history_frame(self._history, self.scenario.episode.dt_s)
+
+    def close(self) -> None:
+        """Releases the rendering figure (a later ``render`` makes a new one)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()

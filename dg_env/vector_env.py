@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import logger
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -16,7 +17,7 @@ from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
 from dg_env.cost import diverged, reward_terms
 from dg_env.env import action_space, observation_space
-from dg_env.params import Scenario
+from dg_env.params import DEG_PER_H, Scenario
 from dg_env.simulator import observe, reset_batch
 from dg_env.spaces import ACTION_DIM
 from dg_env.transition import batch_info, check_action, transition
@@ -43,6 +44,9 @@ class DirectionalGyroVectorEnv(VectorEnv):
     max_episode_steps : int, optional
         Passed by ``gym.make_vec``; must not exceed the scenario's episode length, which
         truncates episodes.
+    render_mode : {None, "rgb_array"}
+        ``"rgb_array"``: :meth:`render` returns a tuple of N frames, sub-env i's episode so far
+        as the single env draws it (``gym.make_vec(..., render_mode="rgb_array")`` passes it).
 
     Examples
     --------
@@ -54,16 +58,26 @@ class DirectionalGyroVectorEnv(VectorEnv):
     (4, 25)
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata = {
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+        "render_modes": ["rgb_array"],
+        "render_fps": 30,
+    }
 
     def __init__(
         self,
         num_envs: int = 1,
         scenario: str | Path | Scenario = "paper",
         max_episode_steps: int | None = None,
+        render_mode: str | None = None,
     ) -> None:
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
         self.scenario = load_scenario(scenario)
         self._compiled = compile_scenario(self.scenario)
         self.horizon = self._compiled.n_steps
@@ -79,7 +93,10 @@ class DirectionalGyroVectorEnv(VectorEnv):
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.render_mode = None
+        self.render_mode = render_mode
+        # with a render_mode: each env's episode so far, row k its step k, columns _TRACED
+        self._trace: NDArray[np.float64] | None = None
+        self._renderer: Any = None  # dg_env.render.EpisodeRenderer, shared, at the first frame
         self._rngs: list[np.random.Generator] = []
         self._state: BatchState | None = None
         self._clipped_total = np.zeros(self.num_envs, dtype=np.int64)
@@ -87,6 +104,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        # the single env's rules (gymnasium.utils.seeding): None or a Python int >= 0, per env
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:
                 raise ValueError(f"seed list must have {self.num_envs} entries, got {len(seed)}")
@@ -94,12 +112,18 @@ class DirectionalGyroVectorEnv(VectorEnv):
         elif seed is None:
             seeds = [None] * self.num_envs
         else:
-            seeds = [int(seed) + i for i in range(self.num_envs)]
+            seeding.np_random(seed)  # raises gymnasium.error.Error for a float, a bool, < 0
+            seeds = [seed + i for i in range(self.num_envs)]
         if seed is not None or not self._rngs:
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._state = reset_batch(self._compiled, self._rngs, self._state)
         self._clipped_total[:] = 0
-        return observe(self._compiled, self._state), batch_info(self._compiled, self._state)
+        info = batch_info(self._compiled, self._state)
+        if self.render_mode is not None:
+            if self._trace is None:
+                self._trace = np.zeros((self.horizon + 1, self.num_envs, len(_TRACED) + 2))
+            self._record(info)
+        return observe(self._compiled, self._state), info
 
     def step(
         self, actions: Any
@@ -133,10 +157,52 @@ class DirectionalGyroVectorEnv(VectorEnv):
             fresh = batch_info(self._compiled, self._state)
             for key, value in fresh.items():
                 info[key] = np.where(_column(done, value), value, info[key])
+        if self.render_mode is not None:
+            self._record(info)
         return obs, terms.reward, terminated, truncated, info
+
+    def _record(self, info: dict[str, Any]) -> None:
+        # row info["step"] of each env's trace: its γ, β, σ and (after a step) corrections
+        assert self._trace is not None
+        at = (info["step"], np.arange(self.num_envs))
+        self._trace[(*at, slice(None, len(_TRACED)))] = np.stack([info[k] for k in _TRACED], 1)
+        if "control" in info:
+            self._trace[(*at, slice(len(_TRACED), None))] = info["control"][:, :2] / DEG_PER_H
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        """One (H, W, 3) uint8 frame per sub-env of its episode so far (as the single env's
+        ``render``), drawn on one figure that all sub-envs share; ``None`` (with a warning)
+        without a render_mode."""
+        if self.render_mode is None:
+            logger.warn("render() called with render_mode=None; pass render_mode to make_vec")
+            return None
+        if self._state is None or self._trace is None:
+            raise RuntimeError("call reset() before render()")
+        from dg_env import render
+
+        if self._renderer is None:
+            self._renderer = render.renderer_for(self.scenario)
+        dt_s = self.scenario.episode.dt_s
+        frames = []
+        for i, k in enumerate(self._state.k.tolist()):
+            trace = self._trace[: k + 1, i]
+            frames.append(
+                self._renderer.frame(
+                    np.arange(k + 1) * dt_s, *trace[:, : len(_TRACED)].T, trace[1:, len(_TRACED) :]
+                )
+            )
+        return tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:
         self._state = None
+        self._trace = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+_TRACED = ("gamma_arcmin", "sigma_gamma_arcmin", "beta_arcmin", "sigma_beta_arcmin")
+# the info entries a render_mode keeps per step (then the corrections ω_x^k, ω_z^k [deg/h])
 
 
 def _column(mask: NDArray[np.bool_], like: NDArray[Any]) -> NDArray[np.bool_]:

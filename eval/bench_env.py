@@ -24,6 +24,11 @@ The ``randomized`` scenario (``--randomized-envs`` envs, each with its own matri
 discretized at its reset, actions ±0.05, two episode lengths a run, resets included) is timed
 as one more native configuration; ``eval/bench_randomized.py`` measures it alone.
 
+Rendering: frames/s of ``render_mode="rgb_array"`` (``--render-frames`` frames a run, each
+after a step; 0 skips it), for the single env through ``gym.make`` and for the native vector
+env of ``--render-envs`` envs through ``gym.make_vec`` (its ``render()`` draws one frame per
+env, each counted), every run on a freshly made env (its figure made within the run).
+
 Prints the tables (env-steps/s and the ratio to the reference) and writes them, with the
 targets met or not and the machine (CPU, cores, numpy and its BLAS, date), to ``--output``
 (default ``runs/bench/<time>/performance.md``; ``docs/performance.md`` through
@@ -94,6 +99,11 @@ class Args:
     """envs of the filterpy reference loop (stepped one after the other)"""
     randomized_envs: int = 4096
     """N of the randomized-scenario run (per-env matrices; 0 skips it)"""
+    render_frames: int = 200
+    """rgb_array frames per timed rendering run, each after a step (0 skips the rendering
+    section); the vector env's runs are render_frames / render_envs steps"""
+    render_envs: int = 8
+    """N of the native vector env whose rendering is timed"""
     train_steps: int = 65_536
     """env steps of each PPO training-throughput run (0 skips the training section)"""
     hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo.yaml"
@@ -372,6 +382,74 @@ def training_throughput(args: Args) -> list[str]:
     return rows
 
 
+def render_single_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> Callable[[], int]:
+    """A fresh ``gym.make`` env with ``render_mode="rgb_array"``: a step and a frame for each of
+    ``actions`` (frames, 3), reset when an episode ends; returns the frames drawn."""
+
+    def run() -> int:
+        env = gym.make(ENV_ID, scenario=scenario, render_mode="rgb_array")
+        env.reset(seed=seed)
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            env.render()
+            if terminated or truncated:
+                env.reset()
+        env.close()
+        return len(actions)
+
+    return run
+
+
+def render_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> Callable[[], int]:
+    """A fresh native vector env (``gym.make_vec``, ``render_mode="rgb_array"``): a step and N
+    frames for each of ``actions`` (steps, N, 3); returns the frames drawn."""
+    n_envs = actions.shape[1]
+
+    def run() -> int:
+        envs = gym.make_vec(
+            ENV_ID,
+            num_envs=n_envs,
+            vectorization_mode="vector_entry_point",
+            scenario=scenario,
+            render_mode="rgb_array",
+        )
+        envs.reset(seed=seed)
+        for a in actions:
+            envs.step(a)
+            frames = envs.render()
+            assert frames is not None and len(frames) == n_envs
+        envs.close()
+        return actions.shape[0] * n_envs
+
+    return run
+
+
+def rendering(args: Args, draw: Callable[..., NDArray[np.float32]]) -> list[str]:
+    """Table of rgb_array frames/s, single env and native vector env, best of --repeats."""
+    steps = max(1, args.render_frames // args.render_envs)
+    runs = {
+        "single env, gym.make": render_single_run(
+            args.scenario, args.seed, draw(args.render_frames, 3)
+        ),
+        f"native vector env, N = {args.render_envs} (each env's frame counted)": (
+            render_vector_run(args.scenario, args.seed, draw(steps, args.render_envs, 3))
+        ),
+    }
+    rows = [
+        f'`render_mode="rgb_array"`, a frame after every step (actions uniform in '
+        f"±{args.action_scale:g}), each run on a freshly made env; best of {args.repeats} runs "
+        "after a warm-up.",
+        "",
+        "| configuration | frames/s | frames per timed run |",
+        "|---|---:|---:|",
+    ]
+    for name, run in runs.items():
+        rate, n_frames = best_rate(run, args.repeats)
+        rows.append(f"| {name} | {rate:,.1f} | {n_frames:,} |")
+        print(f"rendering, {name:<50s} {rate:>10,.1f} frames/s")
+    return rows
+
+
 def env_runs(
     args: Args, compiled: CompiledScenario, draw: Callable[..., NDArray[np.float32]]
 ) -> list[tuple[str, Callable[[], int]]]:
@@ -470,6 +548,8 @@ def main(args: Args) -> None:
     print(text)
     print("\n".join(verdicts))
     body = [text, "", "## Targets", "", *verdicts]
+    if args.render_frames > 0:
+        body += ["", "## Rendering", "", *rendering(args, draw)]
     if args.train_steps > 0:
         body += ["", "## Training throughput", "", *training_throughput(args)]
     args.output.write_text(report(args, compiled.n_steps, worst, body))

@@ -30,7 +30,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import dg_env
-from dg_env import ENV_ID
+from dg_env import ENV_ID, render
 from dg_env.config import ScenarioError, bundled_scenarios, load_scenario
 from dg_env.env import DirectionalGyroEnv
 from dg_env.model import StateIndex
@@ -559,6 +559,35 @@ def test_step_before_reset_raises() -> None:
         DirectionalGyroVectorEnv(num_envs=2).step(np.zeros((2, 3), np.float32))
 
 
+def test_step_after_termination_raises_as_after_truncation(
+    write_yaml: Callable[..., Path],
+) -> None:
+    # a divergence limit below the initial heading error's spread: terminated within a step or so
+    path = write_yaml("extends: paper\nepisode:\n  divergence_limit_deg: 0.01\n", "tight.yaml")
+    env = DirectionalGyroEnv(path)
+    env.reset(seed=0)
+    steps, terminated = 0, False
+    while not terminated:
+        *_, terminated, truncated, _ = env.step(np.ones(3, np.float32))
+        steps += 1
+        assert not truncated and steps < 300
+    with pytest.raises(RuntimeError, match="terminated at step"):
+        env.step(np.zeros(3, np.float32))
+    env.reset(seed=1)  # a reset starts a new episode
+    env.step(np.zeros(3, np.float32))
+
+
+@pytest.mark.parametrize("seed", [1.5, -1, "3", np.float64(2.0)])
+def test_vector_reset_validates_seeds_as_the_single_env(seed: Any) -> None:
+    with pytest.raises(gym.error.Error) as single:
+        DirectionalGyroEnv().reset(seed=seed)
+    with pytest.raises(gym.error.Error) as vector:
+        DirectionalGyroVectorEnv(num_envs=2).reset(seed=seed)
+    assert str(vector.value) == str(single.value)
+    with pytest.raises(gym.error.Error):  # a per-env list: each entry by the same rule
+        DirectionalGyroVectorEnv(num_envs=2).reset(seed=[0, seed])
+
+
 # ------------------------------------------------------------------ clipping
 
 
@@ -609,3 +638,105 @@ def test_paper_gains_never_saturate_default_limits() -> None:
     print(f"largest |a| per entry over {n_episodes} episodes: {np.round(largest, 4).tolist()}")
     assert largest.max() <= 1.0
     assert largest.max() > 1e-3  # the law did act
+
+
+# ------------------------------------------------------------------ rendering: one figure reused
+
+
+def _rendered_steps(env: gym.Env, n: int, scale: float = 0.3) -> list[np.ndarray]:
+    rng = np.random.default_rng(1)
+    frames = []
+    for _ in range(n):
+        env.step((rng.uniform(-1.0, 1.0, 3) * scale).astype(np.float32))
+        frames.append(env.render())
+    return frames
+
+
+def test_rgb_array_frames_are_uint8_images_that_follow_the_episode() -> None:
+    env = gym.make(ENV_ID, render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    frames = [first, *_rendered_steps(env, 3)]
+    for frame in frames:
+        assert isinstance(frame, np.ndarray) and frame.dtype == np.uint8
+        assert frame.shape == first.shape and frame.ndim == 3 and frame.shape[2] == 3
+        assert frame.flags.owndata  # a copy, not a view of the canvas that the next frame draws
+    for k in range(1, len(frames)):
+        assert not np.array_equal(frames[k - 1], frames[k])
+    # the reused figure draws what a fresh figure draws
+    raw = _raw(env)
+    assert np.array_equal(frames[-1], render.episode_figure(raw._history, raw.scenario))
+
+
+def test_rendering_reuses_one_figure_and_close_releases_it() -> None:
+    import matplotlib.pyplot as plt
+
+    env = gym.make(ENV_ID, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.render()
+    renderer = _raw(env)._renderer
+    figure, fignums = renderer.figure, plt.get_fignums()
+    _rendered_steps(env, 20, scale=1.0)
+    assert _raw(env)._renderer is renderer and renderer.figure is figure
+    assert plt.get_fignums() == fignums  # never registered with pyplot
+    clone = pickle.loads(pickle.dumps(env))  # the copy draws on a figure of its own
+    assert np.array_equal(clone.render(), env.render())
+    assert _raw(clone)._renderer.figure is not figure
+    env.close()
+    assert _raw(env)._renderer is None and renderer.figure is None
+    with pytest.raises(RuntimeError, match="closed"):
+        renderer.frame(*[np.zeros(1)] * 5, np.zeros((0, 2)))
+
+
+def test_axis_limits_are_on_the_ladder_and_hold_the_values() -> None:
+    assert render.axis_limits(np.zeros(3)) == (-1.0, 1.0)
+    assert render.axis_limits(np.array([np.nan, np.inf])) == (-1.0, 1.0)
+    assert render.axis_limits(np.array([0.9, -0.2])) == (-0.3, 1.0)
+    assert render.axis_limits(np.array([1700.0])) == (-200.0, 2000.0)  # a tenth at least
+    lo, hi = render.axis_limits(np.array([-0.0123, 0.004]), np.array([np.nan]))
+    assert (lo, hi) == (-0.015, 0.005)
+
+
+def test_vector_env_renders_one_frame_per_env_as_the_single_envs() -> None:
+    n_envs, seed, horizon = 3, 5, 5
+    venv = gym.make_vec(
+        ENV_ID,
+        num_envs=n_envs,
+        vectorization_mode="vector_entry_point",
+        render_mode="rgb_array",
+        max_episode_steps=horizon,
+    )
+    assert isinstance(venv, DirectionalGyroVectorEnv) and venv.render_mode == "rgb_array"
+    assert "rgb_array" in venv.metadata["render_modes"]
+    singles = [gym.make(ENV_ID, render_mode="rgb_array") for _ in range(n_envs)]
+    venv.reset(seed=seed)
+    for i, env in enumerate(singles):
+        env.reset(seed=seed + i)
+    rng = np.random.default_rng(2)
+    for k in range(1, horizon + 3):  # across the autoreset at the horizon
+        actions = (rng.uniform(-1.0, 1.0, (n_envs, 3)) * 0.3).astype(np.float32)
+        venv.step(actions)
+        for env, action in zip(singles, actions, strict=True):
+            env.step(action)
+            if k == horizon:
+                env.reset()
+        if k in (1, horizon, horizon + 2):
+            frames = venv.render()
+            assert isinstance(frames, tuple) and len(frames) == n_envs
+            for frame, env in zip(frames, singles, strict=True):
+                assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+                assert np.array_equal(frame, env.render())
+    renderer = venv.unwrapped._renderer
+    venv.close()
+    assert renderer.figure is None
+
+
+def test_vector_env_render_mode_is_checked() -> None:
+    with pytest.raises(ValueError, match="render_mode must be one of"):
+        DirectionalGyroVectorEnv(num_envs=2, render_mode="ansi")
+    venv = DirectionalGyroVectorEnv(num_envs=2)
+    venv.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode=None"):
+        assert venv.render() is None
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before render\(\)"):
+        DirectionalGyroVectorEnv(num_envs=2, render_mode="rgb_array").render()
