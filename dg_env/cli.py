@@ -12,6 +12,14 @@ one-line docstring written under it as the help text::
 
 Supported field types: ``int``, ``float``, ``str``, ``pathlib.Path``, ``bool`` (as
 ``--flag/--no-flag``) and ``tuple[float, ...]``/``tuple[int, ...]`` (several values).
+
+A number may carry inclusive bounds, checked at parse time with an error naming the flag
+(every entry of a tuple is checked)::
+
+    runs: int = field(default=1000, metadata={"lo": 2, "hi": 100_000})
+    \"\"\"number of Monte Carlo runs\"\"\"
+
+Non-finite floats (``nan``, ``inf``) are refused for every float field.
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ import ast
 import dataclasses
 import datetime
 import inspect
+import math
 import os
 import shlex
 import sys
@@ -146,6 +155,36 @@ def output_folder(path: Path, argument: str = "--out-dir") -> Path:
     return folder
 
 
+def require(condition: bool, argument: str, message: str) -> None:
+    """Exit with ``<argument>: <message>`` unless ``condition`` (a command-line check, made
+    before any work).
+
+    >>> require(True, "--seed", "must be >= 0")
+    >>> require(False, "--seed", "must be >= 0, got -1")
+    Traceback (most recent call last):
+    ...
+    SystemExit: --seed: must be >= 0, got -1
+    """
+    if not condition:
+        raise SystemExit(f"{argument}: {message}")
+
+
+MEMORY_FRACTION = 0.5
+"""The share of this machine's physical memory a command may plan to hold at once."""
+
+
+def require_memory(n_bytes: float, argument: str, what: str) -> None:
+    """Exit naming ``argument`` if ``what`` would hold more than :data:`MEMORY_FRACTION` of
+    the physical memory (an estimate, made before allocating)."""
+    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    require(
+        n_bytes <= MEMORY_FRACTION * total,
+        argument,
+        f"{what} would hold about {n_bytes / 2**30:.1f} GiB at once; this machine has "
+        f"{total / 2**30:.1f} GiB (at most {MEMORY_FRACTION:.0%} of it may be planned)",
+    )
+
+
 def python_command(script: str | Path, *args: str) -> str:
     """The shell command that runs ``script`` with this interpreter (the ``.venv``'s, not a bare
     ``python``), paths relative to the current directory where they are inside it.
@@ -165,10 +204,30 @@ def _relative(path: Path) -> str:
 
 def parse_args(cls: type[T], argv: Sequence[str] | None = None) -> T:
     """Parse ``argv`` (default: ``sys.argv[1:]``) into an instance of the dataclass ``cls``."""
-    namespace = build_parser(cls).parse_args(argv)
+    parser = build_parser(cls)
+    namespace = parser.parse_args(argv)
     values = vars(namespace)
     hints = typing.get_type_hints(cls)
     for name, kind in hints.items():
         if typing.get_origin(kind) is tuple and name in values:
             values[name] = tuple(values[name])
+    for fld in dataclasses.fields(cls):  # type: ignore[arg-type]
+        _check_bounds(fld, values[fld.name])
     return cls(**values)
+
+
+def _check_bounds(fld: dataclasses.Field[Any], value: Any) -> None:
+    flag = "--" + fld.name.replace("_", "-")
+    lo, hi = fld.metadata.get("lo"), fld.metadata.get("hi")
+    for v in value if isinstance(value, tuple) else (value,):
+        if isinstance(v, float) and not math.isfinite(v):
+            raise SystemExit(f"{flag}: must be a finite number, got {v}")
+        if not isinstance(v, int | float) or isinstance(v, bool):
+            continue
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            where = (
+                f"in [{lo}, {hi}]"
+                if lo is not None and hi is not None
+                else (f">= {lo}" if lo is not None else f"<= {hi}")
+            )
+            raise SystemExit(f"{flag}: must be {where}, got {v}")

@@ -9,6 +9,8 @@ every true state recorded (the paper reproduction's loop).
 
 from __future__ import annotations
 
+import functools
+import tracemalloc
 from collections.abc import Callable
 from typing import Any, NamedTuple, Protocol
 
@@ -48,6 +50,43 @@ class Rollout(NamedTuple):
     alive: NDArray[np.bool_]
     """(E, T) True while the episode runs (False after a divergence)."""
     dt_s: float
+
+
+RECORD_BYTES_PER_STEP = 8 + 8 + 1 + 1
+"""Bytes of :class:`Rollout`'s records per episode and step (reward, γ, saturated, alive)."""
+
+
+@functools.lru_cache(maxsize=32)
+def _env_bytes_per_episode(scenario: Scenario) -> float:
+    # the slope of the vector env's traced allocations (numpy reports to tracemalloc) between
+    # batches of 32 and 96 episodes: its per-env state, generators and step scratch
+    DirectionalGyroVectorEnv(num_envs=1, scenario=scenario).close()  # compiled once, shared
+    held = []
+    for n in (32, 96):
+        tracemalloc.start()
+        env = DirectionalGyroVectorEnv(num_envs=n, scenario=scenario)
+        env.reset(seed=0)
+        env.step(np.zeros((n, 3), np.float32))
+        held.append(tracemalloc.get_traced_memory()[0])
+        tracemalloc.stop()
+        env.close()
+    return max(held[1] - held[0], 0) / 64
+
+
+def rollout_bytes(scenario: Scenario, episodes: int, agents: int = 1) -> int:
+    """About how many bytes :func:`rollout` holds at once for ``episodes`` episodes, kept for
+    ``agents`` agents: the vector env's state per episode (measured) and the records.
+
+    Examples
+    --------
+    >>> from dg_env.config import load_scenario
+    >>> 1e3 < rollout_bytes(load_scenario("paper"), 1) < 1e6
+    True
+    """
+    per_episode = (
+        _env_bytes_per_episode(scenario) + agents * scenario.n_steps * RECORD_BYTES_PER_STEP
+    )
+    return int(episodes * per_episode)
 
 
 def rollout(

@@ -45,7 +45,7 @@ import os
 import platform
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -57,11 +57,12 @@ from numpy.typing import NDArray
 
 import dg_env
 from dg_env import ENV_ID, filterpy_reference, truth
-from dg_env.cli import output_folder, parse_args
+from dg_env.cli import output_folder, parse_args, require_memory
 from dg_env.compiled import CompiledScenario, compile_scenario
 from dg_env.config import load_scenario
 from dg_env.cost import diverged, reward_terms
 from dg_env.package_data import TRAIN_CONFIG_DIR
+from dg_env.rollout import rollout_bytes
 from dg_env.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE, action_to_control
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
@@ -78,33 +79,35 @@ class Args:
 
     scenario: str = "paper"
     """scenario every env runs (bundled name or YAML path)"""
-    seed: int = 0
+    seed: int = field(default=0, metadata={"lo": 0})
     """seed of the action Generator and of the envs"""
-    action_scale: float = 1.0
+    action_scale: float = field(default=1.0, metadata={"lo": 0.0, "hi": 1e3})
     """actions are uniform in [−scale, scale]; at 1 many episodes diverge and end early"""
-    repeats: int = 5
+    repeats: int = field(default=5, metadata={"lo": 1})
     """timed runs per figure (the best is reported), after one untimed warm-up"""
-    single_steps: int = 3000
+    single_steps: int = field(default=3000, metadata={"lo": 1})
     """steps of the single env per timed run"""
-    sync_envs: int = 16
+    sync_envs: int = field(default=16, metadata={"lo": 1, "hi": 4096})
     """sub-envs of the SyncVectorEnv"""
-    native_envs: tuple[int, ...] = (1, 64, 1024, 4096)
+    native_envs: tuple[int, ...] = field(
+        default=(1, 64, 1024, 4096), metadata={"lo": 1, "hi": 1 << 20}
+    )
     """batch sizes N of the native vector env"""
-    min_env_steps: int = 3000
+    min_env_steps: int = field(default=3000, metadata={"lo": 1})
     """a native run is as many whole episode lengths as make at least this many env-steps"""
-    in_step_scale: float = 0.01
+    in_step_scale: float = field(default=0.01, metadata={"lo": 0.0, "hi": 1e3})
     """action scale of the extra N = max(native_envs) row whose envs never diverge, so the
     batch stays in step (every env at the same k, sharing that step's matrices)"""
-    reference_envs: int = 8
+    reference_envs: int = field(default=8, metadata={"lo": 1, "hi": 4096})
     """envs of the filterpy reference loop (stepped one after the other)"""
-    randomized_envs: int = 4096
+    randomized_envs: int = field(default=4096, metadata={"lo": 0, "hi": 1 << 20})
     """N of the randomized-scenario run (per-env matrices; 0 skips it)"""
-    render_frames: int = 200
+    render_frames: int = field(default=200, metadata={"lo": 0})
     """rgb_array frames per timed rendering run, each after a step (0 skips the rendering
     section); the vector env's runs are render_frames / render_envs steps"""
-    render_envs: int = 8
+    render_envs: int = field(default=8, metadata={"lo": 1, "hi": 4096})
     """N of the native vector env whose rendering is timed"""
-    train_steps: int = 65_536
+    train_steps: int = field(default=65_536, metadata={"lo": 0})
     """env steps of each PPO training-throughput run (0 skips the training section)"""
     hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo.yaml"
     """PPO hyperparameters of the training-throughput runs"""
@@ -526,8 +529,14 @@ def report(args: Args, horizon: int, worst: float, body: list[str]) -> str:
 
 
 def main(args: Args) -> None:
-    args.output = output_folder(args.output.parent, "--output") / args.output.name
     sc = load_scenario(args.scenario)
+    biggest = max(args.native_envs)
+    require_memory(rollout_bytes(sc, biggest, agents=0), "--native-envs", f"{biggest} envs")
+    if args.randomized_envs:
+        many = args.randomized_envs
+        randomized = load_scenario("randomized")
+        require_memory(rollout_bytes(randomized, many, 0), "--randomized-envs", f"{many} envs")
+    args.output = output_folder(args.output.parent, "--output") / args.output.name
     compiled = compile_scenario(sc)
     rng = np.random.default_rng(args.seed)
 

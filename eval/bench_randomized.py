@@ -16,11 +16,13 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from dg_env.cli import parse_args
+from dg_env.cli import parse_args, require_memory
+from dg_env.config import load_scenario
+from dg_env.rollout import rollout_bytes
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
 
@@ -28,11 +30,11 @@ from dg_env.vector_env import DirectionalGyroVectorEnv
 class Args:
     """Benchmark the native vector env with per-env randomized matrices."""
 
-    num_envs: int = 4096
+    num_envs: int = field(default=4096, metadata={"lo": 1, "hi": 1 << 20})
     """envs N of the vector env"""
-    episodes: int = 2
+    episodes: int = field(default=2, metadata={"lo": 1})
     """episode lengths (300 steps each) per timed run"""
-    repeats: int = 3
+    repeats: int = field(default=3, metadata={"lo": 1})
     """timed runs (the best is reported), after one untimed warm-up"""
     scenario: str = "randomized"
     """scenario (bundled name or YAML path)"""
@@ -64,6 +66,8 @@ def bench_randomized(num_envs: int, steps: int, scenario: str = "randomized") ->
 
 if __name__ == "__main__":
     args = parse_args(Args)
+    env_bytes = rollout_bytes(load_scenario(args.scenario), args.num_envs, agents=0)
+    require_memory(env_bytes, "--num-envs", f"{args.num_envs} envs")
     steps = 300 * args.episodes
     bench_randomized(min(args.num_envs, 256), 300, args.scenario)  # warm-up
     rates = [bench_randomized(args.num_envs, steps, args.scenario) for _ in range(args.repeats)]

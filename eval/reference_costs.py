@@ -28,7 +28,7 @@ import json
 import shlex
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +36,8 @@ import numpy as np
 
 from dg_env import moments
 from dg_env.agents import make_agent
-from dg_env.cli import output_folder, parse_args
-from dg_env.config import bundled_scenarios, load_scenario
+from dg_env.cli import output_folder, parse_args, require, require_memory
+from dg_env.config import ScenarioError, bundled_scenarios, load_scenario
 from dg_env.evaluation import (
     episode_metrics,
     expected_cost,
@@ -48,7 +48,7 @@ from dg_env.evaluation import (
 from dg_env.normalized_score import SCHEMA
 from dg_env.params import Scenario
 from dg_env.progress import track
-from dg_env.rollout import rollout
+from dg_env.rollout import rollout, rollout_bytes
 from dg_env.statistics import NORMAL_Z, paired_difference
 
 AGENTS = ("zero", "fixed-gain", "lqg", "mpc")
@@ -64,12 +64,12 @@ class Args:
 
     scenarios: str = ""
     """comma-separated scenarios (default: every bundled one)"""
-    episodes: int = 1000
+    episodes: int = field(default=1000, metadata={"lo": 10})
     """paired Monte Carlo episodes per agent and scenario"""
-    max_episodes: int = 4000
+    max_episodes: int = field(default=4000, metadata={"lo": 10})
     """where J_fixed − J_top is not resolved to 10 % with --episodes, the scenario is run again
     with as many episodes as that needs, if it needs at most this many"""
-    seed: int = 7_000_000
+    seed: int = field(default=7_000_000, metadata={"lo": 0})
     """seed of episode 0 (held out from training, 0–2 999 999, and evaluation, 1000…)"""
     out_dir: Path = Path("runs/reference-costs/{time}")
     """folder for reference_costs.md and reference_costs.json"""
@@ -185,13 +185,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Compute every row, write the JSON and the Markdown."""
     argv = sys.argv[1:] if argv is None else argv
     args = parse_args(Args, argv)
-    if args.episodes < 10:
-        raise SystemExit(f"--episodes: need at least 10, got {args.episodes}")
+    require(
+        args.max_episodes >= args.episodes,
+        "--max-episodes",
+        f"must be >= --episodes ({args.episodes}), got {args.max_episodes}",
+    )
+    names = [n.strip() for n in args.scenarios.split(",") if n.strip()] or list(bundled_scenarios())
+    try:
+        scenarios = [load_scenario(n) for n in names]
+    except ScenarioError as exc:
+        raise SystemExit(f"--scenarios: {exc}") from exc
+    for sc in scenarios:  # the agents' rollouts and the two linear laws' controls
+        need = rollout_bytes(sc, args.max_episodes, len(AGENTS) + 2)
+        require_memory(need, "--max-episodes", f"{args.max_episodes} episodes of {sc.name!r}")
     out_dir = output_folder(args.out_dir)
     if str(args.table) not in ("", "."):
         output_folder(args.table.parent, "--table")
-    names = [n.strip() for n in args.scenarios.split(",") if n.strip()] or list(bundled_scenarios())
-    scenarios = [load_scenario(n) for n in names]
     t0 = time.perf_counter()
     rows = {}
     for sc in track(scenarios, "reference costs", "scenario"):

@@ -24,7 +24,7 @@ import json
 import platform
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +33,7 @@ import yaml
 from numpy.typing import NDArray
 
 from dg_env.agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
-from dg_env.cli import output_folder, parse_args
+from dg_env.cli import output_folder, parse_args, require_memory
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
 from dg_env.evaluation import paper_metric
@@ -49,7 +49,7 @@ from dg_env.observation import tilt_heading_sigma_arcmin
 from dg_env.params import ARCMIN, DEG_PER_H, Scenario
 from dg_env.plots import plot_error_histories, plot_estimates_vs_truth
 from dg_env.progress import track
-from dg_env.rollout import ClosedLoopRun, closed_loop
+from dg_env.rollout import ClosedLoopRun, closed_loop, rollout_bytes
 from dg_env.spaces import OBS_STATE_SCALE, OBS_STATE_UNITS
 from dg_env.statistics import mean_ci
 
@@ -89,9 +89,9 @@ APPROX_CRITERION = "our mean within ±50 % of the paper's approximate value"
 class Args:
     """Reproduce the paper's results with a seeded Monte Carlo of its closed loop."""
 
-    runs: int = 1000
+    runs: int = field(default=1000, metadata={"lo": 2})
     """Monte Carlo runs per scenario (all advanced together as one batch)"""
-    seed: int = 0
+    seed: int = field(default=0, metadata={"lo": 0})
     """root seed; run i of every scenario uses child i of numpy's SeedSequence(seed)"""
     out_dir: Path = Path("runs/reproduce/{time}")
     """folder for fig4.png, fig5.png, reproduction.md and reproduction.json"""
@@ -411,8 +411,16 @@ def write_figures(runs: dict[str, ClosedLoopRun], out_dir: Path) -> None:
     )
 
 
+CLOSED_LOOP_FLOATS_PER_STEP = 9 + 9 + 3
+"""Floats :class:`dg_env.rollout.ClosedLoopRun` records per run and step (x, x̂, u)."""
+
+
 def main(args: Args) -> dict[str, Any]:
     start = time.perf_counter()
+    sc = load_scenario("paper")
+    records = args.runs * (sc.n_steps + 1) * CLOSED_LOOP_FLOATS_PER_STEP * 8
+    need = len(JOBS) * (records + rollout_bytes(sc, args.runs, agents=0))  # every job's runs kept
+    require_memory(need, "--runs", f"{args.runs} runs of {len(JOBS)} scenarios")
     out_dir = output_folder(args.out_dir)
     doc, runs = build_results(args)
     write_figures(runs, out_dir)

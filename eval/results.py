@@ -29,7 +29,7 @@ import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +37,7 @@ import numpy as np
 
 from dg_env.agents import make_agent
 from dg_env.agents.lqg import LQGAgent
-from dg_env.cli import output_folder, parse_args
+from dg_env.cli import output_folder, parse_args, require
 from dg_env.config import bundled_scenarios, load_scenario
 from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
@@ -62,16 +62,16 @@ class Args:
     """comma-separated training seeds"""
     scenarios: str = ""
     """comma-separated evaluation scenarios (empty: every bundled scenario)"""
-    episodes: int = 0
+    episodes: int = field(default=0, metadata={"lo": 0})
     """held-out paired episodes per agent and scenario; 0: sized per scenario for a 1-point
     half-width of the fixed-gain gap (dg_env.evaluation.episodes_needed)"""
     runs_dir: Path = Path("runs/results")
     """where the training runs go (or are found with --reuse)"""
     reuse: bool = True
     """reuse a finished run of the same algorithm and seed instead of training again"""
-    parallel: int = 2
+    parallel: int = field(default=2, metadata={"lo": 1, "hi": 64})
     """training runs at a time"""
-    total_timesteps: int = 0
+    total_timesteps: int = field(default=0, metadata={"lo": 0})
     """override every run's training steps (0: the hyperparameter files'; a tiny value is a
     smoke test, not results)"""
     out_dir: Path = Path("runs/results/{time}")
@@ -320,10 +320,22 @@ def write_page(results: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def training_seeds(text: str) -> list[int]:
+    """The comma-separated training seeds (each in the training scripts' [0, 100))."""
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise SystemExit(f"--seeds: expected comma-separated integers, got {text!r:.80}") from None
+    require(bool(seeds), "--seeds", "give at least one seed")
+    bad = [s for s in seeds if not 0 <= s < 100]
+    require(not bad, "--seeds", f"each must be in [0, 100) (the training scripts'), got {bad}")
+    return seeds
+
+
 def collect_runs(args: Args) -> dict[str, dict[int, Path]]:
     """Each algorithm's run folder per training seed: reused (``--reuse``) or trained now."""
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    seeds = training_seeds(args.seeds)
     args.runs_dir.mkdir(parents=True, exist_ok=True)
     runs: dict[str, dict[int, Path]] = {a: {} for a in algos}
     todo = []
@@ -365,6 +377,7 @@ def main(args: Args) -> None:
         (args.out_dir / "results.md").write_text(write_page(json.loads(json_path.read_text())))
         print(f"wrote {args.out_dir / 'results.md'} from {json_path}")
         return
+    training_seeds(args.seeds)  # checked before any training
     out_dir = output_folder(args.out_dir)
     runs = collect_runs(args)
     sc_names = [s for s in args.scenarios.split(",") if s] or sorted(bundled_scenarios())

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +36,7 @@ from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
 from dg_env.evaluation import last_window_steps, paper_metric
 from dg_env.model import StateIndex
-from dg_env.params import DEG, Scenario
+from dg_env.params import DEG, MAX_LATITUDE_DEG, Scenario
 from dg_env.plots import plot_sigma_gamma, plot_sweeps
 from dg_env.rollout import rollout
 from dg_env.statistics import mean_ci
@@ -53,13 +53,16 @@ class Args:
     """scenario swept (its vehicle heading, then its latitude, is replaced)"""
     agent: str = "fixed-gain"
     """agent run at each point (dg_env.agents.make_agent name)"""
-    episodes: int = 64
+    episodes: int = field(default=64, metadata={"lo": 2, "hi": 100_000})
     """seeded episodes per point (the same seeds at every point)"""
-    seed: int = 0
+    seed: int = field(default=0, metadata={"lo": 0})
     """seed of episode 0; episode i uses seed + i"""
-    heading_step_deg: float = 15.0
+    heading_step_deg: float = field(default=15.0, metadata={"lo": 0.5, "hi": 360.0})
     """step of the coarse heading grid over [0, 360)"""
-    latitudes_deg: tuple[float, ...] = (0, 10, 20, 30, 40, 50, 60, 70, 75, 80, 85)
+    latitudes_deg: tuple[float, ...] = field(
+        default=(0, 10, 20, 30, 40, 50, 60, 70, 75, 80, 85),
+        metadata={"lo": -MAX_LATITUDE_DEG, "hi": MAX_LATITUDE_DEG},
+    )
     """latitudes of the latitude sweep (|φ| < 89)"""
     out_dir: Path = Path("runs/sweep/{time}")
     """folder for sweep.png, urban_sigma_gamma.png and sweep.json"""

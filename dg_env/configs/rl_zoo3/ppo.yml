@@ -2,7 +2,7 @@
 # keys are rl-zoo3's own (n_envs, n_timesteps, policy, normalize) and SB3's PPO kwargs).
 #
 #   python -m rl_zoo3.train --algo ppo --env DirectionalGyro-v0 --gym-packages dg_env \
-#       --conf-file configs/rl_zoo3/ppo.yml
+#       --conf-file dg_env/configs/rl_zoo3/ppo.yml
 #
 # Not tuned: a starting point. Episodes are 300 steps of 1 s (scenario "paper"); the paper's
 # gains need |a| < 0.6 of the default limits, so the Gaussian policy starts narrow

@@ -1,6 +1,6 @@
 # SAC hyperparameters for train/sac.py (rl-zoo3's layout, without its eval'd strings).
 # Every key is a keyword argument of stable_baselines3.SAC, except rl-zoo3's four:
-#   n_envs, n_timesteps, policy, normalize (see configs/train/ppo.yaml).
+#   n_envs, n_timesteps, policy, normalize (see dg_env/configs/train/ppo.yaml).
 # Tried on nominal (seed 0, 200–300k steps): the first set (lr 1e-3, tau 0.02, 2 gradient
 # steps, no reward normalization) reached −1 426 (fixed-gain ≈ −300); with reward
 # normalization −505 then unstable; this set peaked at −361 at 100k steps, then drifted.
