@@ -35,6 +35,8 @@ def scenario_env_id(name: str, version: int = 0) -> str:
     >>> scenario_env_id("paper-heading-1deg")
     'dg_env/PaperHeading1deg-v0'
     """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name must be a scenario's name, got {name!r:.80}")
     return f"{NAMESPACE}/{''.join(part.capitalize() for part in name.split('-'))}-v{version}"
 
 

@@ -39,6 +39,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
+from dg_env.memory import MemoryBudgetError, check_memory
+
 T = TypeVar("T")
 
 
@@ -169,20 +171,13 @@ def require(condition: bool, argument: str, message: str) -> None:
         raise SystemExit(f"{argument}: {message}")
 
 
-MEMORY_FRACTION = 0.5
-"""The share of this machine's physical memory a command may plan to hold at once."""
-
-
 def require_memory(n_bytes: float, argument: str, what: str) -> None:
-    """Exit naming ``argument`` if ``what`` would hold more than :data:`MEMORY_FRACTION` of
-    the physical memory (an estimate, made before allocating)."""
-    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    require(
-        n_bytes <= MEMORY_FRACTION * total,
-        argument,
-        f"{what} would hold about {n_bytes / 2**30:.1f} GiB at once; this machine has "
-        f"{total / 2**30:.1f} GiB (at most {MEMORY_FRACTION:.0%} of it may be planned)",
-    )
+    """Exit naming ``argument`` if ``what`` would not fit in the memory budget
+    (:func:`dg_env.memory.check_memory`; an estimate, made before allocating)."""
+    try:
+        check_memory(n_bytes, what)
+    except MemoryBudgetError as exc:
+        raise SystemExit(f"{argument}: {exc}") from None
 
 
 def python_command(script: str | Path, *args: str) -> str:

@@ -20,7 +20,7 @@ from dg_env.model import StateIndex
 from dg_env.params import Scenario
 from dg_env.simulator import observe, reset_batch
 from dg_env.spaces import ACTION_DIM, OBS_HIGH, OBS_LOW
-from dg_env.transition import check_action, env_info, transition
+from dg_env.transition import check_action, check_options, env_info, transition
 
 
 def observation_space() -> spaces.Box:
@@ -174,6 +174,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        check_options(options)
         super().reset(seed=seed)
         # the single env is the batch of one; its buffers are reused across episodes
         self._state = reset_batch(self._compiled, [self.np_random], self._state)
@@ -231,4 +232,5 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self._state = None  # a step after close needs a reset
         super().close()

@@ -357,6 +357,12 @@ def episodes_needed(
     return int(np.clip(needed, PILOT_EPISODES, MAX_EPISODES))
 
 
+def _is_int_at_least(value: Any, low: int) -> bool:
+    return (
+        isinstance(value, int | np.integer) and not isinstance(value, bool) and bool(value >= low)
+    )
+
+
 def evaluate(
     make_agent: Callable[[str, Scenario], Predictor],
     agent_names: list[str],
@@ -373,7 +379,23 @@ def evaluate(
     ``episodes`` None sizes each scenario's run for a 1-point half-width of the fixed-gain
     gap (:func:`episodes_needed`). The result's layout is documented in the README
     ("Evaluation JSON").
+
+    Raises
+    ------
+    ValueError
+        For no agent or no scenario, ``episodes`` < 2, ``n_boot`` < 1 or a negative seed (each
+        message names the argument).
     """
+    if not agent_names or not all(isinstance(n, str) for n in agent_names):
+        raise ValueError(f"agent_names must be a non-empty list of names, got {agent_names!r:.80}")
+    if not scenarios:
+        raise ValueError("scenarios: give at least one scenario")
+    if episodes is not None and not _is_int_at_least(episodes, 2):
+        raise ValueError(f"episodes must be None (sized) or an integer >= 2, got {episodes!r}")
+    if not _is_int_at_least(n_boot, 1):
+        raise ValueError(f"n_boot must be an integer >= 1, got {n_boot!r}")
+    if not _is_int_at_least(seed, 0):
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     names = list(dict.fromkeys(agent_names))
     reference_only = [n for n in (OPTIMUM, REFERENCE) if n not in names]
     sizes = {

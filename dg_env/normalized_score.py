@@ -28,6 +28,8 @@ import json
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from dg_env.config import load_scenario
 from dg_env.package_data import DATA_DIR
 from dg_env.params import Scenario
@@ -111,6 +113,10 @@ def score(
     >>> score("nominal", -ref.fixed_gain_cost), round(score("nominal", -ref.top_cost), 9)
     (0.0, 100.0)
     """
+    if isinstance(mean_return, bool) or not isinstance(mean_return, int | float | np.floating):
+        raise ValueError(f"mean_return must be a number, got {type(mean_return).__name__}")
+    if not np.isfinite(mean_return):
+        raise ValueError(f"mean_return must be finite, got {mean_return}")
     ref = score_reference(scenario, path)
     # score = 100 (J_fixed − J) / (J_fixed − J_top), J = −mean return
     return 100.0 * (ref.fixed_gain_cost + float(mean_return)) / (ref.fixed_gain_cost - ref.top_cost)

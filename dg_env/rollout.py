@@ -9,8 +9,6 @@ every true state recorded (the paper reproduction's loop).
 
 from __future__ import annotations
 
-import functools
-import tracemalloc
 from collections.abc import Callable
 from typing import Any, NamedTuple, Protocol
 
@@ -19,6 +17,7 @@ from numpy.typing import NDArray
 
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
+from dg_env.memory import state_bytes_per_env
 from dg_env.params import Scenario
 from dg_env.simulator import reset_batch, step_batch
 from dg_env.vector_env import DirectionalGyroVectorEnv
@@ -56,26 +55,10 @@ RECORD_BYTES_PER_STEP = 8 + 8 + 1 + 1
 """Bytes of :class:`Rollout`'s records per episode and step (reward, γ, saturated, alive)."""
 
 
-@functools.lru_cache(maxsize=32)
-def _env_bytes_per_episode(scenario: Scenario) -> float:
-    # the slope of the vector env's traced allocations (numpy reports to tracemalloc) between
-    # batches of 32 and 96 episodes: its per-env state, generators and step scratch
-    DirectionalGyroVectorEnv(num_envs=1, scenario=scenario).close()  # compiled once, shared
-    held = []
-    for n in (32, 96):
-        tracemalloc.start()
-        env = DirectionalGyroVectorEnv(num_envs=n, scenario=scenario)
-        env.reset(seed=0)
-        env.step(np.zeros((n, 3), np.float32))
-        held.append(tracemalloc.get_traced_memory()[0])
-        tracemalloc.stop()
-        env.close()
-    return max(held[1] - held[0], 0) / 64
-
-
 def rollout_bytes(scenario: Scenario, episodes: int, agents: int = 1) -> int:
     """About how many bytes :func:`rollout` holds at once for ``episodes`` episodes, kept for
-    ``agents`` agents: the vector env's state per episode (measured) and the records.
+    ``agents`` agents: the vector env's state per episode (measured:
+    :func:`dg_env.memory.state_bytes_per_env`) and the records.
 
     Examples
     --------
@@ -83,9 +66,7 @@ def rollout_bytes(scenario: Scenario, episodes: int, agents: int = 1) -> int:
     >>> 1e3 < rollout_bytes(load_scenario("paper"), 1) < 1e6
     True
     """
-    per_episode = (
-        _env_bytes_per_episode(scenario) + agents * scenario.n_steps * RECORD_BYTES_PER_STEP
-    )
+    per_episode = state_bytes_per_env(scenario) + agents * scenario.n_steps * RECORD_BYTES_PER_STEP
     return int(episodes * per_episode)
 
 

@@ -29,7 +29,15 @@ Array = NDArray[np.float64]
 def check_action(action: Any, shape: tuple[int, ...]) -> Array:
     """The action as a float64 (N, 3) array; raises ValueError unless it has ``shape`` and is
     finite (the single env's actions are (3,), a vector env's (N, 3))."""
-    a = np.asarray(action, dtype=np.float64)
+    try:
+        raw = np.asarray(action)
+    except ValueError as exc:  # a ragged nested list
+        raise ValueError(f"action must be a real numeric array of shape {shape} ({exc})") from None
+    if raw.dtype.kind not in "biuf":  # bool, int, float; not complex, str or object
+        raise ValueError(
+            f"action must be a real numeric array of shape {shape}, got dtype {raw.dtype}"
+        )
+    a = raw.astype(np.float64)
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {a.shape}")
     if not np.isfinite(a).all():
@@ -40,6 +48,13 @@ def check_action(action: Any, shape: tuple[int, ...]) -> Array:
             "(actions must be finite; values outside [-1, 1] are clipped)"
         )
     return a.reshape(-1, ACTION_DIM)
+
+
+def check_options(options: Any) -> None:
+    """The envs' ``reset`` takes no options: None or an empty mapping, else a ValueError (an
+    option the env would silently ignore is a bug in the caller)."""
+    if options is not None and (not isinstance(options, dict) or options):
+        raise ValueError(f"reset takes no options (None or {{}}), got {options!r:.80}")
 
 
 class Transition(NamedTuple):

@@ -17,10 +17,11 @@ from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
 from dg_env.cost import diverged, reward_terms
 from dg_env.env import action_space, observation_space
+from dg_env.memory import check_memory, state_bytes_per_env
 from dg_env.params import DEG_PER_H, Scenario
 from dg_env.simulator import observe, reset_batch
 from dg_env.spaces import ACTION_DIM
-from dg_env.transition import batch_info, check_action, transition
+from dg_env.transition import batch_info, check_action, check_options, transition
 
 
 class DirectionalGyroVectorEnv(VectorEnv):
@@ -71,7 +72,11 @@ class DirectionalGyroVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
     ) -> None:
-        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if (
+            not isinstance(num_envs, (int, np.integer))
+            or isinstance(num_envs, bool)
+            or num_envs < 1
+        ):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -82,6 +87,10 @@ class DirectionalGyroVectorEnv(VectorEnv):
         self._compiled = compile_scenario(self.scenario)
         self.horizon = self._compiled.n_steps
         if max_episode_steps is not None:
+            if not isinstance(max_episode_steps, (int, np.integer)) or isinstance(
+                max_episode_steps, bool
+            ):
+                raise ValueError(f"max_episode_steps must be an integer, got {max_episode_steps!r}")
             if not 1 <= max_episode_steps <= self._compiled.n_steps:
                 raise ValueError(
                     f"max_episode_steps must be in [1, {self._compiled.n_steps}] for scenario "
@@ -89,6 +98,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
                 )
             self.horizon = int(max_episode_steps)
         self.num_envs = int(num_envs)
+        check_memory(state_bytes_per_env(self.scenario) * self.num_envs, f"num_envs={num_envs}")
         self.single_observation_space = observation_space()
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -104,6 +114,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        check_options(options)
         # the single env's rules (gymnasium.utils.seeding): None or a Python int >= 0, per env
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:

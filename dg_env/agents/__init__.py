@@ -65,6 +65,8 @@ def make_agent(name: str, scenario: str | Path | Scenario) -> Agent:
     FileNotFoundError
         For an ``sb3:PATH`` that does not exist.
     """
+    if not isinstance(name, str):
+        raise ValueError(f"agent name must be a string, got {type(name).__name__} {name!r:.80}")
     sc = load_scenario(scenario)
     if name == "fixed-gain":
         return FixedGainAgent(sc.limits)

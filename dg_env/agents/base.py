@@ -40,7 +40,10 @@ def batch_observation(observation: ArrayLike) -> tuple[Array, tuple[int, ...]]:
     ValueError
         If the observation is not (25,) or (N, 25), or has a NaN or inf entry.
     """
-    obs = np.asarray(observation, dtype=np.float64)
+    raw = np.asarray(observation)
+    if raw.dtype.kind not in "biuf":
+        raise ValueError(f"observation must be a real numeric array, got dtype {raw.dtype}")
+    obs = raw.astype(np.float64)
     if obs.ndim not in (1, 2) or obs.shape[-1] != OBS_DIM:
         raise ValueError(
             f"observation must have shape ({OBS_DIM},) or (N, {OBS_DIM}), got {obs.shape}"
