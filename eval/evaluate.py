@@ -30,17 +30,18 @@ import json
 import shlex
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from dg_env.agents import AGENT_NAMES, make_agent
-from dg_env.cli import output_folder, parse_args
+from dg_env.cli import output_folder, parse_args, require, require_memory
 from dg_env.config import ScenarioError, load_scenario
-from dg_env.evaluation import evaluate
+from dg_env.evaluation import MAX_EPISODES, evaluate
 from dg_env.params import Scenario
 from dg_env.plots import plot_rms_curves
 from dg_env.report import markdown_table
+from dg_env.rollout import rollout_bytes
 
 
 @dataclass
@@ -51,17 +52,21 @@ class Args:
     """comma-separated agents: fixed-gain, fixed-gain-zcomp, lqg, zero, sb3:PATH"""
     scenarios: str = "nominal,paper"
     """comma-separated bundled scenario names or YAML paths"""
-    episodes: int = 0
+    episodes: int = field(default=0, metadata={"lo": 0})
     """paired episodes per agent and scenario; 0: per scenario, as many as a 1-point 95 %
     half-width of the fixed-gain gap needs (200–4000, with control variates)"""
-    seed: int = 1000
+    seed: int = field(default=1000, metadata={"lo": 0})
     """seed of episode 0 (episode i uses seed + i)"""
-    n_boot: int = 2000
+    n_boot: int = field(default=2000, metadata={"lo": 1, "hi": 100_000})
     """bootstrap resamples for the confidence intervals"""
     out_dir: Path = Path("runs/evaluate/{time}")
     """folder for evaluation.md, evaluation.json and evaluation.png"""
     progress: bool = True
     """show progress (a bar on a terminal, else a status line every few seconds)"""
+    allow_pickle: bool = False
+    """also read pickle-based model files (a vecnormalize.pkl beside an sb3:PATH model, the
+    pickled entries of its zip), which run code when loaded: model files from others are code:
+    only for files you trust"""
 
 
 def parse_list(text: str, what: str) -> list[str]:
@@ -90,6 +95,29 @@ def check_agents(names: list[str]) -> None:
             )
 
 
+MAX_BOOT = 100_000
+"""The most bootstrap resamples (each is a pass over the episodes)."""
+
+
+def check_numbers(args: Args, scenarios: list[Scenario], n_agents: int) -> None:
+    """Exit naming the argument if a number is out of range or the run would not fit in memory."""
+    require(args.seed >= 0, "--seed", f"must be >= 0 (a Gymnasium seed), got {args.seed}")
+    require(
+        1 <= args.n_boot <= MAX_BOOT, "--n-boot", f"must be in [1, {MAX_BOOT}], got {args.n_boot}"
+    )
+    require(
+        args.episodes == 0 or args.episodes >= 5,
+        "--episodes",
+        f"need at least 5 episodes for confidence intervals (0: sized per scenario), got "
+        f"{args.episodes}",
+    )
+    episodes = args.episodes or MAX_EPISODES  # sized runs stop at MAX_EPISODES
+    for sc in scenarios:  # the listed agents and the two references, one scenario at a time
+        # the rollouts, and the bootstrap's (n_boot, episodes) stacks of resampled values
+        need = rollout_bytes(sc, episodes, n_agents + 2) + 8 * args.n_boot * episodes * 4
+        require_memory(need, "--episodes", f"{episodes} episodes of {sc.name!r}")
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Parse arguments, evaluate, write the Markdown, JSON and PNG; return the results."""
     argv = sys.argv[1:] if argv is None else argv
@@ -97,26 +125,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     names = parse_list(args.agents, "agents")
     check_agents(names)
     scenarios = load_scenarios(parse_list(args.scenarios, "scenarios"))
-    if args.episodes != 0 and args.episodes < 5:
-        raise SystemExit(
-            "--episodes: need at least 5 episodes for confidence intervals (0: sized per "
-            f"scenario), got {args.episodes}"
-        )
+    check_numbers(args, scenarios, len(names))
+    factory = make_agent
+    if args.allow_pickle:
+        from dg_env.agents.sb3_agent import agent_factory
+
+        factory = agent_factory(allow_pickle=True)
     try:  # load saved models once up front, so a bad path fails before any rollout
         for n in names:
             if n.startswith("sb3:"):
-                make_agent(n, scenarios[0])
+                factory(n, scenarios[0])
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"--agents: {exc}") from exc
     out_dir = output_folder(args.out_dir)  # before the evaluation: an unwritable folder fails now
     t0 = time.perf_counter()
-    try:
-        episodes = args.episodes if args.episodes > 0 else None
-        results = evaluate(
-            make_agent, names, scenarios, episodes, args.seed, args.n_boot, args.progress
-        )
-    except (ValueError, FileNotFoundError) as exc:
-        raise SystemExit(f"--agents: {exc}") from exc
+    episodes = args.episodes if args.episodes > 0 else None
+    results = evaluate(factory, names, scenarios, episodes, args.seed, args.n_boot, args.progress)
     results["wall_s"] = time.perf_counter() - t0
     md = markdown_table(results, command=shlex.join(["python", "eval/evaluate.py", *argv]))
     (out_dir / "evaluation.md").write_text(md + "\n")

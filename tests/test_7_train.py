@@ -11,12 +11,16 @@ from __future__ import annotations
 
 import json
 import os
+import random
+import re
 import runpy
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,6 +34,7 @@ import yaml
 from stable_baselines3 import PPO, SAC
 
 from dg_env.agents import make_agent
+from dg_env.agents.model_files import read_vecnormalize_json
 from dg_env.config import load_scenario
 from dg_env.rollout import rollout
 from dg_env.training import (
@@ -42,6 +47,7 @@ from dg_env.training import (
     load_hyperparameters,
     make_vec_env,
 )
+from dg_env.training.files import RunLock
 
 ROOT = Path(__file__).resolve().parents[1]
 torch.set_num_threads(1)
@@ -67,7 +73,7 @@ RUN_FILES = (
     "hyperparameters.yaml",
     "run.json",
     "model.zip",
-    "vecnormalize.pkl",
+    "vecnormalize.json",
     "learning_curve.json",
     "evaluation.json",
     "evaluation.md",
@@ -375,8 +381,9 @@ def test_smoke_run_folder(trained: Path) -> None:
     ckpts = sorted((trained / "checkpoints").glob("model_*_steps.zip"))
     assert ckpts, "no periodic checkpoint"
     for ckpt in ckpts:
-        pkl = ckpt.with_name(ckpt.name.replace("model_", "model_vecnormalize_"))
-        assert pkl.with_suffix(".pkl").is_file(), pkl
+        stats = ckpt.with_name(ckpt.name.replace("model_", "model_vecnormalize_"))
+        assert stats.with_suffix(".json").is_file(), stats
+    assert not list(trained.rglob("*.pkl"))  # no pickle-based file
     # the resolved scenario and the hyperparameters as written
     assert yaml.safe_load((trained / "scenario.yaml").read_text())["name"] == "nominal"
     saved = yaml.safe_load((trained / "hyperparameters.yaml").read_text())
@@ -440,7 +447,7 @@ def test_smoke_evaluation_and_reload(trained: Path) -> None:
         assert set(sc["agents"]) == {algo, "fixed-gain", "lqg"}
         for row in sc["agents"].values():
             assert np.isfinite(row["return"]["value"])
-    # the saved model (and the vecnormalize.pkl beside it) as an agent: its rollout on the same
+    # the saved model (and the vecnormalize.json beside it) as an agent: its rollout on the same
     # held-out seeds reproduces the script's own final evaluation
     agent = make_agent(f"sb3:{trained / 'model.zip'}", "nominal")
     assert getattr(agent, "normalizer", None) is not None
@@ -485,9 +492,9 @@ def interrupted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
             [sys.executable, *argv], cwd=ROOT, env=ENV, stdout=out, stderr=subprocess.STDOUT
         )
         try:
-            # the VecNormalize pickle is written after the model zip: the checkpoint is complete
+            # the statistics are written after the model zip: the checkpoint is complete
             deadline = time.monotonic() + 240  # only stops a hung script; nothing timed
-            while not list(runs.glob("*/checkpoints/model_vecnormalize_*_steps.pkl")):
+            while not list(runs.glob("*/checkpoints/model_vecnormalize_*_steps.json")):
                 assert proc.poll() is None, log.read_text()[-3000:]
                 assert time.monotonic() < deadline, "no checkpoint: " + log.read_text()[-3000:]
                 time.sleep(0.2)
@@ -509,8 +516,8 @@ def test_sigint_saves_a_checkpoint_and_exits_130(interrupted: dict[str, Any]) ->
     run, output = interrupted["run"], interrupted["output"]
     assert interrupted["returncode"] == 130, output[-3000:]
     ckpt, steps = interrupted_checkpoint(run)
-    pkl = ckpt.with_name(f"model_vecnormalize_interrupted_{steps}_steps.pkl")
-    assert pkl.is_file()
+    stats = ckpt.with_name(f"model_vecnormalize_interrupted_{steps}_steps.json")
+    assert stats.is_file()
     periodic = [int(p.name.split("_")[1]) for p in (run / "checkpoints").glob("model_[0-9]*.zip")]
     assert periodic and steps >= max(periodic)
     assert PPO.load(ckpt).num_timesteps == steps
@@ -555,7 +562,7 @@ def test_resume_continues_from_the_interrupted_checkpoint(resumed: dict[str, Any
     assert f"resuming {run} from model_interrupted_{steps}_steps.zip ({steps} steps)" in proc.stdout
     model = PPO.load(run / "model.zip")
     assert model.num_timesteps >= steps + 2048  # at least run.json's budget
-    assert (run / "vecnormalize.pkl").is_file()
+    assert (run / "vecnormalize.json").is_file()
     meta = json.loads((run / "run.json").read_text())
     assert meta["training"]["timesteps"] == model.num_timesteps
     curve = json.loads((run / "learning_curve.json").read_text())["points"]
@@ -569,3 +576,192 @@ def test_resume_honours_total_timesteps_on_the_command_line(resumed: dict[str, A
     assert resumed["proc"].returncode == 0
     model = PPO.load(resumed["run"] / "model.zip")
     assert model.num_timesteps >= resumed["steps"] + 4096
+
+
+# --------------------------------------------------------------------------- smoke: SIGKILL, lock
+
+FAST = ["--n-envs", "4", "--checkpoint-freq", "1024", "--eval-freq", "100000"]
+FAST += ["--eval-episodes", "2", "--final-episodes", "2", "--final-scenarios", "nominal"]
+"""The smallest budget of a run that is killed and resumed."""
+N_KILLS = 10
+"""SIGKILLs of one run, at seeded random points."""
+
+
+def start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
+    """``python argv…`` in the repository root, its output to ``log``."""
+    with log.open("w") as out:
+        return subprocess.Popen(
+            [sys.executable, *argv], cwd=ROOT, env=ENV, stdout=out, stderr=subprocess.STDOUT
+        )
+
+
+def wait_for(found: Callable[[], Any], proc: subprocess.Popen[bytes], log: Path) -> Any:
+    """Poll ``found()`` until it is truthy (the process must stay alive meanwhile)."""
+    deadline = time.monotonic() + 240  # only stops a hung script; nothing timed
+    while not (value := found()):
+        assert proc.poll() is None, log.read_text()[-3000:]
+        assert time.monotonic() < deadline, log.read_text()[-3000:]
+        time.sleep(0.05)
+    return value
+
+
+def newest_complete_pair(run: Path) -> Path | None:
+    """The newest model zip whose statistics JSON exists and parses, and which is a readable
+    zip (computed here, independently of dg_env.training.checkpoints)."""
+    zips = sorted(
+        (run / "checkpoints").glob("model_*_steps.zip"),
+        key=lambda p: (int(p.name.split("_")[-2]), p.stat().st_mtime),
+        reverse=True,
+    )
+    for model in zips:
+        stats = model.with_name(model.name.replace("model_", "model_vecnormalize_"))
+        try:
+            json.loads(stats.with_suffix(".json").read_text())
+            with zipfile.ZipFile(model) as archive:
+                if archive.testzip() is None:
+                    return model
+        except (OSError, ValueError, zipfile.BadZipFile):
+            continue
+    return None
+
+
+def resuming_line(run: Path, log: Path) -> re.Match[str] | None:
+    pattern = rf"resuming {re.escape(str(run))} from (\S+) \((\d+) steps\)\n"
+    return re.search(pattern, log.read_text())
+
+
+def test_sigkill_at_random_points_then_resume(tmp_path: Path) -> None:
+    """A run SIGKILLed 10 times at seeded random points (the first once a checkpoint is
+    complete, each next one 0–3 s after its resume started training), each time resumed:
+    every resume starts from the newest complete pair, and the last one finishes a valid run."""
+    rng = random.Random(20261216)
+    runs = tmp_path / "runs"
+    log = tmp_path / "log-0.txt"
+    argv = ["train/ppo.py", "--total-timesteps", "8192", *FAST, "--runs-dir", str(runs)]
+    proc = start(argv, log)
+    kills, resumed_from, notes = 0, [], 0
+    try:
+        wait_for(
+            lambda: list(runs.glob("*/checkpoints/model_vecnormalize_*_steps.json")), proc, log
+        )
+        time.sleep(rng.uniform(0, 1.0))
+        proc.kill()
+        proc.wait()
+        kills += 1
+        run = only_run(runs)
+        for i in range(1, 100):
+            expected = newest_complete_pair(run)
+            assert expected is not None, sorted(p.name for p in (run / "checkpoints").iterdir())
+            log = tmp_path / f"log-{i}.txt"
+            proc = start(["train/ppo.py", "--resume", str(run)], log)
+            m = wait_for(lambda: resuming_line(run, log), proc, log)  # noqa: B023
+            assert m.group(1) == expected.name, (m.group(0), expected)
+            resumed_from.append(int(m.group(2)))
+            if kills >= N_KILLS:
+                break
+            # mostly within training (1024 steps between checkpoints take ~0.4 s), at times
+            # later: the final evaluation and save
+            time.sleep(rng.uniform(0, 0.8) if rng.random() < 0.7 else rng.uniform(0.8, 3.0))
+            if proc.poll() is None:
+                proc.kill()
+                kills += 1
+            assert proc.wait() in (0, -signal.SIGKILL), log.read_text()[-3000:]
+            notes += log.read_text().count("note: ")
+        assert proc.wait(timeout=240) == 0, log.read_text()[-3000:]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    output = log.read_text()
+    assert f"saved {run / 'model.zip'}" in output
+    print(f"\n{kills} SIGKILLs, {len(resumed_from)} resumes from {resumed_from}, {notes} notes")
+    # the final folder is valid: the model and its statistics load, every file parses
+    agent = make_agent(f"sb3:{run / 'model.zip'}", "nominal")
+    assert getattr(agent, "normalizer", None) is not None
+    read_vecnormalize_json(run / "vecnormalize.json", (25,))
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["training"]["timesteps"] == agent.model.num_timesteps >= 8192  # type: ignore[attr-defined]
+    assert json.loads((run / "evaluation.json").read_text())["model"] == str(run / "model.zip")
+    steps = [
+        p["timesteps"] for p in json.loads((run / "learning_curve.json").read_text())["points"]
+    ]
+    assert steps == sorted(steps)
+    assert not list(run.rglob("*.tmp-*"))  # no partial write left
+    for model in (run / "checkpoints").glob("*.zip"):  # every file whole: atomic writes
+        with zipfile.ZipFile(model) as archive:
+            assert archive.testzip() is None, model
+    for stats in (run / "checkpoints").glob("*.json"):
+        read_vecnormalize_json(stats, (25,))
+    RunLock(run).release()  # and the lock is free
+
+
+def _long_resume(src: Path, tmp_path: Path) -> Path:
+    """A copy of a run folder whose run.json budget keeps a resume training for minutes."""
+    run = Path(shutil.copytree(src, tmp_path / src.name))
+    meta = json.loads((run / "run.json").read_text())
+    meta["args"].update(total_timesteps=1_000_000, eval_freq=1_000_000)
+    (run / "run.json").write_text(json.dumps(meta))
+    return run
+
+
+def test_a_second_resume_of_a_folder_in_use_refuses_naming_the_holder(
+    ppo_trained: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    run = _long_resume(ppo_trained, tmp_path)
+    log = tmp_path / "first.txt"
+    first = start(["train/ppo.py", "--resume", str(run)], log)
+    try:
+        wait_for(lambda: resuming_line(run, log), first, log)
+        # training (Ctrl-C checkpoints only there): the first checkpoint of this session
+        stats = run / "checkpoints" / "model_vecnormalize_1536_steps.json"
+        wait_for(stats.is_file, first, log)
+        t0 = time.monotonic()
+        message = exit_message(["train/ppo.py", "--resume", str(run)], monkeypatch)
+        print(f"\nthe second --resume refused in {time.monotonic() - t0:.2f} s: {message}")
+        assert message.startswith(f"error: --resume: {run} is in use by "), message
+        assert f"pid {first.pid} on host {socket.gethostname()}" in message, message
+        assert first.poll() is None  # the first one trains on
+        first.send_signal(signal.SIGINT)
+        assert first.wait(timeout=120) == 130, log.read_text()[-3000:]
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    # the folder is valid: its newest pair is the first one's interrupted checkpoint
+    newest = newest_complete_pair(run)
+    assert newest is not None and newest.name.startswith("model_interrupted_"), newest
+    assert PPO.load(newest).num_timesteps == int(newest.name.split("_")[2])
+    assert not list(run.rglob("*.tmp-*"))
+    RunLock(run).release()
+
+
+def test_resume_skips_incomplete_and_unreadable_checkpoints(
+    ppo_trained: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    run = Path(shutil.copytree(ppo_trained, tmp_path / ppo_trained.name))
+    ckpts = run / "checkpoints"
+    # the newest: a model without its statistics (killed between the two renames) …
+    incomplete = ckpts / "model_interrupted_1024_steps.zip"
+    shutil.copy(ckpts / "model_1024_steps.zip", incomplete)
+    # … the next: a truncated zip (what a non-atomic write killed midway leaves) …
+    truncated = ckpts / "model_1024_steps.zip"
+    truncated.write_bytes(truncated.read_bytes()[:5000])
+    # … and a partial write of a killed process
+    (ckpts / ".model_512_steps.zip.tmp-99999-0000abcd").write_bytes(b"PK")
+    monkeypatch.chdir(ROOT)
+    argv = ["train/ppo.py", "--resume", str(run), "--final-scenarios", "nominal"]
+    monkeypatch.setattr(sys, "argv", argv)
+    runpy.run_path(str(ROOT / "train/ppo.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert f"note: removed {ckpts / '.model_512_steps.zip.tmp-99999-0000abcd'}" in out
+    assert f"note: skipped {incomplete} has no statistics" in out, out
+    assert f"note: skipped {truncated} is unreadable" in out, out
+    assert f"resuming {run} from model_512_steps.zip (512 steps)" in out, out
+    assert "note: dropped" in out  # the curve's points after 512 steps
+    steps = [
+        p["timesteps"] for p in json.loads((run / "learning_curve.json").read_text())["points"]
+    ]
+    assert steps == sorted(steps) and steps[-1] == PPO.load(run / "model.zip").num_timesteps

@@ -373,7 +373,9 @@ def test_sb3_agent_loads_model_and_vecnormalize(tmp_path: Path) -> None:
     model = _tiny_ppo(venv)
     model.learn(64)
     model.save(tmp_path / "model.zip")
-    venv.save(str(tmp_path / "vecnormalize.pkl"))
+    from dg_env.agents.model_files import vecnormalize_json
+
+    (tmp_path / "vecnormalize.json").write_text(vecnormalize_json(venv))
 
     agent = make_agent(f"sb3:{tmp_path / 'model'}", NOMINAL)  # ".zip" may be left out
     assert isinstance(agent, SB3Agent) and agent.algorithm == "PPO"
@@ -389,12 +391,19 @@ def test_sb3_agent_loads_model_and_vecnormalize(tmp_path: Path) -> None:
     single, _ = agent.predict(obs[0])  # torch's batched and single products differ in the ulp
     np.testing.assert_allclose(single, action[0], rtol=1e-6)
 
-    (tmp_path / "vecnormalize.pkl").write_bytes(b"not a pickle")
-    with pytest.raises(ValueError, match=r"vecnormalize\.pkl: not a readable VecNormalize"):
+    (tmp_path / "vecnormalize.json").write_text('{"format": "dg-env/vecnormalize/v1"')
+    with pytest.raises(ValueError, match=r"vecnormalize\.json: not a readable statistics file"):
         SB3Agent(tmp_path / "model.zip")
+    # a pickle is read only with the opt-in (it runs code), and checked then too
+    (tmp_path / "vecnormalize.json").unlink()
+    (tmp_path / "vecnormalize.pkl").write_bytes(b"not a pickle")
+    with pytest.raises(ValueError, match=r"vecnormalize\.pkl .*allow-pickle"):
+        SB3Agent(tmp_path / "model.zip")
+    with pytest.raises(ValueError, match=r"vecnormalize\.pkl: not a readable VecNormalize"):
+        SB3Agent(tmp_path / "model.zip", allow_pickle=True)
     (tmp_path / "vecnormalize.pkl").write_bytes(pickle.dumps({"a": 1}))
     with pytest.raises(ValueError, match="expected a pickled VecNormalize, got dict"):
-        SB3Agent(tmp_path / "model.zip")
+        SB3Agent(tmp_path / "model.zip", allow_pickle=True)
 
 
 def test_sb3_agent_names_a_missing_corrupt_or_mismatched_model(tmp_path: Path) -> None:

@@ -1,7 +1,9 @@
 """A saved Stable-Baselines3 model as an agent (``sb3:PATH``), with its VecNormalize statistics.
 
 The algorithm is read from the zip (the policy class's module and the saved hyperparameters),
-falling back to trying each known class. If a ``vecnormalize.pkl`` sits beside the model,
+falling back to trying each known class. The zip is loaded without unpickling anything from it
+(:func:`dg_env.agents.model_files.load_sb3`). If a ``vecnormalize.json`` sits beside the model
+(for a checkpoint ``model_<n>_steps.zip``: its ``model_vecnormalize_<n>_steps.json``),
 observations are normalized with its statistics in eval mode, exactly as
 ``VecNormalize.normalize_obs`` does:
 
@@ -12,15 +14,20 @@ observations are normalized with its statistics in eval mode, exactly as
 
 with μ, σ² its ``obs_rms``, ε its ``epsilon`` and c its ``clip_obs`` (only if ``norm_obs``).
 Predictions are deterministic (the policy's mode).
+
+Pickle-based model files (a ``vecnormalize.pkl``, the pickled entries of a zip) are code: they
+are read only with ``allow_pickle=True`` (``eval/evaluate.py --allow-pickle``), and only for
+files you trust; without it a ``.pkl`` is an error naming it and the flag.
 """
 
 from __future__ import annotations
 
 import json
 import pickle
+import re
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from gymnasium import spaces
@@ -30,10 +37,34 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dg_env.agents.base import Agent, Array, Starts
+from dg_env.agents.model_files import (
+    UnsafeModelFileError,
+    load_sb3,
+    pickle_refusal,
+    read_vecnormalize_json,
+    read_zip,
+    stored_space,
+)
+from dg_env.env import action_space, observation_space
 from dg_env.spaces import ACTION_DIM, OBS_DIM
 
-VECNORMALIZE_FILE = "vecnormalize.pkl"
-"""Name of the VecNormalize pickle looked for beside the model."""
+if TYPE_CHECKING:
+    from dg_env.params import Scenario
+
+VECNORMALIZE_FILE = "vecnormalize.json"
+"""Name of the statistics file looked for beside the model (JSON: runs no code)."""
+VECNORMALIZE_PICKLE = "vecnormalize.pkl"
+"""Name of a VecNormalize pickle beside the model (read only with ``allow_pickle=True``)."""
+_CHECKPOINT_MODEL = re.compile(r"model_((?:interrupted_)?\d+_steps)\.zip")
+
+
+def stats_files(model: Path) -> tuple[Path, Path]:
+    """The statistics JSON and the VecNormalize pickle that go with the model zip ``model``:
+    ``vecnormalize.{json,pkl}`` beside it, or for a checkpoint ``model_<n>_steps.zip`` its
+    ``model_vecnormalize_<n>_steps.{json,pkl}``."""
+    m = _CHECKPOINT_MODEL.fullmatch(model.name)
+    stem = f"model_vecnormalize_{m.group(1)}" if m else Path(VECNORMALIZE_FILE).stem
+    return model.with_name(stem + ".json"), model.with_name(stem + ".pkl")
 
 
 def _known_algorithms() -> dict[str, type[BaseAlgorithm]]:
@@ -118,21 +149,45 @@ def detect_algorithm(path: Path) -> list[str]:
     ]
 
 
-def load_model(path: str | Path) -> tuple[BaseAlgorithm, str]:
+def load_model(path: str | Path, allow_pickle: bool = False) -> tuple[BaseAlgorithm, str]:
     """Load a saved SB3 model on the CPU; returns it and the algorithm's name.
+
+    Nothing of the zip is unpickled (:func:`~dg_env.agents.model_files.load_sb3`; the
+    spaces are the scenario's, once the stored ones are checked against them) unless
+    ``allow_pickle`` (SB3's own load, which runs the file's pickles: only for files you trust).
 
     Raises
     ------
     FileNotFoundError
         If the file does not exist.
     ValueError
-        If it is not an SB3 zip, or no known algorithm class can load it.
+        If it is not an SB3 zip, its spaces do not fit the scenario's, or no known algorithm
+        class can load it.
+    UnsafeModelFileError
+        Without ``allow_pickle``, for an entry only unpickling could rebuild (naming it).
     """
     p = resolve_model_path(path)
+    names = detect_algorithm(p)
+    obs_space, act_space = observation_space(), action_space()
+    if not allow_pickle:
+        _, data = read_zip(p)
+        for key, expected, which in (
+            ("observation_space", obs_space, "observation"),
+            ("action_space", act_space, "action"),
+        ):
+            if key in data and not isinstance(data[key], dict):
+                raise ValueError(f"{p}: the model's {which} space is not a stored space")
+            if isinstance(data.get(key), dict):
+                stored_space(data[key], expected, which, str(p))  # a mismatch is one error, not 6
     errors: list[str] = []
-    for name in detect_algorithm(p):
+    for name in names:
+        algo = KNOWN_ALGORITHMS[name]
         try:
-            return KNOWN_ALGORITHMS[name].load(p, device="cpu"), name
+            if allow_pickle:
+                return algo.load(p, device="cpu"), name
+            return load_sb3(algo, p, obs_space, act_space, device="cpu"), name
+        except UnsafeModelFileError:
+            raise  # about the file, whatever the class
         except Exception as exc:  # any loader failure: try the next class
             errors.append(f"{name}: {type(exc).__name__}: {exc}")
     raise ValueError(f"{p}: no known SB3 algorithm could load it; " + "; ".join(errors[:3]))
@@ -155,14 +210,23 @@ class ObsNormalizer:
         self.clip_obs = float(clip_obs)
 
     @classmethod
-    def load(cls, path: Path) -> ObsNormalizer | None:
-        """From a pickled VecNormalize; None if it does not normalize observations.
+    def load(cls, path: Path, allow_pickle: bool = False) -> ObsNormalizer | None:
+        """From a statistics JSON (``.json``) or, with ``allow_pickle``, a pickled VecNormalize
+        (``.pkl``: runs the file's code, only for files you trust); None if it does not
+        normalize observations.
 
         Raises
         ------
+        UnsafeModelFileError
+            For a pickle without ``allow_pickle`` (naming the file and the opt-in).
         ValueError
-            If the file is not a readable VecNormalize pickle, or its statistics are not (25,).
+            If the file is not a readable statistics file or VecNormalize pickle, or its
+            statistics are not (25,).
         """
+        if path.suffix == ".json":
+            return cls.from_state(read_vecnormalize_json(path, (OBS_DIM,)))
+        if not allow_pickle:
+            raise UnsafeModelFileError(pickle_refusal(f"{path} (VecNormalize statistics)"))
         try:
             with path.open("rb") as f:
                 vecnorm = pickle.load(f)
@@ -173,6 +237,17 @@ class ObsNormalizer:
                 f"{path}: expected a pickled VecNormalize, got {type(vecnorm).__name__}"
             )
         return cls.from_vecnormalize(vecnorm, str(path))
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> ObsNormalizer | None:
+        """From checked statistics (:func:`~dg_env.agents.model_files.read_vecnormalize_json`);
+        None if they do not normalize observations."""
+        if not state["norm_obs"]:
+            return None
+        rms = state["obs_rms"]
+        return cls(
+            np.asarray(rms["mean"]), np.asarray(rms["var"]), state["epsilon"], state["clip_obs"]
+        )
 
     @classmethod
     def from_vecnormalize(
@@ -237,30 +312,40 @@ class SB3Agent(Agent):
     Parameters
     ----------
     path : str or Path
-        The model zip (``.zip`` may be left out). A ``vecnormalize.pkl`` in the same folder is
-        used for observation normalization.
+        The model zip (``.zip`` may be left out). Its statistics file (:func:`stats_files`:
+        ``vecnormalize.json`` in the same folder) is used for observation normalization.
+    allow_pickle : bool
+        Also read pickles: the zip's pickled entries, and a ``vecnormalize.pkl`` where no
+        JSON is. Model files from others are code: only for files you trust.
 
     Raises
     ------
     FileNotFoundError
         If the model file does not exist.
+    UnsafeModelFileError
+        Without ``allow_pickle``: for a statistics pickle (and no JSON) beside the model, or
+        a zip entry only unpickling could rebuild (naming the file and the opt-in).
     ValueError
         If the file is not a loadable SB3 model, its spaces do not fit the env's, or the
-        VecNormalize pickle is unreadable.
+        statistics file is unreadable.
     """
 
     path: Path | None
     """The model zip (None for a model in memory, see :meth:`from_model`)."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, allow_pickle: bool = False) -> None:
         import torch
 
         torch.set_num_threads(1)
         self.path = resolve_model_path(path)
-        self.model, self.algorithm = load_model(self.path)
+        stats_json, stats_pickle = stats_files(self.path)
+        if not stats_json.is_file() and stats_pickle.is_file() and not allow_pickle:
+            # refused before the model is read: nothing of this folder is run
+            raise UnsafeModelFileError(pickle_refusal(f"{stats_pickle} (VecNormalize statistics)"))
+        self.model, self.algorithm = load_model(self.path, allow_pickle)
         check_spaces(self.path, self.model)
-        stats = self.path.parent / VECNORMALIZE_FILE
-        self.normalizer = ObsNormalizer.load(stats) if stats.is_file() else None
+        stats = stats_json if stats_json.is_file() else stats_pickle
+        self.normalizer = ObsNormalizer.load(stats, allow_pickle) if stats.is_file() else None
         self.name = f"sb3:{self.path}"
 
     @classmethod
@@ -287,3 +372,23 @@ class SB3Agent(Agent):
             model_obs, state=state, episode_start=episode_start, deterministic=True
         )
         return np.asarray(action, dtype=np.float64), next_state
+
+
+class AgentFactory(Protocol):
+    """What ``make_agent`` is: an agent from its name and scenario."""
+
+    def __call__(self, name: str, scenario: str | Path | Scenario) -> Agent: ...
+
+
+def agent_factory(allow_pickle: bool) -> AgentFactory:
+    """``make_agent``, with ``sb3:PATH`` models loaded with ``allow_pickle`` (the factory of
+    ``eval/evaluate.py --allow-pickle``)."""
+    from dg_env.agents import SB3_PREFIX, make_agent
+
+    def factory(name: str, scenario: str | Path | Scenario) -> Agent:
+        path = name[len(SB3_PREFIX) :] if name.startswith(SB3_PREFIX) else ""
+        if allow_pickle and path:
+            return SB3Agent(path, allow_pickle=True)
+        return make_agent(name, scenario)
+
+    return factory

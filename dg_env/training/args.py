@@ -38,3 +38,7 @@ class TrainArgs:
     """a run folder to resume from its latest checkpoint"""
     threads: int = 1
     """torch threads"""
+    allow_pickle: bool = False
+    """with --resume, also read pickle-based checkpoint files (a model_vecnormalize_*.pkl, the
+    pickled entries of an SB3 zip), which run code when loaded: model files from others are
+    code: only for files you trust"""

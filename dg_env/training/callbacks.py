@@ -26,6 +26,7 @@ from dg_env.progress import Progress
 from dg_env.rollout import rollout
 from dg_env.statistics import optimality_gap, paired_difference
 from dg_env.training.envs import EVAL_SEED
+from dg_env.training.files import atomic_write_text
 
 
 class PairedEvalCallback(BaseCallback):
@@ -108,7 +109,7 @@ class PairedEvalCallback(BaseCallback):
             "seed": EVAL_SEED,
             "points": self.curve,
         }
-        self.out.write_text(json.dumps(curve, indent=1) + "\n")
+        atomic_write_text(self.out, json.dumps(curve, indent=1) + "\n")
         return point
 
 

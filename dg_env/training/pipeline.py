@@ -1,5 +1,9 @@
 """A training run from start to finish: train (or resume), save, evaluate the saved model on
 held-out seeds against ``fixed-gain`` and ``lqg``, and print the comparison.
+
+The run holds its folder's lock throughout (:class:`dg_env.training.files.RunLock`) and writes
+every file atomically, so that a run killed at any point (SIGKILL included) leaves a folder
+that ``--resume`` continues from its newest complete checkpoint.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from stable_baselines3.common.logger import configure as configure_logger
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
-from dg_env.agents.sb3_agent import VECNORMALIZE_FILE
+from dg_env.agents.sb3_agent import VECNORMALIZE_FILE, VECNORMALIZE_PICKLE
 from dg_env.cli import python_command
 from dg_env.config import load_scenario
 from dg_env.evaluation import evaluate
@@ -26,14 +30,15 @@ from dg_env.report import markdown_table
 from dg_env.training.args import TrainArgs
 from dg_env.training.callbacks import PairedEvalCallback, ProgressCallback
 from dg_env.training.checkpoints import (
+    check_run_folder,
     checkpoint_callback,
-    latest_checkpoint,
     learn_with_interrupt,
     load_checkpoint,
     restore_args,
 )
 from dg_env.training.envs import FINAL_EVAL_SEED, make_vec_env
 from dg_env.training.errors import TrainingError
+from dg_env.training.files import RunLock, atomic_write_text, remove_temporaries, save_pair
 from dg_env.training.hyperparameters import Hyperparameters, load_hyperparameters
 from dg_env.training.run_folder import (
     MODEL_FILE,
@@ -61,9 +66,9 @@ def final_evaluation(run: Path, algo: str, scenarios: list[str], episodes: int) 
         progress=True,
     )
     results["model"] = str(run / MODEL_FILE)
-    (run / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
+    atomic_write_text(run / "evaluation.json", json.dumps(results, indent=1) + "\n")
     md = markdown_table(results)
-    (run / "evaluation.md").write_text(md + "\n")
+    atomic_write_text(run / "evaluation.md", md + "\n")
     return results
 
 
@@ -108,6 +113,8 @@ class Session(NamedTuple):
     scenario: Scenario
     hyper: Hyperparameters
     """The hyperparameter file, ``n_envs`` and ``n_timesteps`` as overridden by the arguments."""
+    lock: RunLock
+    """The run folder's lock, held until the session ends."""
 
 
 def _resolve(algo: type[BaseAlgorithm], args: TrainArgs) -> tuple[Scenario, Hyperparameters]:
@@ -122,25 +129,72 @@ def _resolve(algo: type[BaseAlgorithm], args: TrainArgs) -> tuple[Scenario, Hype
     return scenario, hyper
 
 
+def _lock(run_dir: Path) -> RunLock:
+    try:
+        return RunLock(run_dir)
+    except TrainingError as exc:
+        raise TrainingError(f"--resume: {exc}") from exc
+
+
+def _resume(algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
+    """The newest complete checkpoint of ``args.resume`` (whose run.json supplies the
+    arguments), its folder locked."""
+    run_dir = Path(args.resume)
+    check_run_folder(run_dir)
+    lock = _lock(run_dir)
+    try:
+        restore_args(args, run_dir)
+        scenario, hyper = _resolve(algo, args)
+        venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize)
+        for folder in (run_dir, run_dir / "checkpoints"):
+            for p in remove_temporaries(folder):
+                print(f"note: removed {p}, the partial write of a process that was stopped")
+        model, venv, checkpoint, notes = load_checkpoint(
+            algo, run_dir, venv, hyper.normalize is not None, args.allow_pickle
+        )
+        for note in notes:
+            print(f"note: skipped {note}")
+        print(f"resuming {run_dir} from {checkpoint.model.name} ({checkpoint.steps} steps)")
+        _truncate_learning_curve(run_dir / "learning_curve.json", checkpoint.steps)
+    except BaseException:
+        lock.release()
+        raise
+    return Session(model, venv, run_dir, scenario, hyper, lock)
+
+
+def _truncate_learning_curve(path: Path, steps: int) -> None:
+    """Drop the points evaluated after the checkpoint resumed from (a run killed after an
+    evaluation): the curve continues from the checkpoint."""
+    if not path.is_file():
+        return
+    try:
+        curve = json.loads(path.read_text())
+        points = curve["points"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise TrainingError(f"--resume: {path} is unreadable ({exc})") from exc
+    kept = [p for p in points if p["timesteps"] <= steps]
+    if len(kept) < len(points):
+        print(f"note: dropped {len(points) - len(kept)} point(s) after {steps} steps from {path}")
+        atomic_write_text(path, json.dumps({**curve, "points": kept}, indent=1) + "\n")
+
+
 def _start_or_resume(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
-    """A new model in a new run folder, or the newest checkpoint of ``args.resume`` (whose
-    run.json then supplies the arguments)."""
-    checkpoint = None
+    """A new model in a new run folder, or the newest complete checkpoint of ``args.resume``;
+    the run folder locked."""
     if args.resume:
-        checkpoint = latest_checkpoint(Path(args.resume))
-        restore_args(args, Path(args.resume))
+        return _resume(algo, args)
     scenario, hyper = _resolve(algo, args)
     venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize)
-    if checkpoint is not None:
-        run_dir = Path(args.resume)
-        model, venv = load_checkpoint(algo, checkpoint, venv, run_dir)
-        print(f"resuming {run_dir} from {checkpoint.model.name} ({checkpoint.steps} steps)")
-        return Session(model, venv, run_dir, scenario, hyper)
     run_dir = new_run_dir(args.runs_dir, scenario.name, algo_name, args.seed)
-    write_run_files(run_dir, args, scenario, hyper, algo_name)
-    model = _new_model(algo, hyper, venv, args.seed, run_dir)
+    lock = RunLock(run_dir)
+    try:
+        write_run_files(run_dir, args, scenario, hyper, algo_name)
+        model = _new_model(algo, hyper, venv, args.seed, run_dir)
+    except BaseException:
+        lock.release()
+        raise
     print(f"run folder: {run_dir}")
-    return Session(model, venv, run_dir, scenario, hyper)
+    return Session(model, venv, run_dir, scenario, hyper, lock)
 
 
 def _new_model(
@@ -158,11 +212,10 @@ def _new_model(
 
 
 def _save(model: BaseAlgorithm, venv: VecEnv, run_dir: Path, trained: int, wall_s: float) -> None:
-    """The final model and VecNormalize, and the session's training figures in run.json."""
-    model.save(run_dir / MODEL_FILE)
-    norm = unwrap_vec_normalize(venv)
-    if norm is not None:
-        norm.save(str(run_dir / VECNORMALIZE_FILE))
+    """The final model and its statistics (atomically, as a pair), and the session's training
+    figures in run.json."""
+    save_pair(model, run_dir / MODEL_FILE, unwrap_vec_normalize(venv), run_dir / VECNORMALIZE_FILE)
+    (run_dir / VECNORMALIZE_PICKLE).unlink(missing_ok=True)  # an older format's, now stale
     meta = read_run_json(run_dir)
     meta["training"] = {
         "timesteps": int(model.num_timesteps),
@@ -186,7 +239,16 @@ def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str)
     """
     torch.set_num_threads(args.threads)
     _check(args)
-    model, venv, run_dir, scenario, hyper = _start_or_resume(algo_name, algo, args)
+    session = _start_or_resume(algo_name, algo, args)
+    try:
+        return _train_and_evaluate(session, algo_name, args, script)
+    finally:
+        session.lock.release()
+
+
+def _train_and_evaluate(session: Session, algo_name: str, args: TrainArgs, script: str) -> Path:
+    """:func:`run` once the session has started."""
+    model, venv, run_dir, scenario, hyper, _ = session
     evaluation = PairedEvalCallback(
         scenario, args.eval_freq, args.eval_episodes, run_dir / "learning_curve.json"
     )
@@ -208,7 +270,9 @@ def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str)
     if remaining <= 0:  # nothing was learned, so the callbacks were never bound to the model
         model.set_logger(configure_logger(None, []))
         callback.init_callback(model)
-    evaluation.evaluate_now()
+        evaluation.num_timesteps = model.num_timesteps  # set by on_step, which never ran
+    if not evaluation.curve or evaluation.curve[-1]["timesteps"] != model.num_timesteps:
+        evaluation.evaluate_now()  # the final point (unless a resumed finished run has it)
     _save(model, venv, run_dir, remaining, elapsed)
     scenarios = [s.strip() for s in args.final_scenarios.split(",") if s.strip()]
     results = final_evaluation(run_dir, algo_name, scenarios, args.final_episodes)

@@ -1,5 +1,6 @@
-"""The run folder ``runs/<scenario>__<algo>__<seed>__<time>/``: created, and filled with the
-resolved scenario, the hyperparameters, the seeds, the package versions and ``run.json``.
+"""The run folder ``runs/<scenario>__<algo>__<seed>__<time>/``: created (race-free), and filled
+with the resolved scenario, the hyperparameters, the seeds, the package versions and
+``run.json`` (each written atomically, :mod:`dg_env.training.files`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from dg_env.params import Scenario
 from dg_env.training.args import TrainArgs
 from dg_env.training.envs import EVAL_SEED, FINAL_EVAL_SEED, TRAIN_SEED_STRIDE
 from dg_env.training.errors import TrainingError
+from dg_env.training.files import atomic_write_text
 from dg_env.training.hyperparameters import Hyperparameters
 
 MODEL_FILE = "model.zip"
@@ -47,30 +49,44 @@ def versions() -> dict[str, str]:
     }
 
 
+MAX_SUFFIX = 100_000
+"""Run folders of one name and second tried before giving up."""
+
+
 def new_run_dir(root: Path, scenario: str, algo: str, seed: int) -> Path:
-    """``root/<scenario>__<algo>__<seed>__<time>/``, created."""
+    """``root/<scenario>__<algo>__<seed>__<time>/`` (``…-2``, ``…-3``, … if taken), created.
+
+    Race-free: each name is claimed with ``mkdir`` (atomic: exactly one of the processes
+    creating a name at once gets it; the others try the next suffix).
+    """
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    run = root / f"{scenario}__{algo}__{seed}__{stamp}"
-    suffix = 1
-    while run.exists():
-        suffix += 1
-        run = root / f"{scenario}__{algo}__{seed}__{stamp}-{suffix}"
-    (run / "checkpoints").mkdir(parents=True)
-    return run
+    root.mkdir(parents=True, exist_ok=True)
+    base = f"{scenario}__{algo}__{seed}__{stamp}"
+    for suffix in range(1, MAX_SUFFIX):
+        run = root / (base if suffix == 1 else f"{base}-{suffix}")
+        try:
+            run.mkdir(exist_ok=False)
+        except FileExistsError:
+            continue
+        (run / "checkpoints").mkdir()
+        return run
+    raise TrainingError(f"{root}: {MAX_SUFFIX} run folders named {base}* already exist")
 
 
 def write_run_files(
     run: Path, args: TrainArgs, scenario: Scenario, hyper: Hyperparameters, algo: str
 ) -> None:
     """The resolved scenario (SI units), hyperparameters, seeds, versions and arguments."""
-    (run / "scenario.yaml").write_text(
+    atomic_write_text(
+        run / "scenario.yaml",
         "# resolved scenario, SI units (rad, rad/s, m/s, m/s², s)\n"
-        + yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False, allow_unicode=True)
+        + yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False, allow_unicode=True),
     )
     resolved = {**hyper.raw, "n_envs": hyper.n_envs, "n_timesteps": hyper.n_timesteps}
-    (run / "hyperparameters.yaml").write_text(
+    atomic_write_text(
+        run / "hyperparameters.yaml",
         f"# resolved from {args.hyperparameters} and the command line\n"
-        + yaml.safe_dump(resolved, sort_keys=False)
+        + yaml.safe_dump(resolved, sort_keys=False),
     )
     meta = {
         "algo": algo,
@@ -100,5 +116,5 @@ def read_run_json(run: Path) -> dict[str, Any]:
 
 
 def write_run_json(run: Path, meta: dict[str, Any]) -> None:
-    """``run.json``, indented one space, as every run folder writes it."""
-    (run / "run.json").write_text(json.dumps(meta, indent=1) + "\n")
+    """``run.json``, indented one space, as every run folder writes it (atomically)."""
+    atomic_write_text(run / "run.json", json.dumps(meta, indent=1) + "\n")
