@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from dg_env.memory import MemoryBudgetError, check_memory
+from dg_env.params import Scenario
 
 T = TypeVar("T")
 
@@ -171,6 +172,26 @@ def require(condition: bool, argument: str, message: str) -> None:
         raise SystemExit(f"{argument}: {message}")
 
 
+def scenario_arguments(text: str, argument: str = "--scenarios") -> list[Scenario]:
+    """The scenarios named in a comma-separated argument (an empty one: every bundled
+    scenario), loaded; a scenario that does not load exits naming ``argument``."""
+    from dg_env.config import bundled_scenarios
+
+    names = [n.strip() for n in text.split(",") if n.strip()] or sorted(bundled_scenarios())
+    return [scenario_argument(n, argument) for n in names]
+
+
+def scenario_argument(text: str, argument: str = "--scenario") -> Scenario:
+    """The scenario named by an argument (a bundled name or a YAML path), loaded; one that does
+    not load exits naming ``argument``."""
+    from dg_env.config import ScenarioError, load_scenario
+
+    try:
+        return load_scenario(text)
+    except ScenarioError as exc:
+        raise SystemExit(f"{argument}: {exc}") from None
+
+
 def require_memory(n_bytes: float, argument: str, what: str) -> None:
     """Exit naming ``argument`` if ``what`` would not fit in the memory budget
     (:func:`dg_env.memory.check_memory`; an estimate, made before allocating)."""
@@ -206,12 +227,20 @@ def parse_args(cls: type[T], argv: Sequence[str] | None = None) -> T:
     for name, kind in hints.items():
         if typing.get_origin(kind) is tuple and name in values:
             values[name] = tuple(values[name])
-    for fld in dataclasses.fields(cls):  # type: ignore[arg-type]
-        _check_bounds(fld, values[fld.name])
-    return cls(**values)
+    args = cls(**values)
+    check_bounds(args)
+    return args
 
 
-def _check_bounds(fld: dataclasses.Field[Any], value: Any) -> None:
+def check_bounds(args: Any) -> None:
+    """Exit naming the flag of the first field of the ``Args`` instance ``args`` outside its
+    metadata's bounds (or a non-finite float): what :func:`parse_args` checks, for arguments
+    built in code."""
+    for fld in dataclasses.fields(args):
+        _check_field(fld, getattr(args, fld.name))
+
+
+def _check_field(fld: dataclasses.Field[Any], value: Any) -> None:
     flag = "--" + fld.name.replace("_", "-")
     lo, hi = fld.metadata.get("lo"), fld.metadata.get("hi")
     for v in value if isinstance(value, tuple) else (value,):

@@ -57,7 +57,7 @@ from numpy.typing import NDArray
 
 import dg_env
 from dg_env import ENV_ID, filterpy_reference, truth
-from dg_env.cli import output_folder, parse_args, require_memory
+from dg_env.cli import output_folder, parse_args, require_memory, scenario_argument
 from dg_env.compiled import CompiledScenario, compile_scenario
 from dg_env.config import load_scenario
 from dg_env.cost import diverged, reward_terms
@@ -529,7 +529,7 @@ def report(args: Args, horizon: int, worst: float, body: list[str]) -> str:
 
 
 def main(args: Args) -> None:
-    sc = load_scenario(args.scenario)
+    sc = scenario_argument(args.scenario)
     biggest = max(args.native_envs)
     require_memory(rollout_bytes(sc, biggest, agents=0), "--native-envs", f"{biggest} envs")
     if args.randomized_envs:

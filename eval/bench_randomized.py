@@ -20,8 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dg_env.cli import parse_args, require_memory
-from dg_env.config import load_scenario
+from dg_env.cli import parse_args, require_memory, scenario_argument
 from dg_env.rollout import rollout_bytes
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
@@ -66,7 +65,8 @@ def bench_randomized(num_envs: int, steps: int, scenario: str = "randomized") ->
 
 if __name__ == "__main__":
     args = parse_args(Args)
-    env_bytes = rollout_bytes(load_scenario(args.scenario), args.num_envs, agents=0)
+    scenario = scenario_argument(args.scenario)
+    env_bytes = rollout_bytes(scenario, args.num_envs, agents=0)
     require_memory(env_bytes, "--num-envs", f"{args.num_envs} envs")
     steps = 300 * args.episodes
     bench_randomized(min(args.num_envs, 256), 300, args.scenario)  # warm-up

@@ -35,8 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from dg_env.agents import AGENT_NAMES, make_agent
-from dg_env.cli import output_folder, parse_args, require, require_memory
-from dg_env.config import ScenarioError, load_scenario
+from dg_env.cli import output_folder, parse_args, require, require_memory, scenario_arguments
 from dg_env.evaluation import MAX_EPISODES, evaluate
 from dg_env.params import Scenario
 from dg_env.plots import plot_rms_curves
@@ -75,14 +74,6 @@ def parse_list(text: str, what: str) -> list[str]:
     if not items:
         raise SystemExit(f"--{what}: give at least one name")
     return items
-
-
-def load_scenarios(names: list[str]) -> list[Scenario]:
-    """Load each scenario; exit with the loader's message (it lists the bundled names)."""
-    try:
-        return [load_scenario(n) for n in names]
-    except ScenarioError as exc:
-        raise SystemExit(f"--scenarios: {exc}") from exc
 
 
 def check_agents(names: list[str]) -> None:
@@ -124,7 +115,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(Args, argv)
     names = parse_list(args.agents, "agents")
     check_agents(names)
-    scenarios = load_scenarios(parse_list(args.scenarios, "scenarios"))
+    scenarios = scenario_arguments(",".join(parse_list(args.scenarios, "scenarios")))
     check_numbers(args, scenarios, len(names))
     factory = make_agent
     if args.allow_pickle:

@@ -36,8 +36,7 @@ import numpy as np
 
 from dg_env import moments
 from dg_env.agents import make_agent
-from dg_env.cli import output_folder, parse_args, require, require_memory
-from dg_env.config import ScenarioError, bundled_scenarios, load_scenario
+from dg_env.cli import output_folder, parse_args, require, require_memory, scenario_arguments
 from dg_env.evaluation import (
     episode_metrics,
     expected_cost,
@@ -190,11 +189,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "--max-episodes",
         f"must be >= --episodes ({args.episodes}), got {args.max_episodes}",
     )
-    names = [n.strip() for n in args.scenarios.split(",") if n.strip()] or list(bundled_scenarios())
-    try:
-        scenarios = [load_scenario(n) for n in names]
-    except ScenarioError as exc:
-        raise SystemExit(f"--scenarios: {exc}") from exc
+    scenarios = scenario_arguments(args.scenarios)
     for sc in scenarios:  # the agents' rollouts and the two linear laws' controls
         need = rollout_bytes(sc, args.max_episodes, len(AGENTS) + 2)
         require_memory(need, "--max-episodes", f"{args.max_episodes} episodes of {sc.name!r}")

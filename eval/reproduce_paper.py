@@ -33,7 +33,7 @@ import yaml
 from numpy.typing import NDArray
 
 from dg_env.agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
-from dg_env.cli import output_folder, parse_args, require_memory
+from dg_env.cli import output_folder, parse_args, require, require_memory
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
 from dg_env.evaluation import paper_metric
@@ -417,6 +417,8 @@ CLOSED_LOOP_FLOATS_PER_STEP = 9 + 9 + 3
 
 def main(args: Args) -> dict[str, Any]:
     start = time.perf_counter()
+    require(len(args.gains) == 3, "--gains", f"give 3 values k1 k2 k3, got {len(args.gains)}")
+    require(args.paper_values.is_file(), "--paper-values", f"{args.paper_values} does not exist")
     sc = load_scenario("paper")
     records = args.runs * (sc.n_steps + 1) * CLOSED_LOOP_FLOATS_PER_STEP * 8
     need = len(JOBS) * (records + rollout_bytes(sc, args.runs, agents=0))  # every job's runs kept

@@ -37,8 +37,8 @@ import numpy as np
 
 from dg_env.agents import make_agent
 from dg_env.agents.lqg import LQGAgent
-from dg_env.cli import output_folder, parse_args, require
-from dg_env.config import bundled_scenarios, load_scenario
+from dg_env.cli import output_folder, parse_args, require, scenario_arguments
+from dg_env.config import load_scenario
 from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
 from dg_env.plots import plot_learning_curves
@@ -377,11 +377,14 @@ def main(args: Args) -> None:
         (args.out_dir / "results.md").write_text(write_page(json.loads(json_path.read_text())))
         print(f"wrote {args.out_dir / 'results.md'} from {json_path}")
         return
-    training_seeds(args.seeds)  # checked before any training
+    # every argument checked before any training
+    training_seeds(args.seeds)
+    for algo in [a.strip() for a in args.algos.split(",") if a.strip()]:
+        script = ROOT / "train" / f"{algo}.py"
+        require(script.is_file(), "--algos", f"no training script {script} for {algo!r}")
+    scenarios = scenario_arguments(args.scenarios)
     out_dir = output_folder(args.out_dir)
     runs = collect_runs(args)
-    sc_names = [s for s in args.scenarios.split(",") if s] or sorted(bundled_scenarios())
-    scenarios = [load_scenario(s) for s in sc_names]
     run_of = {f"{a}-s{s}": p for a, per_seed in runs.items() for s, p in per_seed.items()}
     models = {name: f"sb3:{p / 'model.zip'}" for name, p in run_of.items()}
 

@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env.agents import make_agent
-from dg_env.cli import output_folder, parse_args
+from dg_env.agents import AGENT_NAMES, make_agent
+from dg_env.cli import output_folder, parse_args, require, scenario_argument
 from dg_env.compiled import compile_scenario
 from dg_env.config import load_scenario
 from dg_env.evaluation import last_window_steps, paper_metric
@@ -108,7 +108,12 @@ def point(args: Args, scenario: Scenario) -> dict[str, float]:
 
 def main(args: Args) -> dict[str, Any]:
     """Run both sweeps and the σ_γ comparison; write the figures and the JSON."""
-    base = load_scenario(args.scenario)
+    base = scenario_argument(args.scenario)
+    require(
+        args.agent in AGENT_NAMES or args.agent.startswith("sb3:"),
+        "--agent",
+        f"unknown agent {args.agent!r}; valid agents: {', '.join(AGENT_NAMES)}",
+    )
     out_dir = output_folder(args.out_dir)
     results: dict[str, Any] = {
         "scenario": base.name,

@@ -269,17 +269,6 @@ def _resume_corrupt_checkpoint(tmp: Path) -> tuple[list[str], list[str]]:
     return ["train/ppo.py", "--resume", str(tmp / "run")], [str(ckpt), "unreadable"]
 
 
-def _seed_out_of_range(tmp: Path) -> tuple[list[str], list[str]]:
-    return ["train/ppo.py", "--seed", "100", "--runs-dir", str(tmp)], ["--seed", "100"]
-
-
-def _too_few_eval_episodes(tmp: Path) -> tuple[list[str], list[str]]:
-    return ["train/sac.py", "--eval-episodes", "1", "--runs-dir", str(tmp)], [
-        "--eval-episodes",
-        "at least 2",
-    ]
-
-
 BAD_INPUT: dict[str, Callable[[Path], tuple[list[str], list[str]]]] = {
     "unknown-hyperparameter": _unknown_key,
     "unknown-activation": _unknown_activation,
@@ -287,10 +276,9 @@ BAD_INPUT: dict[str, Callable[[Path], tuple[list[str], list[str]]]] = {
     "resume-no-run-json": _resume_without_run_json,
     "resume-no-checkpoint": _resume_without_checkpoint,
     "resume-corrupt-checkpoint": _resume_corrupt_checkpoint,
-    "seed-out-of-range": _seed_out_of_range,
-    "too-few-eval-episodes": _too_few_eval_episodes,
 }
-"""Each case: the script's command line, and what its error message must name."""
+"""Each case: the script's command line, and what its error message must name (the bounds of
+single arguments, e.g. ``--seed 100``, are tests/test_fuzz_cli.py's)."""
 
 
 def exit_message(argv: list[str], monkeypatch: pytest.MonkeyPatch) -> str:

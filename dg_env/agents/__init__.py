@@ -9,7 +9,7 @@ name                controller
 ``lqg``             finite-horizon LQG optimum of the env's quadratic reward
 ``mpc``             receding-horizon constrained LQ on the estimate, the exact box (OSQP)
 ``zero``            no feedback
-``sb3:PATH``        a saved Stable-Baselines3 model (with ``vecnormalize.pkl`` beside it)
+``sb3:PATH``        a saved Stable-Baselines3 model (with ``vecnormalize.json`` beside it)
 ==================  ==========================================================================
 
 Examples

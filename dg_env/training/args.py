@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from dg_env.package_data import TRAIN_CONFIG_DIR
@@ -16,27 +16,27 @@ class TrainArgs:
     """scenario to train on: a bundled name or a YAML path"""
     hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo.yaml"
     """hyperparameter YAML (keys are SB3 keyword arguments; rl-zoo3 layout)"""
-    seed: int = 0
-    """training seed (algorithm and env seeds derive from it); must be < 100"""
-    total_timesteps: int = 0
+    seed: int = field(default=0, metadata={"lo": 0, "hi": 99})
+    """training seed (algorithm and env seeds derive from it; < 100 keeps them disjoint)"""
+    total_timesteps: int = field(default=0, metadata={"lo": 0})
     """override the file's n_timesteps (0: use the file's)"""
-    n_envs: int = 0
+    n_envs: int = field(default=0, metadata={"lo": 0, "hi": 65_536})
     """override the file's n_envs (0: use the file's)"""
-    eval_freq: int = 250_000
+    eval_freq: int = field(default=250_000, metadata={"lo": 1})
     """env steps between paired evaluations on held-out seeds"""
-    eval_episodes: int = 100
-    """held-out episodes per evaluation during training"""
-    final_episodes: int = 200
+    eval_episodes: int = field(default=100, metadata={"lo": 2, "hi": 100_000})
+    """held-out episodes per evaluation during training (>= 2: paired standard errors)"""
+    final_episodes: int = field(default=200, metadata={"lo": 2, "hi": 100_000})
     """held-out episodes of the final evaluation"""
     final_scenarios: str = "nominal,paper"
     """comma-separated scenarios of the final evaluation"""
-    checkpoint_freq: int = 1_000_000
+    checkpoint_freq: int = field(default=1_000_000, metadata={"lo": 1})
     """env steps between checkpoints"""
     runs_dir: Path = Path("runs")
     """where run folders are created"""
     resume: str = ""
     """a run folder to resume from its latest checkpoint"""
-    threads: int = 1
+    threads: int = field(default=1, metadata={"lo": 1, "hi": 1024})
     """torch threads"""
     allow_pickle: bool = False
     """with --resume, also read pickle-based checkpoint files (a model_vecnormalize_*.pkl, the

@@ -22,7 +22,13 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
 from dg_env.agents.sb3_agent import VECNORMALIZE_FILE, VECNORMALIZE_PICKLE
-from dg_env.cli import python_command
+from dg_env.cli import (
+    check_bounds,
+    output_folder,
+    python_command,
+    scenario_argument,
+    scenario_arguments,
+)
 from dg_env.config import load_scenario
 from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
@@ -92,15 +98,16 @@ def summary_lines(results: dict[str, Any], algo: str) -> list[str]:
 
 
 def _check(args: TrainArgs) -> None:
-    """Arguments no run can start with."""
-    if not 0 <= args.seed < 100:
-        raise TrainingError(
-            f"--seed must be in [0, 100) so env seeds stay disjoint, got {args.seed}"
-        )
-    if args.eval_episodes < 2:
-        raise TrainingError(
-            f"--eval-episodes must be at least 2 (paired standard errors), got {args.eval_episodes}"
-        )
+    """Arguments no run can start with (the bounds of :class:`TrainArgs`'s fields, the
+    final evaluation's scenarios), checked before any training."""
+    try:
+        check_bounds(args)
+        scenario_arguments(args.final_scenarios, "--final-scenarios")
+        if not args.resume:  # a resumed run keeps its folder and its scenario
+            scenario_argument(args.scenario)
+            output_folder(args.runs_dir, "--runs-dir")
+    except SystemExit as exc:
+        raise TrainingError(str(exc.code)) from None
 
 
 class Session(NamedTuple):
@@ -237,8 +244,8 @@ def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str)
     SystemExit
         With status 130 when interrupted (a checkpoint is saved first).
     """
-    torch.set_num_threads(args.threads)
     _check(args)
+    torch.set_num_threads(args.threads)
     session = _start_or_resume(algo_name, algo, args)
     try:
         return _train_and_evaluate(session, algo_name, args, script)
