@@ -43,14 +43,20 @@ def state_bytes_per_env(scenario: Scenario) -> float:
     True
     """
     compiled: CompiledScenario = compile_scenario(scenario)
-    held = []
-    for n in (32, 96):
+    started = not tracemalloc.is_tracing()  # a caller may be tracing already: keep its session
+    if started:
         tracemalloc.start()
-        rngs = [np.random.default_rng(i) for i in range(n)]
-        state = reset_batch(compiled, rngs, None)
-        held.append(tracemalloc.get_traced_memory()[0])
-        tracemalloc.stop()
-        del state, rngs
+    try:
+        held = []
+        for n in (32, 96):
+            before = tracemalloc.get_traced_memory()[0]
+            rngs = [np.random.default_rng(i) for i in range(n)]
+            state = reset_batch(compiled, rngs, None)
+            held.append(tracemalloc.get_traced_memory()[0] - before)
+            del state, rngs
+    finally:
+        if started:
+            tracemalloc.stop()
     return max(held[1] - held[0], 0) / 64
 
 

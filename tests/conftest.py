@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import signal
+import tracemalloc
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -63,3 +66,30 @@ def prior_scale(scenario: Scenario) -> np.ndarray:
     from dg_env.truth import initial_law
 
     return np.sqrt(np.diag(initial_law(scenario).P0))
+
+
+CASE_SECONDS = 30
+"""Time limit of one fuzz case (SIGALRM): a case that takes longer is a hang."""
+CASE_MIB = 512
+"""Memory limit of one fuzz case: the peak of what it allocates (traced)."""
+
+
+@pytest.fixture
+def bounded() -> Iterator[None]:
+    """Run a fuzz case under a time limit (:data:`CASE_SECONDS`) and a memory limit
+    (:data:`CASE_MIB` MiB of traced allocations: numpy reports its buffers to tracemalloc)."""
+
+    def hang(_signum: int, _frame: Any) -> None:
+        raise TimeoutError(f"the case ran past {CASE_SECONDS} s (a hang)")
+
+    previous = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(CASE_SECONDS)
+    tracemalloc.start()
+    try:
+        yield
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert peak <= CASE_MIB * 2**20, f"the case allocated {peak / 2**20:.0f} MiB at its peak"

@@ -165,6 +165,7 @@ def test_there_are_at_least_50_abuses() -> None:
 
 
 @pytest.mark.parametrize("name", sorted(ABUSES))
+@pytest.mark.usefixtures("bounded")
 def test_abuse_is_a_clear_error_naming_the_culprit(name: str) -> None:
     call, culprit = ABUSES[name]
     with warnings.catch_warnings():

@@ -90,6 +90,7 @@ def test_every_script_has_cases() -> None:
 
 
 @pytest.mark.parametrize(("script", "arguments", "flag"), CASES)
+@pytest.mark.usefixtures("bounded")
 def test_bad_argument_exits_naming_it(
     script: str,
     arguments: str,
