@@ -86,7 +86,8 @@ def covariance_sequence(
         else:
             P_post[k + 1] = P_prior[k]
         partial.append((k, have))
-    sigma = np.sqrt(np.einsum("tii->ti", P_post))
+    # diagonals clamped at 0 (a prior σ of 0 can round to −1e-44): identical where ≥ 0
+    sigma = np.sqrt(np.maximum(np.einsum("tii->ti", P_post), 0.0))
     S_inv = spd_inverse(S)
     for k, have in partial:
         # S⁻¹ of the measurements taken, zero rows and columns for the missing ones

@@ -25,6 +25,7 @@ from dg_env.spaces import (
     OBS_ESTIMATE,
     OBS_GNSS,
     OBS_LOG_SIGMA,
+    OBS_LOW,
     OBS_MOTION,
     OBS_STATE_SCALE,
     VELOCITY_OBS_SCALE,
@@ -33,11 +34,15 @@ from dg_env.spaces import (
 Array = NDArray[np.float64]
 STATIC = slice(OBS_LOG_SIGMA.start, OBS_DIM)
 """The entries :func:`static_columns` gives (log σ and the context)."""
+SIGMA_FLOOR = 10.0 ** float(OBS_LOW[OBS_LOG_SIGMA.start])
+"""Smallest σ (observation units) that enters log10: 1e-20, the Box's low (a σ of 0, from a
+prior σ of 0, would give −inf)."""
 
 
 def log_sigma(sigma: Array) -> Array:
-    """log10 of the filter's σ (..., 9) [SI] in the estimate's observation units."""
-    return np.log10(sigma * OBS_STATE_SCALE)
+    """log10 of the filter's σ (..., 9) [SI] in the estimate's observation units, floored at
+    the Box's low (−20); identical to log10 above the floor."""
+    return np.log10(np.maximum(sigma * OBS_STATE_SCALE, SIGMA_FLOOR))
 
 
 def tilt_heading_sigma_arcmin(sigma: Array) -> Array:

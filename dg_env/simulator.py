@@ -198,7 +198,8 @@ def observe(
     if state.P is not None:
         # σ from each env's own P (a gate makes it data-dependent)
         P = state.P if rows is None else state.P[rows]
-        sigma = np.sqrt(np.einsum("nii->ni", P))
+        # diagonals clamped at 0 (a prior σ of 0 can round to −1e-44): identical where ≥ 0
+        sigma = np.sqrt(np.maximum(np.einsum("nii->ni", P), 0.0))
     motion = None
     if state.episode is not None:
         # each env's own V_N, V_E, φ, sin ψ, cos ψ (a randomized straight run)
@@ -210,4 +211,4 @@ def filter_sigma(compiled: CompiledScenario, state: BatchState) -> Array:
     """(N, 9) the filter's posterior σ of each env: √diag of its own P, or the shared one."""
     if state.P is None:
         return take_rows(compiled.cov.sigma_post, state.k)
-    return np.sqrt(np.einsum("nii->ni", state.P))
+    return np.sqrt(np.maximum(np.einsum("nii->ni", state.P), 0.0))

@@ -16,9 +16,17 @@ def param_field(
     hi: float | None = None,
     lo_open: bool = False,
     hi_open: bool = True,
+    floor: float | None = None,
+    unit_bounds: dict[str, tuple[float, float]] | None = None,
     doc: str = "",
 ) -> Any:
-    """A dataclass field carrying its YAML key, unit factor (YAML → SI) and allowed range."""
+    """A dataclass field carrying its YAML key, unit factor (YAML → SI) and allowed range.
+
+    ``lo``/``hi`` bound the YAML value (open or closed ends); ``floor`` is a smallest positive
+    value for a field that must be > ``lo`` = 0 (what keeps the model finite, e.g. a noise σ
+    that becomes R in S = H P Hᵀ + R); ``unit_bounds`` replaces ``lo``/``hi`` per unit of a
+    ``{u}`` key (``{"dph": (…), "mps2": (…)}``: gyro and accelerometer errors share a class).
+    """
     meta = {
         "yaml": yaml_key,
         "scale": scale,
@@ -26,6 +34,8 @@ def param_field(
         "hi": hi,
         "lo_open": lo_open,
         "hi_open": hi_open,
+        "floor": floor,
+        "unit_bounds": dict(unit_bounds or {}),
         "doc": doc,
     }
     if default is dataclasses.MISSING:

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from dg_env.params import limits as lim
 from dg_env.params.fields import param_field as _f
 
 
@@ -14,8 +15,15 @@ from dg_env.params.fields import param_field as _f
 class Outage:
     """A GNSS outage on a fixed schedule: no velocity (no y2 update) for t in [start, end)."""
 
-    start_s: float = _f("start_s", lo=0.0, hi_open=False, doc="outage start")
-    duration_s: float = _f("duration_s", lo=0.0, lo_open=True, hi_open=False, doc="its length")
+    start_s: float = _f("start_s", lo=0.0, hi=lim.MAX_DURATION_S, hi_open=False, doc="outage start")
+    duration_s: float = _f(
+        "duration_s",
+        lo=0.0,
+        lo_open=True,
+        hi=lim.MAX_DURATION_S,
+        hi_open=False,
+        doc="its length",
+    )
 
 
 @dataclass(frozen=True)
@@ -27,6 +35,8 @@ class Gnss:
         default=0.1,
         lo=0.0,
         lo_open=True,
+        floor=lim.MIN_NOISE_RMS_MPS,
+        hi=lim.MAX_NOISE_RMS_MPS,
         hi_open=False,
         doc="white noise of the GNSS north velocity (measurement y2), RMS per sample",
     )
@@ -35,6 +45,7 @@ class Gnss:
         "markov_rms_mps",
         default=0.0,
         lo=0.0,
+        hi=lim.MAX_NOISE_RMS_MPS,
         hi_open=False,
         doc="stationary RMS of a first-order Gauss-Markov GNSS velocity error in y2 (truth "
         "only: the filter does not model it)",
@@ -44,6 +55,7 @@ class Gnss:
         default=60.0,
         lo=0.0,
         lo_open=True,
+        hi=lim.MAX_DURATION_S,
         hi_open=False,
         doc="correlation time τ of that error",
     )
@@ -56,7 +68,12 @@ class Gnss:
         doc="probability per sample of a spike on the GNSS velocity (y2)",
     )
     outlier_mps: float = _f(
-        "outlier_mps", default=0.0, lo=0.0, hi_open=False, doc="spike magnitude (sign random)"
+        "outlier_mps",
+        default=0.0,
+        lo=0.0,
+        hi=100 * lim.MAX_NOISE_RMS_MPS,
+        hi_open=False,
+        doc="spike magnitude (sign random)",
     )
 
     @property

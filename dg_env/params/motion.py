@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from dg_env.params import limits as lim
 from dg_env.params.fields import param_field as _f
 from dg_env.params.units import DEG, DEG_PER_S, MAX_LATITUDE_DEG
 
@@ -25,10 +26,31 @@ class Vehicle:
         hi_open=True,
         doc="latitude φ; |φ| < 89 deg since V_E / (R cos φ) blows up at the poles",
     )
-    heading_rad: float = _f("heading_deg", DEG, default=45 * DEG, doc="true heading (course)")
-    speed_mps: float = _f("speed_mps", default=20.0, lo=0.0, hi_open=False, doc="ground speed")
+    heading_rad: float = _f(
+        "heading_deg",
+        DEG,
+        default=45 * DEG,
+        lo=-lim.MAX_HEADING_DEG,
+        hi=lim.MAX_HEADING_DEG,
+        hi_open=False,
+        doc="true heading (course)",
+    )
+    speed_mps: float = _f(
+        "speed_mps",
+        default=20.0,
+        lo=0.0,
+        hi=lim.MAX_SPEED_MPS,
+        hi_open=False,
+        doc="ground speed",
+    )
     turn_rate_radps: float = _f(
-        "turn_rate_dps", DEG_PER_S, default=0.0, doc="constant heading rate (0: straight run)"
+        "turn_rate_dps",
+        DEG_PER_S,
+        default=0.0,
+        lo=-lim.MAX_TURN_RATE_DPS,
+        hi=lim.MAX_TURN_RATE_DPS,
+        hi_open=False,
+        doc="constant heading rate (0: straight run)",
     )
 
 
@@ -43,12 +65,30 @@ class Leg:
     """
 
     kind: LegKind = _f("kind", doc="straight, turn, speed or stop")
-    duration_s: float = _f("duration_s", lo=0.0, lo_open=True, hi_open=False, doc="leg length")
+    duration_s: float = _f(
+        "duration_s",
+        lo=0.0,
+        lo_open=True,
+        hi=lim.MAX_DURATION_S,
+        hi_open=False,
+        doc="leg length",
+    )
     turn_rate_radps: float = _f(
-        "turn_rate_dps", DEG_PER_S, default=0.0, doc="heading rate of a 'turn' leg (only)"
+        "turn_rate_dps",
+        DEG_PER_S,
+        default=0.0,
+        lo=-lim.MAX_TURN_RATE_DPS,
+        hi=lim.MAX_TURN_RATE_DPS,
+        hi_open=False,
+        doc="heading rate of a 'turn' leg (only)",
     )
     speed_mps: float | None = _f(
-        "speed_mps", default=None, lo=0.0, hi_open=False, doc="speed at the end of a 'speed' leg"
+        "speed_mps",
+        default=None,
+        lo=0.0,
+        hi=lim.MAX_SPEED_MPS,
+        hi_open=False,
+        doc="speed at the end of a 'speed' leg",
     )
 
     def __post_init__(self) -> None:
@@ -56,6 +96,11 @@ class Leg:
             raise ValueError(
                 "turn_rate_dps: a 'turn' leg needs a nonzero rate and only a 'turn' leg has one"
                 f" (kind {self.kind!r}, turn_rate {self.turn_rate_radps / DEG_PER_S} deg/s)"
+            )
+        if self.kind == "turn" and abs(self.turn_rate_radps) < lim.MIN_TURN_RATE_DPS * DEG_PER_S:
+            raise ValueError(
+                f"turn_rate_dps: a 'turn' leg needs |rate| >= {lim.MIN_TURN_RATE_DPS:g} deg/s, "
+                f"got {self.turn_rate_radps / DEG_PER_S} deg/s"
             )
         if (self.kind == "speed") != (self.speed_mps is not None):
             raise ValueError(

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from dg_env.params import limits as lim
 from dg_env.params.episode import ControlLimits, Episode, Reward
 from dg_env.params.gnss import Gnss
 from dg_env.params.instrument import ErrorSource, InitialErrors, Instrument
@@ -51,7 +52,31 @@ class Scenario:
                     "before it with kind: speed, speed_mps: 0"
                 )
             if leg.speed_mps is not None:
+                if abs(leg.speed_mps - speed) > lim.MAX_VEHICLE_ACCEL_MPS2 * leg.duration_s:
+                    raise ValueError(
+                        f"trajectory.legs[{i}]: a 'speed' leg from {speed} to {leg.speed_mps} "
+                        f"m/s in {leg.duration_s} s exceeds {lim.MAX_VEHICLE_ACCEL_MPS2:g} m/s²"
+                    )
                 speed = leg.speed_mps
+        h = self.episode.dt_s
+        for key, src in zip(("gyro_x", "gyro_z", "accelerometer"), self.error_sources, strict=True):
+            if src.random_mu_per_s * h > lim.MAX_MU_DT:
+                raise ValueError(
+                    f"instrument.{key}.random_mu_per_s × episode.dt_s: {src.random_mu_per_s:g} /s"
+                    f" × {h:g} s = {src.random_mu_per_s * h:.4g}, more than {lim.MAX_MU_DT:g} "
+                    "(the discretization loses its accuracy)"
+                )
+        n_steps = self.episode.n_steps
+        if n_steps > lim.MAX_STEPS:
+            raise ValueError(
+                f"episode.duration_s / episode.dt_s: {n_steps} steps, more than {lim.MAX_STEPS}"
+            )
+        memory = lim.episode_memory_bytes(n_steps, not self.time_invariant, self.mismatch.is_set)
+        if memory > lim.MAX_EPISODE_BYTES:
+            raise ValueError(
+                f"episode.duration_s / episode.dt_s: {n_steps} steps of this scenario need about "
+                f"{memory / 2**20:.0f} MiB, more than {lim.MAX_EPISODE_BYTES / 2**20:.0f} MiB"
+            )
         if self.randomize.is_set:
             for ok, what in (
                 (

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dg_env.params import limits as lim
 from dg_env.params.fields import param_field as _f
 from dg_env.params.units import DEG, MAX_LATITUDE_DEG
 
@@ -16,6 +17,7 @@ class Mismatch:
         "drift_factor",
         default=1.0,
         lo=0.0,
+        hi=lim.MAX_DRIFT_SCALE,
         hi_open=False,
         doc="truth's gyro drifts (systematic and random, X and Z) = this × the filter's",
     )
@@ -63,6 +65,7 @@ class FilterOptions:
         "gate_max_consecutive",
         default=None,
         lo=1.0,
+        hi=float(lim.MAX_STEPS),
         hi_open=False,
         doc="after this many rejections in a row the next update is accepted whatever its NIS "
         "(a hard gate otherwise locks out: a genuine large error keeps the NIS above the "
@@ -107,10 +110,29 @@ class Randomize:
         lo_open=True,
         hi_open=True,
     )
-    heading_rad: Range | None = _f("heading_deg", DEG, default=None)
-    speed_mps: Range | None = _f("speed_mps", default=None, lo=0.0, hi_open=False)
-    drift_scale: Range | None = _f("drift_scale", default=None, lo=0.0, hi_open=False)
-    noise_scale: Range | None = _f("noise_scale", default=None, lo=0.0, lo_open=True, hi_open=False)
+    heading_rad: Range | None = _f(
+        "heading_deg",
+        DEG,
+        default=None,
+        lo=-lim.MAX_HEADING_DEG,
+        hi=lim.MAX_HEADING_DEG,
+        hi_open=False,
+    )
+    speed_mps: Range | None = _f(
+        "speed_mps", default=None, lo=0.0, hi=lim.MAX_SPEED_MPS, hi_open=False
+    )
+    drift_scale: Range | None = _f(
+        "drift_scale", default=None, lo=0.0, hi=lim.MAX_DRIFT_SCALE, hi_open=False
+    )
+    noise_scale: Range | None = _f(
+        "noise_scale",
+        default=None,
+        lo=0.0,
+        lo_open=True,
+        floor=lim.MIN_NOISE_SCALE,
+        hi=lim.MAX_NOISE_SCALE,
+        hi_open=False,
+    )
     filter_knows_levels: bool = _f(
         "filter_knows_levels",
         default=True,
