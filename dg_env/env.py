@@ -118,6 +118,11 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     - v0: initial release (the paper's model, exact discretization, Kalman filter). Later
       scenario sections (trajectories, GNSS outages and faults, an innovation gate, model
       mismatch, domain randomization) left the bundled scenarios' trajectories bit-identical.
+      Later still, without changing any trajectory: one registered id per bundled scenario
+      (``dg_env/<Name>-v0``); the registrations carry no ``TimeLimit`` (``spec.max_episode_steps``
+      is None: the env truncates itself at its scenario's length, so scenarios of other lengths
+      keep theirs); a step after termination raises as after truncation; ``reset`` refuses
+      options; non-numeric actions are refused.
 
     ## Example
 
