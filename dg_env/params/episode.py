@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dg_env.params import limits as lim
+from dg_env.params.fields import duration_field
 from dg_env.params.fields import param_field as _f
 from dg_env.params.units import ARCMIN, DEG, DEG_PER_S
 
@@ -91,14 +92,8 @@ class Episode:
         hi_open=False,
         doc="step h",
     )
-    duration_s: float = _f(
-        "duration_s",
-        default=300.0,
-        lo=0.0,
-        lo_open=True,
-        hi=lim.MAX_DURATION_S,
-        hi_open=False,
-        doc="episode length (n_steps = duration / h, in [10, 100 000])",
+    duration_s: float = duration_field(
+        "episode length (n_steps = duration / h, in [10, 100 000])", default=300.0
     )
     divergence_limit_rad: float = _f(
         "divergence_limit_deg",

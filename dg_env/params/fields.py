@@ -6,6 +6,8 @@ import dataclasses
 from dataclasses import field
 from typing import Any
 
+from dg_env.params import limits as lim
+
 
 def param_field(
     yaml_key: str,
@@ -41,3 +43,17 @@ def param_field(
     if default is dataclasses.MISSING:
         return field(metadata=meta)
     return field(default=default, metadata=meta)
+
+
+def duration_field(doc: str, default: Any = dataclasses.MISSING) -> Any:
+    """A duration [s] (``duration_s``: an episode, a leg, an outage): > 0, at most
+    :data:`dg_env.params.limits.MAX_DURATION_S`."""
+    return param_field(
+        "duration_s",
+        default=default,
+        lo=0.0,
+        lo_open=True,
+        hi=lim.MAX_DURATION_S,
+        hi_open=False,
+        doc=doc,
+    )

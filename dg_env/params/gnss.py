@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from dg_env.params import limits as lim
+from dg_env.params.fields import duration_field
 from dg_env.params.fields import param_field as _f
 
 
@@ -16,14 +17,7 @@ class Outage:
     """A GNSS outage on a fixed schedule: no velocity (no y2 update) for t in [start, end)."""
 
     start_s: float = _f("start_s", lo=0.0, hi=lim.MAX_DURATION_S, hi_open=False, doc="outage start")
-    duration_s: float = _f(
-        "duration_s",
-        lo=0.0,
-        lo_open=True,
-        hi=lim.MAX_DURATION_S,
-        hi_open=False,
-        doc="its length",
-    )
+    duration_s: float = duration_field("its length")
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from dg_env.params import limits as lim
+from dg_env.params.fields import duration_field
 from dg_env.params.fields import param_field as _f
 from dg_env.params.units import DEG, DEG_PER_S, MAX_LATITUDE_DEG
 
@@ -65,14 +66,7 @@ class Leg:
     """
 
     kind: LegKind = _f("kind", doc="straight, turn, speed or stop")
-    duration_s: float = _f(
-        "duration_s",
-        lo=0.0,
-        lo_open=True,
-        hi=lim.MAX_DURATION_S,
-        hi_open=False,
-        doc="leg length",
-    )
+    duration_s: float = duration_field("leg length")
     turn_rate_radps: float = _f(
         "turn_rate_dps",
         DEG_PER_S,
