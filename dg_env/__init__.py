@@ -26,6 +26,8 @@ from dg_env.params import Scenario
 
 __version__ = "0.1.0"
 ENV_ID = "DirectionalGyro-v0"
+ENV_ID_V1 = "DirectionalGyro-v1"
+"""v1: the observation ends with the correction limits (28 entries; the env's Version History)."""
 NAMESPACE = "dg_env"
 
 
@@ -42,23 +44,30 @@ def scenario_env_id(name: str, version: int = 0) -> str:
 
 SCENARIO_IDS = {name: scenario_env_id(name) for name in bundled_scenarios()}
 """Bundled scenario name → its registered id (the same env as ``ENV_ID`` with that scenario)."""
+SCENARIO_IDS_V1 = {name: scenario_env_id(name, 1) for name in bundled_scenarios()}
+"""Bundled scenario name → its v1 id (``ENV_ID_V1`` with that scenario: limits observed)."""
 
 
-def _register(env_id: str, scenario: str) -> None:
+def _register(env_id: str, scenario: str, observe_limits: bool) -> None:
     # No TimeLimit (max_episode_steps=None): the env truncates itself at its scenario's length,
     # which a registration cannot know for a scenario given at make time.
     if env_id not in registry:
+        kwargs: dict[str, Any] = {"scenario": scenario}
+        if observe_limits:
+            kwargs["observe_limits"] = True
         register(
             id=env_id,
             entry_point="dg_env.env:DirectionalGyroEnv",
             vector_entry_point="dg_env.vector_env:DirectionalGyroVectorEnv",
-            kwargs={"scenario": scenario},
+            kwargs=kwargs,
         )
 
 
-_register(ENV_ID, "paper")
-for _name, _env_id in SCENARIO_IDS.items():
-    _register(_env_id, _name)
+_register(ENV_ID, "paper", False)
+_register(ENV_ID_V1, "paper", True)
+for _name in SCENARIO_IDS:
+    _register(SCENARIO_IDS[_name], _name, False)
+    _register(SCENARIO_IDS_V1[_name], _name, True)
 
 
 def make(scenario: str | Path | Scenario = "paper", **kwargs: Any) -> gym.Env:
@@ -69,8 +78,10 @@ def make(scenario: str | Path | Scenario = "paper", **kwargs: Any) -> gym.Env:
 
 __all__ = [
     "ENV_ID",
+    "ENV_ID_V1",
     "NAMESPACE",
     "SCENARIO_IDS",
+    "SCENARIO_IDS_V1",
     "Scenario",
     "ScenarioError",
     "bundled_scenarios",

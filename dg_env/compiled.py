@@ -36,7 +36,7 @@ Propagate = Callable[
 ]
 """A propagation path of :mod:`dg_env.propagation`."""
 Update = Callable[
-    ["CompiledScenario", BatchState, Array, Array, "int | NDArray[np.int64]"],
+    ["CompiledScenario", BatchState, Array, Array, "int | NDArray[np.int64]", "Array | None"],
     filter_update.FilterUpdate,
 ]
 """An update path of :mod:`dg_env.filter_update`."""

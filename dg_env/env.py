@@ -19,13 +19,15 @@ from dg_env.cost import beyond_limit, cost_terms
 from dg_env.model import StateIndex
 from dg_env.params import Scenario
 from dg_env.simulator import observe, reset_batch
-from dg_env.spaces import ACTION_DIM, OBS_HIGH, OBS_LOW
-from dg_env.transition import check_action, check_options, env_info, transition
+from dg_env.spaces import ACTION_DIM, OBS_HIGH, OBS_HIGH_V1, OBS_LOW, OBS_LOW_V1
+from dg_env.transition import check_action, check_flag, check_options, env_info, transition
 
 
-def observation_space() -> spaces.Box:
-    """Box (25,) float32 with finite bounds: see the table in :class:`DirectionalGyroEnv`."""
-    return spaces.Box(OBS_LOW.astype(np.float32), OBS_HIGH.astype(np.float32), dtype=np.float32)
+def observation_space(limits: bool = False) -> spaces.Box:
+    """Box (25,) float32 with finite bounds (v0), or (28,) with the correction limits (v1): see
+    the table in :class:`DirectionalGyroEnv`."""
+    low, high = (OBS_LOW_V1, OBS_HIGH_V1) if limits else (OBS_LOW, OBS_HIGH)
+    return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
 
 
 def action_space() -> spaces.Box:
@@ -158,17 +160,21 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
         self._spec = value
 
     def __init__(
-        self, scenario: str | Path | Scenario = "paper", render_mode: str | None = None
+        self,
+        scenario: str | Path | Scenario = "paper",
+        render_mode: str | None = None,
+        observe_limits: bool = False,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, "
                 f"got {render_mode!r}"
             )
+        self.observe_limits = check_flag(observe_limits, "observe_limits")
         self.scenario = load_scenario(scenario)
         self._compiled = compile_scenario(self.scenario)
         self.render_mode = render_mode
-        self.observation_space = observation_space()
+        self.observation_space = observation_space(self.observe_limits)
         self.action_space = action_space()
         self._state: BatchState | None = None
         self._clipped_total = 0
@@ -187,7 +193,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
         self._terminated = False
         info = env_info(self._compiled, self._state)
         self._history = [info] if self.render_mode is not None else []
-        return observe(self._compiled, self._state)[0], info
+        return observe(self._compiled, self._state, limits=self.observe_limits)[0], info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self._state is None:
@@ -202,7 +208,9 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"episode is over (terminated at step {int(self._state.k[0])}: the true error "
                 "passed the divergence limit): call reset()"
             )
-        tr = transition(compiled, self._state, check_action(action, (ACTION_DIM,)))
+        tr = transition(
+            compiled, self._state, check_action(action, (ACTION_DIM,)), self.observe_limits
+        )
         # the cost and the episode's end on Python numbers: the bits of a batch of one
         # (dg_env.cost), without numpy's cost per operation on one-element arrays
         x = self._state.x[0].tolist()

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env import kalman
+from dg_env import kalman, randomize
 from dg_env.batch_state import BatchState
 from dg_env.row_products import take_rows
 
@@ -44,12 +44,34 @@ class FilterUpdate(NamedTuple):
     """(N,) True where the gate rejected the update (the gated path), else None."""
 
 
+def measurements_taken(
+    compiled: CompiledScenario, state: BatchState, k: int | NDArray[np.int64]
+) -> Array | None:
+    """Which measurements step k's update takes: (2,) or (N, 2) of 1.0 (taken) and 0.0 (a GNSS
+    outage leaves y2 out), or None when every update takes both.
+
+    The scenario's fixed schedule (``compiled.nu_mask``), and in a randomized scenario with
+    ``outage_probability`` each env's own drawn outage at t_{k+1}
+    (:func:`dg_env.randomize.gnss_available`).
+    """
+    mask = None if compiled.nu_mask is None else take_rows(compiled.nu_mask, k)
+    if state.episode is None or compiled.scenario.randomize.outage_probability == 0.0:
+        return mask
+    N = len(state.k)
+    taken = np.ones((N, 2)) if mask is None else np.array(np.broadcast_to(mask, (N, 2)))
+    # the update of step k is at t_{k+1}
+    t_next = (state.k + 1) * compiled.scenario.episode.dt_s
+    taken[:, 1] *= randomize.gnss_available(state.episode.values, t_next)
+    return taken
+
+
 def shared(
     compiled: CompiledScenario,
     state: BatchState,
     x_prior: Array,
     nu: Array,
     k: int | NDArray[np.int64],
+    taken: Array | None,
 ) -> FilterUpdate:
     """x̂ = x̂⁻ + K_k ν with the scenario's shared gains: only the gain differs between steps."""
     x_post = kalman.correct_state_rows(x_prior, nu, take_rows(compiled.gain_rows, k))
@@ -62,20 +84,22 @@ def per_env(
     x_prior: Array,
     nu: Array,
     k: int | NDArray[np.int64],
+    taken: Array | None,
 ) -> FilterUpdate:
     """Each env's own matrices and P (a randomized scenario; it forbids a gate)."""
     em, P = state.episode, state.P
     assert em is not None and P is not None
     # P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
     P_prior = kalman.predict_covariance(P, em.Phi, em.Qd)
-    if compiled.nu_mask is None:
+    if taken is None:
         g = kalman.gain_two_measurements(P_prior, em.H, em.R)
         P[:] = g.P
         return FilterUpdate(kalman.correct_state(x_prior, nu, g.K), kalman.nis(nu, g.S_inv))
     # a GNSS outage: the update with the measurements taken (a gate that never rejects)
-    taken = np.broadcast_to(compiled.nu_mask[k], nu.shape)
     never = np.full(len(nu), np.inf)
-    gu = kalman.gated_update(x_prior, P_prior, nu, em.H, em.R, taken, never)
+    gu = kalman.gated_update(
+        x_prior, P_prior, nu, em.H, em.R, np.broadcast_to(taken, nu.shape), never
+    )
     P[:] = gu.P
     return FilterUpdate(gu.x, gu.nis)
 
@@ -86,6 +110,7 @@ def gated(
     x_prior: Array,
     nu: Array,
     k: int | NDArray[np.int64],
+    taken: Array | None,
 ) -> FilterUpdate:
     """Each env's own P behind the innovation gate, which counts its rejections."""
     P, n_rejected, n_consecutive = state.P, state.n_rejected, state.n_consecutive
@@ -94,8 +119,7 @@ def gated(
     m = compiled.model
     # per-env covariance: P⁻ = Φ P Φᵀ + Q_d, then the Joseph update behind the gate
     P_prior = kalman.predict_covariance(P, m.Phi[k], m.Qd[k])
-    taken = np.ones(2) if compiled.nu_mask is None else compiled.nu_mask[k]
-    taken = np.broadcast_to(taken, nu.shape)
+    taken = np.broadcast_to(np.ones(2) if taken is None else taken, nu.shape)
     threshold = compiled.gate[k]
     max_run = compiled.scenario.filter_options.gate_max_consecutive
     if max_run is not None:

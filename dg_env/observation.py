@@ -92,6 +92,7 @@ def observation(
     static: NDArray[np.float32],
     sigma: Array | None = None,
     motion: NDArray[np.float32] | None = None,
+    gnss: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.float32]:
     """Observations (N, 25) float32 from the estimates ``x_hat`` (N, 9) [SI].
 
@@ -103,6 +104,9 @@ def observation(
         Each env's own filter σ [SI], replacing the static log σ (a gated filter).
     motion : (N, 5), optional
         Each env's own motion entries 18–22 (a randomized episode).
+    gnss : (N,) bool, optional
+        False where the env's own drawn outage hides the GNSS (a randomized episode); the
+        flag is the static one and this.
     """
     obs = np.empty((len(x_hat), OBS_DIM), dtype=np.float32)
     # scaled and clipped in float64 (contiguous, fast), then cast into the float32 rows
@@ -115,4 +119,6 @@ def observation(
         obs[:, OBS_LOG_SIGMA] = log_sigma(sigma)
     if motion is not None:
         obs[:, OBS_MOTION] = motion
+    if gnss is not None:
+        obs[:, OBS_GNSS] *= gnss
     return obs

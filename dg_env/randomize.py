@@ -3,7 +3,21 @@
 Each episode of a randomized scenario draws its latitude φ, heading ψ, speed V, drift scale
 s_d and noise scale s_n from the env's own generator (one ``uniform`` call over the ranges
 that are set, before the initial state: a scenario without the section draws nothing more),
-and discretizes its own straight-run model. Everything here broadcasts over a leading axis of
+and discretizes its own straight-run model. A scenario with any of the further options
+(``stop_probability``, ``heading_axis_probability``, ``control_limit_scale``,
+``outage_probability``, ``mismatch_probability``) then draws 11 more uniforms w₀…w₁₀ in one
+``random`` call, whichever of them are set, and from them:
+
+- a stop: V = 0 if w₀ < p_stop;
+- a heading near an axis: if w₁ < p_axis, ψ = (0 if w₂ < ½ else π) + (2w₃ − 1)·width;
+- the correction limits: u_max,j × exp(ln a + w₄₊ⱼ (ln b − ln a)) for j = X, Z, integrator,
+  a log-uniform factor on [a, b] = ``control_limit_scale``;
+- a GNSS outage if w₇ < p_out: length d = d_lo + w₈ (d_hi − d_lo), start w₉·max(0, T h − d);
+  no y2 for t in [start, start + d), and the GNSS flag of the observation is 0 there;
+- a mismatch: if w₁₀ < p_mismatch the filter keeps the nominal drift and noise levels (as
+  with ``filter_knows_levels: false``) while the truth has the drawn ones.
+
+Everything here broadcasts over a leading axis of
 n episodes, so the vector env builds the matrices of all the envs it resets at once (batched
 ``scipy.linalg.expm``).
 
@@ -39,10 +53,29 @@ from dg_env.kinematics import velocity_components
 from dg_env.model import StateIndex, control_matrix, measurement_matrix, noise_matrix, system_matrix
 from dg_env.observation import motion_columns
 from dg_env.params import Scenario
+from dg_env.spaces import control_limits_vector
 
 Array = NDArray[np.float64]
-N_VALUES = 5
-"""Drawn values per episode: latitude [rad], heading [rad], speed [m/s], drift and noise scale."""
+N_VALUES = 11
+"""Values per episode: latitude [rad], heading [rad], speed [m/s], drift and noise scale, the
+three correction-limit factors (X, Z, integrator), the outage's start and end [s] (equal: no
+outage), and 1.0 where the filter knows the drift and noise levels (else 0.0)."""
+VALUE_NAMES = (
+    "latitude_rad",
+    "heading_rad",
+    "speed_mps",
+    "drift_scale",
+    "noise_scale",
+    "limit_scale_x",
+    "limit_scale_z",
+    "limit_scale_accel",
+    "outage_start_s",
+    "outage_end_s",
+    "filter_knows_levels",
+)
+"""Name of each entry of an episode's values, in order (``info["randomized"]``)."""
+N_MORE_UNIFORMS = 11
+"""Uniforms of the second draw (stop, axis heading, limits, outage, mismatch)."""
 GYRO_STATES = (
     StateIndex.OMEGA_X_S,
     StateIndex.OMEGA_X_R,
@@ -52,25 +85,59 @@ GYRO_STATES = (
 
 
 def nominal_values(scenario: Scenario) -> Array:
-    """(5,) the values an episode has where a range is not set (the vehicle's, scales 1)."""
+    """(11,) the values an episode has where nothing is drawn (the vehicle's, factors 1, no
+    outage, the filter knowing the levels as ``filter_knows_levels`` says)."""
     veh = scenario.vehicle
-    return np.array([veh.latitude_rad, veh.heading_rad, veh.speed_mps, 1.0, 1.0])
+    knows = 1.0 if scenario.randomize.filter_knows_levels else 0.0
+    return np.array(
+        [veh.latitude_rad, veh.heading_rad, veh.speed_mps, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, knows]
+    )
 
 
 def draw_values(rng: np.random.Generator, scenario: Scenario) -> Array:
-    """(5,) one episode's values: one ``rng.uniform`` call over the ranges that are set."""
+    """(11,) one episode's values: one ``rng.uniform`` call over the ranges that are set, then,
+    if the scenario has further options, one ``rng.random(11)`` call (module docstring)."""
     values = nominal_values(scenario)
-    which = [i for i, r in enumerate(scenario.randomize.ranges) if r is not None]
-    ranges = np.array([scenario.randomize.ranges[i] for i in which], dtype=float)
-    values[which] = rng.uniform(ranges[:, 0], ranges[:, 1])
+    rz = scenario.randomize
+    which = [i for i, r in enumerate(rz.ranges) if r is not None]
+    if which:
+        ranges = np.array([rz.ranges[i] for i in which], dtype=float)
+        values[which] = rng.uniform(ranges[:, 0], ranges[:, 1])
+    if not rz.draws_more:
+        return values
+    w = rng.random(N_MORE_UNIFORMS)
+    if w[0] < rz.stop_probability:
+        values[2] = 0.0
+    if w[1] < rz.heading_axis_probability:
+        # ψ = 0 or π, ± up to the window's half-width
+        axis = 0.0 if w[2] < 0.5 else np.pi
+        values[1] = axis + (2.0 * w[3] - 1.0) * rz.heading_axis_width_rad
+    if rz.control_limit_scale is not None:
+        # log-uniform factors on [a, b], one per axis
+        lo, hi = np.log(rz.control_limit_scale[0]), np.log(rz.control_limit_scale[1])
+        values[5:8] = np.exp(lo + w[4:7] * (hi - lo))
+    if rz.outage_duration_s is not None and w[7] < rz.outage_probability:
+        d_lo, d_hi = rz.outage_duration_s
+        length = d_lo + w[8] * (d_hi - d_lo)
+        start = w[9] * max(0.0, scenario.n_steps * scenario.episode.dt_s - length)
+        values[8:10] = start, start + length
+    if w[10] < rz.mismatch_probability:
+        values[10] = 0.0
     return values
+
+
+def gnss_available(values: Array, t_s: NDArray[np.floating] | float) -> NDArray[np.bool_]:
+    """(n,) True where episode values (n, 11) have the GNSS at times ``t_s`` ((n,) or scalar):
+    outside the drawn outage [start, end)."""
+    start, end = values[:, 8], values[:, 9]
+    return ~((t_s >= start) & (t_s < end))
 
 
 class EpisodeModels(NamedTuple):
     """The per-episode matrices of n randomized episodes (leading axis n)."""
 
     values: Array
-    """(n, 5) φ [rad], ψ [rad], V [m/s], drift scale, noise scale."""
+    """(n, 11) the drawn values (:data:`VALUE_NAMES`)."""
     truth_map: Array
     """(n, 11, 23) :func:`dg_env.truth.step_matrix` of the truth."""
     innovation_map: Array
@@ -91,6 +158,8 @@ class EpisodeModels(NamedTuple):
     """(n, 9) its standard deviation."""
     motion: NDArray[np.float32]
     """(n, 5) observation entries 18–22 (:func:`dg_env.observation.motion_columns`)."""
+    u_max: Array
+    """(n, 3) the correction limits: action ±1 ↦ ±u_max."""
 
 
 EPISODE_MODEL_SHAPES: dict[str, tuple[int, ...]] = {
@@ -105,6 +174,7 @@ EPISODE_MODEL_SHAPES: dict[str, tuple[int, ...]] = {
     "truth_mean": (9,),
     "truth_std": (9,),
     "motion": (5,),
+    "u_max": (3,),
 }
 """Shape of each :class:`EpisodeModels` field per episode (``motion`` is float32)."""
 
@@ -113,7 +183,9 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
     """Discretize the straight runs of n episodes with drawn ``values`` (n, 5)."""
     from dg_env.truth import initial_law
 
-    lat, psi, speed, drift, noise = (values[:, j] for j in range(N_VALUES))
+    lat, psi, speed, drift, noise = (values[:, j] for j in range(5))
+    # the filter knows the drawn levels (1.0) or keeps the nominal ones (0.0), per episode
+    knows = values[:, 10] == 1.0
     v_north, v_east = velocity_components(speed, psi)
     h = scenario.episode.dt_s
     sources = scenario.error_sources
@@ -129,12 +201,11 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
     s2 = (drift * drift)[:, None, None]
     # Q_d = s_d² Q_d^gyro + Q_d^acc
     Qd_truth = s2 * d.Qd + Qd_acc
-    knows = scenario.randomize.filter_knows_levels
-    Qd_filter = Qd_truth if knows else d.Qd + Qd_acc
+    Qd_filter = np.where(knows[:, None, None], Qd_truth, d.Qd + Qd_acc)
     H = measurement_matrix(v_east)
     r_nominal = measurement_sigma(scenario)
     r_truth = noise[:, None] * r_nominal
-    r_filter = r_truth if knows else np.broadcast_to(r_nominal, r_truth.shape)
+    r_filter = np.where(knows[:, None], r_truth, r_nominal)
     n = len(values)
     truth_map = truth.step_matrix(d.Phi, d.Gamma, noise_factor(Qd_truth), H, r_nominal)
     # σ_y of each episode on the measurement-noise block's diagonal
@@ -142,7 +213,7 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
     law = initial_law(scenario)
     scale = np.ones((n, 9))
     scale[:, list(GYRO_STATES)] = drift[:, None]
-    prior_std = np.sqrt(np.diag(law.P0)) * (scale if knows else np.ones_like(scale))
+    prior_std = np.sqrt(np.diag(law.P0)) * np.where(knows[:, None], scale, 1.0)
     return EpisodeModels(
         values=values,
         truth_map=truth_map,
@@ -155,4 +226,5 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
         truth_mean=law.truth_mean * scale,
         truth_std=law.truth_std * scale,
         motion=motion_columns(v_north, v_east, lat, psi).astype(np.float32),
+        u_max=control_limits_vector(scenario.limits) * values[:, 5:8],
     )

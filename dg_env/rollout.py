@@ -20,6 +20,7 @@ from dg_env.config import load_scenario
 from dg_env.memory import state_bytes_per_env
 from dg_env.params import Scenario
 from dg_env.simulator import reset_batch, step_batch
+from dg_env.spaces import OBS_DIM, OBS_DIM_V1
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
 Array = NDArray[np.float64]
@@ -77,8 +78,17 @@ def rollout(
     seed: int,
     progress: Callable[[int], None] | None = None,
 ) -> Rollout:
-    """Run ``episodes`` seeded episodes (seeds seed, …, seed + E − 1) of ``agent`` in one batch."""
-    env = DirectionalGyroVectorEnv(num_envs=episodes, scenario=scenario)
+    """Run ``episodes`` seeded episodes (seeds seed, …, seed + E − 1) of ``agent`` in one batch.
+
+    The env gives v1 observations (with the correction limits) to an agent that takes them
+    (``observation_dim`` 28) and to every agent where the scenario draws its limits per
+    episode; v0 otherwise.
+    """
+    limits = (
+        getattr(agent, "observation_dim", OBS_DIM) == OBS_DIM_V1
+        or scenario.randomize.control_limit_scale is not None
+    )
+    env = DirectionalGyroVectorEnv(num_envs=episodes, scenario=scenario, observe_limits=limits)
     n_steps = env.horizon
     obs, _ = env.reset(seed=seed)
     rewards = np.zeros((episodes, n_steps))

@@ -44,8 +44,11 @@ class DirectionalGyroSB3VecEnv(VecEnv):
         num_envs: int = 8,
         scenario: str | Path | Scenario = "paper",
         vector_env: DirectionalGyroVectorEnv | None = None,
+        observe_limits: bool = False,
     ) -> None:
-        self.venv = vector_env or DirectionalGyroVectorEnv(num_envs=num_envs, scenario=scenario)
+        self.venv = vector_env or DirectionalGyroVectorEnv(
+            num_envs=num_envs, scenario=scenario, observe_limits=observe_limits
+        )
         self.render_mode = None
         super().__init__(
             self.venv.num_envs, self.venv.single_observation_space, self.venv.single_action_space

@@ -25,11 +25,13 @@ from numpy.typing import NDArray
 from dg_env import randomize, truth
 from dg_env.batch_state import BatchState, StepIndex, StepResult
 from dg_env.compiled import CompiledScenario
+from dg_env.filter_update import measurements_taken
 from dg_env.gnss_faults import NORMALS_PER_STEP, fault_step
 from dg_env.model import N_STATES
 from dg_env.observation import observation
 from dg_env.propagation import noise_rows
 from dg_env.row_products import padded_rows, take_rows
+from dg_env.spaces import limit_columns
 
 Array = NDArray[np.float64]
 
@@ -173,8 +175,9 @@ def step_batch(
         state.gnss_error[:] = f.error
         dy, outlier = (f.dy if dy is None else dy + f.dy), f.outlier
     p = compiled.propagate(compiled, state, u, at, dy)
-    nu = p.nu if compiled.nu_mask is None else p.nu * take_rows(compiled.nu_mask, at.k)
-    upd = compiled.update(compiled, state, p.x_prior, nu, at.k)
+    taken = measurements_taken(compiled, state, at.k)
+    nu = p.nu if taken is None else p.nu * taken
+    upd = compiled.update(compiled, state, p.x_prior, nu, at.k, taken)
     state.x[:] = p.x_next if dx is None else p.x_next + dx
     state.x_hat[:] = upd.x
     np.add(state.k, 1, out=state.k)
@@ -184,11 +187,16 @@ def step_batch(
 
 
 def observe(
-    compiled: CompiledScenario, state: BatchState, rows: NDArray[np.int64] | None = None
+    compiled: CompiledScenario,
+    state: BatchState,
+    rows: NDArray[np.int64] | None = None,
+    limits: bool = False,
 ) -> NDArray[np.float32]:
-    """Observations (N, 25) float32 at each env's step (:func:`dg_env.observation.observation`).
+    """Observations (N, 25) float32 at each env's step (:func:`dg_env.observation.observation`);
+    with ``limits``, the v1 observations (N, 28) that end with the correction limits
+    (:func:`dg_env.spaces.limit_columns`).
 
-    With ``rows``, only those envs' observations (len(rows), 25).
+    With ``rows``, only those envs' observations.
     """
     k = state.k if rows is None else state.k[rows]
     x_hat = state.x_hat if rows is None else state.x_hat[rows]
@@ -200,11 +208,22 @@ def observe(
         P = state.P if rows is None else state.P[rows]
         # diagonals clamped at 0 (a prior σ of 0 can round to −1e-44): identical where ≥ 0
         sigma = np.sqrt(np.maximum(np.einsum("nii->ni", P), 0.0))
-    motion = None
-    if state.episode is not None:
+    motion = gnss = None
+    em = state.episode
+    if em is not None:
         # each env's own V_N, V_E, φ, sin ψ, cos ψ (a randomized straight run)
-        motion = state.episode.motion if rows is None else state.episode.motion[rows]
-    return observation(x_hat, static, sigma, motion)
+        motion = em.motion if rows is None else em.motion[rows]
+        if compiled.scenario.randomize.outage_probability > 0.0:
+            # the GNSS flag at t_k: the schedule's, and outside the env's drawn outage
+            values = em.values if rows is None else em.values[rows]
+            h = compiled.scenario.episode.dt_s
+            gnss = randomize.gnss_available(values, k * h)
+    obs = observation(x_hat, static, sigma, motion, gnss)
+    if not limits:
+        return obs
+    u_max = compiled.u_max if em is None else (em.u_max if rows is None else em.u_max[rows])
+    columns = np.broadcast_to(limit_columns(u_max), (len(obs), 3))
+    return np.concatenate([obs, columns], axis=1)
 
 
 def filter_sigma(compiled: CompiledScenario, state: BatchState) -> Array:

@@ -17,6 +17,13 @@ index    quantity                                   scaling
 24       elapsed fraction of the episode            k / T
 =======  =========================================  ==========================================
 
+``DirectionalGyro-v1`` appends the correction limits (float32, 28 entries in all):
+
+=======  =========================================  ==========================================
+25–27    limits ω_x,max, ω_z,max, a_max             log10 of each ÷ its default (1 deg/s,
+                                                    1 deg/s, 0.1 m/s²): 0 at the defaults
+=======  =========================================  ==========================================
+
 Action (float32, 3 entries, each in [−1, 1])
 --------------------------------------------
 a = (a_x, a_z, a_v) ↦ u = (a_x ω_x,max, a_z ω_z,max, a_v a_max): the correction rates ω_x^k,
@@ -29,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dg_env.params import ARCMIN, DEG_PER_H, MILLI_G, ControlLimits
+from dg_env.params import ARCMIN, DEG_PER_H, DEG_PER_S, MILLI_G, ControlLimits
 
 OBS_STATE_SCALE = np.array([1 / ARCMIN, 1 / ARCMIN, 1.0] + [1 / DEG_PER_H] * 4 + [1 / MILLI_G] * 2)
 """Multiply a state in SI by this to get observation units (arcmin, m/s, deg/h, mg)."""
@@ -47,6 +54,16 @@ OBS_ELAPSED = 24
 OBS_CONTEXT = slice(18, 25)
 """Indices of the context: the motion, the GNSS flag and the elapsed fraction."""
 OBS_DIM = 25
+"""Entries of the v0 observation (the first 25 of v1's)."""
+OBS_LIMITS = slice(25, 28)
+"""Indices of log10 of the correction limits ÷ their defaults (v1 only)."""
+OBS_DIM_V1 = 28
+"""Entries of the v1 observation."""
+REFERENCE_LIMITS = np.array([DEG_PER_S, DEG_PER_S, 0.1])
+"""The default correction limits (:class:`dg_env.params.ControlLimits`) [rad/s, rad/s, m/s²]:
+v1 observes each limit relative to these."""
+LIMIT_OBS_BOUND = 10.0
+"""The v1 limit entries' Box bound: |log10(limit ÷ default)| ≤ 10."""
 VELOCITY_OBS_SCALE = 0.1
 """Velocities are observed in units of 10 m/s."""
 ACTION_DIM = 3
@@ -57,6 +74,23 @@ OBS_LOW = np.array([-ESTIMATE_BOUND] * 9 + [-20.0] * 9 + [-100.0, -100.0, -1.6, 
 """Lower bounds of the observation Box (log σ ≥ −20, |V| ≤ 1000 m/s, |φ| < 1.6 rad)."""
 OBS_HIGH = -OBS_LOW
 OBS_HIGH[-2:] = 1.0
+OBS_LOW_V1 = np.concatenate([OBS_LOW, [-LIMIT_OBS_BOUND] * 3])
+"""Lower bounds of the v1 observation Box."""
+OBS_HIGH_V1 = np.concatenate([OBS_HIGH, [LIMIT_OBS_BOUND] * 3])
+"""Upper bounds of the v1 observation Box."""
+
+
+def limit_columns(u_max: NDArray[np.float64]) -> NDArray[np.float32]:
+    """(..., 3) the v1 entries 25–27: log10(u_max ÷ :data:`REFERENCE_LIMITS`), clipped to the
+    Box (``u_max`` (..., 3) [SI])."""
+    logs = np.log10(u_max / REFERENCE_LIMITS)
+    return np.clip(logs, -LIMIT_OBS_BOUND, LIMIT_OBS_BOUND).astype(np.float32)
+
+
+def limits_from_observation(obs: ArrayLike) -> NDArray[np.float64]:
+    """(..., 3) the correction limits u_max [SI] a v1 observation (..., 28) carries."""
+    logs = np.asarray(obs, dtype=float)[..., OBS_LIMITS]
+    return REFERENCE_LIMITS * 10.0**logs
 
 
 def control_limits_vector(limits: ControlLimits) -> NDArray[np.float64]:

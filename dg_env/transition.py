@@ -50,6 +50,13 @@ def check_action(action: Any, shape: tuple[int, ...]) -> Array:
     return a.reshape(-1, ACTION_DIM)
 
 
+def check_flag(value: Any, name: str) -> bool:
+    """``value`` as a bool, refusing anything but a Python or numpy bool (naming ``name``)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r:.80}")
+    return bool(value)
+
+
 def check_options(options: Any) -> None:
     """The envs' ``reset`` takes no options: None or an empty mapping, else a ValueError (an
     option the env would silently ignore is a bug in the caller)."""
@@ -73,16 +80,24 @@ class Transition(NamedTuple):
 _ONES = np.ones(ACTION_DIM, dtype=np.int64)
 
 
-def transition(compiled: CompiledScenario, state: BatchState, raw_action: Array) -> Transition:
+def transition(
+    compiled: CompiledScenario, state: BatchState, raw_action: Array, limits: bool = False
+) -> Transition:
     """Clip the actions (N, 3) to [−1, 1], map them to corrections, step truth and filter,
-    observe."""
+    observe (with ``limits``, the v1 observation: :func:`dg_env.simulator.observe`)."""
     a = np.minimum(np.maximum(raw_action, -1.0), 1.0)
     # entries clipped: a product with ones (numpy reduces a 3-long last axis far slower)
     n_clipped = (a != raw_action) @ _ONES
-    u = action_to_control(a, compiled.u_max)
+    # the scenario's limits, or each randomized episode's own
+    u_max = compiled.u_max if state.episode is None else state.episode.u_max
+    u = action_to_control(a, u_max)
     state, result = step_batch(compiled, state, u)
     return Transition(
-        obs=observe(compiled, state), action=a, n_clipped=n_clipped, control=u, result=result
+        obs=observe(compiled, state, limits=limits),
+        action=a,
+        n_clipped=n_clipped,
+        control=u,
+        result=result,
     )
 
 
@@ -99,8 +114,10 @@ STEP_SCALAR_INFO = ("nis", "n_clipped", "cost_heading", "cost_tilt", "cost_actio
 """Scalar info keys present after a step only. Scenarios with an innovation gate add
 ``n_rejected`` (updates rejected this episode, also after reset) and ``rejected`` (this step);
 scenarios with GNSS outliers add ``gnss_outlier`` (the truth's y2 had a spike this step);
-randomized scenarios add ``randomized``: the episode's (latitude [rad], heading [rad], speed
-[m/s], drift scale, noise scale)."""
+randomized scenarios add ``randomized``: the episode's 11 drawn values
+(:data:`dg_env.randomize.VALUE_NAMES`: latitude [rad], heading [rad], speed [m/s], drift
+scale, noise scale, the three limit factors, the outage's start and end [s], and whether the
+filter knows the levels)."""
 _PER_ARCMIN = 1 / ARCMIN
 
 

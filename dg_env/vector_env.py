@@ -21,7 +21,7 @@ from dg_env.memory import check_memory, state_bytes_per_env
 from dg_env.params import DEG_PER_H, Scenario
 from dg_env.simulator import observe, reset_batch
 from dg_env.spaces import ACTION_DIM
-from dg_env.transition import batch_info, check_action, check_options, transition
+from dg_env.transition import batch_info, check_action, check_flag, check_options, transition
 
 
 class DirectionalGyroVectorEnv(VectorEnv):
@@ -71,6 +71,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
         scenario: str | Path | Scenario = "paper",
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
+        observe_limits: bool = False,
     ) -> None:
         if (
             not isinstance(num_envs, (int, np.integer))
@@ -83,6 +84,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
                 f"render_mode must be one of {self.metadata['render_modes']} or None, "
                 f"got {render_mode!r}"
             )
+        self.observe_limits = check_flag(observe_limits, "observe_limits")
         self.scenario = load_scenario(scenario)
         self._compiled = compile_scenario(self.scenario)
         self.horizon = self._compiled.n_steps
@@ -99,7 +101,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
             self.horizon = int(max_episode_steps)
         self.num_envs = int(num_envs)
         check_memory(state_bytes_per_env(self.scenario) * self.num_envs, f"num_envs={num_envs}")
-        self.single_observation_space = observation_space()
+        self.single_observation_space = observation_space(self.observe_limits)
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -134,7 +136,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
             if self._trace is None:
                 self._trace = np.zeros((self.horizon + 1, self.num_envs, len(_TRACED) + 2))
             self._record(info)
-        return observe(self._compiled, self._state), info
+        return observe(self._compiled, self._state, limits=self.observe_limits), info
 
     def step(
         self, actions: Any
@@ -144,7 +146,12 @@ class DirectionalGyroVectorEnv(VectorEnv):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         compiled, state = self._compiled, self._state
-        tr = transition(compiled, state, check_action(actions, (self.num_envs, ACTION_DIM)))
+        tr = transition(
+            compiled,
+            state,
+            check_action(actions, (self.num_envs, ACTION_DIM)),
+            self.observe_limits,
+        )
         terms = reward_terms(compiled.cost, state.x, tr.action)
         terminated = diverged(compiled.divergence_limit, state.x)
         truncated = (state.k >= self.horizon) & ~terminated
@@ -164,7 +171,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
             self._clipped_total[done] = 0
             rows = np.flatnonzero(done)
             obs = obs.copy()
-            obs[rows] = observe(self._compiled, self._state, rows)
+            obs[rows] = observe(self._compiled, self._state, rows, self.observe_limits)
             fresh = batch_info(self._compiled, self._state)
             for key, value in fresh.items():
                 info[key] = np.where(_column(done, value), value, info[key])

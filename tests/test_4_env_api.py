@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import V0_NOTICE
 from gymnasium.envs.registration import EnvSpec
 from gymnasium.error import ResetNeeded
 from gymnasium.utils.env_checker import check_env as gym_check_env
@@ -48,6 +49,9 @@ def _warnings_are_errors() -> Iterator[None]:
     # every test here runs with warnings as errors: a checker's warning is a failure
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # Gymnasium's registry notice on making a v0 id now that v1 exists (v0 is kept, and is
+        # what these tests check): not a checker's warning
+        warnings.filterwarnings("ignore", message=V0_NOTICE, category=DeprecationWarning)
         yield
 
 
@@ -371,9 +375,10 @@ def test_vector_env_of_one_equals_single_env(scenario: str) -> None:
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_vector_env_equals_single_envs_across_autoreset(scenario: str) -> None:
-    # per-env action scales: the full-range envs diverge (terminate) at different steps, the
-    # small ones run to the time-out, the 1.5 one is clipped; so the envs fall out of step
-    scale = np.array([1.0, 0.02, 1.5, 0.3, 0.02])[:, None]
+    # per-env action scales: the full-range envs diverge (terminate) at different steps (three
+    # of them: where the limits are drawn, some episodes' are too small to), the small ones
+    # run to the time-out, the 1.5 one is clipped; so the envs fall out of step
+    scale = np.array([1.0, 0.02, 1.5, 0.3, 0.02, 1.0, 1.0])[:, None]
     actions = _actions(4, (2 * HORIZON + 100, len(scale), 3), scale=scale)
     terminated, truncated = _assert_vector_equals_singles(scenario, len(scale), 20, actions)
     assert terminated >= 2 and truncated >= 2, (terminated, truncated)

@@ -36,7 +36,7 @@ GAINS = np.array([-0.2, -0.2, -0.1])
 
 def _fixed(scenario: Scenario, values: np.ndarray) -> Scenario:
     """The scenario with one episode's drawn values written in (no randomize section)."""
-    lat, psi, speed, drift, noise = values
+    lat, psi, speed, drift, noise = values[:5]
     ins = scenario.instrument
 
     def scaled(src):  # type: ignore[no-untyped-def]
@@ -93,7 +93,9 @@ def test_drawn_values_lie_in_their_ranges_and_follow_the_seed() -> None:
     venv = gym.make_vec(ENV_ID, num_envs=n, scenario="randomized")
     _, info = venv.reset(seed=3)
     v = info["randomized"]
-    assert v.shape == (n, 5)
+    assert v.shape == (n, 11)
+    # none of the further options: limits ×1, no outage, the filter knows the levels
+    assert np.array_equal(v[:, 5:], np.tile([1.0, 1.0, 1.0, 0.0, 0.0, 1.0], (n, 1)))
     for j, r in enumerate(sc.randomize.ranges):
         assert r is not None
         assert np.all((v[:, j] >= r[0]) & (v[:, j] <= r[1])), j

@@ -303,7 +303,7 @@ def test_lqg_reads_the_step_from_the_observation() -> None:
 
 def test_bad_observations_are_errors() -> None:
     agent = make_agent("fixed-gain", NOMINAL)
-    with pytest.raises(ValueError, match=r"shape \(25,\) or \(N, 25\), got \(24,\)"):
+    with pytest.raises(ValueError, match=r"D = 25 \(v0\) or 28 \(v1\), got \(24,\)"):
         agent.predict(np.zeros(24))
     bad = np.zeros(OBS_DIM)
     bad[3] = np.nan

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dg_env.model import N_STATES
-from dg_env.spaces import ACTION_DIM, OBS_DIM
+from dg_env.spaces import ACTION_DIM, OBS_DIM, OBS_DIM_V1, limits_from_observation
 
 Array = NDArray[np.float64]
 Starts = NDArray[np.bool_] | None
@@ -33,24 +33,26 @@ Starts = NDArray[np.bool_] | None
 
 
 def batch_observation(observation: ArrayLike) -> tuple[Array, tuple[int, ...]]:
-    """Observations as a float64 (N, 25) batch, and the leading shape to restore (() or (N,)).
+    """Observations as a float64 (N, 25) or (N, 28) batch (v0 or v1), and the leading shape
+    to restore (() or (N,)).
 
     Raises
     ------
     ValueError
-        If the observation is not (25,) or (N, 25), or has a NaN or inf entry.
+        If the observation is not (25,), (28,), (N, 25) or (N, 28), or has a NaN or inf entry.
     """
     raw = np.asarray(observation)
     if raw.dtype.kind not in "biuf":
         raise ValueError(f"observation must be a real numeric array, got dtype {raw.dtype}")
     obs = raw.astype(np.float64)
-    if obs.ndim not in (1, 2) or obs.shape[-1] != OBS_DIM:
+    if obs.ndim not in (1, 2) or obs.shape[-1] not in (OBS_DIM, OBS_DIM_V1):
         raise ValueError(
-            f"observation must have shape ({OBS_DIM},) or (N, {OBS_DIM}), got {obs.shape}"
+            f"observation must have shape (D,) or (N, D) with D = {OBS_DIM} (v0) or "
+            f"{OBS_DIM_V1} (v1), got {obs.shape}"
         )
     if not np.all(np.isfinite(obs)):
         raise ValueError("observation has non-finite entries (NaN or inf)")
-    return obs.reshape(-1, OBS_DIM), obs.shape[:-1]
+    return obs.reshape(-1, obs.shape[-1]), obs.shape[:-1]
 
 
 class Agent(abc.ABC):
@@ -63,6 +65,14 @@ class Agent(abc.ABC):
 
     name: str = "agent"
     """Registry name (``fixed-gain``, ``lqg``, …)."""
+    observation_dim: int = OBS_DIM
+    """Entries of the observation the agent acts on: 25 (v0) or 28 (v1); a wider observation
+    is cut to it (v1 begins with v0's 25), a narrower one refused."""
+    limits_vector: NDArray[np.float64] | None = None
+    """The correction limits u_max [SI] the agent's actions are scaled by, for a law in
+    physical units (the model-based agents). Given a v1 observation, :meth:`predict` rescales
+    its action to each row's own limits, a ← a · u_max,agent ÷ u_max,row: the same correction
+    u in SI (to the float32 rounding of the observed limits). None: no rescaling."""
 
     @abc.abstractmethod
     def act(self, obs: Array) -> Array:
@@ -94,7 +104,7 @@ class Agent(abc.ABC):
 
         Parameters
         ----------
-        observation : array_like, shape (25,) or (N, 25)
+        observation : array_like, shape (D,) or (N, D), D = 25 (v0) or 28 (v1)
         state : recurrent state, passed through (None for the stateless agents)
         episode_start : array_like of bool, shape (N,), optional
             True where an episode begins (used by recurrent SB3 policies only).
@@ -107,9 +117,18 @@ class Agent(abc.ABC):
         state : the next recurrent state (None for the stateless agents)
         """
         obs, lead = batch_observation(observation)
+        width = obs.shape[-1]
+        if width < self.observation_dim:
+            raise ValueError(
+                f"{self.name}: acts on observations of {self.observation_dim} entries (v1: "
+                f"make the env with observe_limits=True), got {width}"
+            )
         starts = None if episode_start is None else np.asarray(episode_start, dtype=bool)
-        action, next_state = self.step(obs, state, starts)
+        action, next_state = self.step(obs[:, : self.observation_dim], state, starts)
         action = np.asarray(action, dtype=np.float64).reshape(len(obs), ACTION_DIM)
+        if width == OBS_DIM_V1 and self.limits_vector is not None:
+            # the same correction u under each row's own limits: a = u / u_max,row
+            action = action * (self.limits_vector / limits_from_observation(obs))
         # the env clips to the action limits; so does every agent, so the reward sees a = what
         # the agent returned
         clipped = np.clip(action, -1.0, 1.0).astype(np.float32)

@@ -71,6 +71,7 @@ class FixedGainAgent(Agent):
         if gains.shape != (3,) or not np.all(np.isfinite(gains)):
             raise ValueError(f"gains_per_s must be 3 finite numbers [1/s], got {gains_per_s!r}")
         self.limits = limits
+        self.limits_vector = control_limits_vector(limits)
         self.gains_per_s = gains
         self.z_compensation = bool(z_compensation)
         self.name = "fixed-gain-zcomp" if z_compensation else "fixed-gain"

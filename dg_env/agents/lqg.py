@@ -305,6 +305,7 @@ class LQGAgent(Agent):
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
+        self.limits_vector = control_limits_vector(scenario.limits)
         self.n_steps = scenario.n_steps
         self.gains = lqg_solution(scenario).K
 

@@ -64,7 +64,7 @@ from dg_env.agents.lqg import elapsed_steps
 from dg_env.agents.mpc_config import DEFAULT_CONFIG, MPCConfig, MPCConfigError, load_mpc_config
 from dg_env.agents.mpc_qp import mpc_problem, prediction_matrices
 from dg_env.params import Scenario
-from dg_env.spaces import ACTION_DIM, estimate_from_observation
+from dg_env.spaces import ACTION_DIM, control_limits_vector, estimate_from_observation
 
 ACCEPTED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 """OSQP statuses whose solution is used; any other falls back."""
@@ -130,6 +130,7 @@ class MPCAgent(Agent):
 
     def __init__(self, scenario: Scenario, config: MPCConfig | None = None) -> None:
         self.scenario = scenario
+        self.limits_vector = control_limits_vector(scenario.limits)
         self.config = load_mpc_config() if config is None else config
         self.n_steps = scenario.n_steps
         self.problem = mpc_problem(scenario, self.config.horizon_steps)

@@ -46,7 +46,7 @@ from dg_env.agents.model_files import (
     stored_space,
 )
 from dg_env.env import action_space, observation_space
-from dg_env.spaces import ACTION_DIM, OBS_DIM
+from dg_env.spaces import ACTION_DIM, OBS_DIM, OBS_DIM_V1
 
 if TYPE_CHECKING:
     from dg_env.params import Scenario
@@ -210,7 +210,9 @@ class ObsNormalizer:
         self.clip_obs = float(clip_obs)
 
     @classmethod
-    def load(cls, path: Path, allow_pickle: bool = False) -> ObsNormalizer | None:
+    def load(
+        cls, path: Path, allow_pickle: bool = False, dim: int = OBS_DIM
+    ) -> ObsNormalizer | None:
         """From a statistics JSON (``.json``) or, with ``allow_pickle``, a pickled VecNormalize
         (``.pkl``: runs the file's code, only for files you trust); None if it does not
         normalize observations.
@@ -224,7 +226,7 @@ class ObsNormalizer:
             statistics are not (25,).
         """
         if path.suffix == ".json":
-            return cls.from_state(read_vecnormalize_json(path, (OBS_DIM,)))
+            return cls.from_state(read_vecnormalize_json(path, (dim,)))
         if not allow_pickle:
             raise UnsafeModelFileError(pickle_refusal(f"{path} (VecNormalize statistics)"))
         try:
@@ -236,7 +238,7 @@ class ObsNormalizer:
             raise ValueError(
                 f"{path}: expected a pickled VecNormalize, got {type(vecnorm).__name__}"
             )
-        return cls.from_vecnormalize(vecnorm, str(path))
+        return cls.from_vecnormalize(vecnorm, str(path), dim)
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> ObsNormalizer | None:
@@ -251,7 +253,7 @@ class ObsNormalizer:
 
     @classmethod
     def from_vecnormalize(
-        cls, vecnorm: VecNormalize, where: str = "VecNormalize"
+        cls, vecnorm: VecNormalize, where: str = "VecNormalize", dim: int = OBS_DIM
     ) -> ObsNormalizer | None:
         """The current statistics of ``vecnorm`` (a live one, or one unpickled), frozen; None
         if it does not normalize observations.
@@ -264,11 +266,11 @@ class ObsNormalizer:
         if not vecnorm.norm_obs:
             return None
         rms = vecnorm.obs_rms
-        if isinstance(rms, dict) or np.shape(rms.mean) != (OBS_DIM,):
+        if isinstance(rms, dict) or np.shape(rms.mean) != (dim,):
             shape = "per key" if isinstance(rms, dict) else np.shape(rms.mean)
             raise ValueError(
                 f"{where}: observation statistics have shape {shape}, "
-                f"the scenario's observations ({OBS_DIM},)"
+                f"the model's observations ({dim},)"
             )
         return cls(rms.mean, rms.var, vecnorm.epsilon, vecnorm.clip_obs)
 
@@ -280,7 +282,8 @@ class ObsNormalizer:
 
 
 def check_spaces(path: Path, model: BaseAlgorithm) -> None:
-    """The model must take Box (25,) float32 observations and give Box (3,) actions.
+    """The model must take Box (25,) (v0) or (28,) (v1) float32 observations and give Box (3,)
+    actions.
 
     Raises
     ------
@@ -290,13 +293,13 @@ def check_spaces(path: Path, model: BaseAlgorithm) -> None:
     obs_space = model.observation_space
     if (
         not isinstance(obs_space, spaces.Box)
-        or obs_space.shape != (OBS_DIM,)
+        or obs_space.shape not in ((OBS_DIM,), (OBS_DIM_V1,))
         or obs_space.dtype != np.float32
     ):
         got = f"{type(obs_space).__name__} shape {obs_space.shape} dtype {obs_space.dtype}"
         raise ValueError(
-            f"{path}: the model's observation space is {got}; the scenario's is Box shape "
-            f"({OBS_DIM},) dtype float32"
+            f"{path}: the model's observation space is {got}; the env's is Box shape "
+            f"({OBS_DIM},) (v0) or ({OBS_DIM_V1},) (v1) dtype float32"
         )
     act_space = model.action_space
     if not isinstance(act_space, spaces.Box) or act_space.shape != (ACTION_DIM,):
@@ -304,6 +307,13 @@ def check_spaces(path: Path, model: BaseAlgorithm) -> None:
             f"{path}: the model's action space is {type(act_space).__name__} shape "
             f"{act_space.shape}; the scenario's is Box shape ({ACTION_DIM},)"
         )
+
+
+def observation_dim(model: BaseAlgorithm) -> int:
+    """Entries of the observations ``model`` takes (25: v0, 28: v1; :func:`check_spaces`)."""
+    shape = model.observation_space.shape
+    assert shape is not None
+    return int(shape[0])
 
 
 class SB3Agent(Agent):
@@ -344,8 +354,13 @@ class SB3Agent(Agent):
             raise UnsafeModelFileError(pickle_refusal(f"{stats_pickle} (VecNormalize statistics)"))
         self.model, self.algorithm = load_model(self.path, allow_pickle)
         check_spaces(self.path, self.model)
+        self.observation_dim = observation_dim(self.model)
         stats = stats_json if stats_json.is_file() else stats_pickle
-        self.normalizer = ObsNormalizer.load(stats, allow_pickle) if stats.is_file() else None
+        self.normalizer = (
+            ObsNormalizer.load(stats, allow_pickle, self.observation_dim)
+            if stats.is_file()
+            else None
+        )
         self.name = f"sb3:{self.path}"
 
     @classmethod
@@ -357,7 +372,13 @@ class SB3Agent(Agent):
         agent = cls.__new__(cls)
         agent.path = None
         agent.model, agent.algorithm = model, type(model).__name__
-        agent.normalizer = None if vecnorm is None else ObsNormalizer.from_vecnormalize(vecnorm)
+        check_spaces(Path(name), model)
+        agent.observation_dim = observation_dim(model)
+        agent.normalizer = (
+            None
+            if vecnorm is None
+            else ObsNormalizer.from_vecnormalize(vecnorm, name, agent.observation_dim)
+        )
         agent.name = name
         return agent
 

@@ -80,6 +80,10 @@ MAX_DIVERGENCE_DEG = 90.0
 """Largest divergence limit [deg]."""
 MAX_DRIFT_SCALE = 10.0
 """Largest randomized drift scale and mismatch drift factor."""
+MIN_LIMIT_SCALE = 1e-3
+"""Smallest randomized factor on a correction limit."""
+MAX_LIMIT_SCALE = 10.0
+"""Largest randomized factor on a correction limit."""
 MIN_NOISE_SCALE = 0.01
 """Smallest randomized noise scale (× the noise floors above: R stays above 1e-16)."""
 MAX_NOISE_SCALE = 100.0

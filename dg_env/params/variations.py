@@ -94,7 +94,10 @@ class Randomize:
     """Per-episode domain randomization: each set range is drawn uniformly every episode.
 
     Straight constant-speed runs only (no trajectory, no turn rate): the drawn latitude,
-    heading and speed replace the vehicle's. ``drift_scale`` multiplies both gyro drifts
+    heading and speed replace the vehicle's. Beyond the five ranges, an episode may stand
+    still, take its heading near 0 or 180 deg, scale its correction limits, have one GNSS
+    outage, or give its filter the nominal levels (the distributions:
+    :mod:`dg_env.randomize`). ``drift_scale`` multiplies both gyro drifts
     (systematic values and Gauss-Markov RMS, X and Z); ``noise_scale`` multiplies the white
     noises of y1 and y2. The filter always knows the drawn latitude, heading and speed (the
     GNSS and the map give them); it knows the drawn drift and noise levels when
@@ -138,6 +141,88 @@ class Randomize:
         default=True,
         doc="the filter uses the drawn drift and noise levels (else the nominal ones)",
     )
+    mismatch_probability: float = _f(
+        "mismatch_probability",
+        default=0.0,
+        lo=0.0,
+        hi=1.0,
+        hi_open=False,
+        doc="probability that an episode's filter keeps the nominal drift and noise levels "
+        "while its truth has the drawn ones (a model mismatch of the levels)",
+    )
+    stop_probability: float = _f(
+        "stop_probability",
+        default=0.0,
+        lo=0.0,
+        hi=1.0,
+        hi_open=False,
+        doc="probability that an episode stands still (speed 0) instead of its drawn speed",
+    )
+    heading_axis_probability: float = _f(
+        "heading_axis_probability",
+        default=0.0,
+        lo=0.0,
+        hi=1.0,
+        hi_open=False,
+        doc="probability that the heading is drawn within heading_axis_width_deg of 0 or 180 "
+        "deg (equally likely, uniform there) instead of from heading_deg",
+    )
+    heading_axis_width_rad: float = _f(
+        "heading_axis_width_deg",
+        DEG,
+        default=5.0 * DEG,
+        lo=0.0,
+        hi=90.0,
+        hi_open=False,
+        doc="half-width of the windows around 0 and 180 deg",
+    )
+    control_limit_scale: Range | None = _f(
+        "control_limit_scale",
+        default=None,
+        lo=0.0,
+        lo_open=True,
+        floor=lim.MIN_LIMIT_SCALE,
+        hi=lim.MAX_LIMIT_SCALE,
+        hi_open=False,
+        doc="each correction limit (X, Z torquer, integrator) × a factor drawn log-uniformly "
+        "from this range, independently per axis",
+    )
+    outage_probability: float = _f(
+        "outage_probability",
+        default=0.0,
+        lo=0.0,
+        hi=1.0,
+        hi_open=False,
+        doc="probability that an episode has one GNSS outage (no y2), of a length drawn from "
+        "outage_duration_s, starting uniformly in the episode",
+    )
+    outage_duration_s: Range | None = _f(
+        "outage_duration_s",
+        default=None,
+        lo=0.0,
+        lo_open=True,
+        hi=lim.MAX_DURATION_S,
+        hi_open=False,
+        doc="range of the outage's length (uniform)",
+    )
+
+    def __post_init__(self) -> None:
+        if (self.outage_probability > 0.0) != (self.outage_duration_s is not None):
+            raise ValueError(
+                "outage_probability, outage_duration_s: give both (a probability > 0 and the "
+                "range of lengths) or neither"
+            )
+
+    @property
+    def draws_more(self) -> bool:
+        """True when a second draw is needed: stops, axis headings, limits, outages, mismatch."""
+        return (
+            self.mismatch_probability > 0.0
+            or self.stop_probability > 0.0
+            or self.heading_axis_probability > 0.0
+            or self.control_limit_scale is not None
+            or self.outage_probability > 0.0
+        )
 
     @property
     def ranges(self) -> tuple[Range | None, ...]:
@@ -152,5 +237,5 @@ class Randomize:
 
     @property
     def is_set(self) -> bool:
-        """True when any range is given."""
-        return any(r is not None for r in self.ranges)
+        """True when anything is drawn per episode."""
+        return any(r is not None for r in self.ranges) or self.draws_more

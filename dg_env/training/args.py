@@ -16,6 +16,9 @@ class TrainArgs:
     """scenario to train on: a bundled name or a YAML path"""
     hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo.yaml"
     """hyperparameter YAML (keys are SB3 keyword arguments; rl-zoo3 layout)"""
+    env_version: int = field(default=0, metadata={"lo": 0, "hi": 1})
+    """0: DirectionalGyro-v0's observation; 1: v1's, which ends with the correction limits (for
+    scenarios that draw them, e.g. randomized-wide)"""
     seed: int = field(default=0, metadata={"lo": 0, "hi": 99})
     """training seed (algorithm and env seeds derive from it; < 100 keeps them disjoint)"""
     total_timesteps: int = field(default=0, metadata={"lo": 0})

@@ -20,10 +20,17 @@ FINAL_EVAL_SEED = 2_000_000
 
 
 def make_vec_env(
-    scenario: Scenario, n_envs: int, seed: int, normalize: dict[str, Any] | None
+    scenario: Scenario,
+    n_envs: int,
+    seed: int,
+    normalize: dict[str, Any] | None,
+    observe_limits: bool = False,
 ) -> VecEnv:
-    """The native batched env through its SB3 adapter, monitored and (optionally) normalized."""
-    venv: VecEnv = DirectionalGyroSB3VecEnv(num_envs=n_envs, scenario=scenario)
+    """The native batched env through its SB3 adapter, monitored and (optionally) normalized;
+    ``observe_limits``: v1 observations (with the correction limits)."""
+    venv: VecEnv = DirectionalGyroSB3VecEnv(
+        num_envs=n_envs, scenario=scenario, observe_limits=observe_limits
+    )
     venv.seed(seed * TRAIN_SEED_STRIDE)
     venv = VecMonitor(venv)
     if normalize is not None:

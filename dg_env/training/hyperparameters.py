@@ -5,19 +5,27 @@ algorithm or one of rl-zoo3's four (``n_envs``, ``n_timesteps``, ``policy``, ``n
 from __future__ import annotations
 
 import inspect
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecNormalize
 
+from dg_env.spaces import ACTION_DIM
 from dg_env.training.errors import TrainingError
 from dg_env.yaml_files import read_yaml_mapping
 
-ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")
-"""rl-zoo3's keys that are not algorithm keyword arguments."""
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise_std")
+"""rl-zoo3's keys that are not algorithm keyword arguments (``noise_type: normal`` with
+``noise_std``: Gaussian exploration noise of that σ on every action entry, SB3's
+``NormalActionNoise``, for the off-policy algorithms)."""
+NOISE_TYPES = ("normal",)
+"""Values of ``noise_type``."""
 NOT_FROM_FILE = ("self", "env", "policy", "seed", "device", "tensorboard_log", "verbose")
 """Algorithm arguments the script sets itself."""
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
@@ -95,6 +103,22 @@ def _normalize_kwargs(normalize: Any, path: Path) -> dict[str, Any] | None:
     return normalize
 
 
+def _action_noise(raw: dict[str, Any], path: Path, accepted: bool) -> NormalActionNoise:
+    """``NormalActionNoise`` from ``noise_type``/``noise_std`` (both required together)."""
+    if not accepted:
+        raise TrainingError(f"{path}: noise_type/noise_std: this algorithm takes no action noise")
+    kind, std = raw.get("noise_type"), raw.get("noise_std")
+    if kind not in NOISE_TYPES:
+        raise TrainingError(f"{path}: noise_type must be one of {list(NOISE_TYPES)}, got {kind!r}")
+    try:
+        sigma = float(std)  # type: ignore[arg-type]  # None and the rest are refused below
+    except (TypeError, ValueError):
+        raise TrainingError(f"{path}: noise_std must be a number, got {std!r}") from None
+    if not (math.isfinite(sigma) and sigma > 0.0):
+        raise TrainingError(f"{path}: noise_std must be finite and > 0, got {std!r}")
+    return NormalActionNoise(mean=np.zeros(ACTION_DIM), sigma=np.full(ACTION_DIM, sigma))
+
+
 def _read_mapping(path: Path) -> dict[str, Any]:
     """The YAML mapping in ``path``."""
     return read_yaml_mapping(path, TrainingError, "hyperparameter")
@@ -124,6 +148,8 @@ def load_hyperparameters(path: Path, algo: type[BaseAlgorithm]) -> Hyperparamete
         kwargs[key] = _coerce(value, params[key].default, f"{path}: {key}")
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = _policy_kwargs(kwargs["policy_kwargs"], path)
+    if "noise_type" in raw or "noise_std" in raw:
+        kwargs["action_noise"] = _action_noise(raw, path, "action_noise" in params)
     normalize = _normalize_kwargs(raw.get("normalize", False), path)
     try:
         n_envs = int(raw.get("n_envs", 16))

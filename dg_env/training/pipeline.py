@@ -152,7 +152,9 @@ def _resume(algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
     try:
         restore_args(args, run_dir)
         scenario, hyper = _resolve(algo, args)
-        venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize)
+        venv = make_vec_env(
+            scenario, hyper.n_envs, args.seed, hyper.normalize, args.env_version == 1
+        )
         for folder in (run_dir, run_dir / "checkpoints"):
             for p in remove_temporaries(folder):
                 print(f"note: removed {p}, the partial write of a process that was stopped")
@@ -191,7 +193,7 @@ def _start_or_resume(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs)
     if args.resume:
         return _resume(algo, args)
     scenario, hyper = _resolve(algo, args)
-    venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize)
+    venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize, args.env_version == 1)
     run_dir = new_run_dir(args.runs_dir, scenario.name, algo_name, args.seed)
     lock = RunLock(run_dir)
     try:

@@ -1,0 +1,34 @@
+"""Train TD3 on DirectionalGyro-v0 and compare it, on held-out seeds, with the paper's fixed
+gains and the LQG optimum. Same run folder, evaluation, checkpoints and ``--resume`` as
+``train/ppo.py``; hyperparameters from ``dg_env/configs/train/td3.yaml``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from stable_baselines3 import TD3
+
+from dg_env.cli import parse_args
+from dg_env.package_data import TRAIN_CONFIG_DIR
+from dg_env.training import TrainArgs, TrainingError, run
+
+
+@dataclass
+class Args(TrainArgs):
+    """Train TD3 on DirectionalGyro-v0; evaluate against fixed-gain and lqg."""
+
+    hyperparameters: Path = TRAIN_CONFIG_DIR / "td3.yaml"
+    """hyperparameter YAML (keys are SB3 TD3 keyword arguments; rl-zoo3 layout)"""
+    eval_freq: int = 50_000
+    """env steps between paired evaluations on held-out seeds"""
+    checkpoint_freq: int = 100_000
+    """env steps between checkpoints"""
+
+
+if __name__ == "__main__":
+    try:
+        run("td3", TD3, parse_args(Args), __file__)
+    except TrainingError as exc:
+        raise SystemExit(f"error: {exc}") from exc
