@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 
-from dg_env import covariance, filter_update, kalman, mismatch, propagation, truth
+from dg_env import covariance, filter_update, kalman, mismatch, procedural, propagation, truth
 from dg_env.batch_state import BatchState, StepIndex
 from dg_env.cost import CostWeights, cost_weights
 from dg_env.discretize import ModelSequence, model_sequence
@@ -92,6 +92,8 @@ class CompiledScenario(NamedTuple):
     truth and the filter model are time-invariant and not randomized; else None."""
     per_env_covariance: bool
     """True when each env steps its own P (a gate or randomization)."""
+    moving: procedural.MovingModel | None
+    """The interpolant of the step model in ω_η for procedural trajectories, else None."""
     propagate: Propagate
     """The propagation path (:mod:`dg_env.propagation`)."""
     update: Update
@@ -241,6 +243,9 @@ def compile_scenario(scenario: Scenario) -> CompiledScenario:
         truth_offset=truth_side.offset,
         faults=gnss_faults(scenario),
         per_env_covariance=sched.gate is not None or randomized,
+        moving=(
+            procedural.moving_model(scenario) if scenario.randomize.trajectory.is_set else None
+        ),
         propagate=paths.propagate,
         update=paths.update,
         **arrays,

@@ -7,8 +7,8 @@ One function per path, chosen once per scenario by :func:`dg_env.compiled.compil
   K_k and S_k⁻¹; envs out of step gather only those.
 - :func:`per_env`: a randomized scenario, where each env has its own matrices and steps its
   own P online (:func:`dg_env.kalman.predict_covariance`, then the Joseph update of
-  :func:`dg_env.kalman.gain_two_measurements`, or of :func:`dg_env.kalman.gated_update` with
-  an infinite threshold where a GNSS outage leaves y2 out).
+  :func:`dg_env.kalman.gain_two_measurements`, on the rows taken where a GNSS outage leaves
+  y2 out: :func:`dg_env.kalman.masked_measurements`).
 - :func:`gated`: an innovation gate (``filter.gate_probability``): a rejected update makes P
   depend on the data, so each env carries its own P and steps it with
   :func:`dg_env.kalman.gated_update` (Joseph form).
@@ -95,13 +95,11 @@ def per_env(
         g = kalman.gain_two_measurements(P_prior, em.H, em.R)
         P[:] = g.P
         return FilterUpdate(kalman.correct_state(x_prior, nu, g.K), kalman.nis(nu, g.S_inv))
-    # a GNSS outage: the update with the measurements taken (a gate that never rejects)
-    never = np.full(len(nu), np.inf)
-    gu = kalman.gated_update(
-        x_prior, P_prior, nu, em.H, em.R, np.broadcast_to(taken, nu.shape), never
-    )
-    P[:] = gu.P
-    return FilterUpdate(gu.x, gu.nis)
+    # a GNSS outage: the update with the measurements taken (kalman.masked_measurements)
+    H, R = kalman.masked_measurements(em.H, em.R, np.broadcast_to(taken, nu.shape))
+    g = kalman.gain_two_measurements(P_prior, H, R)
+    P[:] = g.P
+    return FilterUpdate(kalman.correct_state(x_prior, nu, g.K), kalman.nis(nu, g.S_inv))
 
 
 def gated(

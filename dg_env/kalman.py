@@ -262,9 +262,7 @@ def gated_update(
 
     The whole update (y1 and y2) is rejected: the gate tests the joint NIS.
     """
-    # H with the missing rows zeroed; R with 1 on a missing measurement's diagonal
-    H_taken = H * taken[..., :, None]
-    R_taken = R * (taken[..., :, None] * taken[..., None, :]) + _diag(1.0 - taken)
+    H_taken, R_taken = masked_measurements(H, R, taken)
     g = gain(P_prior, H_taken, R_taken)
     nis_value = nis(nu, spd_inverse(g.S))
     rejected = nis_value > threshold
@@ -272,6 +270,15 @@ def gated_update(
     x = np.where(rejected[..., None], x_prior, x_post)
     P = np.where(rejected[..., None, None], P_prior, g.P)
     return GatedUpdate(x=x, P=P, nis=nis_value, rejected=rejected)
+
+
+def masked_measurements(H: Array, R: Array, taken: Array) -> tuple[Array, Array]:
+    """H with the rows of the measurements not taken zeroed, and R with 1 on their diagonal
+    (``taken`` (..., m) of 1.0 and 0.0): S is then block-diagonal with 1 there, K's column for
+    them is 0, and with ν = 0 there they leave the NIS alone (:func:`gated_update`)."""
+    H_taken = H * taken[..., :, None]
+    R_taken = R * (taken[..., :, None] * taken[..., None, :]) + _diag(1.0 - taken)
+    return H_taken, R_taken
 
 
 def _diag(v: Array) -> Array:

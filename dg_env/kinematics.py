@@ -67,7 +67,7 @@ def _leg_motion(scenario: Scenario, t: NDArray[np.float64]) -> _Motion:
         rate.append(w)
         accel.append(a)
         # φ(τ) = φ_j + ∫ V cos ψ dτ / R, in closed form for each kind of leg
-        lat0.append(lat + _north_distance(h, v, w, a, dur) / EARTH_RADIUS_M)
+        lat0.append(lat + north_distance(h, v, w, a, dur) / EARTH_RADIUS_M)
         psi0.append(h + w * dur)
         v0.append(v + a * dur)
         starts.append(starts[-1] + dur)
@@ -80,15 +80,17 @@ def _leg_motion(scenario: Scenario, t: NDArray[np.float64]) -> _Motion:
     return _Motion(
         heading_rad=h0 + wj * tau,
         speed_mps=vj + aj * tau,
-        latitude_rad=lat_j + _north_distance(h0, vj, wj, aj, tau) / EARTH_RADIUS_M,
+        latitude_rad=lat_j + north_distance(h0, vj, wj, aj, tau) / EARTH_RADIUS_M,
         heading_rate_radps=wj,
         speed_rate_mps2=aj,
     )
 
 
-def _north_distance(h: ArrayLike, v: ArrayLike, w: ArrayLike, a: ArrayLike, tau: ArrayLike) -> Any:
-    # ∫₀^τ V cos ψ: a turn (w ≠ 0, a = 0) gives V (sin(ψ + wτ) − sin ψ) / w; a straight
-    # leg (w = 0) with V = V_j + a τ gives (V_j τ + a τ² / 2) cos ψ
+def north_distance(h: ArrayLike, v: ArrayLike, w: ArrayLike, a: ArrayLike, tau: ArrayLike) -> Any:
+    """∫₀^τ V cos ψ dt [m] over a leg from heading ``h``, speed ``v``, at rate ``w`` and
+    acceleration ``a`` (one of them 0), broadcast: a turn (w ≠ 0, a = 0) gives
+    V (sin(ψ + wτ) − sin ψ) / w; a straight leg (w = 0) with V = V_j + a τ gives
+    (V_j τ + a τ² / 2) cos ψ."""
     h, v, w, a, tau = (np.asarray(q, dtype=float) for q in (h, v, w, a, tau))
     safe_w = np.where(w == 0.0, 1.0, w)
     turning = v * (np.sin(h + w * tau) - np.sin(h)) / safe_w

@@ -42,15 +42,24 @@ References
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env import kalman, truth
+from dg_env import kalman, procedural, truth
 from dg_env.discretize import measurement_sigma, noise_factor, van_loan
 from dg_env.kinematics import velocity_components
-from dg_env.model import StateIndex, control_matrix, measurement_matrix, noise_matrix, system_matrix
+from dg_env.model import (
+    GRAVITY_MPS2,
+    N_CONTROLS,
+    N_STATES,
+    StateIndex,
+    control_matrix,
+    measurement_matrix,
+    noise_matrix,
+    system_matrix,
+)
 from dg_env.observation import motion_columns
 from dg_env.params import Scenario
 from dg_env.spaces import control_limits_vector
@@ -160,27 +169,50 @@ class EpisodeModels(NamedTuple):
     """(n, 5) observation entries 18–22 (:func:`dg_env.observation.motion_columns`)."""
     u_max: Array
     """(n, 3) the correction limits: action ±1 ↦ ±u_max."""
+    legs: Array
+    """(n, L, 3) the drawn legs (:func:`dg_env.procedural.draw_legs`); L = 0 without."""
+    omega_mid: Array
+    """(n, T) ω_η at each step's midpoint of a procedural trajectory, else (n, 0)."""
+    v_east_next: Array
+    """(n, T) V_E at each step's end of a procedural trajectory, else (n, 0)."""
+    motion_table: NDArray[np.float32]
+    """(n, T + 1, 5) the motion entries at each step of a procedural trajectory, else
+    (n, 0, 5); ``motion`` is its row at the env's step."""
 
 
-EPISODE_MODEL_SHAPES: dict[str, tuple[int, ...]] = {
-    "values": (N_VALUES,),
-    "truth_map": (11, 23),
-    "innovation_map": (11, 14),
-    "Phi": (9, 9),
-    "Qd": (9, 9),
-    "H": (2, 9),
-    "R": (2, 2),
-    "P0": (9, 9),
-    "truth_mean": (9,),
-    "truth_std": (9,),
-    "motion": (5,),
-    "u_max": (3,),
-}
-"""Shape of each :class:`EpisodeModels` field per episode (``motion`` is float32)."""
+def episode_model_shapes(scenario: Scenario) -> dict[str, tuple[int, ...]]:
+    """Shape of each :class:`EpisodeModels` field per episode (``motion`` and
+    ``motion_table`` are float32)."""
+    L = procedural.max_legs(scenario)
+    T = scenario.n_steps if L else 0
+    return {
+        "values": (N_VALUES,),
+        "truth_map": (11, 23),
+        "innovation_map": (11, 14),
+        "Phi": (9, 9),
+        "Qd": (9, 9),
+        "H": (2, 9),
+        "R": (2, 2),
+        "P0": (9, 9),
+        "truth_mean": (9,),
+        "truth_std": (9,),
+        "motion": (5,),
+        "u_max": (3,),
+        "legs": (L, procedural.LEG_FIELDS),
+        "omega_mid": (T,),
+        "v_east_next": (T,),
+        "motion_table": (T + 1 if L else 0, 5),
+    }
 
 
-def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
-    """Discretize the straight runs of n episodes with drawn ``values`` (n, 5)."""
+FLOAT32_FIELDS = ("motion", "motion_table")
+"""The :class:`EpisodeModels` fields held in float32 (observation entries)."""
+
+
+def episode_models(scenario: Scenario, values: Array, legs: Array | None = None) -> EpisodeModels:
+    """Discretize the straight runs of n episodes with drawn ``values`` (n, 11); with ``legs``
+    (n, L, 3) of a procedural trajectory, also their motion on the steps' grid (the matrices
+    are then those of the initial straight run, until :func:`refresh_step` rewrites them)."""
     from dg_env.truth import initial_law
 
     lat, psi, speed, drift, noise = (values[:, j] for j in range(5))
@@ -227,4 +259,70 @@ def episode_models(scenario: Scenario, values: Array) -> EpisodeModels:
         truth_std=law.truth_std * scale,
         motion=motion_columns(v_north, v_east, lat, psi).astype(np.float32),
         u_max=control_limits_vector(scenario.limits) * values[:, 5:8],
+        **_motion_fields(scenario, values, legs),
     )
+
+
+def _motion_fields(scenario: Scenario, values: Array, legs: Array | None) -> dict[str, Any]:
+    # the procedural trajectory's fields, or empty ones of the shapes episode_model_shapes says
+    n = len(values)
+    if legs is None or legs.shape[1] == 0:
+        return {
+            "legs": np.zeros((n, 0, procedural.LEG_FIELDS)),
+            "omega_mid": np.zeros((n, 0)),
+            "v_east_next": np.zeros((n, 0)),
+            "motion_table": np.zeros((n, 0, 5), dtype=np.float32),
+        }
+    m = procedural.episode_motion(scenario, values, legs)
+    return {
+        "legs": legs,
+        "omega_mid": m.omega_mid,
+        "v_east_next": m.v_east_next,
+        "motion_table": m.motion_table,
+    }
+
+
+def refresh_step(
+    scenario: Scenario, model: procedural.MovingModel, em: EpisodeModels, k: Any
+) -> None:
+    """Rewrite the per-env matrices of ``em`` in place for each env's step ``k`` (an int or
+    (n,)) of a procedural trajectory: Φ, Γ, Q_d from the interpolant at ω_η (the filter's
+    Q_d with its own levels), the truth's noise factor, H at V_E(t_{k+1}), and the step maps
+    (:func:`dg_env.truth.step_matrix`, :func:`dg_env.kalman.innovation_matrix`, written
+    block by block into the buffers: their σ_y and identity blocks do not change).
+
+    The truth and filter then step as on a straight run (:func:`dg_env.propagation.per_env`).
+    """
+    n = len(em.values)
+    rows = np.arange(n)
+    step = model.at(em.omega_mid[rows, k])
+    drift, knows = em.values[:, 3], em.values[:, 10] == 1.0
+    # Q_d = s_d² Q_d^gyro + Q_d^acc (the truth's; the filter's unless it keeps the nominal levels)
+    Qd_truth = (drift * drift)[:, None, None] * step.Qd_gyro + step.Qd_acc
+    v_east = em.v_east_next[rows, k]
+    n_x, n_u = N_STATES, N_CONTROLS
+    tm = em.truth_map
+    # x⁺ rows: [Φ | Γ | L | 0]
+    tm[:, :n_x, :n_x] = step.Phi
+    tm[:, :n_x, n_x : n_x + n_u] = step.Gamma
+    tm[:, :n_x, n_x + n_u : 2 * n_x + n_u] = procedural.noise_factor_rows(Qd_truth)
+    top = tm[:, :n_x, : 2 * n_x + n_u]
+    # y rows: H [Φ | Γ | L], with H = [[g, 0, …, 1, 1], [0, −V_E, 1, 0, …]]
+    S = StateIndex
+    tm[:, n_x, : 2 * n_x + n_u] = GRAVITY_MPS2 * top[:, S.BETA] + top[:, S.DA_S] + top[:, S.DA_R]
+    tm[:, n_x + 1, : 2 * n_x + n_u] = top[:, S.DV_N] - v_east[:, None] * top[:, S.GAMMA]
+    im = em.innovation_map
+    # x̂⁻ rows [Φ | Γ | 0], ν rows [−H Φ | −H Γ | I]
+    im[:, :n_x, : n_x + n_u] = tm[:, :n_x, : n_x + n_u]
+    np.negative(tm[:, n_x:, : n_x + n_u], out=im[:, n_x:, : n_x + n_u])
+    em.Phi[:] = step.Phi
+    em.Qd[:] = Qd_truth
+    if not knows.all():
+        mismatched = ~knows
+        em.Qd[mismatched] = step.Qd_gyro[mismatched] + step.Qd_acc[mismatched]
+    em.H[:, 1, S.GAMMA] = -v_east
+
+
+def update_motion(em: EpisodeModels, k: Any) -> None:
+    """``em.motion`` = each env's motion entries at its step ``k`` (a procedural trajectory)."""
+    em.motion[:] = em.motion_table[np.arange(len(em.values)), k]

@@ -22,13 +22,14 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env import randomize, truth
+from dg_env import procedural, randomize, truth
 from dg_env.batch_state import BatchState, StepIndex, StepResult
 from dg_env.compiled import CompiledScenario
 from dg_env.filter_update import measurements_taken
 from dg_env.gnss_faults import NORMALS_PER_STEP, fault_step
 from dg_env.model import N_STATES
 from dg_env.observation import observation
+from dg_env.params import Scenario
 from dg_env.propagation import noise_rows
 from dg_env.row_products import padded_rows, take_rows
 from dg_env.spaces import limit_columns
@@ -53,7 +54,11 @@ def new_batch_state(compiled: CompiledScenario, rngs: Sequence[np.random.Generat
         gnss_error=np.empty(N) if faults else None,
         fault_noise=np.empty((N, compiled.noise_block, NORMALS_PER_STEP)) if faults else None,
         fault_rngs=list(rngs) if faults else None,
-        episode=_empty_episode_models(N) if compiled.scenario.randomize.is_set else None,
+        episode=(
+            _empty_episode_models(compiled.scenario, N)
+            if compiled.scenario.randomize.is_set
+            else None
+        ),
         step_in=(
             np.zeros((padded_rows(N), compiled.closed_loop_T.shape[0]))
             if compiled.closed_loop_T is not None
@@ -62,12 +67,15 @@ def new_batch_state(compiled: CompiledScenario, rngs: Sequence[np.random.Generat
     )
 
 
-def _empty_episode_models(N: int) -> randomize.EpisodeModels:
+def _empty_episode_models(scenario: Scenario, N: int) -> randomize.EpisodeModels:
     # buffers for N envs' randomized matrices, filled at each env's reset
-    shapes = randomize.EPISODE_MODEL_SHAPES
+    shapes = randomize.episode_model_shapes(scenario)
     return randomize.EpisodeModels(
         *(
-            np.empty((N, *shape), dtype=np.float32 if name == "motion" else np.float64)
+            np.empty(
+                (N, *shape),
+                dtype=np.float32 if name in randomize.FLOAT32_FIELDS else np.float64,
+            )
             for name, shape in shapes.items()
         )
     )
@@ -99,7 +107,16 @@ def reset_batch(
         # each episode's values first (one uniform call on its own stream), then its matrices,
         # built for all the envs reset here at once
         values = np.stack([randomize.draw_values(rngs[int(i)], compiled.scenario) for i in reset])
-        em = randomize.episode_models(compiled.scenario, values)
+        legs = None
+        if compiled.moving is not None:
+            # a procedural trajectory: its legs next, one more call on each env's stream
+            legs = np.stack(
+                [
+                    procedural.draw_legs(rngs[int(i)], compiled.scenario, float(values[j, 2]))
+                    for j, i in enumerate(reset)
+                ]
+            )
+        em = randomize.episode_models(compiled.scenario, values, legs)
         for name in randomize.EpisodeModels._fields:
             getattr(state.episode, name)[reset] = getattr(em, name)
         mean, std = em.truth_mean, em.truth_std
@@ -164,6 +181,10 @@ def step_batch(
     The caller must not step an env whose k has reached T (its episode is over).
     """
     at = _step_index(compiled, state)
+    if compiled.moving is not None:
+        # a procedural trajectory: each env's matrices of its step
+        assert state.episode is not None
+        randomize.refresh_step(compiled.scenario, compiled.moving, state.episode, at.k)
     # what the truth adds beyond the linear step: the mismatch input on [x⁺; y], the faults on y
     dx = dy = outlier = None
     if compiled.truth_offset is not None:
@@ -181,6 +202,9 @@ def step_batch(
     state.x[:] = p.x_next if dx is None else p.x_next + dx
     state.x_hat[:] = upd.x
     np.add(state.k, 1, out=state.k)
+    if compiled.moving is not None:
+        assert state.episode is not None
+        randomize.update_motion(state.episode, state.k)
     return state, StepResult(
         y=p.y, innovation=nu, nis=upd.nis, rejected=upd.rejected, outlier=outlier
     )

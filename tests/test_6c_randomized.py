@@ -193,7 +193,7 @@ def test_filter_that_does_not_know_the_levels_is_inconsistent(write_yaml: WriteY
         ("randomize:\n  altitude_m: [1, 2]\n", r"randomize: unknown key 'altitude_m'"),
         (
             "randomize:\n  speed_mps: [1, 2]\nvehicle:\n  turn_rate_dps: 1\n",
-            r"randomize: straight runs only",
+            r"randomize: no fixed trajectory",
         ),
         (
             "randomize:\n  speed_mps: [1, 2]\nmismatch:\n  drift_factor: 2\n",

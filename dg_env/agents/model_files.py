@@ -259,8 +259,15 @@ NEVER_SAVED = frozenset(
 )
 """Entries SB3 excludes from ``data`` (``_excluded_save_params``), which ``load`` would still
 set on the model from a crafted file."""
-TRAINING_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "_last_lstm_states")
-"""Entries only training continues from; dropped (SB3 resets the env when they are None)."""
+TRAINING_STATE = (
+    "_last_obs",
+    "_last_episode_starts",
+    "_last_original_obs",
+    "_last_lstm_states",
+    "action_noise",
+)
+"""Entries only training continues from; dropped (SB3 resets the env when they are None; a
+resumed run sets its exploration noise again from its hyperparameter file)."""
 
 
 def _policy_kwargs(entry: dict[str, Any]) -> dict[str, Any]:

@@ -80,6 +80,8 @@ MAX_DIVERGENCE_DEG = 90.0
 """Largest divergence limit [deg]."""
 MAX_DRIFT_SCALE = 10.0
 """Largest randomized drift scale and mismatch drift factor."""
+MAX_PROCEDURAL_LEGS = 16
+"""Most legs a randomized episode draws."""
 MIN_LIMIT_SCALE = 1e-3
 """Smallest randomized factor on a correction limit."""
 MAX_LIMIT_SCALE = 10.0

@@ -81,7 +81,8 @@ class Scenario:
             for ok, what in (
                 (
                     not traj.is_set and self.vehicle.turn_rate_radps == 0.0,
-                    "straight runs only (no trajectory, vehicle.turn_rate_dps 0)",
+                    "no fixed trajectory (no trajectory section, vehicle.turn_rate_dps 0); "
+                    "randomize.trajectory draws legs",
                 ),
                 (not self.mismatch.is_set, "not with a mismatch section"),
                 (not self.filter_options.gating, "not with an innovation gate"),

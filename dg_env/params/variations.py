@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from dg_env.params import limits as lim
 from dg_env.params.fields import param_field as _f
-from dg_env.params.units import DEG, MAX_LATITUDE_DEG
+from dg_env.params.units import DEG, DEG_PER_S, MAX_LATITUDE_DEG
 
 
 @dataclass(frozen=True)
@@ -90,11 +90,93 @@ Range = tuple[float, float]
 
 
 @dataclass(frozen=True)
+class ProceduralTrajectory:
+    """Legs drawn per episode (``randomize.trajectory``; the law: :mod:`dg_env.procedural`).
+
+    Each episode flies a drawn number of legs from its drawn initial state, each a turn, a
+    speed change, a stop (a deceleration toward 0) or straight on, then goes straight on.
+    """
+
+    legs: Range | None = _f(
+        "legs",
+        default=None,
+        lo=1.0,
+        hi=float(lim.MAX_PROCEDURAL_LEGS),
+        hi_open=False,
+        doc="number of legs, uniform on these whole numbers (None: no trajectory drawn)",
+    )
+    leg_duration_s: Range | None = _f(
+        "leg_duration_s",
+        default=(30.0, 120.0),
+        lo=0.0,
+        lo_open=True,
+        hi=lim.MAX_DURATION_S,
+        hi_open=False,
+        doc="range of each leg's length (uniform)",
+    )
+    turn_probability: float = _f(
+        "turn_probability", default=0.4, lo=0.0, hi=1.0, hi_open=False, doc="a leg is a turn"
+    )
+    speed_probability: float = _f(
+        "speed_probability",
+        default=0.3,
+        lo=0.0,
+        hi=1.0,
+        hi_open=False,
+        doc="a leg ramps the speed to a speed drawn like the episode's",
+    )
+    stop_probability: float = _f(
+        "stop_probability",
+        default=0.1,
+        lo=0.0,
+        hi=1.0,
+        hi_open=False,
+        doc="a leg decelerates toward 0 (reaching it if the acceleration limit allows)",
+    )
+    turn_rate_rad: Range | None = _f(
+        "turn_rate_dps",
+        DEG_PER_S,
+        default=(0.5, 3.0),
+        lo=lim.MIN_TURN_RATE_DPS,
+        hi=lim.MAX_TURN_RATE_DPS,
+        hi_open=False,
+        doc="range of a turn's |rate| (uniform; the sign is + or − alike)",
+    )
+    max_accel_mps2: float = _f(
+        "max_accel_mps2",
+        default=2.0,
+        lo=0.0,
+        lo_open=True,
+        hi=lim.MAX_VEHICLE_ACCEL_MPS2,
+        hi_open=False,
+        doc="largest |acceleration| of a speed change or a stop",
+    )
+
+    def __post_init__(self) -> None:
+        total = self.turn_probability + self.speed_probability + self.stop_probability
+        if total > 1.0:
+            raise ValueError(
+                "turn_probability + speed_probability + stop_probability: must be <= 1 (the "
+                f"rest is straight legs), got {total:g}"
+            )
+        if self.legs is not None and any(n != int(n) for n in self.legs):
+            raise ValueError(f"legs: must be whole numbers, got {list(self.legs)}")
+        if self.legs is not None and (self.leg_duration_s is None or self.turn_rate_rad is None):
+            raise ValueError("leg_duration_s, turn_rate_dps: needed with legs")
+
+    @property
+    def is_set(self) -> bool:
+        """True when episodes draw legs."""
+        return self.legs is not None
+
+
+@dataclass(frozen=True)
 class Randomize:
     """Per-episode domain randomization: each set range is drawn uniformly every episode.
 
-    Straight constant-speed runs only (no trajectory, no turn rate): the drawn latitude,
-    heading and speed replace the vehicle's. Beyond the five ranges, an episode may stand
+    No fixed trajectory (no ``trajectory`` section, no turn rate): the drawn latitude,
+    heading and speed replace the vehicle's, and the episode runs straight at constant speed
+    unless ``trajectory`` draws its legs. Beyond the five ranges, an episode may stand
     still, take its heading near 0 or 180 deg, scale its correction limits, have one GNSS
     outage, or give its filter the nominal levels (the distributions:
     :mod:`dg_env.randomize`). ``drift_scale`` multiplies both gyro drifts
@@ -206,6 +288,11 @@ class Randomize:
         doc="range of the outage's length (uniform)",
     )
 
+    trajectory: ProceduralTrajectory = field(
+        default_factory=ProceduralTrajectory, metadata={"yaml": "trajectory"}
+    )
+    """Legs drawn per episode (off unless ``legs`` is given)."""
+
     def __post_init__(self) -> None:
         if (self.outage_probability > 0.0) != (self.outage_duration_s is not None):
             raise ValueError(
@@ -222,6 +309,7 @@ class Randomize:
             or self.heading_axis_probability > 0.0
             or self.control_limit_scale is not None
             or self.outage_probability > 0.0
+            or self.trajectory.is_set
         )
 
     @property

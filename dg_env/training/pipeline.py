@@ -161,6 +161,9 @@ def _resume(algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
         model, venv, checkpoint, notes = load_checkpoint(
             algo, run_dir, venv, hyper.normalize is not None, args.allow_pickle
         )
+        if "action_noise" in hyper.algo_kwargs:
+            # not read from the checkpoint (a pickle): the file's noise again
+            model.action_noise = hyper.algo_kwargs["action_noise"]
         for note in notes:
             print(f"note: skipped {note}")
         print(f"resuming {run_dir} from {checkpoint.model.name} ({checkpoint.steps} steps)")

@@ -25,3 +25,11 @@ randomize:
   control_limit_scale: [0.01, 3.0]
   outage_probability: 0.33
   outage_duration_s: [10.0, 120.0]
+  trajectory:
+    legs: [1, 6]
+    leg_duration_s: [20.0, 150.0]
+    turn_probability: 0.4
+    speed_probability: 0.3
+    stop_probability: 0.1
+    turn_rate_dps: [0.5, 3.0]
+    max_accel_mps2: 2.0

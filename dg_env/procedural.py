@@ -1,0 +1,270 @@
+"""Procedurally generated trajectories of randomized episodes, and their exact per-step model.
+
+A randomized scenario with ``randomize.trajectory.legs`` set draws, per episode and after its
+values (:func:`dg_env.randomize.draw_values`), one more ``rng.random(1 + 4 L)`` call (L the
+most legs it may draw), whichever legs it uses:
+
+- the number of legs n: u₀ maps uniformly onto the whole numbers of ``legs`` [lo, hi];
+- leg j, from (u_kind, u_dur, u_a, u_b): its length d = d_lo + u_dur (d_hi − d_lo); its kind a
+  turn if u_kind < p_turn, a speed change if < p_turn + p_speed, a stop if < p_turn + p_speed
+  + p_stop, else straight; a turn's rate ±(r_lo + u_a (r_hi − r_lo)), + if u_b < ½; a speed
+  change's target V* = V_lo + u_a (V_hi − V_lo) over the ``speed_mps`` range (the vehicle's
+  speed × [½, 3⁄2] without one), a stop's V* = 0; the speed then ramps at
+  a = clip((V* − V)/d, ±a_max), so it stays in [0, max V*].
+
+Legs fly one after the other from the drawn latitude, heading and speed; after the last, the
+vehicle goes straight on. Heading, speed and latitude follow in closed form
+(:func:`dg_env.kinematics.north_distance` for φ̇ = V_N / R), as for a scenario's fixed legs.
+
+Notes
+-----
+The model then changes every step, per env. Of A only ω_η = U cos φ + V_E / R varies (the
+β–γ coupling), and H through V_E; the step's discretization follows the fixed legs' rule
+(:mod:`dg_env.discretize`: A at the step's midpoint, H at its end). Φ, Γ and the gyro and
+accelerometer parts of Q_d are analytic in ω_η, and over a step of h seconds
+|ω_η h| ≤ (U + V_max / R) h ≲ 7e-3 even at h = 60 s, so a Chebyshev interpolant of degree 8
+over [−ω_max, ω_max], fitted once per scenario on the exact Van Loan matrices, reproduces them
+to rounding (:class:`MovingModel` checks this when it is built). Each step then costs a
+(N, 9) × (9, 270) product instead of N matrix exponentials; the truth's noise factor is the
+Cholesky factor of its Q_d on the states that have noise (β, γ, δV_N and the three
+Gauss-Markov states), computed for all envs at once.
+
+References
+----------
+``docs/model.md``, "Vector-matrix form"; :mod:`dg_env.discretize` (Van Loan).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dg_env.discretize import van_loan
+from dg_env.earth import EARTH_RADIUS_M, EARTH_RATE_RADPS
+from dg_env.kinematics import north_distance, velocity_components
+from dg_env.model import (
+    N_CONTROLS,
+    N_STATES,
+    RANDOM_STATES,
+    StateIndex,
+    control_matrix,
+    noise_matrix,
+    system_matrix,
+)
+from dg_env.observation import motion_columns
+from dg_env.params import Scenario
+
+Array = NDArray[np.float64]
+LEG_FIELDS = 3
+"""Per drawn leg: duration [s], heading rate [rad/s], acceleration [m/s²]."""
+UNIFORMS_PER_LEG = 4
+DEGREE = 8
+"""Degree of the Chebyshev interpolant in ω_η."""
+NOISE_STATES = (StateIndex.BETA, StateIndex.GAMMA, StateIndex.DV_N, *RANDOM_STATES)
+"""The states whose Q_d rows are not zero: the truth's noise factor is computed on these."""
+_SIZES = (N_STATES * N_STATES, N_STATES * N_CONTROLS, N_STATES * N_STATES, N_STATES * N_STATES)
+_EDGES = np.cumsum((0, *_SIZES))
+
+
+def max_legs(scenario: Scenario) -> int:
+    """L: the most legs an episode of the scenario may draw (0 without a trajectory)."""
+    legs = scenario.randomize.trajectory.legs
+    return 0 if legs is None else int(legs[1])
+
+
+def speed_range(scenario: Scenario) -> tuple[float, float]:
+    """The speeds a speed change draws its target from [m/s]."""
+    r = scenario.randomize.speed_mps
+    v = scenario.vehicle.speed_mps
+    return (float(r[0]), float(r[1])) if r is not None else (0.5 * v, 1.5 * v)
+
+
+def draw_legs(rng: np.random.Generator, scenario: Scenario, speed_mps: float) -> Array:
+    """(L, 3) one episode's legs (duration, rate, acceleration; unused legs last, of length 0),
+    from one ``rng.random(1 + 4 L)`` call (module docstring), starting at ``speed_mps``."""
+    tr = scenario.randomize.trajectory
+    L = max_legs(scenario)
+    assert tr.legs is not None and tr.leg_duration_s is not None and tr.turn_rate_rad is not None
+    u = rng.random(1 + UNIFORMS_PER_LEG * L)
+    lo, hi = int(tr.legs[0]), int(tr.legs[1])
+    n = min(lo + int(u[0] * (hi - lo + 1)), hi)
+    legs = np.zeros((L, LEG_FIELDS))
+    v = speed_mps
+    v_lo, v_hi = speed_range(scenario)
+    p_turn = tr.turn_probability
+    p_speed = p_turn + tr.speed_probability
+    p_stop = p_speed + tr.stop_probability
+    for j in range(n):
+        kind, dur, a, b = u[1 + UNIFORMS_PER_LEG * j : 1 + UNIFORMS_PER_LEG * (j + 1)]
+        d = tr.leg_duration_s[0] + dur * (tr.leg_duration_s[1] - tr.leg_duration_s[0])
+        rate = accel = 0.0
+        if kind < p_turn:
+            r_lo, r_hi = tr.turn_rate_rad
+            rate = (r_lo + a * (r_hi - r_lo)) * (1.0 if b < 0.5 else -1.0)
+        elif kind < p_stop:
+            target = v_lo + a * (v_hi - v_lo) if kind < p_speed else 0.0
+            accel = float(np.clip((target - v) / d, -tr.max_accel_mps2, tr.max_accel_mps2))
+            # the leg's end speed, never below 0 (a stop that reaches 0 exactly)
+            v = max(v + accel * d, 0.0)
+        legs[j] = d, rate, accel
+    return legs
+
+
+class Motion(NamedTuple):
+    """Per-env motion of n procedural episodes on the steps' grid."""
+
+    omega_mid: Array
+    """(n, T) ω_η = U cos φ + V_E / R at each step's midpoint [rad/s]."""
+    v_east_next: Array
+    """(n, T) V_E at each step's end t_{k+1} [m/s] (its measurement's H)."""
+    motion_table: NDArray[np.float32]
+    """(n, T + 1, 5) observation entries 18–22 at t_0 … t_T."""
+
+
+def episode_motion(scenario: Scenario, values: Array, legs: Array) -> Motion:
+    """Heading, speed and latitude of n episodes with drawn ``values`` (n, 11) and ``legs``
+    (n, L, 3), in closed form on the half-step grid (all envs at once)."""
+    h = scenario.episode.dt_s
+    T = scenario.n_steps
+    t = np.arange(2 * T + 1) * (0.5 * h)
+    n, L, _ = legs.shape
+    dur, rate, accel = legs[..., 0], legs[..., 1], legs[..., 2]
+    # each leg's start time and its initial heading, speed and latitude (then straight on)
+    starts = np.zeros((n, L + 1))
+    psi = np.zeros((n, L + 1))
+    speed = np.zeros((n, L + 1))
+    lat = np.zeros((n, L + 1))
+    lat[:, 0], psi[:, 0], speed[:, 0] = values[:, 0], values[:, 1], values[:, 2]
+    for j in range(L):
+        d = dur[:, j]
+        starts[:, j + 1] = starts[:, j] + d
+        psi[:, j + 1] = psi[:, j] + rate[:, j] * d
+        # a stop ends at 0 exactly (the ramp's end speed, not its rounding)
+        speed[:, j + 1] = np.maximum(speed[:, j] + accel[:, j] * d, 0.0)
+        # φ_{j+1} = φ_j + ∫ V cos ψ dτ / R
+        dist = north_distance(psi[:, j], speed[:, j], rate[:, j], accel[:, j], d)
+        lat[:, j + 1] = lat[:, j] + dist / EARTH_RADIUS_M
+    rates = np.concatenate([rate, np.zeros((n, 1))], axis=1)
+    accels = np.concatenate([accel, np.zeros((n, 1))], axis=1)
+    # the leg each time falls in: legs of length 0 are skipped (side="right")
+    j = (t[None, :, None] >= starts[:, None, 1:]).sum(axis=-1)
+    rows = np.arange(n)[:, None]
+    tau = t[None, :] - starts[rows, j]
+    heading = psi[rows, j] + rates[rows, j] * tau
+    v = np.maximum(speed[rows, j] + accels[rows, j] * tau, 0.0)
+    dist = north_distance(psi[rows, j], speed[rows, j], rates[rows, j], accels[rows, j], tau)
+    latitude = lat[rows, j] + dist / EARTH_RADIUS_M
+    vel = velocity_components(v, heading)
+    # ω_η = (U + λ̇) cos φ = U cos φ + V_E / R (dg_env.model.trihedron_rates)
+    omega = EARTH_RATE_RADPS * np.cos(latitude) + vel.east_mps / EARTH_RADIUS_M
+    nodes = slice(0, None, 2)
+    table = motion_columns(
+        vel.north_mps[:, nodes], vel.east_mps[:, nodes], latitude[:, nodes], heading[:, nodes]
+    )
+    return Motion(
+        omega_mid=omega[:, 1::2],
+        v_east_next=vel.east_mps[:, 2::2],
+        motion_table=table.astype(np.float32),
+    )
+
+
+class StepModel(NamedTuple):
+    """Φ, Γ and the gyro and accelerometer parts of Q_d of n steps."""
+
+    Phi: Array
+    """(n, 9, 9)"""
+    Gamma: Array
+    """(n, 9, 3)"""
+    Qd_gyro: Array
+    """(n, 9, 9) Q_d of the gyro noises (scaled by s_d² in an episode)."""
+    Qd_acc: Array
+    """(n, 9, 9) Q_d of the accelerometer noise."""
+
+
+class MovingModel(NamedTuple):
+    """The Chebyshev interpolant in ω_η of a scenario's step model (module Notes)."""
+
+    omega_max: float
+    """The interpolant covers ω_η in [−omega_max, omega_max] [rad/s]."""
+    coefficients: Array
+    """(DEGREE + 1, 270) Chebyshev coefficients of [Φ | Γ | Q_d^gyro | Q_d^acc], flattened."""
+
+    def at(self, omega: Array) -> StepModel:
+        """The step model at rates ``omega`` (n,) [rad/s]."""
+        s = omega / self.omega_max
+        flat = np.polynomial.chebyshev.chebvander(s, DEGREE) @ self.coefficients
+        return _unflatten(flat)
+
+
+def _unflatten(flat: Array) -> StepModel:
+    n = len(flat)
+    parts = [flat[:, _EDGES[i] : _EDGES[i + 1]] for i in range(4)]
+    return StepModel(
+        Phi=parts[0].reshape(n, N_STATES, N_STATES),
+        Gamma=parts[1].reshape(n, N_STATES, N_CONTROLS),
+        Qd_gyro=parts[2].reshape(n, N_STATES, N_STATES),
+        Qd_acc=parts[3].reshape(n, N_STATES, N_STATES),
+    )
+
+
+def exact_step_model(scenario: Scenario, omega: Array) -> StepModel:
+    """The Van Loan step model at rates ``omega`` (n,) (the interpolant's nodes and checks)."""
+    sources = scenario.error_sources
+    mu = [s.random_mu_per_s for s in sources]
+    G = noise_matrix([s.random_rms for s in sources], mu)
+    G_gyro, G_acc = G.copy(), G.copy()
+    G_gyro[:, 2] = 0.0
+    G_acc[:, :2] = 0.0
+    # A of ω_η: at latitude 0, ω_η = U + V_E / R
+    A = system_matrix(np.zeros_like(omega), (omega - EARTH_RATE_RADPS) * EARTH_RADIUS_M, mu)
+    h = scenario.episode.dt_s
+    gyro = van_loan(A, control_matrix(), G_gyro, h)
+    return StepModel(gyro.Phi, gyro.Gamma, gyro.Qd, van_loan(A, control_matrix(), G_acc, h).Qd)
+
+
+def moving_model(scenario: Scenario) -> MovingModel:
+    """Fit the interpolant on the Chebyshev nodes of [−ω_max, ω_max], with ω_max = U + V/R for
+    the largest speed the episodes reach; checked against Van Loan at 16 other rates.
+
+    Raises
+    ------
+    AssertionError
+        If the interpolant misses an entry of the exact model by more than 1e-12 of its size
+        (plus 1e-15 of the matrix's largest entry).
+    """
+    v_max = max(speed_range(scenario)[1], scenario.vehicle.speed_mps)
+    omega_max = EARTH_RATE_RADPS + v_max / EARTH_RADIUS_M
+    nodes = np.cos(np.pi * (np.arange(DEGREE + 1) + 0.5) / (DEGREE + 1))
+    exact = exact_step_model(scenario, nodes * omega_max)
+    flat = np.concatenate([a.reshape(DEGREE + 1, -1) for a in exact], axis=1)
+    vander = np.polynomial.chebyshev.chebvander(nodes, DEGREE)
+    model = MovingModel(omega_max, np.linalg.solve(vander, flat))
+    check = np.linspace(-1.0, 1.0, 16) * omega_max
+    for fitted, ref in zip(model.at(check), exact_step_model(scenario, check), strict=True):
+        # each entry to 1e-12 of its own size, plus rounding of the matrix's largest entry
+        tol = 1e-12 * np.abs(ref).max(axis=0) + 1e-15 * np.abs(ref).max()
+        assert np.all(np.abs(fitted - ref) <= tol), float(np.max(np.abs(fitted - ref) - tol))
+    return model
+
+
+def noise_factor_rows(Qd: Array) -> Array:
+    """L (n, 9, 9) with L Lᵀ = Q_d for n PSD matrices: their Cholesky factor on
+    :data:`NOISE_STATES` (zero elsewhere), all n at once; a pivot that rounds to ≤ 0 (a state
+    with no noise) gives a zero column."""
+    idx = list(NOISE_STATES)
+    Q = Qd[:, idx][:, :, idx]
+    m = len(idx)
+    L = np.zeros_like(Q)
+    for j in range(m):
+        # L_jj = sqrt(Q_jj − Σ_k L_jk²), then column j below it
+        d = Q[:, j, j] - np.einsum("nk,nk->n", L[:, j, :j], L[:, j, :j])
+        ljj = np.sqrt(np.maximum(d, 0.0))
+        L[:, j, j] = ljj
+        safe = np.where(ljj > 0.0, ljj, 1.0)
+        below = Q[:, j + 1 :, j] - np.einsum("nik,nk->ni", L[:, j + 1 :, :j], L[:, j, :j])
+        L[:, j + 1 :, j] = np.where(ljj[:, None] > 0.0, below / safe[:, None], 0.0)
+    out = np.zeros_like(Qd)
+    out[:, np.array(idx)[:, None], np.array(idx)[None, :]] = L
+    return out
