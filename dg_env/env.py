@@ -78,6 +78,12 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     | 21–22 | sin ψ, cos ψ of the heading               | —                                   |
     | 23    | GNSS available                            | 1 or 0                              |
     | 24    | elapsed fraction of the episode           | k / T                               |
+    | 25–27 | v1 only: limits ω_x,max, ω_z,max, a_max    | log10(limit ÷ default)              |
+
+    ``DirectionalGyro-v1`` (``observe_limits=True``) is ``Box((28,), float32)``: v0's 25
+    entries, bit for bit, then the episode's correction limits, which a randomized scenario
+    may draw per episode (``randomize.control_limit_scale``); the defaults are 1 deg/s, 1 deg/s
+    and 0.1 m/s².
 
     ## Rewards
 
@@ -105,6 +111,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``scenario``: a bundled name (``paper``, ``nominal``, ``paper-heading-1deg``, …), a
       path to a YAML file, or a :class:`dg_env.params.Scenario`.
     - ``render_mode``: ``None``, ``"rgb_array"`` (a figure of the episode so far) or ``"ansi"``.
+    - ``observe_limits``: append the correction limits to the observation (the v1 ids set it).
 
     ``info`` holds the true errors (``true_state`` in SI, ``gamma_arcmin``, ``beta_arcmin``,
     ``dv_n_mps``), the filter's σ, ``nis`` and ``innovation``, the applied ``control``, the
@@ -112,8 +119,9 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     reward term (``cost_heading``, ``cost_tilt``, ``cost_action``). Scenarios with an
     innovation gate add ``n_rejected`` (updates rejected this episode) and ``rejected`` (this
     step), with GNSS outliers ``gnss_outlier`` (the truth's y2 had a spike), and randomized
-    scenarios ``randomized`` (the episode's latitude [rad], heading [rad], speed [m/s], drift
-    and noise scale; :mod:`dg_env.randomize`).
+    scenarios ``randomized`` (the episode's 11 drawn values, :data:`dg_env.randomize.VALUE_NAMES`:
+    latitude [rad], heading [rad], speed [m/s], drift and noise scale, the three limit
+    factors, the outage's start and end [s], whether the filter knows the levels).
 
     ## Version History
 
@@ -125,6 +133,13 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
       is None: the env truncates itself at its scenario's length, so scenarios of other lengths
       keep theirs); a step after termination raises as after truncation; ``reset`` refuses
       options; non-numeric actions are refused.
+    - v1: the observation ends with the three correction limits (28 entries; the first 25 are
+      v0's, bit for bit), for scenarios that draw the limits per episode; dynamics, actions,
+      rewards and episode ends are v0's. Registered beside v0 (``DirectionalGyro-v1``,
+      ``dg_env/<Name>-v1``); v0 stays, so Gymnasium's "out of date" notice on making a v0 id
+      only says that v1 exists. Introduced together with the wide randomization
+      (``randomized-wide``: per-episode limits, GNSS outages, procedural legs), which changes
+      no bundled scenario's trajectory under either version.
 
     ## Example
 

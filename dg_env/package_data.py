@@ -37,3 +37,6 @@ AGENT_CONFIG_DIR = CONFIG_DIR / "agents"
 """Folder of the agents' settings files."""
 DATA_DIR = PACKAGE_DIR / "data"
 """Generated tables that the code reads."""
+TRAINED_AGENT_DIR = DATA_DIR / "agents"
+"""The trained policies shipped with the package, one folder per named agent: ``model.zip``,
+``vecnormalize.json`` and ``agent.json`` (how it was trained)."""

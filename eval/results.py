@@ -43,7 +43,7 @@ from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
 from dg_env.plots import plot_learning_curves
 from dg_env.report import markdown_table
-from dg_env.spaces import OBS_STATE_SCALE, action_to_control, control_limits_vector
+from dg_env.spaces import OBS_DIM, OBS_STATE_SCALE, action_to_control, control_limits_vector
 from dg_env.vector_env import DirectionalGyroVectorEnv
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,12 +52,39 @@ RESULTS_SEED = 3_000_000
 BASELINES = ("fixed-gain", "fixed-gain-zcomp", "lqg", "zero")
 
 
+@dataclass(frozen=True)
+class Recipe:
+    """How one kind of policy on this page is trained: ``train/<script>.py`` with ``args``."""
+
+    script: str
+    """The training script's name (``ppo``, ``sac``, ``td3``)."""
+    scenario: str = "nominal"
+    """The scenario it trains on."""
+    args: tuple[str, ...] = ()
+    """Further arguments of the script (hyperparameter file, env version)."""
+
+
+RECIPES = {
+    "ppo": Recipe("ppo"),
+    "sac": Recipe("sac"),
+    "td3": Recipe("td3"),
+    "ppo-generalist": Recipe(
+        "ppo",
+        "randomized-wide",
+        ("--env-version", "1", "--hyperparameters", "dg_env/configs/train/ppo-generalist.yaml"),
+    ),
+}
+"""The policies this page can train, by name: the nominal specialists of each algorithm, and
+the generalist trained on the wide randomization with the limits observed (v1)."""
+
+
 @dataclass
 class Args:
     """Train PPO and SAC over several seeds and write the results page."""
 
-    algos: str = "ppo,sac"
-    """comma-separated algorithms (train/<algo>.py)"""
+    algos: str = "ppo,ppo-generalist,sac"
+    """comma-separated recipes (RECIPES: ppo, sac, td3 on nominal; ppo-generalist on
+    randomized-wide)"""
     seeds: str = "0,1,2"
     """comma-separated training seeds"""
     scenarios: str = ""
@@ -76,23 +103,41 @@ class Args:
     smoke test, not results)"""
     out_dir: Path = Path("runs/results/{time}")
     """folder for results.md, results.json and results_curves.png"""
+    ship: bool = False
+    """also write the seed-0 policies of ppo and ppo-generalist into dg_env/data/agents/ as the
+    shipped named agents ppo-nominal and ppo-generalist"""
     render_only: bool = False
     """only re-render results.md from the results.json in --out-dir (no training, no
     evaluation)"""
 
 
 def finished_run(runs_dir: Path, algo: str, seed: int, total_timesteps: int = 0) -> Path | None:
-    """The newest run folder of ``algo`` and ``seed`` that holds a model and its evaluation,
-    trained with the same ``--total-timesteps`` override."""
-    runs = sorted(runs_dir.glob(f"*__{algo}__{seed}__*"))
+    """The newest run folder of recipe ``algo`` and ``seed`` that holds a model and its
+    evaluation, trained with the recipe's scenario and arguments and the same
+    ``--total-timesteps`` override."""
+    recipe = RECIPES[algo]
+    runs = sorted(runs_dir.glob(f"{recipe.scenario}__{recipe.script}__{seed}__*"))
     runs = [
         r
         for r in runs
         if (r / "model.zip").is_file()
         and (r / "evaluation.json").is_file()
         and _run_args(r).get("total_timesteps", 0) == total_timesteps
+        and _matches(recipe, _run_args(r))
     ]
     return runs[-1] if runs else None
+
+
+def _matches(recipe: Recipe, args: dict[str, Any]) -> bool:
+    # the run's env version and hyperparameter file are the recipe's
+    given = dict(zip(recipe.args[::2], recipe.args[1::2], strict=True))
+    version = int(given.get("--env-version", 0))
+    hyper = given.get("--hyperparameters")
+    same_file = hyper is None or Path(str(args.get("hyperparameters", ""))).name == Path(hyper).name
+    default_file = hyper is not None or Path(str(args.get("hyperparameters", ""))).name == (
+        f"{recipe.script}.yaml"
+    )
+    return int(args.get("env_version", 0)) == version and same_file and default_file
 
 
 def _run_args(run: Path) -> dict[str, Any]:
@@ -104,9 +149,12 @@ def _run_args(run: Path) -> dict[str, Any]:
 
 
 def train(algo: str, seed: int, runs_dir: Path, total_timesteps: int = 0) -> Path:
-    """Run ``train/<algo>.py --seed seed`` in a subprocess; return its run folder."""
+    """Run recipe ``algo`` (``train/<script>.py --seed seed`` and its arguments) in a
+    subprocess; return its run folder."""
+    recipe = RECIPES[algo]
     log = runs_dir / f"{algo}-{seed}.log"
-    cmd = [sys.executable, str(ROOT / "train" / f"{algo}.py"), "--seed", str(seed)]
+    cmd = [sys.executable, str(ROOT / "train" / f"{recipe.script}.py"), "--seed", str(seed)]
+    cmd += ["--scenario", recipe.scenario, *recipe.args]
     cmd += ["--runs-dir", str(runs_dir.resolve()), "--final-scenarios", "nominal"]
     cmd += ["--total-timesteps", str(total_timesteps)]
     print(f"training {algo} seed {seed} (log: {log})", flush=True)
@@ -132,26 +180,28 @@ def effective_gains(
     agent's deterministic correction u = a ∘ u_max differenced; the mean over episodes is
     reported. For a linear law u = −G x̂ these are the entries of G.
     """
-    env = DirectionalGyroVectorEnv(num_envs=episodes, scenario=scenario)
+    # v1 observations (v0's and the limits): each agent is given the entries it takes
+    env = DirectionalGyroVectorEnv(num_envs=episodes, scenario=scenario, observe_limits=True)
     obs, _ = env.reset(seed=RESULTS_SEED)
     driver = make_agent("lqg", scenario)
     out: dict[str, dict[int, tuple[float, float]]] = {name: {} for name in agents}
     for k in range(max(GAIN_STEPS) + 1):
         if k in GAIN_STEPS:
             for name, agent in agents.items():
+                width = getattr(agent, "observation_dim", OBS_DIM)
                 slopes = []
                 for idx, ctrl in ((1, 1), (0, 0)):  # γ̂ → Z correction, β̂ → X correction
                     plus, minus = obs.copy(), obs.copy()
                     plus[:, idx] += 1.0  # +1 arcmin in observation units
                     minus[:, idx] -= 1.0
-                    a_p, _ = agent.predict(plus, deterministic=True)
-                    a_m, _ = agent.predict(minus, deterministic=True)
+                    a_p, _ = agent.predict(plus[:, :width], deterministic=True)
+                    a_m, _ = agent.predict(minus[:, :width], deterministic=True)
                     # u = a ∘ u_max is linear: Δu = Δa ∘ u_max
                     da = np.asarray(a_p) - np.asarray(a_m)
                     du = action_to_control(da, control_limits_vector(scenario.limits))[:, ctrl]
                     slopes.append(float(np.mean(-du / (2.0 / OBS_STATE_SCALE[idx]))))
                 out[name][k] = (slopes[0], slopes[1])
-        action, _ = driver.predict(obs, deterministic=True)
+        action, _ = driver.predict(obs[:, :OBS_DIM], deterministic=True)
         obs, *_ = env.step(action)
     env.close()
     return out
@@ -195,6 +245,39 @@ def acceptance_table(results: dict[str, Any]) -> list[str]:
                 score = _fmt(row["score"], 1) if "score" in row else "—"
                 lines.append(
                     f"| {name} | {sc_name} | {_fmt(d)} | {ok} | {gap} % | {gap_ok} | {score} |"
+                )
+    return lines
+
+
+GENERALIST_MARGIN = 0.05
+"""Where the best reference beats fixed-gain by at least this (its gap), a generalist must
+beat fixed-gain (paired CI above 0); elsewhere not be worse beyond Monte Carlo error."""
+
+
+def generalist_table(results: dict[str, Any]) -> list[str]:
+    """Per policy trained off ``nominal`` and per scenario: the paired return − fixed-gain, the
+    test it must pass there, and its gap to the best reference (lqg or mpc)."""
+    lines = [
+        "| policy | scenario | fixed-gain's gap to best ref. | return − fixed-gain (paired, "
+        "95% CI) | must | passes? | gap to best ref. |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for algo, names in policies(results).items():
+        if RECIPES.get(algo, Recipe(algo)).scenario == "nominal":
+            continue
+        for name in names:
+            for sc_name, sc in results["scenarios"].items():
+                fixed = sc["agents"]["fixed-gain"].get("gap_to_best_reference")
+                row = sc["agents"][name]
+                d, gap = row["return_minus_reference"], row.get("gap_to_best_reference")
+                margin = fixed is not None and fixed["value"] >= GENERALIST_MARGIN
+                must = "beat fixed-gain" if margin else "not be worse"
+                ok = d["ci_low"] > 0 if margin else d["ci_high"] >= 0
+                lines.append(
+                    f"| {name} | {sc_name} | {'—' if fixed is None else _fmt(fixed, 1, True)} "
+                    f"{'' if fixed is None else '%'} | {_fmt(d)} | {must} | "
+                    f"{'yes' if ok else '**no**'} | "
+                    f"{'—' if gap is None else _fmt(gap, 1, True) + ' %'} |"
                 )
     return lines
 
@@ -280,6 +363,16 @@ def summary_table(results: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _recipes_text(names: dict[str, list[str]]) -> str:
+    # each recipe's script and training scenario
+    out = []
+    for algo in names:
+        recipe = RECIPES.get(algo, Recipe(algo))
+        extra = f" `{' '.join(recipe.args)}`" if recipe.args else ""
+        out.append(f"{algo} (`train/{recipe.script}.py`{extra} on `{recipe.scenario}`)")
+    return ", ".join(out)
+
+
 def write_page(results: dict[str, Any]) -> str:
     """The Markdown of the results page (``docs/results.md``), from results.json alone."""
     names = policies(results)
@@ -291,8 +384,8 @@ def write_page(results: dict[str, Any]) -> str:
         "# Results: learned correction control against the paper's gains and the LQG optimum",
         "",
         f"Generated by `python eval/results.py` ({times}training seeds "
-        f"{','.join(map(str, seeds))} of {', '.join(f'`train/{a}.py`' for a in names)} on "
-        f"`nominal`; {_episodes_text(results)} paired episodes per agent and scenario on "
+        f"{','.join(map(str, seeds))} of {_recipes_text(names)}; "
+        f"{_episodes_text(results)} paired episodes per agent and scenario on "
         f"held-out seeds {results['seed']}..); notes: [results_notes.md](results_notes.md).",
         "",
         "![learning curves](results_curves.png)",
@@ -300,6 +393,10 @@ def write_page(results: dict[str, Any]) -> str:
         "## Acceptance on held-out seeds",
         "",
         *acceptance_table(results),
+        "",
+        "## The generalist on every scenario",
+        "",
+        *generalist_table(results),
         "",
         "## Mean over training seeds",
         "",
@@ -380,8 +477,7 @@ def main(args: Args) -> None:
     # every argument checked before any training
     training_seeds(args.seeds)
     for algo in [a.strip() for a in args.algos.split(",") if a.strip()]:
-        script = ROOT / "train" / f"{algo}.py"
-        require(script.is_file(), "--algos", f"no training script {script} for {algo!r}")
+        require(algo in RECIPES, "--algos", f"unknown recipe {algo!r}; valid: {', '.join(RECIPES)}")
     scenarios = scenario_arguments(args.scenarios)
     out_dir = output_folder(args.out_dir)
     runs = collect_runs(args)
@@ -418,6 +514,29 @@ def main(args: Args) -> None:
     (out_dir / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     (out_dir / "results.md").write_text(write_page(results))
     print(f"wrote {out_dir / 'results.md'}")
+    if args.ship:
+        ship_agents(runs)
+
+
+SHIPPED = {"ppo": "ppo-nominal", "ppo-generalist": "ppo-generalist"}
+"""Recipe → the named agent its seed-0 policy ships as (``--ship``)."""
+
+
+def ship_agents(runs: dict[str, dict[int, Path]]) -> None:
+    """Export each :data:`SHIPPED` recipe's seed-0 run into ``dg_env/data/agents/<name>/``."""
+    from dg_env.package_data import TRAINED_AGENT_DIR
+    from dg_env.training.export import export_agent
+
+    for recipe, name in SHIPPED.items():
+        run = runs.get(recipe, {}).get(0)
+        if run is None:
+            print(f"note: no seed-0 run of {recipe}: {name} not shipped")
+            continue
+        r = RECIPES[recipe]
+        command = " ".join(
+            ["python", f"train/{r.script}.py", "--scenario", r.scenario, *r.args, "--seed", "0"]
+        )
+        print(f"shipped {export_agent(run, TRAINED_AGENT_DIR / name, name, command)} from {run}")
 
 
 if __name__ == "__main__":

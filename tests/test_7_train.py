@@ -31,7 +31,7 @@ import pytest
 import stable_baselines3
 import torch
 import yaml
-from stable_baselines3 import PPO, SAC
+from stable_baselines3 import PPO, SAC, TD3
 
 from dg_env.agents import make_agent
 from dg_env.agents.model_files import read_vecnormalize_json
@@ -54,6 +54,8 @@ torch.set_num_threads(1)
 
 PPO_YAML = ROOT / "dg_env/configs/train/ppo.yaml"
 SAC_YAML = ROOT / "dg_env/configs/train/sac.yaml"
+TD3_YAML = ROOT / "dg_env/configs/train/td3.yaml"
+GENERALIST_YAML = ROOT / "dg_env/configs/train/ppo-generalist.yaml"
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
 TINY = [
     "--n-envs",
@@ -201,12 +203,18 @@ def test_missing_file(tmp_path: Path) -> None:
         load_hyperparameters(tmp_path / "nope.yaml", PPO)
 
 
-@pytest.mark.parametrize(("path", "algo"), [(PPO_YAML, PPO), (SAC_YAML, SAC)], ids=["ppo", "sac"])
+@pytest.mark.parametrize(
+    ("path", "algo"),
+    [(PPO_YAML, PPO), (SAC_YAML, SAC), (TD3_YAML, TD3), (GENERALIST_YAML, PPO)],
+    ids=["ppo", "sac", "td3", "ppo-generalist"],
+)
 def test_bundled_configs_are_accepted_by_sb3(path: Path, algo: type[PPO] | type[SAC]) -> None:
     raw = yaml.safe_load(path.read_text())
     hyper = load_hyperparameters(path, algo)
-    # every key of the file is used: an SB3 argument or one of rl-zoo3's four
-    assert set(hyper.algo_kwargs) | (set(raw) & set(ZOO_KEYS)) == set(raw)
+    # every key of the file is used: an SB3 argument or one of rl-zoo3's keys (the noise keys
+    # become action_noise)
+    noise = {"action_noise"} if "noise_type" in raw else set()
+    assert (set(hyper.algo_kwargs) - noise) | (set(raw) & set(ZOO_KEYS)) == set(raw)
     assert hyper.n_envs == raw["n_envs"]
     assert hyper.n_timesteps == int(float(raw["n_timesteps"]))
     assert hyper.normalize == raw["normalize"]
@@ -326,12 +334,12 @@ def smoke_run(algo: str, factory: pytest.TempPathFactory) -> Path:
     if algo in _SMOKE_RUNS:
         return _SMOKE_RUNS[algo]
     tmp = factory.mktemp(f"smoke_{algo}")
-    if algo == "sac":
-        # the bundled file's learning_starts (5000) exceeds the budget: start learning at 256
+    if algo in ("sac", "td3"):
+        # the bundled file's learning_starts may exceed the budget: start learning at 256
         # so the smoke run takes gradient steps; a 10 000-step buffer keeps it small
-        raw = yaml.safe_load(SAC_YAML.read_text())
+        raw = yaml.safe_load((SAC_YAML if algo == "sac" else TD3_YAML).read_text())
         raw.update(learning_starts=256, buffer_size=10_000)
-        hyper = write(tmp / "sac.yaml", raw)
+        hyper = write(tmp / f"{algo}.yaml", raw)
     else:
         hyper = PPO_YAML
     proc = script(
@@ -351,7 +359,7 @@ def smoke_run(algo: str, factory: pytest.TempPathFactory) -> Path:
     return run
 
 
-@pytest.fixture(scope="module", params=["ppo", "sac"])
+@pytest.fixture(scope="module", params=["ppo", "sac", "td3"])
 def trained(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return smoke_run(request.param, tmp_path_factory)
 
@@ -753,3 +761,21 @@ def test_resume_skips_incomplete_and_unreadable_checkpoints(
         p["timesteps"] for p in json.loads((run / "learning_curve.json").read_text())["points"]
     ]
     assert steps == sorted(steps) and steps[-1] == PPO.load(run / "model.zip").num_timesteps
+
+
+def test_action_noise_keys(tmp_path: Path) -> None:
+    raw = yaml.safe_load(TD3_YAML.read_text())
+    hyper = load_hyperparameters(TD3_YAML, TD3)
+    noise = hyper.algo_kwargs["action_noise"]
+    assert np.array_equal(noise._sigma, np.full(3, raw["noise_std"]))
+    for change, needle in (
+        ({"noise_type": "ornstein"}, "noise_type must be one of ['normal']"),
+        ({"noise_std": -1}, "noise_std must be finite and > 0"),
+        ({"noise_std": "x"}, "noise_std must be a number"),
+    ):
+        path = write(tmp_path / "td3.yaml", {**raw, **change})
+        with pytest.raises(TrainingError, match=re.escape(needle)):
+            load_hyperparameters(path, TD3)
+    ppo = write(tmp_path / "ppo.yaml", {**yaml.safe_load(PPO_YAML.read_text()), "noise_std": 0.1})
+    with pytest.raises(TrainingError, match="this algorithm takes no action noise"):
+        load_hyperparameters(ppo, PPO)

@@ -7,6 +7,7 @@ fresh seeds.
 
 from __future__ import annotations
 
+import json
 import os
 import pickle
 from pathlib import Path
@@ -494,3 +495,33 @@ def test_evaluate_script_writes_its_documented_outputs(tmp_path: Path) -> None:
             assert set(curve) == {"t_s", "rms", "lo", "hi"}
             assert len(curve["t_s"]) == len(curve["rms"]) == 300
     assert "## paper" in (tmp_path / "evaluation.md").read_text()
+
+
+# --------------------------------------------------------------------------- shipped policies
+
+
+@pytest.mark.parametrize("name", ["ppo-nominal", "ppo-generalist"])
+def test_shipped_policies_load_safely_and_record_their_training(name: str) -> None:
+    from dg_env.agents import TRAINED_AGENTS
+    from dg_env.package_data import TRAINED_AGENT_DIR
+
+    assert name in TRAINED_AGENTS and name in AGENT_NAMES
+    folder = TRAINED_AGENT_DIR / name
+    assert {p.name for p in folder.iterdir()} == {"model.zip", "vecnormalize.json", "agent.json"}
+    meta = json.loads((folder / "agent.json").read_text())
+    assert meta["name"] == name and meta["command"].startswith("python train/")
+    agent = make_agent(name, "nominal")
+    assert agent.name == name
+    assert agent.observation_dim == (28 if name == "ppo-generalist" else 25)
+    # a model file of a few hundred KB at most: the weights, no optimizer state
+    assert (folder / "model.zip").stat().st_size < 400_000
+
+
+@pytest.mark.parametrize("name", ["ppo-nominal", "ppo-generalist"])
+def test_shipped_policies_beat_the_paper_gains_on_nominal(name: str) -> None:
+    # 300 held-out episodes (seeds never used in training), paired with fixed-gain
+    from dg_env.evaluation import evaluate
+
+    res = evaluate(make_agent, [name, "fixed-gain"], [load_scenario("nominal")], 300, 4_000_000)
+    diff = res["scenarios"]["nominal"]["agents"][name]["return_minus_reference"]
+    assert diff["ci_low"] > 0, diff

@@ -79,7 +79,9 @@ CASES: list[tuple[str, str, str]] = [
     ("train/ppo.py", "--runs-dir /proc/dg-env/x", "--runs-dir"),
     ("train/ppo.py", "--resume /nonexistent", "--resume"),
     ("train/ppo.py", "--hyperparameters /nonexistent.yaml", "/nonexistent.yaml"),
+    ("train/ppo.py", "--env-version 2", "--env-version"),
     ("train/sac.py", "--seed 100", "--seed"),
+    ("train/td3.py", "--n-envs -1", "--n-envs"),
     ("tools/regenerate_docs.py", "--only nope", "--only"),
 ]
 

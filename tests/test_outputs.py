@@ -18,6 +18,7 @@ TINY_TRAIN += ["--eval-episodes", "5", "--final-episodes", "5", "--final-scenari
 SCRIPTS: dict[str, list[str]] = {
     "train/ppo.py": TINY_TRAIN,
     "train/sac.py": [*TINY_TRAIN, "--checkpoint-freq", "1024"],
+    "train/td3.py": [*TINY_TRAIN, "--checkpoint-freq", "1024"],
     "eval/evaluate.py": ["--agents", "fixed-gain,zero", "--scenarios", "paper", "--episodes", "5"],
     "eval/reference_costs.py": ["--scenarios", "paper", "--episodes", "10", "--max-episodes", "10"],
     "eval/reproduce_paper.py": ["--runs", "8"],

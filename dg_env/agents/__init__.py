@@ -10,7 +10,13 @@ name                controller
 ``mpc``             receding-horizon constrained LQ on the estimate, the exact box (OSQP)
 ``zero``            no feedback
 ``sb3:PATH``        a saved Stable-Baselines3 model (with ``vecnormalize.json`` beside it)
+``ppo-nominal``     the shipped PPO specialist, trained on ``nominal`` (``train/ppo.py``)
+``ppo-generalist``  the shipped PPO generalist, trained on ``randomized-wide`` with the v1
+                    observation (its rollouts get the limits)
 ==================  ==========================================================================
+
+The shipped policies live in ``dg_env/data/agents/<name>/`` with ``agent.json``, the command,
+seed and budget that trained them.
 
 Examples
 --------
@@ -38,13 +44,18 @@ AGENT_NAMES: tuple[str, ...] = (
     "lqg",
     "mpc",
     "zero",
+    "ppo-nominal",
+    "ppo-generalist",
     "sb3:PATH",
 )
 """Valid agent names (``sb3:PATH`` stands for any path to a saved SB3 model)."""
+TRAINED_AGENTS = ("ppo-nominal", "ppo-generalist")
+"""The named agents that are shipped trained policies (:data:`TRAINED_AGENT_DIR`)."""
 
 __all__ = [
     "AGENT_NAMES",
     "PAPER_GAINS_PER_S",
+    "TRAINED_AGENTS",
     "Agent",
     "FixedGainAgent",
     "LQGAgent",
@@ -78,6 +89,13 @@ def make_agent(name: str, scenario: str | Path | Scenario) -> Agent:
         return MPCAgent(sc)
     if name == "zero":
         return ZeroAgent()
+    if name in TRAINED_AGENTS:
+        from dg_env.agents.sb3_agent import SB3Agent
+        from dg_env.package_data import TRAINED_AGENT_DIR
+
+        agent = SB3Agent(TRAINED_AGENT_DIR / name / "model.zip")
+        agent.name = name
+        return agent
     if name.startswith(SB3_PREFIX):
         path = name[len(SB3_PREFIX) :]
         if not path:

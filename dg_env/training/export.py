@@ -1,0 +1,64 @@
+"""A finished run folder as a shipped named agent (``dg_env/data/agents/<name>/``).
+
+The folder gets the run's ``model.zip`` with its optimizer state emptied (a policy to act
+with, not to resume training from: the weights are unchanged and the file a third of the
+size), its ``vecnormalize.json``, and ``agent.json``: the command, seed, budget and wall time
+that trained it, and its final paired evaluation, read from the run's own files.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from dg_env.agents.sb3_agent import VECNORMALIZE_FILE, SB3Agent
+from dg_env.training.errors import TrainingError
+from dg_env.training.files import atomic_write_many, atomic_write_text, model_writer
+from dg_env.training.run_folder import MODEL_FILE, read_run_json
+
+AGENT_FILE = "agent.json"
+
+
+def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
+    """Write run ``run_dir``'s policy into ``folder`` as agent ``name``; returns the folder.
+
+    ``command`` is the training command to record (as a user would type it).
+
+    Raises
+    ------
+    TrainingError
+        If the run has no final model, statistics or evaluation.
+    """
+    model_path, stats = run_dir / MODEL_FILE, run_dir / VECNORMALIZE_FILE
+    evaluation = run_dir / "evaluation.json"
+    for p in (model_path, stats, evaluation):
+        if not p.is_file():
+            raise TrainingError(f"{run_dir}: no {p.name}: not a finished run")
+    agent = SB3Agent(model_path)  # the safe loader: nothing of the run is unpickled
+    model = agent.model
+    # the weights only: Adam's moments are what training would resume from
+    model.policy.optimizer.state = defaultdict(dict)
+    folder.mkdir(parents=True, exist_ok=True)
+    stats_text = stats.read_bytes()
+    atomic_write_many(
+        [
+            (folder / MODEL_FILE, model_writer(model)),
+            (folder / VECNORMALIZE_FILE, lambda f: f.write(stats_text)),
+        ]
+    )
+    meta = read_run_json(run_dir)
+    info: dict[str, Any] = {
+        "name": name,
+        "command": command,
+        "algorithm": agent.algorithm,
+        "observation_dim": agent.observation_dim,
+        "run": run_dir.name,
+        "args": meta.get("args", {}),
+        "training": meta.get("training", {}),
+        "versions": meta.get("versions", {}),
+        "final_evaluation": json.loads(evaluation.read_text()),
+    }
+    atomic_write_text(folder / AGENT_FILE, json.dumps(info, indent=1) + "\n")
+    return folder
