@@ -22,7 +22,10 @@ the same vectorization.
 
 The ``randomized`` scenario (``--randomized-envs`` envs, each with its own matrices drawn and
 discretized at its reset, actions ±0.05, two episode lengths a run, resets included) is timed
-as one more native configuration; ``eval/bench_randomized.py`` measures it alone.
+as one more native configuration; ``eval/bench_randomized.py`` measures it alone. So is
+``randomized-wide``, the generalist's training distribution, with the same N and actions: its
+legs rewrite every env's matrices at every step, its outages and limits are drawn per episode,
+and it gives v1 observations.
 
 Rendering: frames/s of ``render_mode="rgb_array"`` (``--render-frames`` frames a run, each
 after a step; 0 skips it), for the single env through ``gym.make`` and for the native vector
@@ -69,6 +72,9 @@ from dg_env.vector_env import DirectionalGyroVectorEnv
 Array = NDArray[np.float64]
 RANDOMIZED_PREFIX = "native vector env, scenario randomized"
 """Name of the run on ``randomized``: per-env matrices drawn and discretized at every reset."""
+WIDE_PREFIX = "native vector env, scenario randomized-wide (v1)"
+"""Name of the run on the generalist's training distribution: legs, outages and limits drawn
+per episode, the matrices rewritten every step."""
 RANDOMIZED_ACTION_SCALE = 0.05
 """Its actions are this small, so its episodes run to the time-out (as eval/bench_randomized.py)."""
 
@@ -175,9 +181,13 @@ def sync_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> C
     return run
 
 
-def native_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> Callable[[], int]:
-    """Steps the native vector env through ``actions`` (steps, N, 3)."""
-    venv = DirectionalGyroVectorEnv(num_envs=actions.shape[1], scenario=scenario)
+def native_vector_run(
+    scenario: str, seed: int, actions: NDArray[np.float32], observe_limits: bool = False
+) -> Callable[[], int]:
+    """Steps the native vector env through ``actions`` (steps, N, 3), its reset included."""
+    venv = DirectionalGyroVectorEnv(
+        num_envs=actions.shape[1], scenario=scenario, observe_limits=observe_limits
+    )
 
     def run() -> int:
         venv.reset(seed=seed)
@@ -325,6 +335,11 @@ def targets(figures: dict[str, Figure]) -> list[str]:
         ("single env, gym.make", "single env ≥ 20 000 steps/s", 20_000),
         ("native vector env, N = 4096", "native vector env at N = 4096 ≥ 1 500 000", 1_500_000),
         (f"{RANDOMIZED_PREFIX}, N = 4096", "randomized scenario at N = 4096 ≥ 300 000", 300_000),
+        (
+            f"{WIDE_PREFIX}, N = 4096",
+            "training distribution (legs and outages drawn) at N = 4096 ≥ 300 000",
+            300_000,
+        ),
     )
     out = []
     for prefix, goal, threshold in goals:
@@ -503,6 +518,14 @@ def env_runs(
                 native_vector_run("randomized", args.seed, actions),
             )
         )
+        # the generalist's training distribution: per-env and per-step matrices (legs),
+        # per-env outages and limits, v1 observations
+        runs.append(
+            (
+                f"{WIDE_PREFIX}, N = {n}, actions ±{RANDOMIZED_ACTION_SCALE:g}",
+                native_vector_run("randomized-wide", args.seed, actions, observe_limits=True),
+            )
+        )
     return runs
 
 
@@ -534,8 +557,8 @@ def main(args: Args) -> None:
     require_memory(rollout_bytes(sc, biggest, agents=0), "--native-envs", f"{biggest} envs")
     if args.randomized_envs:
         many = args.randomized_envs
-        randomized = load_scenario("randomized")
-        require_memory(rollout_bytes(randomized, many, 0), "--randomized-envs", f"{many} envs")
+        wide = load_scenario("randomized-wide")
+        require_memory(rollout_bytes(wide, many, 0), "--randomized-envs", f"{many} envs")
     args.output = output_folder(args.output.parent, "--output") / args.output.name
     compiled = compile_scenario(sc)
     rng = np.random.default_rng(args.seed)

@@ -342,21 +342,30 @@ def smoke_run(algo: str, factory: pytest.TempPathFactory) -> Path:
         hyper = write(tmp / f"{algo}.yaml", raw)
     else:
         hyper = PPO_YAML
+    run, proc = tiny_training(f"train/{algo}.py", hyper, tmp / "runs")
+    assert f"saved {run / 'model.zip'}" in proc.stdout
+    _SMOKE_RUNS[algo] = run
+    return run
+
+
+def tiny_training(
+    path: str, hyper: Path, runs_dir: Path, *extra: str
+) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    """A training script's run of 1024 steps with the :data:`TINY` sizes: its run folder and
+    its process (which must have exited 0)."""
     proc = script(
-        f"train/{algo}.py",
+        path,
         "--hyperparameters",
         str(hyper),
         "--total-timesteps",
         "1024",
         *TINY,
+        *extra,
         "--runs-dir",
-        str(tmp / "runs"),
+        str(runs_dir),
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    run = only_run(tmp / "runs")
-    assert f"saved {run / 'model.zip'}" in proc.stdout
-    _SMOKE_RUNS[algo] = run
-    return run
+    return only_run(runs_dir), proc
 
 
 @pytest.fixture(scope="module", params=["ppo", "sac", "td3"])
@@ -779,3 +788,17 @@ def test_action_noise_keys(tmp_path: Path) -> None:
     ppo = write(tmp_path / "ppo.yaml", {**yaml.safe_load(PPO_YAML.read_text()), "noise_std": 0.1})
     with pytest.raises(TrainingError, match="this algorithm takes no action noise"):
         load_hyperparameters(ppo, PPO)
+
+
+def test_the_generalist_recipe_trains_on_v1_and_evaluates(tmp_path: Path) -> None:
+    # randomized-wide with the limits observed: the model takes (28,), its final evaluation
+    # (v1 rollouts, the baselines beside it) completes, and sb3:PATH loads it
+    extra = ("--scenario", "randomized-wide", "--env-version", "1")
+    run, _ = tiny_training("train/ppo.py", GENERALIST_YAML, tmp_path / "runs", *extra)
+    assert run.name.startswith("randomized-wide__ppo__0__")
+    assert json.loads((run / "run.json").read_text())["args"]["env_version"] == 1
+    assert (run / "evaluation.json").is_file()
+    from dg_env.agents import make_agent
+
+    agent = make_agent(f"sb3:{run / 'model.zip'}", "nominal")
+    assert agent.observation_dim == 28

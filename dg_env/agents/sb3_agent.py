@@ -171,6 +171,9 @@ def load_model(path: str | Path, allow_pickle: bool = False) -> tuple[BaseAlgori
     obs_space, act_space = observation_space(), action_space()
     if not allow_pickle:
         _, data = read_zip(p)
+        stored = data.get("observation_space")
+        if isinstance(stored, dict) and stored.get("_shape") == [OBS_DIM_V1]:
+            obs_space = observation_space(limits=True)  # a v1 model
         for key, expected, which in (
             ("observation_space", obs_space, "observation"),
             ("action_space", act_space, "action"),
