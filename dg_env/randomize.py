@@ -17,8 +17,10 @@ and discretizes its own straight-run model. A scenario with any of the further o
 - a mismatch: if w₁₀ < p_mismatch the filter keeps the nominal drift and noise levels (as
   with ``filter_knows_levels: false``) while the truth has the drawn ones.
 
-Everything here broadcasts over a leading axis of
-n episodes, so the vector env builds the matrices of all the envs it resets at once (batched
+With ``randomize.trajectory`` the episode then draws its legs (one more call,
+:func:`dg_env.procedural.draw_legs`), and its matrices are rewritten every step
+(:func:`refresh_step`). Everything here broadcasts over a leading axis of n episodes, so the
+vector env builds the matrices of all the envs it resets at once (batched
 ``scipy.linalg.expm``).
 
 Notes

@@ -802,3 +802,20 @@ def test_the_generalist_recipe_trains_on_v1_and_evaluates(tmp_path: Path) -> Non
 
     agent = make_agent(f"sb3:{run / 'model.zip'}", "nominal")
     assert agent.observation_dim == 28
+
+
+def test_features_extractor_by_name(tmp_path: Path) -> None:
+    from dg_env.agents.features import ObservationSubset
+
+    raw = yaml.safe_load(SAC_YAML.read_text())
+    raw["policy_kwargs"] = {
+        "features_extractor_class": "observation_subset",
+        "features_extractor_kwargs": {"indices": [0, 1]},
+    }
+    hyper = load_hyperparameters(write(tmp_path / "sac.yaml", raw), SAC)
+    assert hyper.algo_kwargs["policy_kwargs"]["features_extractor_class"] is ObservationSubset
+    raw["policy_kwargs"]["features_extractor_class"] = "cnn"
+    with pytest.raises(TrainingError, match="features_extractor_class 'cnn' unknown"):
+        load_hyperparameters(write(tmp_path / "sac.yaml", raw), SAC)
+    with pytest.raises(ValueError, match="indices must be observation entries"):
+        ObservationSubset(gym.spaces.Box(-1.0, 1.0, (25,)), [30])

@@ -478,3 +478,31 @@ def test_run_folders_created_at_once_are_all_distinct(tmp_path: Path) -> None:
     assert not errors, errors
     assert len(made) == n and len(set(made)) == n
     assert all((p / "checkpoints").is_dir() for p in made)
+
+
+def test_dg_env_features_extractor_loads_without_pickles(tmp_path: Path) -> None:
+    # a policy that names dg-env's ObservationSubset in policy_kwargs loads through the safe
+    # loader (the class is on its whitelist), and sees only the entries it selects
+    import gymnasium as gym
+    import numpy as np
+    from stable_baselines3 import SAC
+
+    import dg_env
+    from dg_env.agents.features import ObservationSubset
+    from dg_env.agents.sb3_agent import SB3Agent
+
+    kwargs = {
+        "features_extractor_class": ObservationSubset,
+        "features_extractor_kwargs": {"indices": list(range(9))},
+        "net_arch": {"pi": [], "qf": [8]},
+    }
+    model = SAC("MlpPolicy", gym.make(dg_env.ENV_ID), policy_kwargs=kwargs, device="cpu", seed=0)
+    path = tmp_path / "model.zip"
+    model.save(path)
+    agent = SB3Agent(path)
+    obs = np.zeros(25, np.float32)
+    changed = obs.copy()
+    changed[9:] = 5.0  # σ, motion, GNSS flag, k/T: not among the features
+    assert np.array_equal(agent.predict(obs)[0], agent.predict(changed)[0])
+    changed[1] = 5.0  # γ̂ is
+    assert not np.array_equal(agent.predict(obs)[0], agent.predict(changed)[0])

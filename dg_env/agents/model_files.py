@@ -48,6 +48,8 @@ from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from dg_env.agents import features
+
 PICKLE_RISK = "model files from others are code: only for files you trust"
 """What every opt-in to pickle-based model files says."""
 STATS_FORMAT = "dg-env/vecnormalize/v1"
@@ -247,9 +249,11 @@ SAFE_CLASSES: dict[str, type] = {
     **_classes(torch.nn.modules.activation, base=torch.nn.Module),
     **_classes(torch.optim, base=torch.optim.Optimizer),
     **_classes(torch_layers, base=torch_layers.BaseFeaturesExtractor),
+    **_classes(features, base=torch_layers.BaseFeaturesExtractor),
 }
 """Classes a ``policy_kwargs`` entry may name (by qualified name): torch.nn's activations,
-torch.optim's optimizers, SB3's features extractors."""
+torch.optim's optimizers, SB3's features extractors and dg-env's
+(:mod:`dg_env.agents.features`)."""
 BUFFER_CLASSES: dict[str, type] = _classes(buffers, base=buffers.BaseBuffer)
 """SB3's rollout and replay buffers, by qualified name."""
 _CLASS_REPR = re.compile(r"<class '([A-Za-z_][\w.]*)'>")

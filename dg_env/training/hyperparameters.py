@@ -16,6 +16,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecNormalize
 
+from dg_env.agents.features import FEATURES_EXTRACTORS
 from dg_env.spaces import ACTION_DIM
 from dg_env.training.errors import TrainingError
 from dg_env.yaml_files import read_yaml_mapping
@@ -82,6 +83,14 @@ def _policy_kwargs(policy_kwargs: dict[str, Any] | None, path: Path) -> dict[str
                 f"{', '.join(ACTIVATIONS)}"
             )
         pk["activation_fn"] = ACTIVATIONS[name]
+    if "features_extractor_class" in pk:
+        name = pk["features_extractor_class"]
+        if name not in FEATURES_EXTRACTORS:
+            raise TrainingError(
+                f"{path}: policy_kwargs.features_extractor_class {name!r} unknown; valid: "
+                f"{', '.join(FEATURES_EXTRACTORS)}"
+            )
+        pk["features_extractor_class"] = FEATURES_EXTRACTORS[name]
     return pk
 
 
