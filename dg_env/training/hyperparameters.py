@@ -72,25 +72,25 @@ def _coerce(value: Any, default: Any, where: str) -> Any:
     return value
 
 
+CLASSES_BY_NAME: dict[str, dict[str, Any]] = {
+    "activation_fn": ACTIVATIONS,
+    "features_extractor_class": FEATURES_EXTRACTORS,
+}
+"""The ``policy_kwargs`` entries a file gives by name, and the classes each name stands for."""
+
+
 def _policy_kwargs(policy_kwargs: dict[str, Any] | None, path: Path) -> dict[str, Any]:
-    """``policy_kwargs`` with ``activation_fn`` turned from a name into its class."""
+    """``policy_kwargs`` with ``activation_fn`` and ``features_extractor_class`` turned from
+    names into their classes."""
     pk = dict(policy_kwargs or {})
-    if "activation_fn" in pk:
-        name = pk["activation_fn"]
-        if name not in ACTIVATIONS:
-            raise TrainingError(
-                f"{path}: policy_kwargs.activation_fn {name!r} unknown; valid: "
-                f"{', '.join(ACTIVATIONS)}"
-            )
-        pk["activation_fn"] = ACTIVATIONS[name]
-    if "features_extractor_class" in pk:
-        name = pk["features_extractor_class"]
-        if name not in FEATURES_EXTRACTORS:
-            raise TrainingError(
-                f"{path}: policy_kwargs.features_extractor_class {name!r} unknown; valid: "
-                f"{', '.join(FEATURES_EXTRACTORS)}"
-            )
-        pk["features_extractor_class"] = FEATURES_EXTRACTORS[name]
+    for key, classes in CLASSES_BY_NAME.items():
+        if key in pk:
+            name = pk[key]
+            if name not in classes:
+                raise TrainingError(
+                    f"{path}: policy_kwargs.{key} {name!r} unknown; valid: {', '.join(classes)}"
+                )
+            pk[key] = classes[name]
     return pk
 
 
