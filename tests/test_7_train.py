@@ -819,3 +819,32 @@ def test_features_extractor_by_name(tmp_path: Path) -> None:
         load_hyperparameters(write(tmp_path / "sac.yaml", raw), SAC)
     with pytest.raises(ValueError, match="indices must be observation entries"):
         ObservationSubset(gym.spaces.Box(-1.0, 1.0, (25,)), [30])
+
+
+def test_linear_schedules_in_rl_zoo3_notation(tmp_path: Path) -> None:
+    raw = yaml.safe_load(PPO_YAML.read_text())
+    raw.update(learning_rate="lin_3e-4", clip_range="lin_0.2")
+    hyper = load_hyperparameters(write(tmp_path / "ppo.yaml", raw), PPO)
+    lr = hyper.algo_kwargs["learning_rate"]
+    # from the value at the start of training (progress remaining 1) to 0 at its end
+    assert (lr(1.0), lr(0.5), lr(0.0)) == (3e-4, 1.5e-4, 0.0)
+    assert hyper.algo_kwargs["clip_range"](1.0) == 0.2
+    for bad, needle in (("lin_x", "expected lin_<number>"), ("lin_-1", "must start > 0")):
+        raw["learning_rate"] = bad
+        with pytest.raises(TrainingError, match=needle):
+            load_hyperparameters(write(tmp_path / "ppo.yaml", raw), PPO)
+    # a model trained with one loads through the pickle-free loader
+    raw["learning_rate"] = "lin_3e-4"
+    hyper = load_hyperparameters(write(tmp_path / "ppo.yaml", raw), PPO)
+    model = PPO(
+        "MlpPolicy",
+        gym.make("DirectionalGyro-v0"),
+        device="cpu",
+        n_steps=16,
+        batch_size=16,
+        learning_rate=hyper.algo_kwargs["learning_rate"],
+    )
+    model.save(tmp_path / "model.zip")
+    from dg_env.agents.sb3_agent import SB3Agent
+
+    SB3Agent(tmp_path / "model.zip")

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dg_env.agents.features import FEATURES_EXTRACTORS
@@ -53,6 +54,24 @@ class Hyperparameters:
     """Keyword arguments of the algorithm (policy_kwargs' activation_fn as a class)."""
     raw: dict[str, Any]
     """The file's content, as written."""
+
+
+LINEAR_PREFIX = "lin_"
+"""rl-zoo3's notation of a linear schedule: ``lin_3e-4`` goes from 3e-4 to 0 over training."""
+SCHEDULED = ("learning_rate", "clip_range")
+"""The keys that may be a linear schedule."""
+
+
+def _linear_schedule(value: str, where: str) -> LinearSchedule:
+    """SB3's ``LinearSchedule(start, 0, 1)`` from ``lin_<start>`` (start a positive number)."""
+    try:
+        start = float(value[len(LINEAR_PREFIX) :])
+    except ValueError:
+        raise TrainingError(f"{where}: expected lin_<number>, got {value!r}") from None
+    if not (math.isfinite(start) and start > 0.0):
+        raise TrainingError(f"{where}: a linear schedule must start > 0, got {value!r}")
+    # from start at the beginning of training to 0 at its end (progress 1 → 0)
+    return LinearSchedule(start, 0.0, 1.0)
 
 
 def _coerce(value: Any, default: Any, where: str) -> Any:
@@ -154,6 +173,9 @@ def load_hyperparameters(path: Path, algo: type[BaseAlgorithm]) -> Hyperparamete
                 f"{path}: unknown hyperparameter {key!r} for {algo.__name__}; valid keys: "
                 f"{', '.join([*ZOO_KEYS, *valid])}"
             )
+        if key in SCHEDULED and isinstance(value, str) and value.startswith(LINEAR_PREFIX):
+            kwargs[key] = _linear_schedule(value, f"{path}: {key}")
+            continue
         kwargs[key] = _coerce(value, params[key].default, f"{path}: {key}")
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = _policy_kwargs(kwargs["policy_kwargs"], path)
