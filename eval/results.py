@@ -45,6 +45,7 @@ from dg_env.plots import plot_learning_curves
 from dg_env.report import markdown_table
 from dg_env.spaces import OBS_DIM, OBS_STATE_SCALE, action_to_control, control_limits_vector
 from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env.yaml_files import read_yaml_mapping
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS_SEED = 3_000_000
@@ -123,21 +124,30 @@ def finished_run(runs_dir: Path, algo: str, seed: int, total_timesteps: int = 0)
         if (r / "model.zip").is_file()
         and (r / "evaluation.json").is_file()
         and _run_args(r).get("total_timesteps", 0) == total_timesteps
-        and _matches(recipe, _run_args(r))
+        and _matches(recipe, r)
     ]
     return runs[-1] if runs else None
 
 
-def _matches(recipe: Recipe, args: dict[str, Any]) -> bool:
-    # the run's env version and hyperparameter file are the recipe's
+def _matches(recipe: Recipe, run: Path) -> bool:
+    # the run's env version is the recipe's, and its hyperparameters the recipe's file's (by
+    # content: the resolved copy in the run folder, budget aside)
+    args = _run_args(run)
     given = dict(zip(recipe.args[::2], recipe.args[1::2], strict=True))
-    version = int(given.get("--env-version", 0))
-    hyper = given.get("--hyperparameters")
-    same_file = hyper is None or Path(str(args.get("hyperparameters", ""))).name == Path(hyper).name
-    default_file = hyper is not None or Path(str(args.get("hyperparameters", ""))).name == (
-        f"{recipe.script}.yaml"
-    )
-    return int(args.get("env_version", 0)) == version and same_file and default_file
+    if int(args.get("env_version", 0)) != int(given.get("--env-version", 0)):
+        return False
+    default = ROOT / "dg_env" / "configs" / "train" / f"{recipe.script}.yaml"
+    wanted = _hyperparameters(Path(given.get("--hyperparameters", default)))
+    return wanted is not None and wanted == _hyperparameters(run / "hyperparameters.yaml")
+
+
+def _hyperparameters(path: Path) -> dict[str, Any] | None:
+    # a hyperparameter file's keys, the budget (n_timesteps, n_envs) aside; None if unreadable
+    try:
+        raw = read_yaml_mapping(path if path.is_absolute() else ROOT / path, ValueError, "")
+    except (OSError, ValueError):
+        return None
+    return {k: v for k, v in raw.items() if k not in ("n_timesteps", "n_envs")}
 
 
 def _run_args(run: Path) -> dict[str, Any]:
@@ -256,7 +266,8 @@ beat fixed-gain (paired CI above 0); elsewhere not be worse beyond Monte Carlo e
 
 def generalist_table(results: dict[str, Any]) -> list[str]:
     """Per policy trained off ``nominal`` and per scenario: the paired return − fixed-gain, the
-    test it must pass there, and its gap to the best reference (lqg or mpc)."""
+    test it must pass there, and its gap to the best reference (lqg or mpc; lqg where the
+    score's top is the proven bound)."""
     lines = [
         "| policy | scenario | fixed-gain's gap to best ref. | return − fixed-gain (paired, "
         "95% CI) | must | passes? | gap to best ref. |",
@@ -267,9 +278,11 @@ def generalist_table(results: dict[str, Any]) -> list[str]:
             continue
         for name in names:
             for sc_name, sc in results["scenarios"].items():
-                fixed = sc["agents"]["fixed-gain"].get("gap_to_best_reference")
                 row = sc["agents"][name]
-                d, gap = row["return_minus_reference"], row.get("gap_to_best_reference")
+                # where the top is the proven bound (nominal) the best reference is lqg
+                key = "gap_to_best_reference" if "gap_to_best_reference" in row else "gap_to_lqg"
+                fixed = sc["agents"]["fixed-gain"].get(key)
+                d, gap = row["return_minus_reference"], row.get(key)
                 margin = fixed is not None and fixed["value"] >= GENERALIST_MARGIN
                 must = "beat fixed-gain" if margin else "not be worse"
                 ok = d["ci_low"] > 0 if margin else d["ci_high"] >= 0

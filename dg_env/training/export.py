@@ -3,7 +3,8 @@
 The folder gets the run's ``model.zip`` with its optimizer state emptied (a policy to act
 with, not to resume training from: the weights are unchanged and the file a third of the
 size), its ``vecnormalize.json``, and ``agent.json``: the command, seed, budget and wall time
-that trained it, and its final paired evaluation, read from the run's own files.
+that trained it, and the headline figures of its final paired evaluation, read from the run's
+own files.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from dg_env.agents.sb3_agent import VECNORMALIZE_FILE, SB3Agent
+from dg_env.package_data import PACKAGE_DIR
 from dg_env.training.errors import TrainingError
 from dg_env.training.files import atomic_write_many, atomic_write_text, model_writer
 from dg_env.training.run_folder import MODEL_FILE, read_run_json
@@ -55,10 +57,41 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
         "algorithm": agent.algorithm,
         "observation_dim": agent.observation_dim,
         "run": run_dir.name,
-        "args": meta.get("args", {}),
+        "args": {k: _portable(v) for k, v in meta.get("args", {}).items()},
         "training": meta.get("training", {}),
         "versions": meta.get("versions", {}),
-        "final_evaluation": json.loads(evaluation.read_text()),
+        "final_evaluation": _summary(json.loads(evaluation.read_text())),
     }
     atomic_write_text(folder / AGENT_FILE, json.dumps(info, indent=1) + "\n")
     return folder
+
+
+SUMMARY_KEYS = ("return", "return_minus_reference", "gap_to_lqg", "gap_to_best_reference", "score")
+"""The figures of the run's final evaluation kept in ``agent.json``, per scenario and agent."""
+
+
+def _summary(results: dict[str, Any]) -> dict[str, Any]:
+    # the headline figures (value and 95 % interval), not the per-episode arrays
+    return {
+        "seed": results.get("seed"),
+        "scenarios": {
+            sc: {
+                "episodes": v.get("episodes"),
+                "agents": {
+                    name: {k: row[k] for k in SUMMARY_KEYS if k in row}
+                    for name, row in v["agents"].items()
+                },
+            }
+            for sc, v in results["scenarios"].items()
+        },
+    }
+
+
+def _portable(value: Any) -> Any:
+    # an absolute path as the repository sees it (relative to it), or only its name: the
+    # file names no folder of the machine that trained it
+    if not isinstance(value, str) or not value.startswith("/"):
+        return value
+    path = Path(value)
+    root = PACKAGE_DIR.parent
+    return str(path.relative_to(root)) if path.is_relative_to(root) else path.name

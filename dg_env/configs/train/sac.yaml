@@ -1,28 +1,34 @@
 # SAC hyperparameters for train/sac.py (rl-zoo3's layout, without its eval'd strings).
 # Every key is a keyword argument of stable_baselines3.SAC, except rl-zoo3's four:
 #   n_envs, n_timesteps, policy, normalize (see dg_env/configs/train/ppo.yaml).
-# Tried on nominal (seed 0, 200–300k steps): the first set (lr 1e-3, tau 0.02, 2 gradient
-# steps, no reward normalization) reached −1 426 (fixed-gain ≈ −300); with reward
-# normalization −505 then unstable; this set peaked at −361 at 100k steps, then drifted.
-# docs/results.md reports what it gives over three seeds.
+# A linear actor on the filter's estimate alone (observation entries 0-8, normalized): the
+# class of the fixed-gain and steady-state LQG laws. With the whole observation as input, the
+# policy learned near-LQG gains but, at each episode's first step (where the log-sigma and
+# k/T entries sit at their prior values, far from the rest), a full-range correction: 78 of
+# tilt cost against lqg's 0.4 (docs/results_notes.md, "Off-policy baselines"). No reward
+# normalization: the uniform warm-up's diverging episodes would inflate its return std.
 n_envs: 8
-n_timesteps: 3.0e5
+n_timesteps: 2.0e5
 policy: MlpPolicy
 normalize:
   norm_obs: true
-  norm_reward: true
-  gamma: 0.6
-learning_rate: 3.0e-4
+  norm_reward: false
+learning_rate: lin_1.0e-3  # linear from 1e-3 to 0: at a constant 1e-3 seed 0 peaked at +41.8
+                           # over fixed-gain at 150 k steps and fell to -120.8 by 300 k
 buffer_size: 300000
-learning_starts: 10000
-batch_size: 512
-gamma: 0.6
+learning_starts: 2000
+batch_size: 256
+gamma: 0.6           # as PPO's: a correction acts on the next step's error
 tau: 0.005
 train_freq: 1
-gradient_steps: 1
-ent_coef: auto
-target_entropy: -9.0   # below SAC's default −dim(A) = −3: the task needs precise, small actions
+gradient_steps: 2    # per vector step of 8 envs: one gradient step per 4 env steps
+ent_coef: auto_0.01  # alpha starts at 0.01, not SAC's 1
+target_entropy: -9.0 # below SAC's default -dim(A) = -3: the task needs precise, small actions
 policy_kwargs:
-  log_std_init: -3.0
-  net_arch: [64, 64]
+  net_arch:
+    pi: []           # linear actor (mean and log-std), then tanh
+    qf: [256, 256]
   activation_fn: relu
+  features_extractor_class: observation_subset
+  features_extractor_kwargs:
+    indices: [0, 1, 2, 3, 4, 5, 6, 7, 8]
