@@ -28,12 +28,11 @@ from pathlib import Path
 from typing import NamedTuple
 
 from dg_env.cli import parse_args
+from dg_env.config import bundled_scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
-EVAL_SCENARIOS = (
-    "aircraft,gnss-faults,high-latitude,highway,mismatch,nominal,paper-drift-2dph,"
-    "paper-heading-179deg,paper-heading-1deg,paper,randomized,torquer-limited,urban"
-)
+EVAL_SCENARIOS = ",".join(bundled_scenarios())
+"""Every bundled scenario, in the loader's order."""
 
 
 class Step(NamedTuple):
@@ -76,9 +75,18 @@ STEPS = (
     ),
     Step(
         "results",
-        ("eval/results.py", "--out-dir", "docs"),
-        ("docs/results.md", "docs/results.json", "docs/results_curves.png"),
-        25,
+        ("eval/results.py", "--out-dir", "docs", "--ship"),
+        (
+            "docs/results.md",
+            "docs/results.json",
+            "docs/results_curves.png",
+            *(
+                f"dg_env/data/agents/{name}/{f}"
+                for name in ("ppo-nominal", "ppo-generalist")
+                for f in ("model.zip", "vecnormalize.json", "agent.json")
+            ),
+        ),
+        80,
     ),
     Step(
         "paper",
