@@ -355,3 +355,10 @@ def test_procedural_draws_cover_the_kinds_and_keep_speeds_in_range() -> None:
     # a turn with turn_probability: binomial over the legs drawn
     total = sum(kinds.values())
     assert _binomial_ok(kinds["turn"], total, tr.turn_probability)
+
+
+def test_legs_that_could_leave_the_latitude_range_are_refused() -> None:
+    raw = dataclasses.asdict(load_scenario(WIDE))
+    raw["episode"]["duration_s"] = 30_000.0  # 250 m/s for 30 000 s: 67 deg of latitude
+    with pytest.raises(ScenarioError, match=r"randomize.trajectory: legs at up to 250 m/s"):
+        scenario_from_dict(raw)

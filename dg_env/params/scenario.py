@@ -6,11 +6,13 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from dg_env.earth import EARTH_RADIUS_M
 from dg_env.params import limits as lim
 from dg_env.params.episode import ControlLimits, Episode, Reward
 from dg_env.params.gnss import Gnss
 from dg_env.params.instrument import ErrorSource, InitialErrors, Instrument
 from dg_env.params.motion import Trajectory, Vehicle
+from dg_env.params.units import DEG, MAX_LATITUDE_DEG
 from dg_env.params.variations import FilterOptions, Mismatch, Randomize
 
 
@@ -89,6 +91,25 @@ class Scenario:
             ):
                 if not ok:
                     raise ValueError(f"randomize: {what}")
+            self._check_procedural_latitude()
+
+    def _check_procedural_latitude(self) -> None:
+        # drawn legs move the latitude by at most V_max · T h / R: it must stay inside ±89°
+        rz = self.randomize
+        if not rz.trajectory.is_set:
+            return
+        lat = rz.latitude_rad or (self.vehicle.latitude_rad, self.vehicle.latitude_rad)
+        # the fastest speed a leg reaches (dg_env.procedural.speed_range)
+        v_max = rz.speed_mps[1] if rz.speed_mps is not None else 1.5 * self.vehicle.speed_mps
+        reach = v_max * self.episode.n_steps * self.episode.dt_s / EARTH_RADIUS_M
+        worst = max(abs(lat[0]), abs(lat[1])) + reach
+        if worst >= MAX_LATITUDE_DEG * DEG:
+            raise ValueError(
+                f"randomize.trajectory: legs at up to {v_max:g} m/s for {self.episode.n_steps} "
+                f"steps reach latitude {worst / DEG:.3g} deg from the drawn ones, beyond "
+                f"±{MAX_LATITUDE_DEG:g} deg (narrow latitude_deg or speed_mps, or shorten "
+                "the episode)"
+            )
 
     @property
     def n_steps(self) -> int:
