@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import difflib
 import io
 import math
 import re
@@ -481,13 +482,27 @@ def _build(cls: type, raw: Any, where: str, unit: tuple[str, float] | None = Non
     unknown = sorted(set(raw) - known)
     if unknown:
         raise ScenarioError(
-            f"{where}: unknown key {short_repr(unknown[0], 40)}; allowed keys: "
-            f"{', '.join(sorted(known))}"
+            f"{where}: unknown key {short_repr(unknown[0], 40)}; {_allowed(known, unknown[0], cls)}"
         )
     try:
         return cls(**kwargs)
     except ValueError as exc:  # cross-field checks in the dataclasses' __post_init__
         raise ScenarioError(f"{where}: {exc}") from exc
+
+
+ALLOWED_LIST_CHARS = 120
+"""Longest list of allowed keys an unknown-key error spells out in full."""
+
+
+def _allowed(known: set[str], key: Any, cls: type) -> str:
+    # the section's keys, or, for a long section, the closest ones and how many there are
+    names = sorted(known)
+    listing = ", ".join(names)
+    if len(listing) <= ALLOWED_LIST_CHARS:
+        return f"allowed keys: {listing}"
+    close = difflib.get_close_matches(str(key), names, n=3, cutoff=0.5)
+    hint = f"closest: {', '.join(close)}; " if close else ""
+    return f"{hint}{len(names)} allowed keys (help(dg_env.params.{cls.__name__}) lists them)"
 
 
 def load_scenario(name_or_path: str | Path | Scenario | Mapping[str, Any]) -> Scenario:

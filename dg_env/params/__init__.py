@@ -27,7 +27,7 @@ from dg_env.params.units import (
     MAX_LATITUDE_DEG,
     MILLI_G,
 )
-from dg_env.params.variations import FilterOptions, Mismatch, Randomize, Range
+from dg_env.params.variations import FilterOptions, Mismatch, ProceduralTrajectory, Randomize, Range
 
 __all__ = [
     "ARCMIN",
@@ -49,6 +49,7 @@ __all__ = [
     "LegKind",
     "Mismatch",
     "Outage",
+    "ProceduralTrajectory",
     "Randomize",
     "Range",
     "Reward",
