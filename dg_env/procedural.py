@@ -55,6 +55,7 @@ from dg_env.model import (
 )
 from dg_env.observation import motion_columns
 from dg_env.params import Scenario
+from dg_env.row_products import block_matvec, padded_rows
 
 Array = NDArray[np.float64]
 LEG_FIELDS = 3
@@ -192,10 +193,12 @@ class MovingModel(NamedTuple):
     """(DEGREE + 1, 270) Chebyshev coefficients of [Φ | Γ | Q_d^gyro | Q_d^acc], flattened."""
 
     def at(self, omega: Array) -> StepModel:
-        """The step model at rates ``omega`` (n,) [rad/s]."""
-        s = omega / self.omega_max
-        flat = np.polynomial.chebyshev.chebvander(s, DEGREE) @ self.coefficients
-        return _unflatten(flat)
+        """The step model at rates ``omega`` (n,) [rad/s]; each row's arithmetic does not
+        depend on n (:func:`dg_env.row_products.block_matvec`), so N envs equal N single envs."""
+        n = len(omega)
+        vander = np.zeros((padded_rows(n), DEGREE + 1))
+        vander[:n] = np.polynomial.chebyshev.chebvander(omega / self.omega_max, DEGREE)
+        return _unflatten(block_matvec(vander, self.coefficients)[:n])
 
 
 def _unflatten(flat: Array) -> StepModel:
@@ -240,7 +243,7 @@ def moving_model(scenario: Scenario) -> MovingModel:
     exact = exact_step_model(scenario, nodes * omega_max)
     flat = np.concatenate([a.reshape(DEGREE + 1, -1) for a in exact], axis=1)
     vander = np.polynomial.chebyshev.chebvander(nodes, DEGREE)
-    model = MovingModel(omega_max, np.linalg.solve(vander, flat))
+    model = MovingModel(omega_max, np.ascontiguousarray(np.linalg.solve(vander, flat)))
     check = np.linspace(-1.0, 1.0, 16) * omega_max
     for fitted, ref in zip(model.at(check), exact_step_model(scenario, check), strict=True):
         # each entry to 1e-12 of its own size, plus rounding of the matrix's largest entry

@@ -375,10 +375,10 @@ def test_vector_env_of_one_equals_single_env(scenario: str) -> None:
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_vector_env_equals_single_envs_across_autoreset(scenario: str) -> None:
-    # per-env action scales: the full-range envs diverge (terminate) at different steps (three
+    # per-env action scales: the full-range envs diverge (terminate) at different steps (seven
     # of them: where the limits are drawn, some episodes' are too small to), the small ones
     # run to the time-out, the 1.5 one is clipped; so the envs fall out of step
-    scale = np.array([1.0, 0.02, 1.5, 0.3, 0.02, 1.0, 1.0])[:, None]
+    scale = np.array([1.0, 0.02, 1.5, 0.3, 0.02, 1.0, 1.0, 1.0, 1.0, 1.0])[:, None]
     actions = _actions(4, (2 * HORIZON + 100, len(scale), 3), scale=scale)
     terminated, truncated = _assert_vector_equals_singles(scenario, len(scale), 20, actions)
     assert terminated >= 2 and truncated >= 2, (terminated, truncated)

@@ -423,7 +423,7 @@ def test_smoke_run_json(trained: Path) -> None:
     assert versions["gymnasium"] == gym.__version__
     assert {"python", "scipy", "filterpy", "dg_env"} <= set(versions)
     assert meta["args"]["total_timesteps"] == 1024 and meta["args"]["n_envs"] == 4
-    model = PPO if algo == "ppo" else SAC
+    model = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
     assert meta["training"]["timesteps"] == model.load(trained / "model.zip").num_timesteps
     assert meta["training"]["timesteps"] >= 1024
 
