@@ -29,6 +29,9 @@ ENV_ID = "DirectionalGyro-v0"
 ENV_ID_V1 = "DirectionalGyro-v1"
 """v1: the observation ends with the correction limits (28 entries; the env's Version History)."""
 NAMESPACE = "dg_env"
+V0_NOTICE = r".*is out of date\. You should consider upgrading to version `v1`"
+"""The message of Gymnasium's DeprecationWarning on making a v0 id once its v1 is registered
+(for ``warnings.filterwarnings``): v0 stays, and the notice only says that v1 exists."""
 
 
 def scenario_env_id(name: str, version: int = 0) -> str:
@@ -82,6 +85,7 @@ __all__ = [
     "NAMESPACE",
     "SCENARIO_IDS",
     "SCENARIO_IDS_V1",
+    "V0_NOTICE",
     "Scenario",
     "ScenarioError",
     "bundled_scenarios",

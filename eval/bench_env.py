@@ -47,6 +47,7 @@ import datetime
 import os
 import platform
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -552,6 +553,8 @@ def report(args: Args, horizon: int, worst: float, body: list[str]) -> str:
 
 
 def main(args: Args) -> None:
+    # the benchmark times v0 ids on purpose: Gymnasium's notice that v1 exists is not news here
+    warnings.filterwarnings("ignore", message=dg_env.V0_NOTICE, category=DeprecationWarning)
     sc = scenario_argument(args.scenario)
     biggest = max(args.native_envs)
     require_memory(rollout_bytes(sc, biggest, agents=0), "--native-envs", f"{biggest} envs")

@@ -68,9 +68,6 @@ def prior_scale(scenario: Scenario) -> np.ndarray:
     return np.sqrt(np.diag(initial_law(scenario).P0))
 
 
-V0_NOTICE = r".*is out of date\. You should consider upgrading to version `v1`"
-"""Gymnasium's DeprecationWarning on making a v0 id once its v1 is registered (v0 stays)."""
-
 CASE_SECONDS = 30
 """Time limit of one fuzz case (SIGALRM): a case that takes longer is a hang."""
 CASE_MIB = 512

@@ -23,7 +23,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import V0_NOTICE
 from gymnasium.envs.registration import EnvSpec
 from gymnasium.error import ResetNeeded
 from gymnasium.utils.env_checker import check_env as gym_check_env
@@ -31,7 +30,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import dg_env
-from dg_env import ENV_ID, render
+from dg_env import ENV_ID, V0_NOTICE, render
 from dg_env.config import ScenarioError, bundled_scenarios, load_scenario
 from dg_env.env import DirectionalGyroEnv
 from dg_env.model import StateIndex
