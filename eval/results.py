@@ -136,15 +136,16 @@ def _matches(recipe: Recipe, run: Path) -> bool:
     given = dict(zip(recipe.args[::2], recipe.args[1::2], strict=True))
     if int(args.get("env_version", 0)) != int(given.get("--env-version", 0)):
         return False
+    # the recipe's file is named from the repository root (as its scripts are run)
     default = ROOT / "dg_env" / "configs" / "train" / f"{recipe.script}.yaml"
-    wanted = _hyperparameters(Path(given.get("--hyperparameters", default)))
+    wanted = _hyperparameters(ROOT / given.get("--hyperparameters", default))
     return wanted is not None and wanted == _hyperparameters(run / "hyperparameters.yaml")
 
 
 def _hyperparameters(path: Path) -> dict[str, Any] | None:
     # a hyperparameter file's keys, the budget (n_timesteps, n_envs) aside; None if unreadable
     try:
-        raw = read_yaml_mapping(path if path.is_absolute() else ROOT / path, ValueError, "")
+        raw = read_yaml_mapping(path, ValueError, "")
     except (OSError, ValueError):
         return None
     return {k: v for k, v in raw.items() if k not in ("n_timesteps", "n_envs")}
