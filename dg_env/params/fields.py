@@ -57,3 +57,8 @@ def duration_field(doc: str, default: Any = dataclasses.MISSING) -> Any:
         hi_open=False,
         doc=doc,
     )
+
+
+def probability_field(yaml_key: str, doc: str, default: float = 0.0) -> Any:
+    """A probability: a number in [0, 1]."""
+    return param_field(yaml_key, default=default, lo=0.0, hi=1.0, hi_open=False, doc=doc)

@@ -10,6 +10,7 @@ import numpy as np
 from dg_env.params import limits as lim
 from dg_env.params.fields import duration_field
 from dg_env.params.fields import param_field as _f
+from dg_env.params.fields import probability_field as _p
 
 
 @dataclass(frozen=True)
@@ -53,13 +54,10 @@ class Gnss:
         hi_open=False,
         doc="correlation time τ of that error",
     )
-    outlier_probability: float = _f(
+    outlier_probability: float = _p(
         "outlier_probability",
+        "probability per sample of a spike on the GNSS velocity (y2)",
         default=0.0,
-        lo=0.0,
-        hi=1.0,
-        hi_open=False,
-        doc="probability per sample of a spike on the GNSS velocity (y2)",
     )
     outlier_mps: float = _f(
         "outlier_mps",

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from dg_env.params import limits as lim
 from dg_env.params.fields import param_field as _f
+from dg_env.params.fields import probability_field as _p
 from dg_env.params.units import DEG, DEG_PER_S, MAX_LATITUDE_DEG
 
 
@@ -114,24 +115,20 @@ class ProceduralTrajectory:
         hi_open=False,
         doc="range of each leg's length (uniform)",
     )
-    turn_probability: float = _f(
-        "turn_probability", default=0.4, lo=0.0, hi=1.0, hi_open=False, doc="a leg is a turn"
+    turn_probability: float = _p(
+        "turn_probability",
+        "a leg is a turn",
+        default=0.4,
     )
-    speed_probability: float = _f(
+    speed_probability: float = _p(
         "speed_probability",
+        "a leg ramps the speed to a speed drawn like the episode's",
         default=0.3,
-        lo=0.0,
-        hi=1.0,
-        hi_open=False,
-        doc="a leg ramps the speed to a speed drawn like the episode's",
     )
-    stop_probability: float = _f(
+    stop_probability: float = _p(
         "stop_probability",
+        "a leg decelerates toward 0 (reaching it if the acceleration limit allows)",
         default=0.1,
-        lo=0.0,
-        hi=1.0,
-        hi_open=False,
-        doc="a leg decelerates toward 0 (reaching it if the acceleration limit allows)",
     )
     turn_rate_rad: Range | None = _f(
         "turn_rate_dps",
@@ -223,31 +220,22 @@ class Randomize:
         default=True,
         doc="the filter uses the drawn drift and noise levels (else the nominal ones)",
     )
-    mismatch_probability: float = _f(
+    mismatch_probability: float = _p(
         "mismatch_probability",
-        default=0.0,
-        lo=0.0,
-        hi=1.0,
-        hi_open=False,
-        doc="probability that an episode's filter keeps the nominal drift and noise levels "
+        "probability that an episode's filter keeps the nominal drift and noise levels "
         "while its truth has the drawn ones (a model mismatch of the levels)",
+        default=0.0,
     )
-    stop_probability: float = _f(
+    stop_probability: float = _p(
         "stop_probability",
+        "probability that an episode stands still (speed 0) instead of its drawn speed",
         default=0.0,
-        lo=0.0,
-        hi=1.0,
-        hi_open=False,
-        doc="probability that an episode stands still (speed 0) instead of its drawn speed",
     )
-    heading_axis_probability: float = _f(
+    heading_axis_probability: float = _p(
         "heading_axis_probability",
-        default=0.0,
-        lo=0.0,
-        hi=1.0,
-        hi_open=False,
-        doc="probability that the heading is drawn within heading_axis_width_deg of 0 or 180 "
+        "probability that the heading is drawn within heading_axis_width_deg of 0 or 180 "
         "deg (equally likely, uniform there) instead of from heading_deg",
+        default=0.0,
     )
     heading_axis_width_rad: float = _f(
         "heading_axis_width_deg",
@@ -269,14 +257,11 @@ class Randomize:
         doc="each correction limit (X, Z torquer, integrator) × a factor drawn log-uniformly "
         "from this range, independently per axis",
     )
-    outage_probability: float = _f(
+    outage_probability: float = _p(
         "outage_probability",
-        default=0.0,
-        lo=0.0,
-        hi=1.0,
-        hi_open=False,
-        doc="probability that an episode has one GNSS outage (no y2), of a length drawn from "
+        "probability that an episode has one GNSS outage (no y2), of a length drawn from "
         "outage_duration_s, starting uniformly in the episode",
+        default=0.0,
     )
     outage_duration_s: Range | None = _f(
         "outage_duration_s",
