@@ -187,7 +187,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
         if "control" in info:
             self._trace[(*at, slice(len(_TRACED), None))] = info["control"][:, :2] / DEG_PER_H
 
-    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+    def render(self) -> tuple[Any, ...] | None:  # uint8 frames (gymnasium types them loosely)
         """One (H, W, 3) uint8 frame per sub-env of its episode so far (as the single env's
         ``render``), drawn on one figure that all sub-envs share; ``None`` (with a warning)
         without a render_mode."""

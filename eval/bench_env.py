@@ -435,7 +435,7 @@ def render_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) ->
         envs.reset(seed=seed)
         for a in actions:
             envs.step(a)
-            frames = envs.render()
+            frames: tuple[Any, ...] | None = envs.render()
             assert frames is not None and len(frames) == n_envs
         envs.close()
         return actions.shape[0] * n_envs

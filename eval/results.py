@@ -1,15 +1,18 @@
-"""The results page: PPO and SAC over several training seeds against the baselines.
+"""The results page: PPO, the generalist and SAC over several training seeds against the
+baselines.
 
 One command produces the whole page (``tools/regenerate_docs.py`` runs it into ``docs/``)::
 
-    python eval/results.py            # trains 3 PPO + 3 SAC seeds (two at a time), evaluates
+    python eval/results.py            # trains 3 seeds of each recipe on Ray, evaluates
 
-It trains each algorithm with its default hyperparameters (``train/ppo.py``, ``train/sac.py``,
-in subprocesses, two at a time on this 2-core machine) unless ``--reuse`` finds finished runs
-of the same algorithm and seed in ``--runs-dir``; then evaluates every trained policy with
-``fixed-gain``, ``fixed-gain-zcomp``, ``lqg`` and ``zero`` on the bundled scenarios, paired,
-on held-out seeds never used in training, and writes into ``--out-dir`` (default
-``runs/results/<time>/``):
+It trains each recipe (``RECIPES``: ``train/ppo.py``, ``train/sac.py``, … with their default
+hyperparameters) for every seed as one Ray Tune trial (:mod:`dg_env.distributed.grid`: local
+Ray on this machine's cores, one CPU per trial, or ``--address`` for a cluster; an interrupted
+grid is restored by the same command, completed trials kept), unless ``--reuse`` finds
+finished runs of the same recipe and seed in ``--runs-dir`` (then Ray is not needed); then
+evaluates every trained policy with ``fixed-gain``, ``fixed-gain-zcomp``, ``lqg`` and
+``zero`` on the bundled scenarios, paired, on held-out seeds never used in training, and
+writes into ``--out-dir`` (default ``runs/results/<time>/``):
 
 - ``results.json``: the evaluation, the runs, the policies' effective feedback gains
   (action Jacobian at the start of an episode) and the wall times;
@@ -25,10 +28,8 @@ on held-out seeds never used in training, and writes into ``--out-dir`` (default
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,7 @@ from dg_env.agents import make_agent
 from dg_env.agents.lqg import LQGAgent
 from dg_env.cli import output_folder, parse_args, require, scenario_arguments
 from dg_env.config import load_scenario
+from dg_env.distributed import require_ray
 from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
 from dg_env.plots import plot_learning_curves
@@ -97,11 +99,19 @@ class Args:
     """where the training runs go (or are found with --reuse)"""
     reuse: bool = True
     """reuse a finished run of the same algorithm and seed instead of training again"""
-    parallel: int = field(default=2, metadata={"lo": 1, "hi": 64})
-    """training runs at a time"""
+    parallel: int = field(default=0, metadata={"lo": 0, "hi": 4096})
+    """at most this many training runs at a time (0: as many as Ray's CPUs allow, each run
+    taking --cpus-per-trial)"""
+    cpus_per_trial: int = field(default=1, metadata={"lo": 1, "hi": 256})
+    """CPUs each training run declares to Ray (its torch and BLAS threads)"""
+    address: str = ""
+    """Ray cluster to run the training on ("": a local Ray on this machine's cores; "auto" or
+    host:port of a running head: see docs/ray.md)"""
     total_timesteps: int = field(default=0, metadata={"lo": 0})
     """override every run's training steps (0: the hyperparameter files'; a tiny value is a
     smoke test, not results)"""
+    n_envs: int = field(default=0, metadata={"lo": 0, "hi": 65_536})
+    """override every run's number of envs (0: the hyperparameter files')"""
     out_dir: Path = Path("runs/results/{time}")
     """folder for results.md, results.json and results_curves.png"""
     ship: bool = False
@@ -112,10 +122,12 @@ class Args:
     evaluation)"""
 
 
-def finished_run(runs_dir: Path, algo: str, seed: int, total_timesteps: int = 0) -> Path | None:
+def finished_run(
+    runs_dir: Path, algo: str, seed: int, total_timesteps: int = 0, n_envs: int = 0
+) -> Path | None:
     """The newest run folder of recipe ``algo`` and ``seed`` that holds a model and its
     evaluation, trained with the recipe's scenario and arguments and the same
-    ``--total-timesteps`` override."""
+    ``--total-timesteps`` and ``--n-envs`` overrides."""
     recipe = RECIPES[algo]
     runs = sorted(runs_dir.glob(f"{recipe.scenario}__{recipe.script}__{seed}__*"))
     runs = [
@@ -124,6 +136,7 @@ def finished_run(runs_dir: Path, algo: str, seed: int, total_timesteps: int = 0)
         if (r / "model.zip").is_file()
         and (r / "evaluation.json").is_file()
         and _run_args(r).get("total_timesteps", 0) == total_timesteps
+        and _run_args(r).get("n_envs", 0) == n_envs
         and _matches(recipe, r)
     ]
     return runs[-1] if runs else None
@@ -159,22 +172,22 @@ def _run_args(run: Path) -> dict[str, Any]:
     return args if isinstance(args, dict) else {}
 
 
-def train(algo: str, seed: int, runs_dir: Path, total_timesteps: int = 0) -> Path:
-    """Run recipe ``algo`` (``train/<script>.py --seed seed`` and its arguments) in a
-    subprocess; return its run folder."""
+def trial_config(algo: str, seed: int, args: Args, reuse: Path | None) -> dict[str, Any]:
+    """The Tune trial of recipe ``algo`` and ``seed`` (:func:`dg_env.distributed.grid.train_trial`):
+    ``train/<script>.py --seed seed`` with the recipe's arguments, or the finished ``reuse``."""
     recipe = RECIPES[algo]
-    log = runs_dir / f"{algo}-{seed}.log"
-    cmd = [sys.executable, str(ROOT / "train" / f"{recipe.script}.py"), "--seed", str(seed)]
-    cmd += ["--scenario", recipe.scenario, *recipe.args]
-    cmd += ["--runs-dir", str(runs_dir.resolve()), "--final-scenarios", "nominal"]
-    cmd += ["--total-timesteps", str(total_timesteps)]
-    print(f"training {algo} seed {seed} (log: {log})", flush=True)
-    with log.open("w") as f:
-        subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, check=True, cwd=ROOT)
-    run = finished_run(runs_dir, algo, seed, total_timesteps)
-    if run is None:
-        raise RuntimeError(f"{algo} seed {seed} finished without a model; see {log}")
-    return run
+    argv = ["--seed", str(seed), "--scenario", recipe.scenario, *recipe.args]
+    argv += ["--runs-dir", str(args.runs_dir.resolve()), "--final-scenarios", "nominal"]
+    argv += ["--total-timesteps", str(args.total_timesteps), "--n-envs", str(args.n_envs)]
+    argv += ["--threads", str(args.cpus_per_trial)]
+    return {
+        "algo": recipe.script,
+        "script": str(ROOT / "train" / f"{recipe.script}.py"),
+        "argv": argv,
+        "log": str(args.runs_dir.resolve() / f"{algo}-{seed}.log"),
+        "reuse": "" if reuse is None else str(reuse.resolve()),
+        "cwd": str(ROOT),  # the recipes name their files from the repository root
+    }
 
 
 GAIN_STEPS = (1, 10, 100)
@@ -444,29 +457,55 @@ def training_seeds(text: str) -> list[int]:
 
 
 def collect_runs(args: Args) -> dict[str, dict[int, Path]]:
-    """Each algorithm's run folder per training seed: reused (``--reuse``) or trained now."""
+    """Each algorithm's run folder per training seed: one Tune trial per (recipe, seed), which
+    trains it or, with ``--reuse``, reports the finished run found in ``--runs-dir``."""
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]
     seeds = training_seeds(args.seeds)
     args.runs_dir.mkdir(parents=True, exist_ok=True)
-    runs: dict[str, dict[int, Path]] = {a: {} for a in algos}
-    todo = []
-    for algo in algos:
-        for seed in seeds:
-            found = (
-                finished_run(args.runs_dir, algo, seed, args.total_timesteps)
-                if args.reuse
-                else None
-            )
-            if found is not None:
-                print(f"reusing {found}")
-                runs[algo][seed] = found
-            else:
-                todo.append((algo, seed))
-    with ThreadPoolExecutor(max_workers=max(1, args.parallel)) as pool:
-        trained = pool.map(lambda j: train(j[0], j[1], args.runs_dir, args.total_timesteps), todo)
-        for (algo, seed), run in zip(todo, trained, strict=True):
-            runs[algo][seed] = run
-    return {algo: dict(sorted(per_seed.items())) for algo, per_seed in runs.items()}
+    jobs = [(algo, seed) for algo in algos for seed in seeds]
+    found = {
+        (a, s): finished_run(args.runs_dir, a, s, args.total_timesteps, args.n_envs)
+        if args.reuse
+        else None
+        for a, s in jobs
+    }
+    for run in found.values():
+        if run is not None:
+            print(f"reusing {run}")
+    todo = [job for job in jobs if found[job] is None]
+    if not todo:  # nothing to train: no Ray needed
+        return _by_recipe({job: run for job, run in found.items() if run is not None})
+    require_ray("training the results grid")
+    from dg_env.distributed import init_ray
+    from dg_env.distributed.grid import GridInterruptedError, grid_name, run_grid
+
+    resources = init_ray(args.address, args.cpus_per_trial)
+    spec = {"jobs": jobs, "reuse": args.reuse, "total_timesteps": args.total_timesteps}
+    spec["n_envs"] = args.n_envs
+    name = grid_name(spec)
+    experiment = args.runs_dir / "tune" / name
+    print(
+        f"training {len(todo)} of {len(jobs)} runs as Ray Tune trials ({args.cpus_per_trial} "
+        f"CPU each, {resources.get('CPU', 0):.0f} CPUs; experiment {experiment}; "
+        f"logs: {args.runs_dir}/<recipe>-<seed>.log)",
+        flush=True,
+    )
+    trials = [trial_config(a, s, args, found[(a, s)]) for a, s in jobs]
+    try:
+        runs = run_grid(trials, args.runs_dir / "tune", name, args.cpus_per_trial, args.parallel)
+    except GridInterruptedError as exc:
+        print(f"interrupted: {exc}", file=sys.stderr)
+        raise SystemExit(130) from None
+    except RuntimeError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    return _by_recipe(dict(zip(jobs, runs, strict=True)))
+
+
+def _by_recipe(runs: dict[tuple[str, int], Path]) -> dict[str, dict[int, Path]]:
+    out: dict[str, dict[int, Path]] = {}
+    for (algo, seed), run in runs.items():
+        out.setdefault(algo, {})[seed] = run
+    return {algo: dict(sorted(per_seed.items())) for algo, per_seed in out.items()}
 
 
 def training_minutes(runs: dict[str, dict[int, Path]]) -> float:

@@ -46,7 +46,7 @@ for name in names:
         obs, reward, *_ = env.step(env.action_space.sample())
         assert env.unwrapped.scenario.name == name and np.isfinite(reward)
     for agent in AGENT_NAMES:
-        if not agent.startswith("sb3:"):  # sb3:PATH stands for a saved model's path
+        if not agent.endswith(":PATH"):  # sb3:PATH, rllib:PATH stand for saved files' paths
             make_agent(agent, name)
 DirectionalGyroSB3VecEnv(num_envs=4).reset()
 copied = pathlib.Path(tempfile.mkdtemp()) / "mine.yaml"

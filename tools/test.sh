@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Set everything up, then run the whole suite: lint, format check, type check, tests and
+# Set everything up (with the sweep extra), then run the whole suite: lint, format check, type check, tests and
 # doctests. Extra arguments go to pytest (e.g. `bash tools/test.sh -k kalman`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash tools/setup.sh
+# the sweep extra (Ray Tune, RLlib, Optuna) too, so that its tests run
+DG_ENV_EXTRAS=sweep bash tools/setup.sh
 export MPLBACKEND=Agg
 # One BLAS thread for the tests. The batched filter multiplies many small (9 × 9) matrices,
 # where OpenBLAS's thread pool only adds synchronization; under load (other processes on the

@@ -10,6 +10,7 @@ name                controller
 ``mpc``             receding-horizon constrained LQ on the estimate, the exact box (OSQP)
 ``zero``            no feedback
 ``sb3:PATH``        a saved Stable-Baselines3 model (with ``vecnormalize.json`` beside it)
+``rllib:PATH``      an RLlib checkpoint (``train/rllib_ppo.py``; needs the ``sweep`` extra)
 ``ppo-nominal``     the shipped PPO specialist, trained on ``nominal`` (``train/ppo.py``)
 ``ppo-generalist``  the shipped PPO generalist, trained on ``randomized-wide`` with the v1
                     observation (its rollouts get the limits)
@@ -38,6 +39,7 @@ from dg_env.config import load_scenario
 from dg_env.params import Scenario
 
 SB3_PREFIX = "sb3:"
+RLLIB_PREFIX = "rllib:"
 AGENT_NAMES: tuple[str, ...] = (
     "fixed-gain",
     "fixed-gain-zcomp",
@@ -47,8 +49,10 @@ AGENT_NAMES: tuple[str, ...] = (
     "ppo-nominal",
     "ppo-generalist",
     "sb3:PATH",
+    "rllib:PATH",
 )
-"""Valid agent names (``sb3:PATH`` stands for any path to a saved SB3 model)."""
+"""Valid agent names (``sb3:PATH`` and ``rllib:PATH`` stand for any path to a saved SB3 model
+or RLlib checkpoint)."""
 TRAINED_AGENTS = ("ppo-nominal", "ppo-generalist")
 """The named agents that are shipped trained policies (:data:`TRAINED_AGENT_DIR`)."""
 
@@ -96,6 +100,13 @@ def make_agent(name: str, scenario: str | Path | Scenario) -> Agent:
         agent = SB3Agent(TRAINED_AGENT_DIR / name / "model.zip")
         agent.name = name
         return agent
+    if name.startswith(RLLIB_PREFIX):
+        path = name[len(RLLIB_PREFIX) :]
+        if not path:
+            raise ValueError(f"agent {name!r}: give the checkpoint's path after 'rllib:'")
+        from dg_env.agents.rllib_agent import RLlibAgent  # needs Ray: the sweep extra
+
+        return RLlibAgent(path)
     if name.startswith(SB3_PREFIX):
         path = name[len(SB3_PREFIX) :]
         if not path:

@@ -345,7 +345,8 @@ def stored_space(
         raise UnsafeModelFileError("the action bounds are stored only in the pickle")
     if np.allclose(low, expected.low, rtol=1e-6) and np.allclose(high, expected.high, rtol=1e-6):
         return expected
-    return spaces.Box(low.astype(expected.dtype), high.astype(expected.dtype), dtype=expected.dtype)
+    dtype: Any = expected.dtype  # gymnasium 1.2 and 1.4 type Box.dtype differently
+    return spaces.Box(low.astype(dtype), high.astype(dtype), dtype=dtype)
 
 
 def safe_custom_objects(

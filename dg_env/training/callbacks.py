@@ -44,10 +44,20 @@ class PairedEvalCallback(BaseCallback):
         Held-out episodes per evaluation, seeds ``EVAL_SEED`` … ``EVAL_SEED + episodes − 1``.
     out : Path
         ``learning_curve.json``.
+    on_point : callable, optional
+        Called with each new point (a hyperparameter search reports it to Ray Tune).
     """
 
-    def __init__(self, scenario: Scenario, eval_freq: int, episodes: int, out: Path) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        eval_freq: int,
+        episodes: int,
+        out: Path,
+        on_point: Callable[[dict[str, float]], None] | None = None,
+    ) -> None:
         super().__init__()
+        self.on_point = on_point
         self.scenario = scenario
         self.eval_freq = eval_freq
         self.episodes = episodes
@@ -110,6 +120,8 @@ class PairedEvalCallback(BaseCallback):
             "points": self.curve,
         }
         atomic_write_text(self.out, json.dumps(curve, indent=1) + "\n")
+        if self.on_point is not None:
+            self.on_point(point)
         return point
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import io
 import re
 import signal
+import threading
 import zipfile
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -278,14 +279,16 @@ def learn_with_interrupt(
 ) -> bool:
     """``model.learn``; on Ctrl-C (or SIGTERM) save a checkpoint and return False.
 
-    ``progress``, if given, runs after ``callback`` and is closed however training ends."""
+    ``progress``, if given, runs after ``callback`` and is closed however training ends. Off the
+    main thread (a Ray Tune trial), signals cannot be caught there: SIGTERM is left alone."""
 
     def _term(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 
     if progress is not None:
         callback = CallbackList([callback, progress])
-    previous = signal.signal(signal.SIGTERM, _term)
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _term) if main else None
     try:
         model.learn(
             total_timesteps=steps,
@@ -303,5 +306,6 @@ def learn_with_interrupt(
     finally:
         if progress is not None:
             progress.close()
-        signal.signal(signal.SIGTERM, previous)
+        if main:
+            signal.signal(signal.SIGTERM, previous)
     return True

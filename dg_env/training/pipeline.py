@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -237,10 +238,17 @@ def _save(model: BaseAlgorithm, venv: VecEnv, run_dir: Path, trained: int, wall_
     write_run_json(run_dir, meta)
 
 
-def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str) -> Path:
+def run(
+    algo_name: str,
+    algo: type[BaseAlgorithm],
+    args: TrainArgs,
+    script: str,
+    on_evaluation: Callable[[dict[str, float]], None] | None = None,
+) -> Path:
     """Train (or resume), save, evaluate on held-out seeds and print the comparison.
 
-    Returns the run folder.
+    Returns the run folder. ``on_evaluation``, if given, is called with each point of the
+    learning curve (:class:`dg_env.training.PairedEvalCallback`).
 
     Raises
     ------
@@ -253,16 +261,22 @@ def run(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs, script: str)
     torch.set_num_threads(args.threads)
     session = _start_or_resume(algo_name, algo, args)
     try:
-        return _train_and_evaluate(session, algo_name, args, script)
+        return _train_and_evaluate(session, algo_name, args, script, on_evaluation)
     finally:
         session.lock.release()
 
 
-def _train_and_evaluate(session: Session, algo_name: str, args: TrainArgs, script: str) -> Path:
+def _train_and_evaluate(
+    session: Session,
+    algo_name: str,
+    args: TrainArgs,
+    script: str,
+    on_evaluation: Callable[[dict[str, float]], None] | None,
+) -> Path:
     """:func:`run` once the session has started."""
     model, venv, run_dir, scenario, hyper, _ = session
     evaluation = PairedEvalCallback(
-        scenario, args.eval_freq, args.eval_episodes, run_dir / "learning_curve.json"
+        scenario, args.eval_freq, args.eval_episodes, run_dir / "learning_curve.json", on_evaluation
     )
     checkpoints = checkpoint_callback(run_dir, args.checkpoint_freq, hyper.n_envs)
     callback = CallbackList([evaluation, checkpoints])

@@ -1,0 +1,204 @@
+"""Search hyperparameters with Optuna on Ray Tune, ASHA stopping the weak trials early.
+
+``python train/search.py --algo ppo --scenario nominal --trials 16 --budget 1000000`` runs
+``--trials`` training runs of ``train/<algo>.py`` (the base file ``--hyperparameters``, default
+``dg_env/configs/train/<algo>.yaml``, with each trial's values of
+``dg_env.distributed.search.SEARCH_SPACES``), each as a Ray Tune trial of ``--budget`` env
+steps that reports its paired return − fixed-gain on held-out episodes every ``--eval-freq``
+steps; ASHA stops the bottom half at each rung from ``--grace`` steps on, and Optuna's TPE
+proposes the next trial's values from the finished ones. Local Ray on this machine's cores
+by default, ``--address`` for a cluster (docs/ray.md).
+
+Writes to ``--out-dir`` (default ``runs/search/<time>/``): ``<algo>-<scenario>.yaml``, the
+base file with the best trial's values and the search's provenance (trials, budget, metric,
+the best trial's held-out final evaluation) in comments, loadable by
+``train/<algo>.py --hyperparameters``; ``search.json``, every trial's values and results; the
+Tune experiment (``tune/``) and each trial's files (``trials/<id>/``: its hyperparameter file,
+training log and run folder).
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dg_env.cli import output_folder, parse_args, python_command, require, scenario_argument
+from dg_env.distributed import require_ray
+from dg_env.package_data import TRAIN_CONFIG_DIR
+
+ROOT = Path(__file__).resolve().parent.parent
+ALGOS = ("ppo", "sac", "td3")
+
+
+@dataclass
+class Args:
+    """Search hyperparameters with Optuna on Ray Tune, ASHA stopping the weak trials early."""
+
+    algo: str = "ppo"
+    """algorithm: ppo, sac or td3 (train/<algo>.py)"""
+    scenario: str = "nominal"
+    """scenario trained and evaluated on: a bundled name or a YAML path"""
+    hyperparameters: Path = Path("")
+    """base hyperparameter YAML whose keys the search replaces (default:
+    dg_env/configs/train/<algo>.yaml)"""
+    env_version: int = field(default=0, metadata={"lo": 0, "hi": 1})
+    """0: DirectionalGyro-v0's observation; 1: v1's (with the correction limits)"""
+    trials: int = field(default=16, metadata={"lo": 1, "hi": 10_000})
+    """trials (Tune's num_samples)"""
+    budget: int = field(default=1_000_000, metadata={"lo": 1})
+    """env steps per trial (ASHA's max_t)"""
+    grace: int = field(default=0, metadata={"lo": 0})
+    """env steps before ASHA may stop a trial (0: a quarter of --budget)"""
+    eval_freq: int = field(default=0, metadata={"lo": 0})
+    """env steps between reported evaluations (0: an eighth of --budget)"""
+    eval_episodes: int = field(default=100, metadata={"lo": 2, "hi": 100_000})
+    """held-out episodes per reported evaluation (the same seeds for every trial)"""
+    final_episodes: int = field(default=200, metadata={"lo": 2, "hi": 100_000})
+    """held-out episodes of each finished trial's final evaluation (seeds the search never
+    sees)"""
+    n_envs: int = field(default=0, metadata={"lo": 0, "hi": 65_536})
+    """override the base file's n_envs (0: the file's)"""
+    seed: int = field(default=0, metadata={"lo": 0, "hi": 99})
+    """training seed of every trial, and Optuna's sampler seed"""
+    parallel: int = field(default=0, metadata={"lo": 0, "hi": 4096})
+    """at most this many trials at a time (0: as many as Ray's CPUs allow)"""
+    cpus_per_trial: int = field(default=1, metadata={"lo": 1, "hi": 256})
+    """CPUs each trial declares to Ray (its torch and BLAS threads)"""
+    address: str = ""
+    """Ray cluster ("": a local Ray on this machine's cores; "auto" or host:port of a head)"""
+    out_dir: Path = Path("runs/search/{time}")
+    """folder for the searched YAML, search.json and the Tune experiment"""
+
+
+def main(args: Args) -> None:
+    require(args.algo in ALGOS, "--algo", f"must be one of {', '.join(ALGOS)}, got {args.algo!r}")
+    scenario = scenario_argument(args.scenario)
+    base = args.hyperparameters if str(args.hyperparameters) not in ("", ".") else None
+    base_file = (base or TRAIN_CONFIG_DIR / f"{args.algo}.yaml").resolve()
+    require(base_file.is_file(), "--hyperparameters", f"{base_file} does not exist")
+    grace = args.grace or max(1, args.budget // 4)
+    eval_freq = args.eval_freq or max(1, args.budget // 8)
+    require(grace <= args.budget, "--grace", f"must not exceed --budget ({args.budget})")
+    require_ray("the hyperparameter search")
+    from ray import tune
+    from ray.tune.schedulers import ASHAScheduler
+    from ray.tune.search.optuna import OptunaSearch
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    from dg_env.agents.sb3_agent import KNOWN_ALGORITHMS
+    from dg_env.distributed import init_ray
+    from dg_env.distributed.search import (
+        METRIC,
+        SEARCH_SPACES,
+        search_trial,
+        tune_space,
+        write_searched,
+    )
+    from dg_env.training import TrainingError, load_hyperparameters
+    from dg_env.yaml_files import read_yaml_mapping
+
+    algo_class: type[BaseAlgorithm] = KNOWN_ALGORITHMS[args.algo.upper()]
+    try:
+        load_hyperparameters(base_file, algo_class)  # a bad base file fails before any trial
+    except TrainingError as exc:
+        raise SystemExit(f"--hyperparameters: {exc}") from None
+    out_dir = output_folder(args.out_dir)
+    init_ray(args.address, args.cpus_per_trial)
+    argv = ["--scenario", args.scenario, "--env-version", str(args.env_version)]
+    argv += ["--seed", str(args.seed), "--total-timesteps", str(args.budget)]
+    argv += ["--n-envs", str(args.n_envs), "--eval-freq", str(eval_freq)]
+    argv += [
+        "--eval-episodes",
+        str(args.eval_episodes),
+        "--final-episodes",
+        str(args.final_episodes),
+    ]
+    argv += ["--final-scenarios", args.scenario, "--threads", str(args.cpus_per_trial)]
+    argv += ["--checkpoint-freq", str(args.budget)]
+    setup = {
+        "base": read_yaml_mapping(base_file, ValueError, "hyperparameter"),
+        "algo": args.algo,
+        "script": str(ROOT / "train" / f"{args.algo}.py"),
+        "argv": argv,
+        "cwd": str(Path.cwd()),
+        "budget": args.budget,
+        "out": str(out_dir.resolve() / "trials"),
+    }
+    scheduler = ASHAScheduler(
+        time_attr="timesteps", max_t=args.budget, grace_period=grace, reduction_factor=2
+    )
+    searcher = OptunaSearch(seed=args.seed)
+    tuner = tune.Tuner(
+        tune.with_resources(
+            tune.with_parameters(search_trial, setup=setup), {"cpu": args.cpus_per_trial}
+        ),
+        param_space=tune_space(args.algo),
+        tune_config=tune.TuneConfig(
+            metric=METRIC,
+            mode="max",
+            search_alg=searcher,
+            scheduler=scheduler,
+            num_samples=args.trials,
+            max_concurrent_trials=args.parallel or None,
+            trial_dirname_creator=lambda trial: f"trial-{trial.trial_id}",
+        ),
+        run_config=tune.RunConfig(name="tune", storage_path=str(out_dir.resolve()), verbose=0),
+    )
+    results = tuner.fit()
+    trials = []
+    for r in (results[i] for i in range(len(results))):
+        m = r.metrics or {}
+        trials.append(
+            {
+                "values": {k: r.config[k] for k in SEARCH_SPACES[args.algo]} if r.config else {},
+                "timesteps": m.get("timesteps"),
+                METRIC: m.get(METRIC),
+                "final_minus_fixed_gain": m.get("final_minus_fixed_gain"),
+                "final_gap_to_lqg": m.get("final_gap_to_lqg"),
+                "stopped_early": m.get("timesteps", 0) < args.budget,
+                "error": None if r.error is None else str(r.error),
+            }
+        )
+    full = [t for t in trials if t["final_minus_fixed_gain"] is not None]
+    if not full:
+        raise SystemExit(
+            f"no trial reached the budget of {args.budget} env steps; see {out_dir / 'tune'}"
+        )
+    best = max(full, key=lambda t: t[METRIC])
+    out = out_dir / f"{args.algo}-{scenario.name}.yaml"
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    provenance = [
+        f"{args.algo.upper()} hyperparameters searched by train/search.py on {stamp}:",
+        f"  {python_command(__file__, *sys.argv[1:])}",
+        f"base file {base_file.name}; searched keys: {', '.join(SEARCH_SPACES[args.algo])}",
+        f"{len(trials)} trials (Optuna TPE, seed {args.seed}) of {args.budget} env steps each on "
+        f"{scenario.name!r}; ASHA (grace {grace}, reduction factor 2) stopped "
+        f"{sum(t['stopped_early'] for t in trials)}, {len(full)} reached the budget",
+        f"metric: {METRIC} (paired return - fixed-gain) on {args.eval_episodes} held-out "
+        f"episodes, every {eval_freq} env steps; best trial's last point "
+        f"{best[METRIC]:+.1f}",
+        f"its final evaluation on {args.final_episodes} episodes the search never saw: "
+        f"{best['final_minus_fixed_gain']:+.1f} vs fixed-gain, gap to lqg "
+        f"{100 * best['final_gap_to_lqg']:.1f} %",
+        "n_timesteps is the base file's, not the search budget",
+    ]
+    write_searched(out, base_file, best["values"], provenance)
+    try:
+        load_hyperparameters(out, algo_class)
+    except TrainingError as exc:  # the search space must only produce loadable values
+        raise SystemExit(f"the searched file does not load: {exc}") from None
+    (out_dir / "search.json").write_text(
+        json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "trials": trials}, indent=1)
+        + "\n"
+    )
+    print(
+        f"best of {len(trials)} trials: {METRIC} {best[METRIC]:+.1f} (final, held out: "
+        f"{best['final_minus_fixed_gain']:+.1f}); wrote {out}"
+    )
+
+
+if __name__ == "__main__":
+    main(parse_args(Args))
