@@ -55,17 +55,23 @@ def test_every_script_is_covered() -> None:
         for folder in ("train", "eval", "tools")
         for p in (ROOT / folder).glob("*.py")
     }
-    assert scripts == set(SCRIPTS)
+    assert scripts == set(SCRIPTS) | ELSEWHERE
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("script", sorted(SCRIPTS))
-def test_script_default_outputs_leave_the_repository_clean(script: str, tmp_path: Path) -> None:
+ELSEWHERE = {"train/search.py", "train/rllib_ppo.py"}
+"""Scripts whose acceptance runs in tests/test_distributed.py do this check there (through
+:func:`run_cleanly`), on the same run."""
+
+
+def run_cleanly(script: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    """Run ``script`` from ``cwd`` (not the repository: scripts work from any directory) and
+    assert that it exits 0, leaves the repository's git status as it was and writes only under
+    ``cwd/runs`` (nothing at all for the scripts that only print)."""
     before = _git_status()
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
     done = subprocess.run(
-        [sys.executable, str(ROOT / script), *SCRIPTS[script]],
-        cwd=tmp_path,  # not the repository: scripts work from any directory
+        [sys.executable, str(ROOT / script), *args],
+        cwd=cwd,
         env=env,
         capture_output=True,
         text=True,
@@ -74,11 +80,18 @@ def test_script_default_outputs_leave_the_repository_clean(script: str, tmp_path
     )
     assert done.returncode == 0, f"{script}:\n{done.stdout[-2000:]}\n{done.stderr[-4000:]}"
     assert _git_status() == before, f"{script} changed the repository's files"
-    written = [p for p in tmp_path.rglob("*") if p.is_file()]
+    written = [p for p in cwd.rglob("*") if p.is_file()]
     if script != "tools/regenerate_docs.py" and not script.endswith("bench_randomized.py"):
-        assert written and all(p.relative_to(tmp_path).parts[0] == "runs" for p in written), (
+        assert written and all(p.relative_to(cwd).parts[0] == "runs" for p in written), (
             script,
-            [str(p.relative_to(tmp_path)) for p in written][:10],
+            [str(p.relative_to(cwd)) for p in written][:10],
         )
     else:  # these only print
         assert not written, [str(p) for p in written]
+    return done
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", sorted(SCRIPTS))
+def test_script_default_outputs_leave_the_repository_clean(script: str, tmp_path: Path) -> None:
+    run_cleanly(script, SCRIPTS[script], tmp_path)

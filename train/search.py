@@ -183,9 +183,11 @@ def main(args: Args) -> None:
         f"its final evaluation on {args.final_episodes} episodes the search never saw: "
         f"{best['final_minus_fixed_gain']:+.1f} vs fixed-gain, gap to lqg "
         f"{100 * best['final_gap_to_lqg']:.1f} %",
-        "n_timesteps is the base file's, not the search budget",
+        "n_timesteps is the base file's, not the search budget"
+        + (f"; n_envs is the search's (--n-envs {args.n_envs})" if args.n_envs else ""),
     ]
-    write_searched(out, base_file, best["values"], provenance)
+    searched = {**best["values"], **({"n_envs": args.n_envs} if args.n_envs else {})}
+    write_searched(out, base_file, searched, provenance)
     try:
         load_hyperparameters(out, algo_class)
     except TrainingError as exc:  # the search space must only produce loadable values

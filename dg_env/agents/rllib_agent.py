@@ -59,7 +59,7 @@ class RLlibAgent(Agent):
         from ray.rllib.core.rl_module.rl_module import RLModule
 
         self.path = module_folder(path)
-        self.module: Any = RLModule.from_checkpoint(str(self.path))
+        self.module: Any = RLModule.from_checkpoint(str(self.path.resolve()))  # absolute: a URI
         space = self.module.observation_space
         width = int(np.prod(space.shape)) if space is not None and space.shape else 0
         if width not in (OBS_DIM, OBS_DIM_V1):

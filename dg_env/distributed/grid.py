@@ -53,13 +53,26 @@ def train_trial(config: dict[str, Any]) -> None:
 
     ``config["trial"]`` holds ``script`` (the training script's path), ``algo`` (its name: ``ppo``,
     ``sac``, ``td3``), ``argv`` (its command-line arguments), ``log`` (the log file) and
-    ``reuse`` (a finished run folder, or ``""``) and ``cwd`` (the folder the recipe's relative
-    paths start from).
+    ``reuse`` (a finished run folder, or ``""``), ``cwd`` (the folder the recipe's relative
+    paths start from) and ``marker`` (where the trial notes the run folder it finished, so that
+    a restored grid does not train it again when Tune stopped before recording the result).
     """
     from ray import tune
 
     trial = config["trial"]
-    run_dir = Path(trial["reuse"]) if trial["reuse"] else train_script(trial)
+    # a run this trial finished before the grid was interrupted, though Tune never recorded it
+    marker = Path(trial["marker"])
+    done = Path(marker.read_text().strip()) if marker.is_file() else None
+    if trial["reuse"]:
+        run_dir = Path(trial["reuse"])
+    elif (
+        done is not None and (done / "model.zip").is_file() and (done / "evaluation.json").is_file()
+    ):
+        run_dir = done
+    else:
+        run_dir = train_script(trial)
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text(f"{run_dir}\n")
     tune.report(run_metrics(run_dir, trial["algo"]))
 
 
@@ -131,7 +144,8 @@ def run_grid(
     """Run ``trials`` (configs of :func:`train_trial`) as one Tune experiment; return each
     trial's run folder, in the order given.
 
-    Ray must be initialized (:func:`dg_env.distributed.init_ray`). An experiment ``name``
+    Ray must be initialized (:func:`dg_env.distributed.init_ray`). Each trial gets its
+    ``marker`` here (``<storage>/<name>/finished/<trial>.run``). An experiment ``name``
     already in ``storage`` is restored instead (its completed trials keep their results and are
     not run again); ``trials`` must then be the ones it was started with, which the name (a
     digest of them: :func:`grid_name`) ensures.
@@ -148,6 +162,9 @@ def run_grid(
 
     trainable = tune.with_resources(train_trial, {"cpu": cpus_per_trial})
     path = storage.resolve() / name
+    trials = [
+        {**t, "marker": str(path / "finished" / f"{Path(t['log']).stem}.run")} for t in trials
+    ]
     if tune.Tuner.can_restore(str(path)):
         print(f"restoring the interrupted grid {path} (completed trials are kept)", flush=True)
         tuner = tune.Tuner.restore(str(path), trainable, resume_errored=True)
@@ -157,6 +174,7 @@ def run_grid(
             param_space={"trial": tune.grid_search(list(trials))},
             tune_config=tune.TuneConfig(
                 max_concurrent_trials=max_concurrent or None,
+                reuse_actors=True,
                 trial_name_creator=trial_name,
                 trial_dirname_creator=trial_name,
             ),
