@@ -120,6 +120,9 @@ class Args:
     """PPO hyperparameters of the training-throughput runs"""
     output: Path = Path("runs/bench/{time}/performance.md")
     """markdown file the table and the machine description are written to"""
+    grid_table: Path = Path("")
+    """a table written by eval/bench_grid.py (the results grid's training on Ray Tune against
+    a subprocess pool), embedded as its own section ("": none)"""
 
 
 class Figure(NamedTuple):
@@ -562,6 +565,9 @@ def main(args: Args) -> None:
         many = args.randomized_envs
         wide = load_scenario("randomized-wide")
         require_memory(rollout_bytes(wide, many, 0), "--randomized-envs", f"{many} envs")
+    grid = str(args.grid_table) not in ("", ".")
+    if grid and not args.grid_table.is_file():
+        raise SystemExit(f"--grid-table: {args.grid_table} does not exist (eval/bench_grid.py)")
     args.output = output_folder(args.output.parent, "--output") / args.output.name
     compiled = compile_scenario(sc)
     rng = np.random.default_rng(args.seed)
@@ -587,6 +593,8 @@ def main(args: Args) -> None:
         body += ["", "## Rendering", "", *rendering(args, draw)]
     if args.train_steps > 0:
         body += ["", "## Training throughput", "", *training_throughput(args)]
+    if grid:
+        body += ["", "## The results grid on Ray Tune", "", args.grid_table.read_text().strip()]
     args.output.write_text(report(args, compiled.n_steps, worst, body))
     print(f"wrote {args.output}")
 

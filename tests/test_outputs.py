@@ -33,6 +33,9 @@ SCRIPTS: dict[str, list[str]] = {
         *("--algos", "ppo", "--seeds", "0", "--scenarios", "paper", "--episodes", "5"),
         *("--total-timesteps", "1024", "--parallel", "1"),
     ],
+    "eval/bench_grid.py": [
+        *("--seeds", "0", "--parallel", "1", "--total-timesteps", "1024", "--n-envs", "4"),
+    ],
     "tools/regenerate_docs.py": [],
 }
 """Each script with tiny sizes; none is given an output argument."""
