@@ -29,6 +29,8 @@ from dg_env.distributed.search import SEARCH_SPACES, apply, write_searched
 from dg_env.package_data import TRAIN_CONFIG_DIR
 from dg_env.training import load_hyperparameters
 
+pytestmark = pytest.mark.xdist_group("ray")  # one local Ray at a time (tests/test_outputs.py)
+
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
 
 # --- exact: the pieces without Ray -------------------------------------------------------------

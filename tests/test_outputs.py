@@ -94,7 +94,17 @@ def run_cleanly(script: str, args: list[str], cwd: Path) -> subprocess.Completed
     return done
 
 
+ON_RAY = {"eval/results.py", "eval/bench_grid.py"}
+"""Scripts that start a local Ray: they run on one pytest-xdist worker, one at a time."""
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("script", sorted(SCRIPTS))
+@pytest.mark.parametrize(
+    "script",
+    [
+        pytest.param(s, marks=pytest.mark.xdist_group("ray")) if s in ON_RAY else s
+        for s in sorted(SCRIPTS)
+    ],
+)
 def test_script_default_outputs_leave_the_repository_clean(script: str, tmp_path: Path) -> None:
     run_cleanly(script, SCRIPTS[script], tmp_path)

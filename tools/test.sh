@@ -14,4 +14,5 @@ export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 echo "== ruff check"; .venv/bin/ruff check .
 echo "== ruff format --check"; .venv/bin/ruff format --check .
 echo "== mypy"; .venv/bin/mypy
-echo "== pytest"; .venv/bin/python -m pytest "$@"
+# two workers (pytest-xdist), one per core; the tests on Ray share one of them
+echo "== pytest"; .venv/bin/python -m pytest -n 2 --dist loadgroup "$@"

@@ -82,6 +82,7 @@ def main(args: Args) -> None:
     grace = args.grace or max(1, args.budget // 4)
     eval_freq = args.eval_freq or max(1, args.budget // 8)
     require(grace <= args.budget, "--grace", f"must not exceed --budget ({args.budget})")
+    out_dir = output_folder(args.out_dir)
     require_ray("the hyperparameter search")
     from ray import tune
     from ray.tune.schedulers import ASHAScheduler
@@ -105,7 +106,6 @@ def main(args: Args) -> None:
         load_hyperparameters(base_file, algo_class)  # a bad base file fails before any trial
     except TrainingError as exc:
         raise SystemExit(f"--hyperparameters: {exc}") from None
-    out_dir = output_folder(args.out_dir)
     init_ray(args.address, args.cpus_per_trial)
     argv = ["--scenario", args.scenario, "--env-version", str(args.env_version)]
     argv += ["--seed", str(args.seed), "--total-timesteps", str(args.budget)]
