@@ -210,7 +210,9 @@ def _recipe_seed(run: Path) -> str:
 @pytest.mark.slow
 def test_a_tiny_search_with_asha_writes_a_loadable_file(tmp_path: Path) -> None:
     args = ["--trials", "4", "--budget", "4096", "--n-envs", "4", "--eval-episodes", "5"]
-    done = run_cleanly("train/search.py", [*args, "--final-episodes", "5"], tmp_path)
+    (tmp_path / "runs").mkdir()
+    args += ["--final-episodes", "5", "--save-as", "runs/ppo-searched.yaml"]
+    done = run_cleanly("train/search.py", args, tmp_path)
     (out,) = (tmp_path / "runs" / "search").glob("*/ppo-nominal.yaml")
     hyper = load_hyperparameters(out, PPO)
     search = json.loads((out.parent / "search.json").read_text())
@@ -228,6 +230,7 @@ def test_a_tiny_search_with_asha_writes_a_loadable_file(tmp_path: Path) -> None:
     text = out.read_text()
     assert "4 trials (Optuna TPE, seed 0) of 4096 env steps" in text and "ASHA" in text
     assert f"{best['minus_fixed_gain']:+.1f}" in text and "wrote" in done.stdout
+    assert (tmp_path / "runs" / "ppo-searched.yaml").read_text() == text
 
 
 # --- RLlib -------------------------------------------------------------------------------------

@@ -64,6 +64,8 @@ CASES: list[tuple[str, str, str]] = [
     ("train/search.py", "--scenario nope", "--scenario"),
     ("train/search.py", "--hyperparameters /nonexistent.yaml", "--hyperparameters"),
     ("train/search.py", "--out-dir /proc/dg-env/x", "--out-dir"),
+    ("train/search.py", "--save-as searched.txt", "--save-as"),
+    ("train/search.py", "--save-as /nonexistent/s.yaml", "--save-as"),
     ("train/rllib_ppo.py", "--env-runners -1", "--env-runners"),
     ("train/rllib_ppo.py", "--train-batch 5 --minibatch 10", "--minibatch"),
     ("train/rllib_ppo.py", "--scenario nope", "--scenario"),

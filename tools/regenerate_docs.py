@@ -8,7 +8,7 @@ rewrites.
 Usage::
 
     python tools/regenerate_docs.py                  # list the steps and the files each rewrites
-    python tools/regenerate_docs.py --run            # run them all (about 30 minutes here)
+    python tools/regenerate_docs.py --run            # run them all (about 2 hours here)
     python tools/regenerate_docs.py --run --only evaluation,sweeps
 
 The hand-written pages that interpret these numbers (``docs/results_notes.md``,
@@ -115,7 +115,7 @@ STEPS = (
             "docs/performance_grid.md",
         ),
         ("docs/performance_grid.md", "docs/performance_grid.json"),
-        25,
+        12,
     ),
     Step(
         "performance",

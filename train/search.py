@@ -12,7 +12,8 @@ by default, ``--address`` for a cluster (docs/ray.md).
 Writes to ``--out-dir`` (default ``runs/search/<time>/``): ``<algo>-<scenario>.yaml``, the
 base file with the best trial's values and the search's provenance (trials, budget, metric,
 the best trial's held-out final evaluation) in comments, loadable by
-``train/<algo>.py --hyperparameters``; ``search.json``, every trial's values and results; the
+``train/<algo>.py --hyperparameters`` (and copied to ``--save-as``, e.g. into
+``dg_env/configs/train/``); ``search.json``, every trial's values and results; the
 Tune experiment (``tune/``) and each trial's files (``trials/<id>/``: its hyperparameter file,
 training log and run folder).
 """
@@ -71,6 +72,9 @@ class Args:
     """Ray cluster ("": a local Ray on this machine's cores; "auto" or host:port of a head)"""
     out_dir: Path = Path("runs/search/{time}")
     """folder for the searched YAML, search.json and the Tune experiment"""
+    save_as: Path = Path("")
+    """also write the searched YAML here, e.g. dg_env/configs/train/ppo-searched.yaml to
+    train with it by name ("": only in --out-dir)"""
 
 
 def main(args: Args) -> None:
@@ -82,6 +86,12 @@ def main(args: Args) -> None:
     grace = args.grace or max(1, args.budget // 4)
     eval_freq = args.eval_freq or max(1, args.budget // 8)
     require(grace <= args.budget, "--grace", f"must not exceed --budget ({args.budget})")
+    save_as = args.save_as if str(args.save_as) not in ("", ".") else None
+    if save_as is not None:
+        require(
+            save_as.suffix in (".yaml", ".yml"), "--save-as", f"must end in .yaml, got {save_as}"
+        )
+        require(save_as.parent.is_dir(), "--save-as", f"folder {save_as.parent} does not exist")
     out_dir = output_folder(args.out_dir)
     require_ray("the hyperparameter search")
     from ray import tune
@@ -196,6 +206,9 @@ def main(args: Args) -> None:
         json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "trials": trials}, indent=1)
         + "\n"
     )
+    if save_as is not None:
+        save_as.write_text(out.read_text())
+        print(f"wrote {save_as}")
     print(
         f"best of {len(trials)} trials: {METRIC} {best[METRIC]:+.1f} (final, held out: "
         f"{best['final_minus_fixed_gain']:+.1f}); wrote {out}"

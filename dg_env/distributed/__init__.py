@@ -56,6 +56,11 @@ def init_ray(address: str, cpus_per_trial: int, num_cpus: int = 0) -> dict[str, 
     Agg backend of matplotlib. Returns the cluster's resources. A Ray already started in this
     process is kept.
 
+    Raises
+    ------
+    SystemExit
+        If the cluster at ``address`` cannot be joined (naming ``--address``).
+
     Parameters
     ----------
     address : str
@@ -73,7 +78,15 @@ def init_ray(address: str, cpus_per_trial: int, num_cpus: int = 0) -> dict[str, 
         env_vars["PYTHONWARNINGS"] = os.environ.get("PYTHONWARNINGS", "")
         runtime_env = {"env_vars": env_vars}
         if address:
-            ray.init(address=address, runtime_env=runtime_env, log_to_driver=False)
+            try:
+                ray.init(address=address, runtime_env=runtime_env, log_to_driver=False)
+            except (ConnectionError, RuntimeError) as exc:
+                raise SystemExit(
+                    f"--address: cannot join the Ray cluster at {address!r} ({exc}). Is "
+                    "`ray start --head` running there? With host:port, Ray 2.60 wants "
+                    "RAY_AUTH_MODE=token and the head's ~/.ray/auth_token on this node "
+                    "(docs/ray.md)"
+                ) from None
         else:
             ray.init(
                 num_cpus=num_cpus or os.cpu_count() or 1,
