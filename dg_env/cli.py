@@ -158,6 +158,15 @@ def output_folder(path: Path, argument: str = "--out-dir") -> Path:
     return folder
 
 
+def given_path(path: Path) -> Path | None:
+    """An optional path argument: None where it was left empty (a ``Path("")`` default).
+
+    >>> given_path(Path("")), given_path(Path("a.yaml"))
+    (None, PosixPath('a.yaml'))
+    """
+    return None if str(path) in ("", ".") else path
+
+
 def require(condition: bool, argument: str, message: str) -> None:
     """Exit with ``<argument>: <message>`` unless ``condition`` (a command-line check, made
     before any work).

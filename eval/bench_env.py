@@ -61,7 +61,7 @@ from numpy.typing import NDArray
 
 import dg_env
 from dg_env import ENV_ID, filterpy_reference, truth
-from dg_env.cli import output_folder, parse_args, require_memory, scenario_argument
+from dg_env.cli import given_path, output_folder, parse_args, require_memory, scenario_argument
 from dg_env.compiled import CompiledScenario, compile_scenario
 from dg_env.config import load_scenario
 from dg_env.cost import diverged, reward_terms
@@ -565,7 +565,7 @@ def main(args: Args) -> None:
         many = args.randomized_envs
         wide = load_scenario("randomized-wide")
         require_memory(rollout_bytes(wide, many, 0), "--randomized-envs", f"{many} envs")
-    grid = str(args.grid_table) not in ("", ".")
+    grid = given_path(args.grid_table) is not None
     if grid and not args.grid_table.is_file():
         raise SystemExit(f"--grid-table: {args.grid_table} does not exist (eval/bench_grid.py)")
     args.output = output_folder(args.output.parent, "--output") / args.output.name

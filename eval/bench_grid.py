@@ -35,6 +35,7 @@ from typing import Any
 from dg_env.cli import output_folder, parse_args, require
 from dg_env.distributed import require_ray
 from dg_env.distributed.grid import load_script
+from dg_env.training.run_folder import is_finished, read_run_json
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -63,8 +64,8 @@ def finished(runs_dir: Path) -> dict[str, float]:
     wall time [s] (its run.json)."""
     out = {}
     for r in sorted(runs_dir.glob("*__*__*")):
-        if (r / "model.zip").is_file() and (r / "evaluation.json").is_file():
-            meta = json.loads((r / "run.json").read_text())
+        if is_finished(r):
+            meta = read_run_json(r)
             out[r.name] = float(meta.get("training", {}).get("wall_s_this_session", 0.0))
     return out
 

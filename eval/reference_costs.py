@@ -36,7 +36,14 @@ import numpy as np
 
 from dg_env import moments
 from dg_env.agents import make_agent
-from dg_env.cli import output_folder, parse_args, require, require_memory, scenario_arguments
+from dg_env.cli import (
+    given_path,
+    output_folder,
+    parse_args,
+    require,
+    require_memory,
+    scenario_arguments,
+)
 from dg_env.evaluation import (
     episode_metrics,
     expected_cost,
@@ -194,7 +201,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         need = rollout_bytes(sc, args.max_episodes, len(AGENTS) + 2)
         require_memory(need, "--max-episodes", f"{args.max_episodes} episodes of {sc.name!r}")
     out_dir = output_folder(args.out_dir)
-    if str(args.table) not in ("", "."):
+    if given_path(args.table) is not None:
         output_folder(args.table.parent, "--table")
     t0 = time.perf_counter()
     rows = {}
@@ -213,7 +220,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "wall_s": time.perf_counter() - t0,
         "scenarios": rows,
     }
-    json_path = args.table if str(args.table) not in ("", ".") else out_dir / "reference_costs.json"
+    json_path = given_path(args.table) or out_dir / "reference_costs.json"
     json_path.write_text(json.dumps(table, indent=1) + "\n")
     print(f"wrote {json_path}")
     md = markdown(table, shlex.join(["python", "eval/reference_costs.py", *argv]))

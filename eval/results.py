@@ -46,6 +46,7 @@ from dg_env.params import Scenario
 from dg_env.plots import plot_learning_curves
 from dg_env.report import markdown_table
 from dg_env.spaces import OBS_DIM, OBS_STATE_SCALE, action_to_control, control_limits_vector
+from dg_env.training.run_folder import is_finished
 from dg_env.vector_env import DirectionalGyroVectorEnv
 from dg_env.yaml_files import read_yaml_mapping
 
@@ -133,8 +134,7 @@ def finished_run(
     runs = [
         r
         for r in runs
-        if (r / "model.zip").is_file()
-        and (r / "evaluation.json").is_file()
+        if is_finished(r)
         and _run_args(r).get("total_timesteps", 0) == total_timesteps
         and _run_args(r).get("n_envs", 0) == n_envs
         and _matches(recipe, r)

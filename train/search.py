@@ -26,7 +26,14 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dg_env.cli import output_folder, parse_args, python_command, require, scenario_argument
+from dg_env.cli import (
+    given_path,
+    output_folder,
+    parse_args,
+    python_command,
+    require,
+    scenario_argument,
+)
 from dg_env.distributed import require_ray
 from dg_env.package_data import TRAIN_CONFIG_DIR
 
@@ -80,13 +87,13 @@ class Args:
 def main(args: Args) -> None:
     require(args.algo in ALGOS, "--algo", f"must be one of {', '.join(ALGOS)}, got {args.algo!r}")
     scenario = scenario_argument(args.scenario)
-    base = args.hyperparameters if str(args.hyperparameters) not in ("", ".") else None
+    base = given_path(args.hyperparameters)
     base_file = (base or TRAIN_CONFIG_DIR / f"{args.algo}.yaml").resolve()
     require(base_file.is_file(), "--hyperparameters", f"{base_file} does not exist")
     grace = args.grace or max(1, args.budget // 4)
     eval_freq = args.eval_freq or max(1, args.budget // 8)
     require(grace <= args.budget, "--grace", f"must not exceed --budget ({args.budget})")
-    save_as = args.save_as if str(args.save_as) not in ("", ".") else None
+    save_as = given_path(args.save_as)
     if save_as is not None:
         require(
             save_as.suffix in (".yaml", ".yml"), "--save-as", f"must end in .yaml, got {save_as}"

@@ -30,6 +30,7 @@ from types import ModuleType
 from typing import Any
 
 from dg_env.training.errors import TrainingError
+from dg_env.training.run_folder import is_finished
 
 TRIAL_METRIC = "minus_fixed_gain"
 """What a trial reports beside its run folder: the paired return − fixed-gain of its final
@@ -65,9 +66,7 @@ def train_trial(config: dict[str, Any]) -> None:
     done = Path(marker.read_text().strip()) if marker.is_file() else None
     if trial["reuse"]:
         run_dir = Path(trial["reuse"])
-    elif (
-        done is not None and (done / "model.zip").is_file() and (done / "evaluation.json").is_file()
-    ):
+    elif done is not None and is_finished(done):
         run_dir = done
     else:
         run_dir = train_script(trial)

@@ -107,6 +107,12 @@ def write_run_files(
     write_run_json(run, meta)
 
 
+def is_finished(run: Path) -> bool:
+    """Whether the run folder holds its final model and its final evaluation (the pipeline
+    writes ``evaluation.json`` after the model)."""
+    return (run / MODEL_FILE).is_file() and (run / "evaluation.json").is_file()
+
+
 def read_run_json(run: Path) -> dict[str, Any]:
     """run.json of a run folder, or a TrainingError naming it."""
     try:
