@@ -20,7 +20,7 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.envs.registration import register, registry
 
-from dg_env.config import ScenarioError, bundled_scenarios, load_scenario
+from dg_env.config import ScenarioError, bundled_scenarios, load_scenario, weave_scenarios
 from dg_env.normalized_score import score
 from dg_env.params import Scenario
 
@@ -28,6 +28,8 @@ __version__ = "0.1.0"
 ENV_ID = "DirectionalGyro-v0"
 ENV_ID_V1 = "DirectionalGyro-v1"
 """v1: the observation ends with the correction limits (28 entries; the env's Version History)."""
+ENV_ID_WEAVE = "DirectionalGyroWeave-v0"
+"""The weave env: a fourth action, the heading rate off the route (:mod:`dg_env.weave_env`)."""
 NAMESPACE = "dg_env"
 V0_NOTICE = r".*is out of date\. You should consider upgrading to version `v1`"
 """The message of Gymnasium's DeprecationWarning on making a v0 id once its v1 is registered
@@ -51,17 +53,23 @@ SCENARIO_IDS_V1 = {name: scenario_env_id(name, 1) for name in bundled_scenarios(
 """Bundled scenario name → its v1 id (``ENV_ID_V1`` with that scenario: limits observed)."""
 
 
-def _register(env_id: str, scenario: str, observe_limits: bool) -> None:
+WEAVE_SCENARIO_IDS = {name: scenario_env_id(name) for name in weave_scenarios()}
+"""Weave scenario name → its registered id (``ENV_ID_WEAVE`` with that scenario)."""
+
+
+def _register(env_id: str, scenario: str, observe_limits: bool, weave: bool = False) -> None:
     # No TimeLimit (max_episode_steps=None): the env truncates itself at its scenario's length,
     # which a registration cannot know for a scenario given at make time.
     if env_id not in registry:
         kwargs: dict[str, Any] = {"scenario": scenario}
-        if observe_limits:
+        if observe_limits and not weave:
             kwargs["observe_limits"] = True
+        module, name = ("weave_env", "Weave") if weave else ("env", "DirectionalGyro")
+        vector = "weave_env:WeaveVectorEnv" if weave else "vector_env:DirectionalGyroVectorEnv"
         register(
             id=env_id,
-            entry_point="dg_env.env:DirectionalGyroEnv",
-            vector_entry_point="dg_env.vector_env:DirectionalGyroVectorEnv",
+            entry_point=f"dg_env.{module}:{name}Env",
+            vector_entry_point=f"dg_env.{vector}",
             kwargs=kwargs,
         )
 
@@ -71,6 +79,9 @@ _register(ENV_ID_V1, "paper", True)
 for _name in SCENARIO_IDS:
     _register(SCENARIO_IDS[_name], _name, False)
     _register(SCENARIO_IDS_V1[_name], _name, True)
+_register(ENV_ID_WEAVE, "weave-heading-1deg", True, weave=True)
+for _name in WEAVE_SCENARIO_IDS:
+    _register(WEAVE_SCENARIO_IDS[_name], _name, True, weave=True)
 
 
 def make(scenario: str | Path | Scenario = "paper", **kwargs: Any) -> gym.Env:
@@ -82,10 +93,12 @@ def make(scenario: str | Path | Scenario = "paper", **kwargs: Any) -> gym.Env:
 __all__ = [
     "ENV_ID",
     "ENV_ID_V1",
+    "ENV_ID_WEAVE",
     "NAMESPACE",
     "SCENARIO_IDS",
     "SCENARIO_IDS_V1",
     "V0_NOTICE",
+    "WEAVE_SCENARIO_IDS",
     "Scenario",
     "ScenarioError",
     "bundled_scenarios",

@@ -42,7 +42,7 @@ from typing import Any, get_args, get_origin
 import numpy as np
 
 from dg_env.kinematics import kinematics
-from dg_env.package_data import SCENARIO_DIR
+from dg_env.package_data import SCENARIO_DIR, WEAVE_SCENARIO_DIR
 from dg_env.params import DEG, MAX_LATITUDE_DEG, Episode, Scenario, Vehicle
 from dg_env.params import limits as lim
 from dg_env.yaml_files import YamlBudget, read_yaml_mapping, short_repr
@@ -69,8 +69,14 @@ class ScenarioError(ValueError):
 
 
 def bundled_scenarios() -> dict[str, Path]:
-    """Bundled scenario names mapped to their YAML files."""
+    """Bundled scenario names mapped to their YAML files (the suite of the three-action envs)."""
     return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.yaml"))}
+
+
+def weave_scenarios() -> dict[str, Path]:
+    """The weave scenarios' names mapped to their YAML files (the four-action env's suite,
+    :mod:`dg_env.weave`); a name resolves like a bundled one."""
+    return {p.stem: p for p in sorted(WEAVE_SCENARIO_DIR.glob("*.yaml"))}
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
@@ -82,7 +88,7 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
         If it is neither; the message lists the bundled names.
     """
     text = str(name_or_path)
-    bundled = bundled_scenarios()
+    bundled = bundled_scenarios() | weave_scenarios()
     if text in bundled:
         return bundled[text]
     if _BAD_PATH.search(text) or len(text) > MAX_PATH_CHARS:

@@ -8,6 +8,7 @@ anywhere finds them, as does a clone or an editable install.
 path                       holds
 =========================  ===================================================================
 ``configs/scenarios/``     the bundled scenarios (``<name>.yaml``, and any trajectory CSV)
+``configs/weave/``         the weave scenarios of the four-action env (:mod:`dg_env.weave`)
 ``configs/train/``         default hyperparameters of the training scripts (``ppo.yaml``, …)
 ``configs/agents/``        agent settings (``mpc.yaml``)
 ``configs/rl_zoo3/``       hyperparameters in rl-zoo3's layout
@@ -31,6 +32,8 @@ CONFIG_DIR = PACKAGE_DIR / "configs"
 """The bundled YAML configuration."""
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
 """Folder of the bundled scenario files."""
+WEAVE_SCENARIO_DIR = CONFIG_DIR / "weave"
+"""Folder of the weave scenarios (a ``weave`` section: the four-action env's suite)."""
 TRAIN_CONFIG_DIR = CONFIG_DIR / "train"
 """Folder of the training scripts' default hyperparameter files."""
 AGENT_CONFIG_DIR = CONFIG_DIR / "agents"

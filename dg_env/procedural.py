@@ -124,7 +124,19 @@ class Motion(NamedTuple):
     """(n, T + 1, 5) observation entries 18–22 at t_0 … t_T."""
 
 
-def episode_motion(scenario: Scenario, values: Array, legs: Array) -> Motion:
+class Route(NamedTuple):
+    """Heading, speed and latitude of n procedural episodes on the half-step grid
+    t = 0, h/2, h, …, T h (each (n, 2T + 1))."""
+
+    heading: Array
+    """ψ [rad]."""
+    speed: Array
+    """V [m/s]."""
+    latitude: Array
+    """φ [rad]."""
+
+
+def route_kinematics(scenario: Scenario, values: Array, legs: Array) -> Route:
     """Heading, speed and latitude of n episodes with drawn ``values`` (n, 11) and ``legs``
     (n, L, 3), in closed form on the half-step grid (all envs at once)."""
     h = scenario.episode.dt_s
@@ -153,16 +165,32 @@ def episode_motion(scenario: Scenario, values: Array, legs: Array) -> Motion:
     j = (t[None, :, None] >= starts[:, None, 1:]).sum(axis=-1)
     rows = np.arange(n)[:, None]
     tau = t[None, :] - starts[rows, j]
-    heading = psi[rows, j] + rates[rows, j] * tau
-    v = np.maximum(speed[rows, j] + accels[rows, j] * tau, 0.0)
     dist = north_distance(psi[rows, j], speed[rows, j], rates[rows, j], accels[rows, j], tau)
-    latitude = lat[rows, j] + dist / EARTH_RADIUS_M
-    vel = velocity_components(v, heading)
-    # ω_η = (U + λ̇) cos φ = U cos φ + V_E / R (dg_env.model.trihedron_rates)
-    omega = EARTH_RATE_RADPS * np.cos(latitude) + vel.east_mps / EARTH_RADIUS_M
+    return Route(
+        heading=psi[rows, j] + rates[rows, j] * tau,
+        speed=np.maximum(speed[rows, j] + accels[rows, j] * tau, 0.0),
+        latitude=lat[rows, j] + dist / EARTH_RADIUS_M,
+    )
+
+
+def omega_eta(latitude: Array, v_east: Array) -> Array:
+    """ω_η = (U + λ̇) cos φ = U cos φ + V_E / R [rad/s] (:func:`dg_env.model.trihedron_rates`)."""
+    result: Array = EARTH_RATE_RADPS * np.cos(latitude) + v_east / EARTH_RADIUS_M
+    return result
+
+
+def episode_motion(scenario: Scenario, values: Array, legs: Array) -> Motion:
+    """The model's motion of n episodes with drawn ``values`` (n, 11) and ``legs`` (n, L, 3)
+    on the steps' grid, from their :func:`route_kinematics`."""
+    route = route_kinematics(scenario, values, legs)
+    vel = velocity_components(route.speed, route.heading)
+    omega = omega_eta(route.latitude, vel.east_mps)
     nodes = slice(0, None, 2)
     table = motion_columns(
-        vel.north_mps[:, nodes], vel.east_mps[:, nodes], latitude[:, nodes], heading[:, nodes]
+        vel.north_mps[:, nodes],
+        vel.east_mps[:, nodes],
+        route.latitude[:, nodes],
+        route.heading[:, nodes],
     )
     return Motion(
         omega_mid=omega[:, 1::2],

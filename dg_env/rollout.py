@@ -161,3 +161,59 @@ def closed_loop(
         x[k + 1], x_hat[k + 1] = state.x, state.x_hat
     t_s = np.arange(n_steps + 1, dtype=float) * compiled.model.dt_s
     return ClosedLoopRun(t_s=t_s, x=x, x_hat=x_hat, u=u, sigma=compiled.cov.sigma_post)
+
+
+class WeaveRollout(NamedTuple):
+    """Per-episode, per-step records of one agent in the weave env (E episodes, T steps)."""
+
+    rewards: Array
+    """(E, T) reward of each step (the route's cost included); 0 after an early end."""
+    gamma_arcmin: Array
+    """(E, T) true heading error after each step; NaN after an early end."""
+    sigma_gamma_arcmin: Array
+    """(E, T) the filter's σ_γ after each step; NaN after an early end."""
+    cross_track_m: Array
+    """(E, T) cross-track distance e after each step; NaN after an early end."""
+    route_cost: Array
+    """(E, T) the route's cost of each step; 0 after an early end."""
+    dt_s: float
+
+
+def rollout_weave(agent: Predictor, scenario: Scenario, episodes: int, seed: int) -> WeaveRollout:
+    """:func:`rollout` in the weave env (:class:`dg_env.weave_env.WeaveVectorEnv`): seeds seed,
+    …, seed + E − 1, so agents given one seed run the same episodes (paired)."""
+    from dg_env.weave_env import WeaveVectorEnv
+
+    env = WeaveVectorEnv(num_envs=episodes, scenario=scenario)
+    n_steps = env.horizon
+    obs, _ = env.reset(seed=seed)
+    shape = (episodes, n_steps)
+    rewards, route = np.zeros(shape), np.zeros(shape)
+    keys = ("gamma_arcmin", "sigma_gamma_arcmin", "cross_track_m")
+    records = {key: np.full(shape, np.nan) for key in keys}
+    running = np.ones(episodes, dtype=bool)
+    starts = np.ones(episodes, dtype=bool)
+    policy_state = None
+    for k in range(n_steps):
+        action, policy_state = agent.predict(obs, policy_state, starts, deterministic=True)
+        action = np.asarray(action).reshape(episodes, -1)
+        obs, reward, terminated, truncated, info = env.step(action)
+        done = terminated | truncated
+        # SAME_STEP autoreset: an ended episode's last values are in final_info
+        step_info = info["final_info"] if done.any() else info
+        rewards[running, k] = reward[running]
+        route[running, k] = info["cost_route"][running]
+        for key, table in records.items():
+            values = np.where(done, step_info[key], info[key]) if done.any() else info[key]
+            table[running, k] = values[running]
+        running &= ~terminated
+        starts = done
+    env.close()
+    return WeaveRollout(
+        rewards=rewards,
+        gamma_arcmin=records["gamma_arcmin"],
+        sigma_gamma_arcmin=records["sigma_gamma_arcmin"],
+        cross_track_m=records["cross_track_m"],
+        route_cost=route,
+        dt_s=scenario.episode.dt_s,
+    )

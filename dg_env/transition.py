@@ -27,8 +27,9 @@ Array = NDArray[np.float64]
 
 
 def check_action(action: Any, shape: tuple[int, ...]) -> Array:
-    """The action as a float64 (N, 3) array; raises ValueError unless it has ``shape`` and is
-    finite (the single env's actions are (3,), a vector env's (N, 3))."""
+    """The action as a float64 (N, width) array (width = ``shape[-1]``); raises ValueError unless
+    it has ``shape`` and is finite (the single env's actions are (3,), a vector env's (N, 3);
+    the weave env's have a fourth entry)."""
     try:
         raw = np.asarray(action)
     except ValueError as exc:  # a ragged nested list
@@ -47,7 +48,7 @@ def check_action(action: Any, shape: tuple[int, ...]) -> Array:
             f"action has non-finite entries at index {where[:8]}: {a[bad][:8].tolist()} "
             "(actions must be finite; values outside [-1, 1] are clipped)"
         )
-    return a.reshape(-1, ACTION_DIM)
+    return a.reshape(-1, shape[-1])
 
 
 def check_flag(value: Any, name: str) -> bool:

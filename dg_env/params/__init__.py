@@ -27,7 +27,14 @@ from dg_env.params.units import (
     MAX_LATITUDE_DEG,
     MILLI_G,
 )
-from dg_env.params.variations import FilterOptions, Mismatch, ProceduralTrajectory, Randomize, Range
+from dg_env.params.variations import (
+    FilterOptions,
+    Mismatch,
+    ProceduralTrajectory,
+    Randomize,
+    Range,
+    Weave,
+)
 
 __all__ = [
     "ARCMIN",
@@ -57,4 +64,5 @@ __all__ = [
     "SystematicTruth",
     "Trajectory",
     "Vehicle",
+    "Weave",
 ]

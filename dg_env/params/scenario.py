@@ -13,7 +13,7 @@ from dg_env.params.gnss import Gnss
 from dg_env.params.instrument import ErrorSource, InitialErrors, Instrument
 from dg_env.params.motion import Trajectory, Vehicle
 from dg_env.params.units import DEG, MAX_LATITUDE_DEG
-from dg_env.params.variations import FilterOptions, Mismatch, Randomize
+from dg_env.params.variations import FilterOptions, Mismatch, Randomize, Weave
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,9 @@ class Scenario:
         default_factory=FilterOptions, metadata={"yaml": "filter"}
     )
     randomize: Randomize = field(default_factory=Randomize, metadata={"yaml": "randomize"})
+    # repr=False: the three-action envs (and so the reference-cost table, whose fingerprint is
+    # the repr) do not depend on it; equality and hashing still compare it
+    weave: Weave = field(default_factory=Weave, repr=False, metadata={"yaml": "weave"})
 
     def __post_init__(self) -> None:
         traj = self.trajectory
@@ -92,6 +95,11 @@ class Scenario:
                 if not ok:
                     raise ValueError(f"randomize: {what}")
             self._check_procedural_latitude()
+        if self.weave.is_set and not self.randomize.trajectory.is_set:
+            raise ValueError(
+                "weave: needs randomize.trajectory (the route, drawn per episode; a straight "
+                "route is legs: [1, 1] with turn, speed and stop probabilities 0)"
+            )
 
     def _check_procedural_latitude(self) -> None:
         # drawn legs move the latitude by at most V_max · T h / R: it must stay inside ±89°

@@ -312,3 +312,48 @@ class Randomize:
     def is_set(self) -> bool:
         """True when anything is drawn per episode."""
         return any(r is not None for r in self.ranges) or self.draws_more
+
+
+@dataclass(frozen=True)
+class Weave:
+    """Heading manoeuvres for active sensing (the ``weave`` section; :mod:`dg_env.weave`).
+
+    With a ``heading_rate_limit_dps``, the weave env (``DirectionalGyroWeave-v0``) takes a
+    fourth action: a heading rate relative to the route, within ±this limit. The vehicle's
+    heading, and with it V_N, V_E, ω_η and the model matrices, follow it every step; the cost
+    adds ``route_weight`` (e/``route_ref_m``)² for the cross-track distance e from the route.
+    The three-action envs ignore the section: there the vehicle follows the route.
+    """
+
+    heading_rate_limit_rad: float | None = _f(
+        "heading_rate_limit_dps",
+        DEG_PER_S,
+        default=None,
+        lo=0.0,
+        lo_open=True,
+        hi=lim.MAX_TURN_RATE_DPS,
+        hi_open=False,
+        doc="largest |heading rate| the fourth action commands (action ±1); None: no weave",
+    )
+    route_ref_m: float = _f(
+        "route_ref_m",
+        default=50.0,
+        lo=0.0,
+        lo_open=True,
+        hi=1e6,
+        hi_open=False,
+        doc="cross-track distance that costs route_weight per step",
+    )
+    route_weight: float = _f(
+        "route_weight",
+        default=1.0,
+        lo=0.0,
+        hi=1e6,
+        hi_open=False,
+        doc="weight of (cross-track distance / route_ref_m)² in the cost",
+    )
+
+    @property
+    def is_set(self) -> bool:
+        """True when the scenario allows weaving."""
+        return self.heading_rate_limit_rad is not None
