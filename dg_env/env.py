@@ -155,6 +155,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 30}
+    _spec: EnvSpec | None = None  # an env made directly, not by gym.make, has no spec
 
     @property  # type: ignore[override]
     def spec(self) -> EnvSpec | None:

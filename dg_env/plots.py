@@ -212,8 +212,13 @@ def plot_sweeps(results: dict[str, Any], path: Path) -> Path:
     return save_figure(fig, path, dpi=120)
 
 
-def plot_sigma_gamma(curves: Mapping[str, Sequence[float]], dt_s: float, path: Path) -> Path:
-    """The filter's σ_γ [arcmin] against time for each named scenario."""
+def plot_sigma_gamma(
+    curves: Mapping[str, Sequence[float]],
+    dt_s: float,
+    path: Path,
+    title: str = "Turns make γ observable: urban against the straight paper run",
+) -> Path:
+    """The filter's σ_γ [arcmin] against time for each named curve (scenario or controller)."""
     fig = Figure(figsize=(7, 4))
     ax = fig.subplots()
     for name, sigma in curves.items():
@@ -221,7 +226,7 @@ def plot_sigma_gamma(curves: Mapping[str, Sequence[float]], dt_s: float, path: P
     ax.set_yscale("log")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("filter σ_γ [arcmin]")
-    ax.set_title("Turns make γ observable: urban against the straight paper run")
+    ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     return save_figure(fig, path, dpi=120)

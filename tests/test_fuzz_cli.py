@@ -99,6 +99,15 @@ CASES: list[tuple[str, str, str]] = [
     ("train/sac.py", "--seed 100", "--seed"),
     ("train/td3.py", "--n-envs -1", "--n-envs"),
     ("tools/regenerate_docs.py", "--only nope", "--only"),
+    ("train/ppo_weave.py", "--seed -1", "--seed"),
+    ("train/ppo_weave.py", "--episodes 1", "--episodes"),
+    ("train/ppo_weave.py", "--scenario paper", "--scenario"),
+    ("train/ppo_weave.py", "--scenario nope", "--scenario"),
+    ("eval/weave.py", "--episodes 1", "--episodes"),
+    ("eval/weave.py", "--amplitudes-deg x", "--amplitudes-deg"),
+    ("eval/weave.py", "--periods-s -3", "--periods-s"),
+    ("eval/weave.py", "--scenarios paper", "--scenarios"),
+    ("eval/weave.py", "--policies /nonexistent/run", "--policies"),
 ]
 
 

@@ -36,6 +36,11 @@ SCRIPTS: dict[str, list[str]] = {
     "eval/bench_grid.py": [
         *("--seeds", "0", "--parallel", "1", "--total-timesteps", "1024", "--n-envs", "4"),
     ],
+    "train/ppo_weave.py": ["--total-timesteps", "2048", "--episodes", "4"],
+    "eval/weave.py": [
+        *("--amplitudes-deg", "10", "--periods-s", "30", "--thresholds-arcmin", "5"),
+        *("--grid-episodes", "4", "--episodes", "4", "--scenarios", "weave-heading-1deg"),
+    ],
     "tools/regenerate_docs.py": [],
 }
 """Each script with tiny sizes; none is given an output argument."""

@@ -149,8 +149,13 @@ def detect_algorithm(path: Path) -> list[str]:
     ]
 
 
-def load_model(path: str | Path, allow_pickle: bool = False) -> tuple[BaseAlgorithm, str]:
+def load_model(
+    path: str | Path, allow_pickle: bool = False, env_spaces: tuple[Any, Any] | None = None
+) -> tuple[BaseAlgorithm, str]:
     """Load a saved SB3 model on the CPU; returns it and the algorithm's name.
+
+    ``env_spaces`` (observation, action) are the env's the model must fit; None: the
+    three-action env's (v0 or v1, as the zip says).
 
     Nothing of the zip is unpickled (:func:`~dg_env.agents.model_files.load_sb3`; the
     spaces are the scenario's, once the stored ones are checked against them) unless
@@ -168,11 +173,11 @@ def load_model(path: str | Path, allow_pickle: bool = False) -> tuple[BaseAlgori
     """
     p = resolve_model_path(path)
     names = detect_algorithm(p)
-    obs_space, act_space = observation_space(), action_space()
+    obs_space, act_space = env_spaces or (observation_space(), action_space())
     if not allow_pickle:
         _, data = read_zip(p)
         stored = data.get("observation_space")
-        if isinstance(stored, dict) and stored.get("_shape") == [OBS_DIM_V1]:
+        if env_spaces is None and isinstance(stored, dict) and stored.get("_shape") == [OBS_DIM_V1]:
             obs_space = observation_space(limits=True)  # a v1 model
         for key, expected, which in (
             ("observation_space", obs_space, "observation"),

@@ -162,13 +162,10 @@ class WeavePolicy:
 
         torch.set_num_threads(1)
         self.path = resolve_model_path(path)
-        self.model, self.algorithm = load_model(self.path)
-        shape = self.model.observation_space.shape
-        if shape != (WEAVE_OBS_DIM,) or self.model.action_space.shape != (ACTION_DIM + 1,):
-            raise ValueError(
-                f"{self.path}: a model of the weave env has observations ({WEAVE_OBS_DIM},) and "
-                f"actions ({ACTION_DIM + 1},), got {shape} and {self.model.action_space.shape}"
-            )
+        from dg_env.weave_env import weave_action_space, weave_observation_space
+
+        spaces = (weave_observation_space(), weave_action_space())
+        self.model, self.algorithm = load_model(self.path, env_spaces=spaces)
         stats = stats_files(self.path)[0]
         self.normalizer = ObsNormalizer.load(stats, dim=WEAVE_OBS_DIM) if stats.is_file() else None
         self.name = f"weave-sb3:{self.path}"
