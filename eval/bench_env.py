@@ -69,6 +69,7 @@ from dg_env.package_data import TRAIN_CONFIG_DIR
 from dg_env.rollout import rollout_bytes
 from dg_env.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE, action_to_control
 from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env.weave_env import WEAVE_ACTION_DIM, WeaveVectorEnv
 
 Array = NDArray[np.float64]
 RANDOMIZED_PREFIX = "native vector env, scenario randomized"
@@ -76,6 +77,9 @@ RANDOMIZED_PREFIX = "native vector env, scenario randomized"
 WIDE_PREFIX = "native vector env, scenario randomized-wide (v1)"
 """Name of the run on the generalist's training distribution: legs, outages and limits drawn
 per episode, the matrices rewritten every step."""
+WEAVE_PREFIX = "native weave env, scenario weave-randomized"
+"""Name of the run of the weave env (a fourth action, the heading rate, moving every env off
+its route: the per-step matrices written online)."""
 RANDOMIZED_ACTION_SCALE = 0.05
 """Its actions are this small, so its episodes run to the time-out (as eval/bench_randomized.py)."""
 
@@ -188,10 +192,15 @@ def sync_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> C
 def native_vector_run(
     scenario: str, seed: int, actions: NDArray[np.float32], observe_limits: bool = False
 ) -> Callable[[], int]:
-    """Steps the native vector env through ``actions`` (steps, N, 3), its reset included."""
-    venv = DirectionalGyroVectorEnv(
-        num_envs=actions.shape[1], scenario=scenario, observe_limits=observe_limits
-    )
+    """Steps the native vector env through ``actions`` (steps, N, 3), its reset included; the
+    weave env (:class:`dg_env.weave_env.WeaveVectorEnv`) for actions (steps, N, 4)."""
+    venv: DirectionalGyroVectorEnv
+    if actions.shape[2] == WEAVE_ACTION_DIM:
+        venv = WeaveVectorEnv(num_envs=actions.shape[1], scenario=scenario)
+    else:
+        venv = DirectionalGyroVectorEnv(
+            num_envs=actions.shape[1], scenario=scenario, observe_limits=observe_limits
+        )
 
     def run() -> int:
         venv.reset(seed=seed)
@@ -342,6 +351,11 @@ def targets(figures: dict[str, Figure]) -> list[str]:
         (
             f"{WIDE_PREFIX}, N = 4096",
             "training distribution (legs and outages drawn) at N = 4096 ≥ 300 000",
+            300_000,
+        ),
+        (
+            f"{WEAVE_PREFIX}, N = 4096",
+            "weave env (every env weaving) at N = 4096 ≥ 300 000",
             300_000,
         ),
     )
@@ -528,6 +542,14 @@ def env_runs(
             (
                 f"{WIDE_PREFIX}, N = {n}, actions ±{RANDOMIZED_ACTION_SCALE:g}",
                 native_vector_run("randomized-wide", args.seed, actions, observe_limits=True),
+            )
+        )
+        # the weave env: every env off its route, its step's matrices written online
+        weave = draw(2 * horizon, n, WEAVE_ACTION_DIM, scale=RANDOMIZED_ACTION_SCALE)
+        runs.append(
+            (
+                f"{WEAVE_PREFIX}, N = {n}, actions ±{RANDOMIZED_ACTION_SCALE:g}",
+                native_vector_run("weave-randomized", args.seed, weave),
             )
         )
     return runs

@@ -21,21 +21,27 @@ It writes ``weave.md`` and ``weave.json`` (total cost, heading RMS, cross-track 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from stable_baselines3 import PPO
 
 from dg_env.agents import make_agent
 from dg_env.agents.weave import NoWeave, PeriodicWeave, SigmaWeave, WeaveAgent, WeavePolicy
 from dg_env.cli import output_folder, parse_args, python_command, require, scenario_argument
+from dg_env.package_data import TRAIN_CONFIG_DIR, TRAINED_AGENT_DIR
 from dg_env.params import DEG, Scenario
 from dg_env.plots import plot_sigma_gamma
 from dg_env.progress import Progress
 from dg_env.rollout import WeaveRollout, rollout_weave
 from dg_env.statistics import NORMAL_Z, mean_ci, paired_difference
+from dg_env.training.export import export_weave_agent
+from dg_env.training.hyperparameters import load_hyperparameters
 
 
 @dataclass
@@ -60,6 +66,15 @@ class Args:
     """first seed of the test episodes"""
     policies: str = ""
     """comma-separated run folders of train/ppo_weave.py (model.zip, vecnormalize.json)"""
+    train_seeds: str = ""
+    """comma-separated seeds of train/ppo_weave.py to evaluate too: a finished run of that seed
+    and hyperparameter file under --runs-dir is reused, else it is trained (about 7 min each)"""
+    hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo-weave.yaml"
+    """the hyperparameter file of the --train-seeds runs"""
+    runs_dir: Path = Path("runs/weave")
+    """where the --train-seeds runs are looked for and made"""
+    ship: bool = False
+    """export the --train-seeds policies as dg_env/data/agents/ppo-weave-seed<N>/"""
     out_dir: Path = Path("runs/weave/{time}")
     """folder for weave.md, weave.json and the figures"""
 
@@ -187,6 +202,51 @@ def page(results: dict[str, Any], args: Args, command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def train_seeds(args: Args) -> list[int]:
+    """The --train-seeds, whole numbers in [0, 99] (exits naming the argument otherwise)."""
+    try:
+        seeds = [int(v) for v in args.train_seeds.split(",") if v.strip()]
+    except ValueError:
+        seeds = [-1]
+    require(
+        all(0 <= v <= 99 for v in seeds),
+        "--train-seeds",
+        f"whole numbers in [0, 99], got {args.train_seeds!r}",
+    )
+    return seeds
+
+
+def seed_runs(args: Args) -> list[Path]:
+    """The run folder of each --train-seeds seed: a finished one with the same hyperparameters
+    (by content) and budget, or a new one trained now."""
+    seeds = train_seeds(args)
+    if not seeds:
+        return []
+    wanted = load_hyperparameters(args.hyperparameters, PPO).raw
+    folders = []
+    for seed in seeds:
+        found = None
+        for run in sorted(args.runs_dir.glob(f"weave__ppo__{seed}__*"), reverse=True):
+            record = run / "run.json"
+            if (run / "model.zip").is_file() and record.is_file():
+                meta = json.loads(record.read_text())
+                if meta.get("hyperparameters") == wanted and meta["args"]["total_timesteps"] == "0":
+                    found = run
+                    break
+        if found is None:
+            print(f"training seed {seed} (train/ppo_weave.py)")
+            script = Path(__file__).resolve().parents[1] / "train" / "ppo_weave.py"
+            before = set(args.runs_dir.glob(f"weave__ppo__{seed}__*"))
+            command = [sys.executable, str(script), "--seed", str(seed)]
+            command += ["--hyperparameters", str(args.hyperparameters)]
+            subprocess.run([*command, "--runs-dir", str(args.runs_dir)], check=True)
+            (found,) = set(args.runs_dir.glob(f"weave__ppo__{seed}__*")) - before
+        else:
+            print(f"seed {seed}: reusing {found}")
+        folders.append(found)
+    return folders
+
+
 def main(args: Args) -> None:
     """Search, evaluate, write the page, the JSON and the figures."""
     names = [s.strip() for s in args.scenarios.split(",") if s.strip()]
@@ -196,11 +256,16 @@ def main(args: Args) -> None:
     for folder in [f for f in args.policies.split(",") if f.strip()]:
         model = Path(folder) / "model.zip"
         require(model.is_file(), "--policies", f"{folder}: no model.zip there")
+    train_seeds(args)
+    require(not args.ship or bool(args.train_seeds), "--ship", "needs --train-seeds")
     n_grid = len(_numbers(args.amplitudes_deg, "--amplitudes-deg")) * len(
         _numbers(args.periods_s, "--periods-s")
     ) + len(_numbers(args.thresholds_arcmin, "--thresholds-arcmin"))
     out = output_folder(args.out_dir)
-    n_policies = len([f for f in args.policies.split(",") if f.strip()])
+    trained = seed_runs(args)
+    given = [f for f in args.policies.split(",") if f.strip()]
+    args.policies = ",".join([*given, *map(str, trained)])
+    n_policies = len(given) + len(trained)
     start = time.perf_counter()
     results = {}
     total = len(scenarios) * (n_grid + 4 + n_policies)
@@ -218,6 +283,12 @@ def main(args: Args) -> None:
     (out / "weave.json").write_text(json.dumps(results, indent=1) + "\n")
     (out / "weave.md").write_text(page(results, args, command))
     print(page(results, args, command))
+    if args.ship:
+        train_command = python_command("train/ppo_weave.py")
+        for run in trained:
+            seed = run.name.split("__")[2]
+            shipped = TRAINED_AGENT_DIR / f"ppo-weave-seed{seed}"
+            print(f"shipped {run} as {export_weave_agent(run, shipped, train_command)}")
     print(f"wrote {out}/weave.md in {time.perf_counter() - start:.0f} s")
 
 

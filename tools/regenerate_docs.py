@@ -89,6 +89,21 @@ STEPS = (
         80,
     ),
     Step(
+        "weave",
+        ("eval/weave.py", "--out-dir", "docs", "--train-seeds", "0,1,2", "--ship"),
+        (
+            "docs/weave.md",
+            "docs/weave.json",
+            *(f"docs/weave_sigma_gamma_weave-heading-{h}deg.png" for h in (1, 179)),
+            *(
+                f"dg_env/data/agents/ppo-weave-seed{seed}/{f}"
+                for seed in (0, 1, 2)
+                for f in ("model.zip", "vecnormalize.json", "agent.json")
+            ),
+        ),
+        25,
+    ),
+    Step(
         "paper",
         ("eval/reproduce_paper.py", "--runs", "1000", "--seed", "0", "--out-dir", "docs/paper"),
         tuple(

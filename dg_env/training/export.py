@@ -95,3 +95,40 @@ def _portable(value: Any) -> Any:
     path = Path(value)
     root = PACKAGE_DIR.parent
     return str(path.relative_to(root)) if path.is_relative_to(root) else path.name
+
+
+def export_weave_agent(run_dir: Path, folder: Path, command: str) -> Path:
+    """Write a ``train/ppo_weave.py`` run's policy into ``folder`` (``model.zip`` without its
+    optimizer state, ``vecnormalize.json``, and ``agent.json`` from the run's ``run.json``,
+    which holds its final comparison); returns the folder.
+
+    Raises
+    ------
+    TrainingError
+        If the run has no model, statistics or ``run.json``.
+    """
+    from dg_env.agents.weave import WeavePolicy
+
+    model_path, stats, record = (
+        run_dir / MODEL_FILE,
+        run_dir / VECNORMALIZE_FILE,
+        run_dir / "run.json",
+    )
+    for p in (model_path, stats, record):
+        if not p.is_file():
+            raise TrainingError(f"{run_dir}: no {p.name}: not a finished weave run")
+    model = WeavePolicy(model_path).model  # the safe loader: nothing of the run is unpickled
+    model.policy.optimizer.state = defaultdict(dict)
+    folder.mkdir(parents=True, exist_ok=True)
+    stats_text = stats.read_bytes()
+    atomic_write_many(
+        [
+            (folder / MODEL_FILE, model_writer(model)),
+            (folder / VECNORMALIZE_FILE, lambda f: f.write(stats_text)),
+        ]
+    )
+    meta = json.loads(record.read_text())
+    info = {"name": folder.name, "run": run_dir.name, **meta, "command": command}
+    info["args"] = {k: _portable(v) for k, v in meta.get("args", {}).items()}
+    atomic_write_text(folder / AGENT_FILE, json.dumps(info, indent=1) + "\n")
+    return folder
