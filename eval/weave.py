@@ -152,7 +152,9 @@ def evaluate(scenario: Scenario, args: Args, progress: Progress) -> dict[str, An
     }
     for folder in [f for f in args.policies.split(",") if f.strip()]:
         path = Path(folder)
-        controllers[f"ppo ({path.name})"] = WeavePolicy(path / "model.zip")
+        parts = path.name.split("__")  # a run folder: weave__ppo__<seed>__<time>
+        label = f"ppo, seed {parts[2]}" if len(parts) == 4 else path.name
+        controllers[f"{label} ({path.name})"] = WeavePolicy(path / "model.zip")
     periodic_name = list(controllers)[2]
     runs = {}
     for name, agent in controllers.items():
@@ -279,15 +281,15 @@ def main(args: Args) -> None:
             out / f"weave_sigma_gamma_{name}.png",
             title=f"{name}: the filter's σ_γ, mean over the test episodes",
         )
-    command = python_command(__file__)
+    command = python_command(__file__, *sys.argv[1:])
     (out / "weave.json").write_text(json.dumps(results, indent=1) + "\n")
     (out / "weave.md").write_text(page(results, args, command))
     print(page(results, args, command))
     if args.ship:
-        train_command = python_command("train/ppo_weave.py")
         for run in trained:
             seed = run.name.split("__")[2]
             shipped = TRAINED_AGENT_DIR / f"ppo-weave-seed{seed}"
+            train_command = python_command("train/ppo_weave.py", "--seed", seed)
             print(f"shipped {run} as {export_weave_agent(run, shipped, train_command)}")
     print(f"wrote {out}/weave.md in {time.perf_counter() - start:.0f} s")
 

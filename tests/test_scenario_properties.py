@@ -104,7 +104,7 @@ def scenario_documents(draw: Any) -> dict[str, Any]:
     doc: dict[str, Any] = {"extends": draw(st.sampled_from(["paper", "nominal"]))}
     # the plain numbers of every section but those with cross-field rules
     special = ("vehicle.turn_rate_dps", "episode.", "trajectory.", "randomize.", "filter.")
-    special += ("gnss.outages", "mismatch.")
+    special += ("gnss.outages", "mismatch.", "weave.")  # a weave needs randomize.trajectory
     # the episode first: h in its range, 10 … MAX_TEST_STEPS steps; μ h ≤ MAX_MU_DT
     dt = draw(number(FIELDS["episode.dt_s"]))
     n = draw(st.integers(lim.MIN_STEPS, MAX_TEST_STEPS))

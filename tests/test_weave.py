@@ -177,3 +177,37 @@ def test_clear_errors(tmp_path: Path) -> None:
     path.write_text("extends: paper\nweave:\n  heading_rate_limit_dps: 3.0\n")
     with pytest.raises(ScenarioError, match=r"weave: needs randomize\.trajectory"):
         load_scenario(path)
+
+
+def test_a_trained_weave_policy_loads_without_pickles_and_ships(tmp_path: Path) -> None:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from dg_env.agents.model_files import vecnormalize_json
+    from dg_env.agents.weave import WeavePolicy
+    from dg_env.sb3 import DirectionalGyroSB3VecEnv
+    from dg_env.training.export import export_weave_agent
+
+    venv = VecNormalize(DirectionalGyroSB3VecEnv(vector_env=WeaveVectorEnv(4, "weave-randomized")))
+    venv.seed(0)
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0)
+    model.learn(128)
+    run = tmp_path / "weave__ppo__0__x"
+    run.mkdir()
+    model.save(run / "model.zip")
+    (run / "vecnormalize.json").write_text(vecnormalize_json(venv))
+    (run / "run.json").write_text('{"args": {"seed": "0"}, "final_evaluation": {}}')
+    obs, _ = WeaveVectorEnv(5, "weave-heading-1deg").reset(seed=0)
+    loaded = WeavePolicy(run / "model.zip")
+    action, _ = loaded.predict(obs)
+    expected, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+    assert action.shape == (5, 4)
+    np.testing.assert_allclose(action, np.clip(expected, -1, 1), rtol=0, atol=1e-6)
+    shipped = export_weave_agent(run, tmp_path / "ppo-weave-seed0", "train/ppo_weave.py")
+    again, _ = WeavePolicy(shipped / "model.zip").predict(obs)
+    assert again.tobytes() == action.tobytes()
+    assert (shipped / "agent.json").is_file()
+    with pytest.raises(ValueError, match=r"\(31,\)"):
+        from dg_env.agents.sb3_agent import SB3Agent
+
+        SB3Agent(run / "model.zip")  # a weave model is not a three-action agent

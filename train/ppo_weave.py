@@ -12,6 +12,7 @@ weave references is ``eval/weave.py``.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -95,7 +96,7 @@ def main(args: Args) -> Path:
             f"gain {d.mean:+.1f} ± {1.96 * d.se:.1f} (95 %, {args.episodes} paired episodes)"
         )
     record = {
-        "command": python_command(__file__),
+        "command": python_command(__file__, *sys.argv[1:]),
         "args": {k: str(v) for k, v in asdict(args).items()},
         "hyperparameters": hyper.raw,
         "total_timesteps": budget,
