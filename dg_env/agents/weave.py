@@ -124,13 +124,14 @@ class SigmaWeave(PeriodicWeave):
         return np.where(sigma_gamma > self.threshold, super().target(obs), back)
 
 
-class WeaveAgent:
-    """A correction agent with a steering law: the four actions of the weave env."""
+class WeavePredictor:
+    """SB3's ``predict`` on weave observations (31,) or (N, 31): subclasses give :meth:`act`."""
 
-    def __init__(self, corrections: Agent, steering: Steering) -> None:
-        self.corrections = corrections
-        self.steering = steering
-        self.name = f"{corrections.name}+{steering.name}"
+    name = "weave-agent"
+
+    def act(self, obs: Array) -> Array:
+        """Actions (N, 4) for float64 observations (N, 31)."""
+        raise NotImplementedError
 
     def predict(
         self,
@@ -139,14 +140,30 @@ class WeaveAgent:
         episode_start: ArrayLike | None = None,
         deterministic: bool = False,
     ) -> tuple[NDArray[np.float32], Any]:
-        """Action (4,) for an observation (31,), or (N, 4) for (N, 31)."""
+        """Action (4,) for an observation (31,), or (N, 4) for (N, 31), in [−1, 1]."""
         obs, lead = weave_batch(observation)
+        action = np.clip(self.act(obs), -1.0, 1.0).astype(np.float32)
+        return action.reshape((*lead, ACTION_DIM + 1)), state
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r})"
+
+
+class WeaveAgent(WeavePredictor):
+    """A correction agent with a steering law: the four actions of the weave env."""
+
+    def __init__(self, corrections: Agent, steering: Steering) -> None:
+        self.corrections = corrections
+        self.steering = steering
+        self.name = f"{corrections.name}+{steering.name}"
+
+    def act(self, obs: Array) -> Array:
+        """The corrections' action on v1's 28 entries, then the steering law's rate."""
         a, _ = self.corrections.predict(obs[:, :OBS_DIM_V1])
-        action = np.concatenate([a, self.steering.rate_action(obs)[:, None]], axis=1)
-        return action.astype(np.float32).reshape((*lead, ACTION_DIM + 1)), state
+        return np.concatenate([a, self.steering.rate_action(obs)[:, None]], axis=1)
 
 
-class WeavePolicy:
+class WeavePolicy(WeavePredictor):
     """A trained four-action SB3 policy (``model.zip`` with ``vecnormalize.json`` beside it),
     deterministic, loaded without unpickling (:func:`dg_env.agents.sb3_agent.load_model`)."""
 
@@ -159,27 +176,18 @@ class WeavePolicy:
             resolve_model_path,
             stats_files,
         )
+        from dg_env.weave_env import weave_action_space, weave_observation_space
 
         torch.set_num_threads(1)
         self.path = resolve_model_path(path)
-        from dg_env.weave_env import weave_action_space, weave_observation_space
-
         spaces = (weave_observation_space(), weave_action_space())
         self.model, self.algorithm = load_model(self.path, env_spaces=spaces)
         stats = stats_files(self.path)[0]
         self.normalizer = ObsNormalizer.load(stats, dim=WEAVE_OBS_DIM) if stats.is_file() else None
         self.name = f"weave-sb3:{self.path}"
 
-    def predict(
-        self,
-        observation: ArrayLike,
-        state: Any = None,
-        episode_start: ArrayLike | None = None,
-        deterministic: bool = False,
-    ) -> tuple[NDArray[np.float32], Any]:
-        """The policy's deterministic action (4,) or (N, 4), clipped to [−1, 1]."""
-        obs, lead = weave_batch(observation)
+    def act(self, obs: Array) -> Array:
+        """The policy's deterministic action on the (normalized) observations."""
         model_obs = obs.astype(np.float32) if self.normalizer is None else self.normalizer(obs)
         action, _ = self.model.predict(model_obs, deterministic=True)
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0).astype(np.float32)
-        return a.reshape((*lead, ACTION_DIM + 1)), state
+        return np.asarray(action, dtype=np.float64)

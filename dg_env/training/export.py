@@ -39,17 +39,7 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
         if not p.is_file():
             raise TrainingError(f"{run_dir}: no {p.name}: not a finished run")
     agent = SB3Agent(model_path)  # the safe loader: nothing of the run is unpickled
-    model = agent.model
-    # the weights only: Adam's moments are what training would resume from
-    model.policy.optimizer.state = defaultdict(dict)
-    folder.mkdir(parents=True, exist_ok=True)
-    stats_text = stats.read_bytes()
-    atomic_write_many(
-        [
-            (folder / MODEL_FILE, model_writer(model)),
-            (folder / VECNORMALIZE_FILE, lambda f: f.write(stats_text)),
-        ]
-    )
+    _write_policy(agent.model, stats, folder)
     meta = read_run_json(run_dir)
     info: dict[str, Any] = {
         "name": name,
@@ -64,6 +54,20 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
     }
     atomic_write_text(folder / AGENT_FILE, json.dumps(info, indent=1) + "\n")
     return folder
+
+
+def _write_policy(model: Any, stats: Path, folder: Path) -> None:
+    # model.zip with the weights only (Adam's moments are what training would resume from)
+    # and the statistics file, both atomically
+    model.policy.optimizer.state = defaultdict(dict)
+    folder.mkdir(parents=True, exist_ok=True)
+    stats_text = stats.read_bytes()
+    atomic_write_many(
+        [
+            (folder / MODEL_FILE, model_writer(model)),
+            (folder / VECNORMALIZE_FILE, lambda f: f.write(stats_text)),
+        ]
+    )
 
 
 SUMMARY_KEYS = ("return", "return_minus_reference", "gap_to_lqg", "gap_to_best_reference", "score")
@@ -117,16 +121,8 @@ def export_weave_agent(run_dir: Path, folder: Path, command: str) -> Path:
     for p in (model_path, stats, record):
         if not p.is_file():
             raise TrainingError(f"{run_dir}: no {p.name}: not a finished weave run")
-    model = WeavePolicy(model_path).model  # the safe loader: nothing of the run is unpickled
-    model.policy.optimizer.state = defaultdict(dict)
-    folder.mkdir(parents=True, exist_ok=True)
-    stats_text = stats.read_bytes()
-    atomic_write_many(
-        [
-            (folder / MODEL_FILE, model_writer(model)),
-            (folder / VECNORMALIZE_FILE, lambda f: f.write(stats_text)),
-        ]
-    )
+    # the safe loader: nothing of the run is unpickled
+    _write_policy(WeavePolicy(model_path).model, stats, folder)
     meta = json.loads(record.read_text())
     info = {"name": folder.name, "run": run_dir.name, **meta, "command": command}
     info["args"] = {k: _portable(v) for k, v in meta.get("args", {}).items()}
