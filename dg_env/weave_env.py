@@ -54,6 +54,13 @@ def _split(scenario: Scenario, a: NDArray[np.float64]) -> tuple[Any, Any, Any]:
     return a[:, :ACTION_DIM], r * r_max, (r != raw).astype(np.int64)
 
 
+def _with_weave(
+    scenario: Scenario, ws: weave.WeaveState, obs: NDArray[np.float32]
+) -> NDArray[np.float32]:
+    # v1's observations (N, 28), then the weave's entries of the same envs
+    return np.concatenate([obs, weave.observation_columns(scenario, ws)], axis=1)
+
+
 class WeaveEnv(DirectionalGyroEnv):
     """Correction control with a heading-rate action: weave off the route to observe γ.
 
@@ -114,7 +121,7 @@ class WeaveEnv(DirectionalGyroEnv):
         assert self._state is not None
         weave.reset_rows(self._compiled, self._state, self._weave, np.array([0]))
         info.update(cross_track_m=0.0, heading_offset_rad=0.0)
-        return self._with_weave(obs[None])[0], info
+        return _with_weave(self.scenario, self._weave, obs[None])[0], info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         a = check_action(action, (WEAVE_ACTION_DIM,))
@@ -134,10 +141,8 @@ class WeaveEnv(DirectionalGyroEnv):
         info["n_clipped"] += int(clipped[0])
         self._clipped_total += int(clipped[0])
         info["n_clipped_total"] = self._clipped_total
-        return self._with_weave(obs[None])[0], reward - route, terminated, truncated, info
-
-    def _with_weave(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        return np.concatenate([obs, weave.observation_columns(self.scenario, self._weave)], axis=1)
+        obs = _with_weave(self.scenario, self._weave, obs[None])[0]
+        return obs, reward - route, terminated, truncated, info
 
 
 class WeaveVectorEnv(DirectionalGyroVectorEnv):
@@ -169,7 +174,7 @@ class WeaveVectorEnv(DirectionalGyroVectorEnv):
             cross_track_m=self._weave.cross_track.copy(),
             heading_offset_rad=self._weave.heading_offset.copy(),
         )
-        return self._with_weave(obs), info
+        return _with_weave(self.scenario, self._weave, obs), info
 
     def step(
         self, actions: Any
@@ -211,6 +216,3 @@ class WeaveVectorEnv(DirectionalGyroVectorEnv):
             heading_offset_rad=self._weave.heading_offset.copy(),
         )
         return np.concatenate([obs, columns], axis=1), reward - route, terminated, truncated, info
-
-    def _with_weave(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        return np.concatenate([obs, weave.observation_columns(self.scenario, self._weave)], axis=1)
