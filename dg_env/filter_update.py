@@ -6,9 +6,10 @@ One function per path, chosen once per scenario by :func:`dg_env.compiled.compil
   per scenario (:func:`dg_env.covariance.covariance_sequence`) and every env at step k uses its
   K_k and S_k⁻¹; envs out of step gather only those.
 - :func:`per_env`: a randomized scenario, where each env has its own matrices and steps its
-  own P online (:func:`dg_env.kalman.predict_covariance`, then the Joseph update of
-  :func:`dg_env.kalman.gain_two_measurements`, on the rows taken where a GNSS outage leaves
-  y2 out: :func:`dg_env.kalman.masked_measurements`).
+  own P online (the predict of :func:`dg_env.kalman.predict_covariance`, then the Joseph
+  update of :func:`dg_env.kalman.gain_two_measurements`, on the rows taken where a GNSS outage
+  leaves y2 out: :func:`dg_env.kalman.masked_measurements`), all envs in one compiled loop
+  (:func:`dg_env.kernels.covariance_step`).
 - :func:`gated`: an innovation gate (``filter.gate_probability``): a rejected update makes P
   depend on the data, so each env carries its own P and steps it with
   :func:`dg_env.kalman.gated_update` (Joseph form).
@@ -23,7 +24,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env import kalman, randomize
+from dg_env import kalman, kernels, randomize
 from dg_env.batch_state import BatchState
 from dg_env.row_products import take_rows
 
@@ -86,20 +87,24 @@ def per_env(
     k: int | NDArray[np.int64],
     taken: Array | None,
 ) -> FilterUpdate:
-    """Each env's own matrices and P (a randomized scenario; it forbids a gate)."""
+    """Each env's own matrices and P (a randomized scenario; it forbids a gate): the predict
+    and Joseph update of every env's P in one compiled loop (:func:`dg_env.kernels.covariance_step`,
+    the formulas of :func:`dg_env.kalman.predict_covariance` and
+    :func:`dg_env.kalman.gain_two_measurements`, with the rows taken where a GNSS outage leaves
+    y2 out as :func:`dg_env.kalman.masked_measurements`)."""
     em, P = state.episode, state.P
     assert em is not None and P is not None
-    # P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
-    P_prior = kalman.predict_covariance(P, em.Phi, em.Qd)
-    if taken is None:
-        g = kalman.gain_two_measurements(P_prior, em.H, em.R)
-        P[:] = g.P
-        return FilterUpdate(kalman.correct_state(x_prior, nu, g.K), kalman.nis(nu, g.S_inv))
-    # a GNSS outage: the update with the measurements taken (kalman.masked_measurements)
-    H, R = kalman.masked_measurements(em.H, em.R, np.broadcast_to(taken, nu.shape))
-    g = kalman.gain_two_measurements(P_prior, H, R)
-    P[:] = g.P
-    return FilterUpdate(kalman.correct_state(x_prior, nu, g.K), kalman.nis(nu, g.S_inv))
+    N = len(P)
+    K = np.empty((N, P.shape[-1], 2))
+    S_inv = np.empty((N, 2, 2))
+    rows_taken = (
+        _ALL_TAKEN if taken is None else np.ascontiguousarray(np.broadcast_to(taken, nu.shape))
+    )
+    kernels.covariance_step(P, em.Phi, em.Qd, em.H, em.R, rows_taken, K, S_inv)
+    return FilterUpdate(kalman.correct_state(x_prior, nu, K), kalman.nis(nu, S_inv))
+
+
+_ALL_TAKEN = np.ones((1, 2))
 
 
 def gated(

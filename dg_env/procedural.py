@@ -41,6 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from dg_env import kernels
 from dg_env.discretize import van_loan
 from dg_env.earth import EARTH_RADIUS_M, EARTH_RATE_RADPS
 from dg_env.kinematics import north_distance, velocity_components
@@ -55,7 +56,6 @@ from dg_env.model import (
 )
 from dg_env.observation import motion_columns
 from dg_env.params import Scenario
-from dg_env.row_products import block_matvec, padded_rows
 
 Array = NDArray[np.float64]
 LEG_FIELDS = 3
@@ -65,6 +65,7 @@ DEGREE = 8
 """Degree of the Chebyshev interpolant in ω_η."""
 NOISE_STATES = (StateIndex.BETA, StateIndex.GAMMA, StateIndex.DV_N, *RANDOM_STATES)
 """The states whose Q_d rows are not zero: the truth's noise factor is computed on these."""
+NOISE_STATE_INDEX = np.array(NOISE_STATES, dtype=np.int64)
 _SIZES = (N_STATES * N_STATES, N_STATES * N_CONTROLS, N_STATES * N_STATES, N_STATES * N_STATES)
 _EDGES = np.cumsum((0, *_SIZES))
 
@@ -219,14 +220,18 @@ class MovingModel(NamedTuple):
     """The interpolant covers ω_η in [−omega_max, omega_max] [rad/s]."""
     coefficients: Array
     """(DEGREE + 1, 270) Chebyshev coefficients of [Φ | Γ | Q_d^gyro | Q_d^acc], flattened."""
+    varying: NDArray[np.int64]
+    """The entries of the 270 with a coefficient of degree ≥ 1 that is not 0 (those that vary
+    with ω_η); the others are their constant term."""
 
     def at(self, omega: Array) -> StepModel:
-        """The step model at rates ``omega`` (n,) [rad/s]; each row's arithmetic does not
-        depend on n (:func:`dg_env.row_products.block_matvec`), so N envs equal N single envs."""
-        n = len(omega)
-        vander = np.zeros((padded_rows(n), DEGREE + 1))
-        vander[:n] = np.polynomial.chebyshev.chebvander(omega / self.omega_max, DEGREE)
-        return _unflatten(block_matvec(vander, self.coefficients)[:n])
+        """The step model at rates ``omega`` (n,); each row's arithmetic does not depend on n
+        (:func:`dg_env.kernels.step_model`), so N envs equal N single envs."""
+        flat = np.empty((len(omega), self.coefficients.shape[1]))
+        kernels.step_model(
+            np.asarray(omega, dtype=float) / self.omega_max, self.coefficients, self.varying, flat
+        )
+        return _unflatten(flat)
 
 
 def _unflatten(flat: Array) -> StepModel:
@@ -271,8 +276,11 @@ def moving_model(scenario: Scenario) -> MovingModel:
     exact = exact_step_model(scenario, nodes * omega_max)
     flat = np.concatenate([a.reshape(DEGREE + 1, -1) for a in exact], axis=1)
     vander = np.polynomial.chebyshev.chebvander(nodes, DEGREE)
-    model = MovingModel(omega_max, np.ascontiguousarray(np.linalg.solve(vander, flat)))
+    coefficients = np.ascontiguousarray(np.linalg.solve(vander, flat))
+    varying = np.flatnonzero(np.any(coefficients[1:] != 0.0, axis=0))
+    model = MovingModel(omega_max, coefficients, varying)
     check = np.linspace(-1.0, 1.0, 16) * omega_max
+    kernels.check_block_structure(model.at(check).Phi, "the interpolated Φ")
     for fitted, ref in zip(model.at(check), exact_step_model(scenario, check), strict=True):
         # each entry to 1e-12 of its own size, plus rounding of the matrix's largest entry
         tol = 1e-12 * np.abs(ref).max(axis=0) + 1e-15 * np.abs(ref).max()
@@ -282,20 +290,9 @@ def moving_model(scenario: Scenario) -> MovingModel:
 
 def noise_factor_rows(Qd: Array) -> Array:
     """L (n, 9, 9) with L Lᵀ = Q_d for n PSD matrices: their Cholesky factor on
-    :data:`NOISE_STATES` (zero elsewhere), all n at once; a pivot that rounds to ≤ 0 (a state
-    with no noise) gives a zero column."""
-    idx = list(NOISE_STATES)
-    Q = Qd[:, idx][:, :, idx]
-    m = len(idx)
-    L = np.zeros_like(Q)
-    for j in range(m):
-        # L_jj = sqrt(Q_jj − Σ_k L_jk²), then column j below it
-        d = Q[:, j, j] - np.einsum("nk,nk->n", L[:, j, :j], L[:, j, :j])
-        ljj = np.sqrt(np.maximum(d, 0.0))
-        L[:, j, j] = ljj
-        safe = np.where(ljj > 0.0, ljj, 1.0)
-        below = Q[:, j + 1 :, j] - np.einsum("nik,nk->ni", L[:, j + 1 :, :j], L[:, j, :j])
-        L[:, j + 1 :, j] = np.where(ljj[:, None] > 0.0, below / safe[:, None], 0.0)
-    out = np.zeros_like(Qd)
-    out[:, np.array(idx)[:, None], np.array(idx)[None, :]] = L
+    :data:`NOISE_STATES` (zero elsewhere), the factorization of
+    :func:`dg_env.kernels.refresh_step`; a pivot that rounds to ≤ 0 (a state with no noise)
+    gives a zero column."""
+    out = np.empty_like(Qd)
+    kernels.noise_factors(np.ascontiguousarray(Qd, dtype=float), NOISE_STATE_INDEX, out)
     return out

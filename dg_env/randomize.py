@@ -49,7 +49,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env import kalman, procedural, truth
+from dg_env import kalman, kernels, procedural, truth
 from dg_env.discretize import measurement_sigma, noise_factor, van_loan
 from dg_env.kinematics import velocity_components
 from dg_env.model import (
@@ -211,48 +211,48 @@ FLOAT32_FIELDS = ("motion", "motion_table")
 """The :class:`EpisodeModels` fields held in float32 (observation entries)."""
 
 
-def episode_models(scenario: Scenario, values: Array, legs: Array | None = None) -> EpisodeModels:
+def episode_models(
+    scenario: Scenario,
+    values: Array,
+    legs: Array | None = None,
+    moving: procedural.MovingModel | None = None,
+) -> EpisodeModels:
     """Discretize the straight runs of n episodes with drawn ``values`` (n, 11); with ``legs``
-    (n, L, 3) of a procedural trajectory, also their motion on the steps' grid (the matrices
-    are then those of the initial straight run, until :func:`refresh_step` rewrites them)."""
+    (n, L, 3) of a procedural trajectory and its interpolant ``moving``, also their motion on
+    the steps' grid, and the matrices of each episode's first step from the interpolant
+    (:func:`refresh_step`, which rewrites them step by step)."""
     from dg_env.truth import initial_law
 
     lat, psi, speed, drift, noise = (values[:, j] for j in range(5))
     # the filter knows the drawn levels (1.0) or keeps the nominal ones (0.0), per episode
     knows = values[:, 10] == 1.0
     v_north, v_east = velocity_components(speed, psi)
-    h = scenario.episode.dt_s
-    sources = scenario.error_sources
-    mu = [s.random_mu_per_s for s in sources]
-    G = noise_matrix([s.random_rms for s in sources], mu)
-    A = system_matrix(lat, v_east, mu)
-    B = control_matrix()
-    G_gyro, G_acc = G.copy(), G.copy()
-    G_gyro[:, 2] = 0.0
-    G_acc[:, :2] = 0.0
-    d = van_loan(A, B, G_gyro, h)
-    Qd_acc = van_loan(A, B, G_acc, h).Qd
-    s2 = (drift * drift)[:, None, None]
-    # Q_d = s_d² Q_d^gyro + Q_d^acc
-    Qd_truth = s2 * d.Qd + Qd_acc
-    Qd_filter = np.where(knows[:, None, None], Qd_truth, d.Qd + Qd_acc)
     H = measurement_matrix(v_east)
     r_nominal = measurement_sigma(scenario)
     r_truth = noise[:, None] * r_nominal
     r_filter = np.where(knows[:, None], r_truth, r_nominal)
     n = len(values)
-    truth_map = truth.step_matrix(d.Phi, d.Gamma, noise_factor(Qd_truth), H, r_nominal)
+    motion = _motion_fields(scenario, values, legs)
+    moving_run = legs is not None and legs.shape[1] > 0 and moving is not None
+    if moving_run:
+        # the blocks that do not change; refresh_step writes the rest below
+        Phi, Qd_filter = np.zeros((n, N_STATES, N_STATES)), np.zeros((n, N_STATES, N_STATES))
+        Gamma = np.zeros((n, N_STATES, N_CONTROLS))
+        truth_map = truth.step_matrix(Phi, Gamma, Phi, H, r_nominal)
+        innovation_map = kalman.innovation_matrix(Phi, Gamma, H)
+    else:
+        Phi, Qd_filter, truth_map, innovation_map = _straight_run(scenario, values, H, r_nominal)
     # σ_y of each episode on the measurement-noise block's diagonal
     truth_map[:, 9:, 21:] = r_truth[:, :, None] * np.eye(2)
     law = initial_law(scenario)
     scale = np.ones((n, 9))
     scale[:, list(GYRO_STATES)] = drift[:, None]
     prior_std = np.sqrt(np.diag(law.P0)) * np.where(knows[:, None], scale, 1.0)
-    return EpisodeModels(
+    em = EpisodeModels(
         values=values,
         truth_map=truth_map,
-        innovation_map=kalman.innovation_matrix(d.Phi, d.Gamma, H),
-        Phi=d.Phi,
+        innovation_map=innovation_map,
+        Phi=Phi,
         Qd=Qd_filter,
         H=H,
         R=(r_filter * r_filter)[:, :, None] * np.eye(2),
@@ -261,8 +261,39 @@ def episode_models(scenario: Scenario, values: Array, legs: Array | None = None)
         truth_std=law.truth_std * scale,
         motion=motion_columns(v_north, v_east, lat, psi).astype(np.float32),
         u_max=control_limits_vector(scenario.limits) * values[:, 5:8],
-        **_motion_fields(scenario, values, legs),
+        **motion,
     )
+    if moving_run:
+        assert moving is not None
+        refresh_step(scenario, moving, em, 0)
+    return em
+
+
+def _straight_run(
+    scenario: Scenario, values: Array, H: Array, r_nominal: Array
+) -> tuple[Array, Array, Array, Array]:
+    # Φ, the filter's Q_d, and the step maps of n straight runs (Van Loan, batched)
+    lat, psi, speed, drift = (values[:, j] for j in range(4))
+    knows = values[:, 10] == 1.0
+    v_east = velocity_components(speed, psi).east_mps
+    sources = scenario.error_sources
+    mu = [s.random_mu_per_s for s in sources]
+    G = noise_matrix([s.random_rms for s in sources], mu)
+    A = system_matrix(lat, v_east, mu)
+    B = control_matrix()
+    G_gyro, G_acc = G.copy(), G.copy()
+    G_gyro[:, 2] = 0.0
+    G_acc[:, :2] = 0.0
+    h = scenario.episode.dt_s
+    d = van_loan(A, B, G_gyro, h)
+    Qd_acc = van_loan(A, B, G_acc, h).Qd
+    s2 = (drift * drift)[:, None, None]
+    # Q_d = s_d² Q_d^gyro + Q_d^acc
+    Qd_truth = s2 * d.Qd + Qd_acc
+    Qd_filter = np.where(knows[:, None, None], Qd_truth, d.Qd + Qd_acc)
+    kernels.check_block_structure(d.Phi, "the straight runs' Φ")
+    truth_map = truth.step_matrix(d.Phi, d.Gamma, noise_factor(Qd_truth), H, r_nominal)
+    return d.Phi, Qd_filter, truth_map, kalman.innovation_matrix(d.Phi, d.Gamma, H)
 
 
 def _motion_fields(scenario: Scenario, values: Array, legs: Array | None) -> dict[str, Any]:
@@ -285,7 +316,10 @@ def _motion_fields(scenario: Scenario, values: Array, legs: Array | None) -> dic
 
 
 def refresh_step(
-    scenario: Scenario, model: procedural.MovingModel, em: EpisodeModels, k: Any
+    scenario: Scenario,
+    model: procedural.MovingModel,
+    em: EpisodeModels,
+    k: Any,
 ) -> None:
     """Rewrite the per-env matrices of ``em`` in place for each env's step ``k`` (an int or
     (n,)) of a procedural trajectory: Φ, Γ, Q_d from the interpolant at ω_η (the filter's
@@ -293,36 +327,28 @@ def refresh_step(
     (:func:`dg_env.truth.step_matrix`, :func:`dg_env.kalman.innovation_matrix`, written
     block by block into the buffers: their σ_y and identity blocks do not change).
 
-    The truth and filter then step as on a straight run (:func:`dg_env.propagation.per_env`).
+    One compiled loop over the envs (:func:`dg_env.kernels.refresh_step`): of the 270 entries
+    of [Φ | Γ | Q_d^gyro | Q_d^acc] it evaluates only the ones that vary with ω_η, and the
+    truth's noise factor is the Cholesky factor of its Q_d = s_d² Q_d^gyro + Q_d^acc on
+    :data:`dg_env.procedural.NOISE_STATES`. The truth and
+    filter then step as on a straight run (:func:`dg_env.propagation.per_env`).
     """
-    n = len(em.values)
-    rows = np.arange(n)
-    step = model.at(em.omega_mid[rows, k])
-    drift, knows = em.values[:, 3], em.values[:, 10] == 1.0
-    # Q_d = s_d² Q_d^gyro + Q_d^acc (the truth's; the filter's unless it keeps the nominal levels)
-    Qd_truth = (drift * drift)[:, None, None] * step.Qd_gyro + step.Qd_acc
-    v_east = em.v_east_next[rows, k]
-    n_x, n_u = N_STATES, N_CONTROLS
-    tm = em.truth_map
-    # x⁺ rows: [Φ | Γ | L | 0]
-    tm[:, :n_x, :n_x] = step.Phi
-    tm[:, :n_x, n_x : n_x + n_u] = step.Gamma
-    tm[:, :n_x, n_x + n_u : 2 * n_x + n_u] = procedural.noise_factor_rows(Qd_truth)
-    top = tm[:, :n_x, : 2 * n_x + n_u]
-    # y rows: H [Φ | Γ | L], with H = [[g, 0, …, 1, 1], [0, −V_E, 1, 0, …]]
-    S = StateIndex
-    tm[:, n_x, : 2 * n_x + n_u] = GRAVITY_MPS2 * top[:, S.BETA] + top[:, S.DA_S] + top[:, S.DA_R]
-    tm[:, n_x + 1, : 2 * n_x + n_u] = top[:, S.DV_N] - v_east[:, None] * top[:, S.GAMMA]
-    im = em.innovation_map
-    # x̂⁻ rows [Φ | Γ | 0], ν rows [−H Φ | −H Γ | I]
-    im[:, :n_x, : n_x + n_u] = tm[:, :n_x, : n_x + n_u]
-    np.negative(tm[:, n_x:, : n_x + n_u], out=im[:, n_x:, : n_x + n_u])
-    em.Phi[:] = step.Phi
-    em.Qd[:] = Qd_truth
-    if not knows.all():
-        mismatched = ~knows
-        em.Qd[mismatched] = step.Qd_gyro[mismatched] + step.Qd_acc[mismatched]
-    em.H[:, 1, S.GAMMA] = -v_east
+    rows = np.arange(len(em.values))
+    kernels.refresh_step(
+        em.omega_mid[rows, k] / model.omega_max,
+        em.v_east_next[rows, k],
+        em.values[:, 3],
+        em.values[:, 10] == 1.0,
+        model.coefficients,
+        model.varying,
+        procedural.NOISE_STATE_INDEX,
+        GRAVITY_MPS2,
+        em.truth_map,
+        em.innovation_map,
+        em.Phi,
+        em.Qd,
+        em.H,
+    )
 
 
 def update_motion(em: EpisodeModels, k: Any) -> None:

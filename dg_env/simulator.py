@@ -116,7 +116,7 @@ def reset_batch(
                     for j, i in enumerate(reset)
                 ]
             )
-        em = randomize.episode_models(compiled.scenario, values, legs)
+        em = randomize.episode_models(compiled.scenario, values, legs, compiled.moving)
         for name in randomize.EpisodeModels._fields:
             getattr(state.episode, name)[reset] = getattr(em, name)
         mean, std = em.truth_mean, em.truth_std

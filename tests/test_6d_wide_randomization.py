@@ -209,7 +209,9 @@ def test_option_errors_name_the_key() -> None:
 
 
 def test_axis_headings_reach_the_model() -> None:
-    # V_E = V sin ψ of the drawn heading is what the env observes (and its H uses)
+    # V_E = V sin ψ of the drawn heading is what the env observes, and its H of the first
+    # step uses V_E at that step's end, t_1 = h, which the legs' turns and speed changes move
+    # from V sin ψ by at most ((V + a h) max |ψ̇| + max |a|) h
     sc = load_scenario(WIDE)
     env = DirectionalGyroVectorEnv(num_envs=500, scenario=WIDE)
     obs, info = env.reset(seed=0)
@@ -217,7 +219,13 @@ def test_axis_headings_reach_the_model() -> None:
     near = np.abs(np.sin(v[:, 1])) <= np.sin(sc.randomize.heading_axis_width_rad)
     assert near.sum() > 50  # binomial(500, ≥ 0.25): P(≤ 50) < 1e-12
     np.testing.assert_allclose(obs[:, 19], 0.1 * v[:, 2] * np.sin(v[:, 1]), rtol=1e-5, atol=1e-6)
-    assert np.all(env._state.episode.H[:, 1, 1] == -v[:, 2] * np.sin(v[:, 1]))  # type: ignore[union-attr]
+    em = env._state.episode
+    assert em is not None
+    assert np.all(em.H[:, 1, 1] == -em.v_east_next[:, 0])
+    h = sc.episode.dt_s
+    rate, accel = np.abs(em.legs[:, :, 1]).max(axis=1), np.abs(em.legs[:, :, 2]).max(axis=1)
+    bound = ((v[:, 2] + accel * h) * rate + accel) * h * 1.01 + 1e-9
+    assert np.all(np.abs(em.v_east_next[:, 0] - v[:, 2] * np.sin(v[:, 1])) <= bound)
 
 
 # ------------------------------------------------------------------ procedural trajectories
