@@ -344,7 +344,6 @@ def refresh_step(  # pragma: no cover - compiled
     noise_states: NDArray[np.int64],
     gravity: float,
     truth_map: Array,
-    innovation_map: Array,
     Phi: Array,
     Qd: Array,
     H: Array,
@@ -370,9 +369,9 @@ def refresh_step(  # pragma: no cover - compiled
     noise_states : (6,)
         The states on which the truth's noise factor is the Cholesky factor of Q_d
         (:data:`dg_env.procedural.NOISE_STATES`).
-    truth_map, innovation_map, Phi, Qd, H
+    truth_map, Phi, Qd, H
         The buffers of :class:`dg_env.randomize.EpisodeModels`, overwritten (the σ_y block of
-        the truth map and the identity block of the innovation map are left as they are).
+        the truth map is left as it is).
     """
     N = x.shape[0]
     n = N_STATES
@@ -395,10 +394,8 @@ def refresh_step(  # pragma: no cover - compiled
             for j in range(n):
                 Phi[e, i, j] = flat[i * n + j]
                 truth_map[e, i, j] = flat[i * n + j]
-                innovation_map[e, i, j] = flat[i * n + j]
             for j in range(nu):
                 truth_map[e, i, n + j] = flat[_AT_GAMMA + i * nu + j]
-                innovation_map[e, i, n + j] = flat[_AT_GAMMA + i * nu + j]
             for j in range(n):
                 truth_map[e, i, n + nu + j] = 0.0
         # Q_d = s_d² Q_d^gyro + Q_d^acc (the filter's unless it keeps the nominal levels)
@@ -422,7 +419,58 @@ def refresh_step(  # pragma: no cover - compiled
             y2 = truth_map[e, _DV_N, c] - ve * truth_map[e, _GAMMA, c]
             truth_map[e, n, c] = y1
             truth_map[e, n + 1, c] = y2
-            if c < n + nu:
-                innovation_map[e, n, c] = -y1
-                innovation_map[e, n + 1, c] = -y2
         H[e, 1, _GAMMA] = -ve
+
+
+@numba.njit(cache=True, nogil=True)
+def propagate(  # pragma: no cover - compiled
+    truth_map: Array,
+    x: Array,
+    u: Array,
+    noise: Array,
+    x_hat: Array,
+    x_next: Array,
+    y: Array,
+    x_prior: Array,
+    nu: Array,
+) -> None:
+    """The data part of a step with each env's own step map (:func:`dg_env.propagation.per_env`).
+
+    With M = :func:`dg_env.truth.step_matrix` (N, 11, 23) of each env: [x⁺; y] = M [x; u; z; e]
+    (the truth), then x̂⁻ = [Φ | Γ] [x̂; u] and ν = y − H [Φ | Γ] [x̂; u] (the filter), where
+    [Φ | Γ] and H [Φ | Γ] are M's first 12 columns, of its state and measurement rows: the
+    filter's innovation map (:func:`dg_env.kalman.innovation_matrix`) is read from M, not
+    stored beside it.
+
+    Parameters
+    ----------
+    truth_map : (N, 11, 23)
+    x, x_hat : (N, 9)
+    u : (N, 3)
+    noise : (N, 11)
+        The step's standard normals [z; e].
+    x_next, y, x_prior, nu : (N, 9), (N, 2), (N, 9), (N, 2)
+        Outputs.
+    """
+    n = N_STATES
+    nu_ = N_CONTROLS
+    p = truth_map.shape[1] - n
+    n_noise = noise.shape[1]
+    for e in range(x.shape[0]):
+        for i in range(n + p):
+            s = 0.0
+            t = 0.0
+            for c in range(n):
+                s += truth_map[e, i, c] * x[e, c]
+                t += truth_map[e, i, c] * x_hat[e, c]
+            for c in range(nu_):
+                s += truth_map[e, i, n + c] * u[e, c]
+                t += truth_map[e, i, n + c] * u[e, c]
+            for c in range(n_noise):
+                s += truth_map[e, i, n + nu_ + c] * noise[e, c]
+            if i < n:
+                x_next[e, i] = s
+                x_prior[e, i] = t
+            else:
+                y[e, i - n] = s
+                nu[e, i - n] = s - t

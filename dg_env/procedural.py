@@ -180,10 +180,9 @@ def omega_eta(latitude: Array, v_east: Array) -> Array:
     return result
 
 
-def episode_motion(scenario: Scenario, values: Array, legs: Array) -> Motion:
-    """The model's motion of n episodes with drawn ``values`` (n, 11) and ``legs`` (n, L, 3)
-    on the steps' grid, from their :func:`route_kinematics`."""
-    route = route_kinematics(scenario, values, legs)
+def episode_motion(scenario: Scenario, route: Route) -> Motion:
+    """The model's motion of n episodes on the steps' grid, from their
+    :func:`route_kinematics`."""
     vel = velocity_components(route.speed, route.heading)
     omega = omega_eta(route.latitude, vel.east_mps)
     nodes = slice(0, None, 2)

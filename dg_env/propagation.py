@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env import kalman, truth
+from dg_env import kalman, kernels, truth
 from dg_env.batch_state import BatchState, StepIndex
 from dg_env.model import N_CONTROLS, N_MEASUREMENTS, N_STATES
 from dg_env.row_products import block_matvec, take_rows
@@ -106,7 +106,26 @@ def per_step(
 def per_env(
     compiled: CompiledScenario, state: BatchState, u: Array, at: StepIndex, dy: Array | None
 ) -> Propagation:
-    """Two products with each env's own matrices (a randomized scenario)."""
+    """Each env's own step map (a randomized scenario), truth and filter in one compiled loop
+    (:func:`dg_env.kernels.propagate`, which reads the filter's map from the truth's)."""
     em = state.episode
     assert em is not None
-    return _products(state, u, at, dy, em.truth_map, em.innovation_map)
+    N = len(u)
+    x_next, x_prior = np.empty((N, N_STATES)), np.empty((N, N_STATES))
+    y, nu = np.empty((N, N_MEASUREMENTS)), np.empty((N, N_MEASUREMENTS))
+    noise = np.ascontiguousarray(noise_rows(state.noise, at.row))
+    kernels.propagate(
+        em.truth_map,
+        state.x,
+        np.ascontiguousarray(u, dtype=float),
+        noise,
+        state.x_hat,
+        x_next,
+        y,
+        x_prior,
+        nu,
+    )
+    if dy is not None:
+        # the filter's ν = y − H x̂⁻ is linear in y: it moves with it
+        y, nu = y + dy, nu + dy
+    return Propagation(x_next, y, x_prior, nu)

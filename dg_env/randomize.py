@@ -49,7 +49,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env import kalman, kernels, procedural, truth
+from dg_env import kernels, procedural, truth
 from dg_env.discretize import measurement_sigma, noise_factor, van_loan
 from dg_env.kinematics import velocity_components
 from dg_env.model import (
@@ -150,9 +150,10 @@ class EpisodeModels(NamedTuple):
     values: Array
     """(n, 11) the drawn values (:data:`VALUE_NAMES`)."""
     truth_map: Array
-    """(n, 11, 23) :func:`dg_env.truth.step_matrix` of the truth."""
-    innovation_map: Array
-    """(n, 11, 14) :func:`dg_env.kalman.innovation_matrix` of the filter."""
+    """(n, 11, 23) :func:`dg_env.truth.step_matrix` of the truth. Truth and filter share Φ, Γ
+    and H (only their noise levels may differ), so its first 12 columns are also the filter's
+    :func:`dg_env.kalman.innovation_matrix` ([Φ | Γ] and H [Φ | Γ];
+    :func:`dg_env.kernels.propagate`)."""
     Phi: Array
     """(n, 9, 9)"""
     Qd: Array
@@ -180,6 +181,10 @@ class EpisodeModels(NamedTuple):
     motion_table: NDArray[np.float32]
     """(n, T + 1, 5) the motion entries at each step of a procedural trajectory, else
     (n, 0, 5); ``motion`` is its row at the env's step."""
+    route: Array
+    """(n, 3, 2T + 1) heading, speed and latitude of the route on the half-step grid
+    (:class:`dg_env.procedural.Route`) where the scenario has a weave (which steers off it),
+    else (n, 3, 0)."""
 
 
 def episode_model_shapes(scenario: Scenario) -> dict[str, tuple[int, ...]]:
@@ -190,7 +195,6 @@ def episode_model_shapes(scenario: Scenario) -> dict[str, tuple[int, ...]]:
     return {
         "values": (N_VALUES,),
         "truth_map": (11, 23),
-        "innovation_map": (11, 14),
         "Phi": (9, 9),
         "Qd": (9, 9),
         "H": (2, 9),
@@ -204,6 +208,7 @@ def episode_model_shapes(scenario: Scenario) -> dict[str, tuple[int, ...]]:
         "omega_mid": (T,),
         "v_east_next": (T,),
         "motion_table": (T + 1 if L else 0, 5),
+        "route": (3, 2 * T + 1 if L and scenario.weave.is_set else 0),
     }
 
 
@@ -239,9 +244,8 @@ def episode_models(
         Phi, Qd_filter = np.zeros((n, N_STATES, N_STATES)), np.zeros((n, N_STATES, N_STATES))
         Gamma = np.zeros((n, N_STATES, N_CONTROLS))
         truth_map = truth.step_matrix(Phi, Gamma, Phi, H, r_nominal)
-        innovation_map = kalman.innovation_matrix(Phi, Gamma, H)
     else:
-        Phi, Qd_filter, truth_map, innovation_map = _straight_run(scenario, values, H, r_nominal)
+        Phi, Qd_filter, truth_map = _straight_run(scenario, values, H, r_nominal)
     # σ_y of each episode on the measurement-noise block's diagonal
     truth_map[:, 9:, 21:] = r_truth[:, :, None] * np.eye(2)
     law = initial_law(scenario)
@@ -251,7 +255,6 @@ def episode_models(
     em = EpisodeModels(
         values=values,
         truth_map=truth_map,
-        innovation_map=innovation_map,
         Phi=Phi,
         Qd=Qd_filter,
         H=H,
@@ -271,8 +274,8 @@ def episode_models(
 
 def _straight_run(
     scenario: Scenario, values: Array, H: Array, r_nominal: Array
-) -> tuple[Array, Array, Array, Array]:
-    # Φ, the filter's Q_d, and the step maps of n straight runs (Van Loan, batched)
+) -> tuple[Array, Array, Array]:
+    # Φ, the filter's Q_d, and the truth's step map of n straight runs (Van Loan, batched)
     lat, psi, speed, drift = (values[:, j] for j in range(4))
     knows = values[:, 10] == 1.0
     v_east = velocity_components(speed, psi).east_mps
@@ -293,7 +296,7 @@ def _straight_run(
     Qd_filter = np.where(knows[:, None, None], Qd_truth, d.Qd + Qd_acc)
     kernels.check_block_structure(d.Phi, "the straight runs' Φ")
     truth_map = truth.step_matrix(d.Phi, d.Gamma, noise_factor(Qd_truth), H, r_nominal)
-    return d.Phi, Qd_filter, truth_map, kalman.innovation_matrix(d.Phi, d.Gamma, H)
+    return d.Phi, Qd_filter, truth_map
 
 
 def _motion_fields(scenario: Scenario, values: Array, legs: Array | None) -> dict[str, Any]:
@@ -305,13 +308,16 @@ def _motion_fields(scenario: Scenario, values: Array, legs: Array | None) -> dic
             "omega_mid": np.zeros((n, 0)),
             "v_east_next": np.zeros((n, 0)),
             "motion_table": np.zeros((n, 0, 5), dtype=np.float32),
+            "route": np.zeros((n, 3, 0)),
         }
-    m = procedural.episode_motion(scenario, values, legs)
+    route = procedural.route_kinematics(scenario, values, legs)
+    m = procedural.episode_motion(scenario, route)
     return {
         "legs": legs,
         "omega_mid": m.omega_mid,
         "v_east_next": m.v_east_next,
         "motion_table": m.motion_table,
+        "route": np.stack(route, axis=1) if scenario.weave.is_set else np.zeros((n, 3, 0)),
     }
 
 
@@ -344,7 +350,6 @@ def refresh_step(
         procedural.NOISE_STATE_INDEX,
         GRAVITY_MPS2,
         em.truth_map,
-        em.innovation_map,
         em.Phi,
         em.Qd,
         em.H,

@@ -70,8 +70,6 @@ class WeaveState(NamedTuple):
     """(N,) δφ_k [rad]."""
     cross_track: Array
     """(N,) e_k [m]."""
-    route: procedural.Route
-    """Each env's route on the half-step grid (each (N, 2T + 1))."""
 
 
 def check_scenario(scenario: Scenario) -> None:
@@ -85,25 +83,15 @@ def check_scenario(scenario: Scenario) -> None:
 
 def new_state(scenario: Scenario, n: int) -> WeaveState:
     """Buffers for n envs (contents undefined until :func:`reset_rows`)."""
-    grid = (n, 2 * scenario.n_steps + 1)
-    return WeaveState(
-        np.zeros(n),
-        np.zeros(n),
-        np.zeros(n),
-        procedural.Route(np.empty(grid), np.empty(grid), np.empty(grid)),
-    )
+    return WeaveState(np.zeros(n), np.zeros(n), np.zeros(n))
 
 
 def reset_rows(
     compiled: CompiledScenario, state: BatchState, ws: WeaveState, rows: NDArray[np.int64]
 ) -> None:
-    """Start the weave of the envs ``rows`` that were just reset: on their new route, δψ = δφ
-    = e = 0."""
-    em = state.episode
-    assert em is not None, "a weave scenario is randomized (its route is drawn)"
-    route = procedural.route_kinematics(compiled.scenario, em.values[rows], em.legs[rows])
-    for buffer, part in zip(ws.route, route, strict=True):
-        buffer[rows] = part
+    """Start the weave of the envs ``rows`` that were just reset: on their new route (the
+    episode's ``route``, :class:`dg_env.randomize.EpisodeModels`), δψ = δφ = e = 0."""
+    assert state.episode is not None, "a weave scenario is randomized (its route is drawn)"
     ws.heading_offset[rows] = 0.0
     ws.latitude_offset[rows] = 0.0
     ws.cross_track[rows] = 0.0
@@ -119,7 +107,8 @@ def steer(compiled: CompiledScenario, state: BatchState, ws: WeaveState, rate: A
     k = state.k
     n = np.arange(len(k))
     mid, end = 2 * k + 1, 2 * k + 2
-    r = ws.route
+    # the route's heading, speed and latitude on the half-step grid
+    r = procedural.Route(em.route[:, 0], em.route[:, 1], em.route[:, 2])
     psi_route_m, v_m = r.heading[n, mid], r.speed[n, mid]
     d_mid = ws.heading_offset + 0.5 * h * rate
     d_end = ws.heading_offset + h * rate

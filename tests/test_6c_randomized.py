@@ -76,9 +76,11 @@ def test_episode_matrices_equal_the_exact_model_of_their_values() -> None:
         np.testing.assert_allclose(em.R[j], m.R, rtol=1e-14)
         np.testing.assert_allclose(em.P0[j], initial_law(fixed).P0, rtol=1e-14)
         core = compile_scenario(fixed)
-        np.testing.assert_allclose(
-            em.innovation_map[j], core.innovation_map[0], rtol=1e-12, atol=1e-15
-        )
+        # the filter's innovation map is the truth map's first 12 columns: [Φ | Γ], −H [Φ | Γ]
+        innov = core.innovation_map[0]
+        tm = em.truth_map[j]
+        np.testing.assert_allclose(tm[:9, :12], innov[:9, :12], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(-tm[9:, :12], innov[9:, :12], rtol=1e-12, atol=1e-15)
         # the truth's step matrix, noise factor included (L Lᵀ: L is unique up to rotation;
         # its eigen-decomposition rounds at ~1e-11 of the largest scaled entry)
         L = em.truth_map[j][:9, 12:21]
