@@ -24,10 +24,11 @@ The model then changes every step, per env. Of A only ω_η = U cos φ + V_E / R
 accelerometer parts of Q_d are analytic in ω_η, and over a step of h seconds
 |ω_η h| ≤ (U + V_max / R) h ≲ 7e-3 even at h = 60 s, so a Chebyshev interpolant of degree 8
 over [−ω_max, ω_max], fitted once per scenario on the exact Van Loan matrices, reproduces them
-to rounding (:class:`MovingModel` checks this when it is built). Each step then costs a
-(N, 9) × (9, 270) product instead of N matrix exponentials; the truth's noise factor is the
-Cholesky factor of its Q_d on the states that have noise (β, γ, δV_N and the three
-Gauss-Markov states), computed for all envs at once.
+to rounding (:class:`MovingModel` checks this when it is built). Each step then evaluates,
+per env, the entries that vary with ω_η (about 100 of the 270) instead of a matrix
+exponential; the truth's noise factor is the Cholesky factor of its Q_d on the states that
+have noise (β, γ, δV_N and the three Gauss-Markov states). Both run in one compiled loop over
+the envs (:func:`dg_env.kernels.refresh_step`).
 
 References
 ----------

@@ -11,7 +11,7 @@
 3. evaluates, on ``--episodes`` test episodes (seeds from ``--test-seed``, never searched on),
    lqg without a weave, fixed-gain without a weave, lqg with the frozen periodic weave, lqg
    with the heuristic, and every trained policy given with ``--policies`` (run folders of
-   ``train/ppo_weave.py``), all on the same episodes (paired).
+   ``train/ppo_weave.py`` or ``train/td3_weave.py``), all on the same episodes (paired).
 
 It writes ``weave.md`` and ``weave.json`` (total cost, heading RMS, cross-track RMS, the final
 σ_γ, paired differences against the periodic weave) and ``weave_sigma_gamma_<scenario>.png``
@@ -65,7 +65,8 @@ class Args:
     test_seed: int = field(default=3_000_000, metadata={"lo": 0})
     """first seed of the test episodes"""
     policies: str = ""
-    """comma-separated run folders of train/ppo_weave.py (model.zip, vecnormalize.json)"""
+    """comma-separated run folders of train/ppo_weave.py or train/td3_weave.py (model.zip,
+    vecnormalize.json)"""
     train_seeds: str = ""
     """comma-separated seeds of train/ppo_weave.py to evaluate too: a finished run of that seed
     and hyperparameter file under --runs-dir is reused, else it is trained (about 7 min each)"""
@@ -152,8 +153,8 @@ def evaluate(scenario: Scenario, args: Args, progress: Progress) -> dict[str, An
     }
     for folder in [f for f in args.policies.split(",") if f.strip()]:
         path = Path(folder)
-        parts = path.name.split("__")  # a run folder: weave__ppo__<seed>__<time>
-        label = f"ppo, seed {parts[2]}" if len(parts) == 4 else path.name
+        parts = path.name.split("__")  # a run folder: weave__<algo>__<seed>__<time>
+        label = f"{parts[1]}, seed {parts[2]}" if len(parts) == 4 else path.name
         controllers[f"{label} ({path.name})"] = WeavePolicy(path / "model.zip")
     periodic_name = list(controllers)[2]
     runs = {}

@@ -19,7 +19,7 @@ import pytest
 from conftest import seeded_rngs
 from scipy import stats
 
-from dg_env import kalman
+from dg_env import kalman, kernels
 from dg_env.compiled import CompiledScenario
 from dg_env.config import load_scenario
 from dg_env.covariance import covariance_sequence
@@ -165,8 +165,8 @@ def test_shared_covariance_sequence_stays_spd_and_below_the_open_loop(name: str)
 def test_randomized_per_env_covariances_stay_spd_over_a_million_updates() -> None:
     # the per-env path of a randomized scenario (filter_update.per_env): each of 1000 episodes
     # with its own drawn matrices (randomize.draw_values, episode_models, as at a reset) steps
-    # its own P with kalman.predict_covariance and the Joseph update of
-    # kalman.gain_two_measurements, 1000 steps each: 10⁶ updates, every one checked
+    # its own P with the compiled predict and Joseph update (kernels.covariance_step, which the
+    # env runs), 1000 steps each: 10⁶ updates, every one checked
     sc = load_scenario("randomized")
     n_envs, n_steps = 1000, 1000
     rng = np.random.default_rng(1_000_000)
@@ -175,10 +175,11 @@ def test_randomized_per_env_covariances_stay_spd_over_a_million_updates() -> Non
     # the drawn levels span a factor 6 in drift and 4 in noise: the 1000 models differ
     assert np.ptp(em.Qd[:, 4, 4]) > 0 and np.ptp(em.R[:, 1, 1]) > 0
     P, P_ol = em.P0.copy(), em.P0.copy()
+    K, S_inv, taken = np.empty((n_envs, 9, 2)), np.empty((n_envs, 2, 2)), np.ones((1, 2))
     for _ in range(n_steps):
         # P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
         P_prior = kalman.predict_covariance(P, em.Phi, em.Qd)
-        P = kalman.gain_two_measurements(P_prior, em.H, em.R).P
+        kernels.covariance_step(P, em.Phi, em.Qd, em.H, em.R, taken, K, S_inv)
         P_ol = kalman.predict_covariance(P_ol, em.Phi, em.Qd)
         _assert_spd_and_symmetric(P, D)
         assert np.all(_variances(P) <= _variances(P_prior) * (1 + UPDATE_RTOL))

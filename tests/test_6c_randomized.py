@@ -26,7 +26,7 @@ from dg_env.compiled import compile_scenario
 from dg_env.config import ScenarioError, load_scenario
 from dg_env.discretize import model_sequence
 from dg_env.params import DEG, Scenario, Vehicle
-from dg_env.randomize import draw_values, episode_models
+from dg_env.randomize import EpisodeModels, draw_values, episode_models
 from dg_env.simulator import reset_batch, step_batch
 from dg_env.truth import initial_law
 
@@ -240,3 +240,133 @@ def test_gain_two_measurements_equals_the_general_gain() -> None:
         np.testing.assert_allclose(fast.K, ref.K, rtol=1e-9, atol=1e-18)
         np.testing.assert_allclose(fast.S_inv, kalman.spd_inverse(ref.S), rtol=1e-9)
         P = kalman.predict_covariance(fast.P, em.Phi, em.Qd)
+
+
+def _covariance_kernel(
+    P: np.ndarray, em: EpisodeModels, taken: np.ndarray, rows: slice = slice(None)
+) -> tuple[np.ndarray, np.ndarray]:
+    # kernels.covariance_step on the episodes ``rows`` of em, P in place
+    from dg_env import kernels
+
+    K, S_inv = np.empty((len(P), 9, 2)), np.empty((len(P), 2, 2))
+    m = (em.Phi[rows], em.Qd[rows], em.H[rows], em.R[rows])
+    kernels.covariance_step(P, *m, taken[rows], K, S_inv)
+    return K, S_inv
+
+
+def test_the_compiled_covariance_step_equals_the_numpy_formulas() -> None:
+    # kernels.covariance_step (block-structured predict, Joseph form factor by factor) against
+    # kalman.predict_covariance + gain_two_measurements on the rows taken, over 30 steps of 64
+    # randomized episodes, with y2 left out on a third of the updates (an outage); compared in
+    # prior-scaled units as above
+    from dg_env import kalman
+
+    sc = load_scenario("randomized")
+    values = np.stack([draw_values(rng, sc) for rng in seeded_rngs(79, 64)])
+    em = episode_models(sc, values)
+    D = np.sqrt(np.einsum("nii->ni", em.P0))
+    scale = D[:, :, None] * D[:, None, :]
+    P, P_ref = em.P0.copy(), em.P0.copy()
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        taken = np.ones((64, 2))
+        taken[rng.random(64) < 1 / 3, 1] = 0.0
+        K, S_inv = _covariance_kernel(P, em, taken)
+        H, R = kalman.masked_measurements(em.H, em.R, taken)
+        ref = kalman.gain_two_measurements(kalman.predict_covariance(P_ref, em.Phi, em.Qd), H, R)
+        np.testing.assert_allclose(P / scale, ref.P / scale, rtol=0, atol=1e-12)
+        assert np.all(P == np.swapaxes(P, 1, 2))
+        np.testing.assert_allclose(K, ref.K, rtol=1e-9, atol=1e-18)
+        np.testing.assert_allclose(S_inv, ref.S_inv, rtol=1e-9)
+        assert np.all(K[taken[:, 1] == 0.0, :, 1] == 0.0)
+        P_ref = ref.P
+
+
+def test_the_compiled_loops_give_each_row_the_bits_it_has_alone() -> None:
+    # N envs equal N single envs: each row of the compiled loops (the covariance step, the
+    # per-step rewrite of a procedural trajectory, the propagation) is bit for bit what it is
+    # as a batch of one
+    from dg_env import kernels, procedural
+    from dg_env.model import GRAVITY_MPS2
+
+    sc = load_scenario("randomized-wide")
+    n, k = 24, 7
+    rngs = seeded_rngs(83, n)
+    values = np.stack([draw_values(rng, sc) for rng in rngs])
+    legs = np.stack(
+        [procedural.draw_legs(r, sc, float(v[2])) for r, v in zip(rngs, values, strict=True)]
+    )
+    moving = compile_scenario(sc).moving
+    assert moving is not None
+    em = episode_models(sc, values, legs, moving)
+
+    def refresh(rows: slice) -> tuple[np.ndarray, ...]:
+        out = (em.truth_map[rows].copy(), em.Phi[rows].copy(), em.Qd[rows].copy())
+        out = (*out, em.H[rows].copy())
+        kernels.refresh_step(
+            em.omega_mid[rows, k] / moving.omega_max,
+            em.v_east_next[rows, k],
+            em.values[rows, 3],
+            em.values[rows, 10] == 1.0,
+            moving.coefficients,
+            moving.varying,
+            procedural.NOISE_STATE_INDEX,
+            GRAVITY_MPS2,
+            *out,
+        )
+        return out
+
+    batch = refresh(slice(None))
+    assert not np.array_equal(batch[0][:, 0, :9], em.truth_map[:, 0, :9])  # step k ≠ step 0
+    P = em.P0 * np.random.default_rng(1).uniform(0.5, 2.0, (n, 1, 1))
+    taken = np.ones((n, 2))
+    taken[::3, 1] = 0.0
+    P_batch = P.copy()
+    K, S_inv = _covariance_kernel(P_batch, em, taken)
+    gen = np.random.default_rng(2)
+    x, x_hat, u = gen.standard_normal((n, 9)), gen.standard_normal((n, 9)), gen.random((n, 3))
+    noise = gen.standard_normal((n, 11))
+    prop = [np.empty((n, 9)), np.empty((n, 2)), np.empty((n, 9)), np.empty((n, 2))]
+    kernels.propagate(batch[0], x, u, noise, x_hat, *prop)
+    for i in (0, 5, n - 1):
+        one = slice(i, i + 1)
+        for a, b in zip(refresh(one), batch, strict=True):
+            assert a.tobytes() == b[one].tobytes()
+        P_one = P[one].copy()
+        K_one, S_one = _covariance_kernel(P_one, em, taken, one)
+        assert P_one.tobytes() == P_batch[one].tobytes()
+        assert K_one.tobytes() == K[one].tobytes() and S_one.tobytes() == S_inv[one].tobytes()
+        alone = [np.empty((1, 9)), np.empty((1, 2)), np.empty((1, 9)), np.empty((1, 2))]
+        kernels.propagate(batch[0][one], x[one], u[one], noise[one], x_hat[one], *alone)
+        for a, b in zip(alone, prop, strict=True):
+            assert a.tobytes() == b[one].tobytes()
+
+
+def test_the_propagation_loop_is_the_two_products() -> None:
+    # kernels.propagate against the truth's step map and the filter's innovation map built
+    # from the same Φ, Γ, H (kalman.innovation_matrix), as the other paths multiply them
+    from dg_env import kalman, kernels, truth
+
+    sc = load_scenario("randomized")
+    n = 32
+    em = episode_models(sc, np.stack([draw_values(rng, sc) for rng in seeded_rngs(89, n)]))
+    gen = np.random.default_rng(4)
+    x, x_hat = gen.standard_normal((n, 9)) * 1e-3, gen.standard_normal((n, 9)) * 1e-3
+    u, noise = gen.standard_normal((n, 3)) * 1e-5, gen.standard_normal((n, 11))
+    out = [np.empty((n, 9)), np.empty((n, 2)), np.empty((n, 9)), np.empty((n, 2))]
+    kernels.propagate(em.truth_map, x, u, noise, x_hat, *out)
+    measured = truth.propagate_and_measure(x, u, noise, em.truth_map)
+    innov = kalman.innovation_matrix(em.Phi, em.truth_map[:, :9, 9:12], em.H)
+    inn = kalman.innovation_step(x_hat, u, measured.y, innov)
+    for got, ref in zip(out, (measured.x, measured.y, inn.x_prior, inn.nu), strict=True):
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
+def test_a_coupled_error_state_is_refused_by_the_block_structured_step() -> None:
+    from dg_env import kernels
+
+    Phi = np.broadcast_to(np.eye(9), (3, 9, 9)).copy()
+    kernels.check_block_structure(Phi, "identity")
+    Phi[1, 4, 3] = 1e-9
+    with pytest.raises(ValueError, match=r"test Φ: the error states of Φ are coupled"):
+        kernels.check_block_structure(Phi, "test Φ")

@@ -37,6 +37,7 @@ SCRIPTS: dict[str, list[str]] = {
         *("--seeds", "0", "--parallel", "1", "--total-timesteps", "1024", "--n-envs", "4"),
     ],
     "train/ppo_weave.py": ["--total-timesteps", "2048", "--episodes", "4"],
+    "train/td3_weave.py": ["--total-timesteps", "1200", "--episodes", "4"],
     "eval/weave.py": [
         *("--amplitudes-deg", "10", "--periods-s", "30", "--thresholds-arcmin", "5"),
         *("--grid-episodes", "4", "--episodes", "4", "--scenarios", "weave-heading-1deg"),

@@ -6,110 +6,32 @@ rate off the route) and compare it, on held-out seeds, with lqg without a weave.
 VecNormalize), saves ``model.zip``, ``vecnormalize.json`` and ``run.json`` in
 ``runs/weave__ppo__<seed>__<time>/``, and prints the paired comparison on the weave test
 scenarios (``weave-heading-1deg``, ``weave-heading-179deg``). The full comparison with the
-weave references is ``eval/weave.py``.
+weave references is ``eval/weave.py``; the machinery is :mod:`dg_env.training.weave`.
 """
 
 from __future__ import annotations
 
-import json
-import sys
-import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-import torch
 from stable_baselines3 import PPO
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
-from dg_env.agents import make_agent
-from dg_env.agents.model_files import vecnormalize_json
-from dg_env.agents.weave import NoWeave, WeaveAgent, WeavePolicy
-from dg_env.cli import output_folder, parse_args, python_command, require, scenario_argument
+from dg_env.cli import parse_args
 from dg_env.package_data import TRAIN_CONFIG_DIR
-from dg_env.rollout import rollout_weave
-from dg_env.sb3 import DirectionalGyroSB3VecEnv
-from dg_env.statistics import paired_difference
 from dg_env.training import TrainingError
-from dg_env.training.callbacks import ProgressCallback
-from dg_env.training.envs import FINAL_EVAL_SEED, TRAIN_SEED_STRIDE
-from dg_env.training.hyperparameters import load_hyperparameters
-from dg_env.weave_env import WeaveVectorEnv
-
-TEST_SCENARIOS = ("weave-heading-1deg", "weave-heading-179deg")
+from dg_env.training.weave import WeaveTrainArgs, run_weave
 
 
 @dataclass
-class Args:
+class Args(WeaveTrainArgs):
     """Train PPO on the weave env; evaluate against lqg without a weave."""
 
-    scenario: str = "weave-randomized"
-    """training scenario (a weave scenario: bundled name or YAML path)"""
-    seed: int = field(default=0, metadata={"lo": 0, "hi": 99})
-    """training seed (envs use seed·10 000 + i; < 100 keeps them disjoint)"""
     hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo-weave.yaml"
     """hyperparameter YAML (keys are SB3 PPO keyword arguments; rl-zoo3 layout)"""
-    total_timesteps: int = field(default=0, metadata={"lo": 0})
-    """training budget in env steps (0: the file's n_timesteps)"""
-    episodes: int = field(default=200, metadata={"lo": 2, "hi": 100_000})
-    """held-out episodes per test scenario in the final comparison"""
-    runs_dir: Path = Path("runs")
-    """where the run folder is made"""
-
-
-def main(args: Args) -> Path:
-    """Train, save, compare; returns the run folder."""
-    torch.set_num_threads(1)
-    scenario = scenario_argument(args.scenario)
-    require(scenario.weave.is_set, "--scenario", f"{scenario.name}: no weave section")
-    hyper = load_hyperparameters(args.hyperparameters, PPO)
-    output_folder(args.runs_dir, "--runs-dir")
-    budget = args.total_timesteps or hyper.n_timesteps
-    run = args.runs_dir / f"weave__ppo__{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-    run.mkdir(parents=True)
-    native = WeaveVectorEnv(hyper.n_envs, scenario)
-    venv: VecEnv = VecMonitor(DirectionalGyroSB3VecEnv(vector_env=native))
-    venv.seed(args.seed * TRAIN_SEED_STRIDE)
-    if hyper.normalize is not None:
-        venv = VecNormalize(venv, **hyper.normalize)
-    model = PPO(hyper.policy, venv, seed=args.seed, verbose=0, **hyper.algo_kwargs)
-    start = time.perf_counter()
-    progress = ProgressCallback(desc="train")
-    model.learn(budget, callback=progress)
-    progress.close()
-    wall = time.perf_counter() - start
-    model.save(run / "model.zip")
-    if isinstance(venv, VecNormalize):
-        (run / "vecnormalize.json").write_text(vecnormalize_json(venv))
-    policy = WeavePolicy(run / "model.zip")
-    results: dict[str, dict[str, float]] = {}
-    for name in TEST_SCENARIOS:
-        test = scenario_argument(name)
-        mine = -rollout_weave(policy, test, args.episodes, FINAL_EVAL_SEED).rewards.sum(axis=1)
-        ref = WeaveAgent(make_agent("lqg", test), NoWeave(test))
-        base = -rollout_weave(ref, test, args.episodes, FINAL_EVAL_SEED).rewards.sum(axis=1)
-        d = paired_difference(base, mine)
-        results[name] = {"cost": float(np.mean(mine)), "lqg_no_weave": float(np.mean(base))}
-        results[name].update(gain=d.mean, gain_se=d.se)
-        print(
-            f"{name}: cost {np.mean(mine):.1f} vs lqg without a weave {np.mean(base):.1f}: "
-            f"gain {d.mean:+.1f} ± {1.96 * d.se:.1f} (95 %, {args.episodes} paired episodes)"
-        )
-    record = {
-        "command": python_command(__file__, *sys.argv[1:]),
-        "args": {k: str(v) for k, v in asdict(args).items()},
-        "hyperparameters": hyper.raw,
-        "total_timesteps": budget,
-        "wall_time_s": wall,
-        "final_evaluation": results,
-    }
-    (run / "run.json").write_text(json.dumps(record, indent=2) + "\n")
-    print(f"run folder: {run} (training {wall:.0f} s)")
-    return run
 
 
 if __name__ == "__main__":
     try:
-        main(parse_args(Args))
+        run_weave("ppo", PPO, parse_args(Args), __file__)
     except TrainingError as exc:
         raise SystemExit(f"error: {exc}") from exc

@@ -131,7 +131,9 @@ def _normalize_kwargs(normalize: Any, path: Path) -> dict[str, Any] | None:
     return normalize
 
 
-def _action_noise(raw: dict[str, Any], path: Path, accepted: bool) -> NormalActionNoise:
+def _action_noise(
+    raw: dict[str, Any], path: Path, accepted: bool, action_dim: int
+) -> NormalActionNoise:
     """``NormalActionNoise`` from ``noise_type``/``noise_std`` (both required together)."""
     if not accepted:
         raise TrainingError(f"{path}: noise_type/noise_std: this algorithm takes no action noise")
@@ -144,7 +146,7 @@ def _action_noise(raw: dict[str, Any], path: Path, accepted: bool) -> NormalActi
         raise TrainingError(f"{path}: noise_std must be a number, got {std!r}") from None
     if not (math.isfinite(sigma) and sigma > 0.0):
         raise TrainingError(f"{path}: noise_std must be finite and > 0, got {std!r}")
-    return NormalActionNoise(mean=np.zeros(ACTION_DIM), sigma=np.full(ACTION_DIM, sigma))
+    return NormalActionNoise(mean=np.zeros(action_dim), sigma=np.full(action_dim, sigma))
 
 
 def _read_mapping(path: Path) -> dict[str, Any]:
@@ -152,8 +154,11 @@ def _read_mapping(path: Path) -> dict[str, Any]:
     return read_yaml_mapping(path, TrainingError, "hyperparameter")
 
 
-def load_hyperparameters(path: Path, algo: type[BaseAlgorithm]) -> Hyperparameters:
-    """Read ``path`` strictly: every key an argument of ``algo`` or one of rl-zoo3's four.
+def load_hyperparameters(
+    path: Path, algo: type[BaseAlgorithm], action_dim: int = ACTION_DIM
+) -> Hyperparameters:
+    """Read ``path`` strictly: every key an argument of ``algo`` or one of rl-zoo3's four
+    (the action noise, if any, on ``action_dim`` entries: 4 for the weave env).
 
     Raises
     ------
@@ -180,7 +185,7 @@ def load_hyperparameters(path: Path, algo: type[BaseAlgorithm]) -> Hyperparamete
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = _policy_kwargs(kwargs["policy_kwargs"], path)
     if "noise_type" in raw or "noise_std" in raw:
-        kwargs["action_noise"] = _action_noise(raw, path, "action_noise" in params)
+        kwargs["action_noise"] = _action_noise(raw, path, "action_noise" in params, action_dim)
     normalize = _normalize_kwargs(raw.get("normalize", False), path)
     try:
         n_envs = int(raw.get("n_envs", 16))
