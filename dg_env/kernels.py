@@ -344,7 +344,6 @@ def refresh_step(  # pragma: no cover - compiled
     noise_states: NDArray[np.int64],
     gravity: float,
     truth_map: Array,
-    Phi: Array,
     Qd: Array,
     H: Array,
 ) -> None:
@@ -369,9 +368,9 @@ def refresh_step(  # pragma: no cover - compiled
     noise_states : (6,)
         The states on which the truth's noise factor is the Cholesky factor of Q_d
         (:data:`dg_env.procedural.NOISE_STATES`).
-    truth_map, Phi, Qd, H
+    truth_map, Qd, H
         The buffers of :class:`dg_env.randomize.EpisodeModels`, overwritten (the σ_y block of
-        the truth map is left as it is).
+        the truth map is left as it is; Φ is the truth map's first block).
     """
     N = x.shape[0]
     n = N_STATES
@@ -392,7 +391,6 @@ def refresh_step(  # pragma: no cover - compiled
         # every entry of Φ and Γ (writing only the varying ones is slower: their scatter)
         for i in range(n):
             for j in range(n):
-                Phi[e, i, j] = flat[i * n + j]
                 truth_map[e, i, j] = flat[i * n + j]
             for j in range(nu):
                 truth_map[e, i, n + j] = flat[_AT_GAMMA + i * nu + j]

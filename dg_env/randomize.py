@@ -154,8 +154,6 @@ class EpisodeModels(NamedTuple):
     and H (only their noise levels may differ), so its first 12 columns are also the filter's
     :func:`dg_env.kalman.innovation_matrix` ([Φ | Γ] and H [Φ | Γ];
     :func:`dg_env.kernels.propagate`)."""
-    Phi: Array
-    """(n, 9, 9)"""
     Qd: Array
     """(n, 9, 9) the filter's process noise."""
     H: Array
@@ -186,6 +184,12 @@ class EpisodeModels(NamedTuple):
     (:class:`dg_env.procedural.Route`) where the scenario has a weave (which steers off it),
     else (n, 3, 0)."""
 
+    @property
+    def Phi(self) -> Array:
+        """(n, 9, 9) Φ of each episode's current step: a view of ``truth_map`` (truth and filter
+        share it; one copy is kept)."""
+        return self.truth_map[:, :N_STATES, :N_STATES]
+
 
 def episode_model_shapes(scenario: Scenario) -> dict[str, tuple[int, ...]]:
     """Shape of each :class:`EpisodeModels` field per episode (``motion`` and
@@ -195,7 +199,6 @@ def episode_model_shapes(scenario: Scenario) -> dict[str, tuple[int, ...]]:
     return {
         "values": (N_VALUES,),
         "truth_map": (11, 23),
-        "Phi": (9, 9),
         "Qd": (9, 9),
         "H": (2, 9),
         "R": (2, 2),
@@ -241,11 +244,11 @@ def episode_models(
     moving_run = legs is not None and legs.shape[1] > 0 and moving is not None
     if moving_run:
         # the blocks that do not change; refresh_step writes the rest below
-        Phi, Qd_filter = np.zeros((n, N_STATES, N_STATES)), np.zeros((n, N_STATES, N_STATES))
+        zeros, Qd_filter = np.zeros((n, N_STATES, N_STATES)), np.zeros((n, N_STATES, N_STATES))
         Gamma = np.zeros((n, N_STATES, N_CONTROLS))
-        truth_map = truth.step_matrix(Phi, Gamma, Phi, H, r_nominal)
+        truth_map = truth.step_matrix(zeros, Gamma, zeros, H, r_nominal)
     else:
-        Phi, Qd_filter, truth_map = _straight_run(scenario, values, H, r_nominal)
+        Qd_filter, truth_map = _straight_run(scenario, values, H, r_nominal)
     # σ_y of each episode on the measurement-noise block's diagonal
     truth_map[:, 9:, 21:] = r_truth[:, :, None] * np.eye(2)
     law = initial_law(scenario)
@@ -255,7 +258,6 @@ def episode_models(
     em = EpisodeModels(
         values=values,
         truth_map=truth_map,
-        Phi=Phi,
         Qd=Qd_filter,
         H=H,
         R=(r_filter * r_filter)[:, :, None] * np.eye(2),
@@ -274,8 +276,8 @@ def episode_models(
 
 def _straight_run(
     scenario: Scenario, values: Array, H: Array, r_nominal: Array
-) -> tuple[Array, Array, Array]:
-    # Φ, the filter's Q_d, and the truth's step map of n straight runs (Van Loan, batched)
+) -> tuple[Array, Array]:
+    # the filter's Q_d and the truth's step map of n straight runs (Van Loan, batched)
     lat, psi, speed, drift = (values[:, j] for j in range(4))
     knows = values[:, 10] == 1.0
     v_east = velocity_components(speed, psi).east_mps
@@ -296,7 +298,7 @@ def _straight_run(
     Qd_filter = np.where(knows[:, None, None], Qd_truth, d.Qd + Qd_acc)
     kernels.check_block_structure(d.Phi, "the straight runs' Φ")
     truth_map = truth.step_matrix(d.Phi, d.Gamma, noise_factor(Qd_truth), H, r_nominal)
-    return d.Phi, Qd_filter, truth_map
+    return Qd_filter, truth_map
 
 
 def _motion_fields(scenario: Scenario, values: Array, legs: Array | None) -> dict[str, Any]:
@@ -350,7 +352,6 @@ def refresh_step(
         procedural.NOISE_STATE_INDEX,
         GRAVITY_MPS2,
         em.truth_map,
-        em.Phi,
         em.Qd,
         em.H,
     )

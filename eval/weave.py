@@ -29,7 +29,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3 import PPO
+from stable_baselines3 import PPO, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
 
 from dg_env.agents import make_agent
 from dg_env.agents.weave import NoWeave, PeriodicWeave, SigmaWeave, WeaveAgent, WeavePolicy
@@ -42,6 +43,7 @@ from dg_env.rollout import WeaveRollout, rollout_weave
 from dg_env.statistics import NORMAL_Z, mean_ci, paired_difference
 from dg_env.training.export import export_weave_agent
 from dg_env.training.hyperparameters import load_hyperparameters
+from dg_env.weave_env import WEAVE_ACTION_DIM
 
 
 @dataclass
@@ -72,6 +74,11 @@ class Args:
     and hyperparameter file under --runs-dir is reused, else it is trained (about 7 min each)"""
     hyperparameters: Path = TRAIN_CONFIG_DIR / "ppo-weave.yaml"
     """the hyperparameter file of the --train-seeds runs"""
+    td3_seeds: str = ""
+    """comma-separated seeds of train/td3_weave.py (the off-policy baseline) to evaluate too,
+    reused or trained as --train-seeds (about 18 min each)"""
+    td3_hyperparameters: Path = TRAIN_CONFIG_DIR / "td3-weave.yaml"
+    """the hyperparameter file of the --td3-seeds runs"""
     runs_dir: Path = Path("runs/weave")
     """where the --train-seeds runs are looked for and made"""
     ship: bool = False
@@ -205,31 +212,37 @@ def page(results: dict[str, Any], args: Args, command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def train_seeds(args: Args) -> list[int]:
-    """The --train-seeds, whole numbers in [0, 99] (exits naming the argument otherwise)."""
+def _seeds(text: str, argument: str) -> list[int]:
+    # comma-separated whole numbers in [0, 99] (exits naming the argument otherwise)
     try:
-        seeds = [int(v) for v in args.train_seeds.split(",") if v.strip()]
+        seeds = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
         seeds = [-1]
-    require(
-        all(0 <= v <= 99 for v in seeds),
-        "--train-seeds",
-        f"whole numbers in [0, 99], got {args.train_seeds!r}",
-    )
+    require(all(0 <= v <= 99 for v in seeds), argument, f"whole numbers in [0, 99], got {text!r}")
     return seeds
 
 
-def seed_runs(args: Args) -> list[Path]:
-    """The run folder of each --train-seeds seed: a finished one with the same hyperparameters
-    (by content) and budget, or a new one trained now."""
-    seeds = train_seeds(args)
+def train_seeds(args: Args) -> list[int]:
+    """The --train-seeds, whole numbers in [0, 99] (exits naming the argument otherwise)."""
+    return _seeds(args.train_seeds, "--train-seeds")
+
+
+def seed_runs(args: Args, algo: str = "ppo") -> list[Path]:
+    """The run folder of each --train-seeds seed (``algo`` "ppo") or --td3-seeds seed ("td3"):
+    a finished one with the same hyperparameters (by content) and budget, or a new one trained
+    now by train/<algo>_weave.py."""
+    cls: type[BaseAlgorithm] = PPO
+    seeds, hyper_file = train_seeds(args), args.hyperparameters
+    if algo == "td3":
+        cls, hyper_file = TD3, args.td3_hyperparameters
+        seeds = _seeds(args.td3_seeds, "--td3-seeds")
     if not seeds:
         return []
-    wanted = load_hyperparameters(args.hyperparameters, PPO).raw
+    wanted = load_hyperparameters(hyper_file, cls, action_dim=WEAVE_ACTION_DIM).raw
     folders = []
     for seed in seeds:
         found = None
-        for run in sorted(args.runs_dir.glob(f"weave__ppo__{seed}__*"), reverse=True):
+        for run in sorted(args.runs_dir.glob(f"weave__{algo}__{seed}__*"), reverse=True):
             record = run / "run.json"
             if (run / "model.zip").is_file() and record.is_file():
                 meta = json.loads(record.read_text())
@@ -237,15 +250,15 @@ def seed_runs(args: Args) -> list[Path]:
                     found = run
                     break
         if found is None:
-            print(f"training seed {seed} (train/ppo_weave.py)")
-            script = Path(__file__).resolve().parents[1] / "train" / "ppo_weave.py"
-            before = set(args.runs_dir.glob(f"weave__ppo__{seed}__*"))
+            print(f"training seed {seed} (train/{algo}_weave.py)")
+            script = Path(__file__).resolve().parents[1] / "train" / f"{algo}_weave.py"
+            before = set(args.runs_dir.glob(f"weave__{algo}__{seed}__*"))
             command = [sys.executable, str(script), "--seed", str(seed)]
-            command += ["--hyperparameters", str(args.hyperparameters)]
+            command += ["--hyperparameters", str(hyper_file)]
             subprocess.run([*command, "--runs-dir", str(args.runs_dir)], check=True)
-            (found,) = set(args.runs_dir.glob(f"weave__ppo__{seed}__*")) - before
+            (found,) = set(args.runs_dir.glob(f"weave__{algo}__{seed}__*")) - before
         else:
-            print(f"seed {seed}: reusing {found}")
+            print(f"{algo} seed {seed}: reusing {found}")
         folders.append(found)
     return folders
 
@@ -260,15 +273,17 @@ def main(args: Args) -> None:
         model = Path(folder) / "model.zip"
         require(model.is_file(), "--policies", f"{folder}: no model.zip there")
     train_seeds(args)
+    _seeds(args.td3_seeds, "--td3-seeds")
     require(not args.ship or bool(args.train_seeds), "--ship", "needs --train-seeds")
     n_grid = len(_numbers(args.amplitudes_deg, "--amplitudes-deg")) * len(
         _numbers(args.periods_s, "--periods-s")
     ) + len(_numbers(args.thresholds_arcmin, "--thresholds-arcmin"))
     out = output_folder(args.out_dir)
     trained = seed_runs(args)
+    off_policy = seed_runs(args, "td3")
     given = [f for f in args.policies.split(",") if f.strip()]
-    args.policies = ",".join([*given, *map(str, trained)])
-    n_policies = len(given) + len(trained)
+    args.policies = ",".join([*given, *map(str, trained), *map(str, off_policy)])
+    n_policies = len(given) + len(trained) + len(off_policy)
     start = time.perf_counter()
     results = {}
     total = len(scenarios) * (n_grid + 4 + n_policies)

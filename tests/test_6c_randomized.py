@@ -301,8 +301,7 @@ def test_the_compiled_loops_give_each_row_the_bits_it_has_alone() -> None:
     em = episode_models(sc, values, legs, moving)
 
     def refresh(rows: slice) -> tuple[np.ndarray, ...]:
-        out = (em.truth_map[rows].copy(), em.Phi[rows].copy(), em.Qd[rows].copy())
-        out = (*out, em.H[rows].copy())
+        out = (em.truth_map[rows].copy(), em.Qd[rows].copy(), em.H[rows].copy())
         kernels.refresh_step(
             em.omega_mid[rows, k] / moving.omega_max,
             em.v_east_next[rows, k],

@@ -107,6 +107,7 @@ CASES: list[tuple[str, str, str]] = [
     ("train/td3_weave.py", "--scenario paper", "--scenario"),
     ("train/td3_weave.py", "--hyperparameters /nonexistent.yaml", "/nonexistent.yaml"),
     ("eval/weave.py", "--episodes 1", "--episodes"),
+    ("eval/weave.py", "--td3-seeds x", "--td3-seeds"),
     ("eval/weave.py", "--amplitudes-deg x", "--amplitudes-deg"),
     ("eval/weave.py", "--periods-s -3", "--periods-s"),
     ("eval/weave.py", "--scenarios paper", "--scenarios"),

@@ -90,7 +90,10 @@ STEPS = (
     ),
     Step(
         "weave",
-        ("eval/weave.py", "--out-dir", "docs", "--train-seeds", "0,1,2", "--ship"),
+        (
+            "eval/weave.py",
+            *("--out-dir", "docs", "--train-seeds", "0,1,2", "--td3-seeds", "0,1,2", "--ship"),
+        ),
         (
             "docs/weave.md",
             "docs/weave.json",
@@ -101,7 +104,7 @@ STEPS = (
                 for f in ("model.zip", "vecnormalize.json", "agent.json")
             ),
         ),
-        25,
+        30,
     ),
     Step(
         "paper",
