@@ -55,6 +55,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from dg_env.earth import EARTH_RADIUS_M
 from dg_env.model import N_CONTROLS, N_STATES, StateIndex
 
 Array = NDArray[np.float64]
@@ -472,3 +473,55 @@ def propagate(  # pragma: no cover - compiled
             else:
                 y[e, i - n] = s
                 nu[e, i - n] = s - t
+
+
+@numba.njit(cache=True, nogil=True)
+def weave_step(  # pragma: no cover - compiled
+    k: NDArray[np.int64],
+    rate: Array,
+    h: float,
+    route: Array,
+    heading_offset: Array,
+    latitude_offset: Array,
+    cross_track: Array,
+    latitude_mid: Array,
+    east_mid: Array,
+    moved: NDArray[np.bool_],
+) -> None:
+    """Advance each env's weave over its step k under the held heading rate (the per-env part
+    of :func:`dg_env.weave.steer`, whose docstring has the maths).
+
+    Parameters
+    ----------
+    k : (N,)
+        Each env's step.
+    rate : (N,)
+        The heading rate off the route [rad/s].
+    h : float
+        The step [s].
+    route : (N, 3, 2T + 1)
+        Heading, speed and latitude of each env's route on the half-step grid.
+    heading_offset, latitude_offset, cross_track : (N,)
+        δψ, δφ, e; advanced to t_{k+1} in place.
+    latitude_mid, east_mid : (N,)
+        Output: φ and V_E at the step's midpoint (for ω_η).
+    moved : (N,)
+        Output: True where the env is off its route during the step (δψ_k, δφ_k or r not 0).
+    """
+    for e in range(k.shape[0]):
+        mid = 2 * k[e] + 1
+        psi_route, v = route[e, 0, mid], route[e, 1, mid]
+        d = heading_offset[e]
+        d_mid = d + 0.5 * h * rate[e]
+        # V_N, V_E at the midpoint: V cos ψ, V sin ψ (kinematics.velocity_components)
+        psi = psi_route + d_mid
+        north = v * np.cos(psi)
+        # δφ by the midpoint rule on the north velocity's change
+        dlat = latitude_offset[e]
+        dlat_next = dlat + h * (north - v * np.cos(psi_route)) / EARTH_RADIUS_M
+        moved[e] = d != 0.0 or rate[e] != 0.0 or dlat != 0.0
+        latitude_mid[e] = route[e, 2, mid] + 0.5 * (dlat + dlat_next)
+        east_mid[e] = v * np.sin(psi)
+        cross_track[e] += h * v * np.sin(d_mid)
+        heading_offset[e] = d + h * rate[e]
+        latitude_offset[e] = dlat_next

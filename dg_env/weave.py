@@ -43,10 +43,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env import procedural
+from dg_env import kernels, procedural
 from dg_env.batch_state import BatchState
 from dg_env.compiled import CompiledScenario
-from dg_env.earth import EARTH_RADIUS_M
 from dg_env.kinematics import velocity_components
 from dg_env.observation import motion_columns
 from dg_env.params import DEG_PER_S, Scenario
@@ -105,32 +104,31 @@ def steer(compiled: CompiledScenario, state: BatchState, ws: WeaveState, rate: A
     assert em is not None
     h = compiled.scenario.episode.dt_s
     k = state.k
-    n = np.arange(len(k))
-    mid, end = 2 * k + 1, 2 * k + 2
-    # the route's heading, speed and latitude on the half-step grid
-    r = procedural.Route(em.route[:, 0], em.route[:, 1], em.route[:, 2])
-    psi_route_m, v_m = r.heading[n, mid], r.speed[n, mid]
-    d_mid = ws.heading_offset + 0.5 * h * rate
-    d_end = ws.heading_offset + h * rate
-    vel_m = velocity_components(v_m, psi_route_m + d_mid)
-    # δφ by the midpoint rule on the north velocity's change
-    dlat_next = ws.latitude_offset + h * (vel_m.north_mps - v_m * np.cos(psi_route_m)) / (
-        EARTH_RADIUS_M
+    n = len(k)
+    lat_mid, east_mid, moved = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
+    kernels.weave_step(
+        k,
+        np.ascontiguousarray(rate, dtype=float),
+        h,
+        em.route,
+        ws.heading_offset,
+        ws.latitude_offset,
+        ws.cross_track,
+        lat_mid,
+        east_mid,
+        moved,
     )
-    moved = np.flatnonzero((ws.heading_offset != 0.0) | (rate != 0.0) | (ws.latitude_offset != 0.0))
-    if len(moved):
-        i, ki = moved, k[moved]
-        lat_m = r.latitude[i, mid[i]] + 0.5 * (ws.latitude_offset[i] + dlat_next[i])
-        em.omega_mid[i, ki] = procedural.omega_eta(lat_m, vel_m.east_mps[i])
-        psi_end = r.heading[i, end[i]] + d_end[i]
-        vel_e = velocity_components(r.speed[i, end[i]], psi_end)
+    i = np.flatnonzero(moved)
+    if len(i):
+        # the moved envs' step tables: ω_η at the midpoint, V_E and the motion entries at the end
+        ki, end = k[i], 2 * k[i] + 2
+        em.omega_mid[i, ki] = procedural.omega_eta(lat_mid[i], east_mid[i])
+        psi_end = em.route[i, 0, end] + ws.heading_offset[i]
+        vel_e = velocity_components(em.route[i, 1, end], psi_end)
         em.v_east_next[i, ki] = vel_e.east_mps
         em.motion_table[i, ki + 1] = motion_columns(
-            vel_e.north_mps, vel_e.east_mps, r.latitude[i, end[i]] + dlat_next[i], psi_end
+            vel_e.north_mps, vel_e.east_mps, em.route[i, 2, end] + ws.latitude_offset[i], psi_end
         )
-    ws.cross_track[:] += h * v_m * np.sin(d_mid)
-    ws.heading_offset[:] = d_end
-    ws.latitude_offset[:] = dlat_next
 
 
 def route_cost(scenario: Scenario, ws: WeaveState) -> Array:
