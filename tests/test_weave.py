@@ -211,3 +211,19 @@ def test_a_trained_weave_policy_loads_without_pickles_and_ships(tmp_path: Path) 
         from dg_env.agents.sb3_agent import SB3Agent
 
         SB3Agent(run / "model.zip")  # a weave model is not a three-action agent
+
+
+def test_the_off_policy_recipe_explores_all_four_actions() -> None:
+    # td3-weave.yaml's Gaussian exploration noise has one entry per action of the weave env
+    # (the three-action recipes keep three)
+    from stable_baselines3 import TD3
+
+    from dg_env.package_data import TRAIN_CONFIG_DIR
+    from dg_env.training.hyperparameters import load_hyperparameters
+    from dg_env.weave_env import WEAVE_ACTION_DIM
+
+    weave = load_hyperparameters(TRAIN_CONFIG_DIR / "td3-weave.yaml", TD3, WEAVE_ACTION_DIM)
+    noise = weave.algo_kwargs["action_noise"]
+    assert noise().shape == (WEAVE_ACTION_DIM,) and weave.algo_kwargs["gamma"] == 0.98
+    nominal = load_hyperparameters(TRAIN_CONFIG_DIR / "td3.yaml", TD3)
+    assert nominal.algo_kwargs["action_noise"]().shape == (3,)
