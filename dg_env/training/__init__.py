@@ -1,5 +1,7 @@
 """The training machinery behind ``train/ppo.py`` and ``train/sac.py``, which stay flat scripts
-(CleanRL): each one parses its ``Args`` (a :class:`TrainArgs`) and calls :func:`run`.
+(CleanRL): each one parses its ``Args`` (a :class:`TrainArgs`) and calls :func:`run` (the weave
+env's scripts, ``train/ppo_weave.py`` and ``train/td3_weave.py``, call
+:func:`dg_env.training.weave.run_weave`).
 
 ==========================  =====================================================================
 module                      what it holds
@@ -11,6 +13,7 @@ module                      what it holds
 ``callbacks``               the paired evaluation during training (``learning_curve.json``)
 ``checkpoints``             periodic and Ctrl-C checkpoints, and ``--resume``
 ``pipeline``                :func:`run`: train, save, final evaluation and its printed summary
+``weave``                   :func:`~dg_env.training.weave.run_weave`: the same for the weave env
 ``errors``                  :class:`TrainingError`, what every bad input raises
 ==========================  =====================================================================
 
