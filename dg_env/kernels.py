@@ -525,3 +525,65 @@ def weave_step(  # pragma: no cover - compiled
         cross_track[e] += h * v * np.sin(d_mid)
         heading_offset[e] = d + h * rate[e]
         latitude_offset[e] = dlat_next
+
+
+def _north_distance(h: float, v: float, w: float, a: float, tau: float) -> float:
+    # ∫₀^τ V cos ψ dt over a leg (dg_env.kinematics.north_distance has the formula's statement)
+    if w == 0.0:
+        return (v * tau + 0.5 * a * tau * tau) * np.cos(h)
+    return v * (np.sin(h + w * tau) - np.sin(h)) / w
+
+
+_F8_5 = "float64(float64, float64, float64, float64, float64)"
+north_distance = numba.vectorize([_F8_5], cache=True)(_north_distance)
+"""The ufunc of :func:`dg_env.kinematics.north_distance` (broadcast over its five arguments)."""
+_north_distance_jit = numba.njit(cache=True)(_north_distance)
+
+
+@numba.njit(cache=True, nogil=True)
+def route(  # pragma: no cover - compiled
+    start: Array, legs: Array, h: float, heading: Array, speed: Array, latitude: Array
+) -> None:
+    """Heading, speed and latitude of n procedural routes on the half-step grid t = i h / 2,
+    i = 0 … 2T (:func:`dg_env.procedural.route_kinematics`, whose docstring has the rules).
+
+    Parameters
+    ----------
+    start : (n, 3)
+        Each route's initial latitude, heading and speed.
+    legs : (n, L, 3)
+        Duration, heading rate, acceleration of each leg (length-0 legs are skipped).
+    h : float
+        The step [s].
+    heading, speed, latitude : (n, 2T + 1)
+        Outputs.
+    """
+    n, n_legs = legs.shape[0], legs.shape[1]
+    starts = np.empty(n_legs + 1)
+    psi = np.empty(n_legs + 1)
+    vel = np.empty(n_legs + 1)
+    lat = np.empty(n_legs + 1)
+    rates = np.zeros(n_legs + 1)
+    accels = np.zeros(n_legs + 1)
+    for e in range(n):
+        starts[0], lat[0], psi[0], vel[0] = 0.0, start[e, 0], start[e, 1], start[e, 2]
+        for j in range(n_legs):
+            d, w, a = legs[e, j, 0], legs[e, j, 1], legs[e, j, 2]
+            rates[j], accels[j] = w, a
+            starts[j + 1] = starts[j] + d
+            psi[j + 1] = psi[j] + w * d
+            # a stop ends at 0 exactly (the ramp's end speed, not its rounding)
+            vel[j + 1] = max(vel[j] + a * d, 0.0)
+            # φ_{j+1} = φ_j + ∫ V cos ψ dτ / R
+            lat[j + 1] = lat[j] + _north_distance_jit(psi[j], vel[j], w, a, d) / EARTH_RADIUS_M
+        j = 0
+        for i in range(heading.shape[1]):
+            t = i * (0.5 * h)
+            # the leg t falls in: past every leg that has ended by t
+            while j < n_legs and t >= starts[j + 1]:
+                j += 1
+            tau = t - starts[j]
+            heading[e, i] = psi[j] + rates[j] * tau
+            speed[e, i] = max(vel[j] + accels[j] * tau, 0.0)
+            dist = _north_distance_jit(psi[j], vel[j], rates[j], accels[j], tau)
+            latitude[e, i] = lat[j] + dist / EARTH_RADIUS_M

@@ -91,11 +91,10 @@ def north_distance(h: ArrayLike, v: ArrayLike, w: ArrayLike, a: ArrayLike, tau: 
     acceleration ``a`` (one of them 0), broadcast: a turn (w ≠ 0, a = 0) gives
     V (sin(ψ + wτ) − sin ψ) / w; a straight leg (w = 0) with V = V_j + a τ gives
     (V_j τ + a τ² / 2) cos ψ."""
-    h, v, w, a, tau = (np.asarray(q, dtype=float) for q in (h, v, w, a, tau))
-    safe_w = np.where(w == 0.0, 1.0, w)
-    turning = v * (np.sin(h + w * tau) - np.sin(h)) / safe_w
-    straight = (v * tau + 0.5 * a * tau * tau) * np.cos(h)
-    return np.where(w == 0.0, straight, turning)
+    from dg_env.kernels import north_distance as ufunc
+
+    # the compiled ufunc, one definition for the fixed legs and the procedural routes
+    return ufunc(*(np.asarray(q, dtype=float) for q in (h, v, w, a, tau)))
 
 
 def _table_motion(scenario: Scenario, t: NDArray[np.float64]) -> _Motion:

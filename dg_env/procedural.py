@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 from dg_env import kernels
 from dg_env.discretize import van_loan
 from dg_env.earth import EARTH_RADIUS_M, EARTH_RATE_RADPS
-from dg_env.kinematics import north_distance, velocity_components
+from dg_env.kinematics import velocity_components
 from dg_env.model import (
     N_CONTROLS,
     N_STATES,
@@ -140,39 +140,16 @@ class Route(NamedTuple):
 
 def route_kinematics(scenario: Scenario, values: Array, legs: Array) -> Route:
     """Heading, speed and latitude of n episodes with drawn ``values`` (n, 11) and ``legs``
-    (n, L, 3), in closed form on the half-step grid (all envs at once)."""
-    h = scenario.episode.dt_s
-    T = scenario.n_steps
-    t = np.arange(2 * T + 1) * (0.5 * h)
-    n, L, _ = legs.shape
-    dur, rate, accel = legs[..., 0], legs[..., 1], legs[..., 2]
-    # each leg's start time and its initial heading, speed and latitude (then straight on)
-    starts = np.zeros((n, L + 1))
-    psi = np.zeros((n, L + 1))
-    speed = np.zeros((n, L + 1))
-    lat = np.zeros((n, L + 1))
-    lat[:, 0], psi[:, 0], speed[:, 0] = values[:, 0], values[:, 1], values[:, 2]
-    for j in range(L):
-        d = dur[:, j]
-        starts[:, j + 1] = starts[:, j] + d
-        psi[:, j + 1] = psi[:, j] + rate[:, j] * d
-        # a stop ends at 0 exactly (the ramp's end speed, not its rounding)
-        speed[:, j + 1] = np.maximum(speed[:, j] + accel[:, j] * d, 0.0)
-        # φ_{j+1} = φ_j + ∫ V cos ψ dτ / R
-        dist = north_distance(psi[:, j], speed[:, j], rate[:, j], accel[:, j], d)
-        lat[:, j + 1] = lat[:, j] + dist / EARTH_RADIUS_M
-    rates = np.concatenate([rate, np.zeros((n, 1))], axis=1)
-    accels = np.concatenate([accel, np.zeros((n, 1))], axis=1)
-    # the leg each time falls in: legs of length 0 are skipped (side="right")
-    j = (t[None, :, None] >= starts[:, None, 1:]).sum(axis=-1)
-    rows = np.arange(n)[:, None]
-    tau = t[None, :] - starts[rows, j]
-    dist = north_distance(psi[rows, j], speed[rows, j], rates[rows, j], accels[rows, j], tau)
-    return Route(
-        heading=psi[rows, j] + rates[rows, j] * tau,
-        speed=np.maximum(speed[rows, j] + accels[rows, j] * tau, 0.0),
-        latitude=lat[rows, j] + dist / EARTH_RADIUS_M,
-    )
+    (n, L, 3), in closed form on the half-step grid: each leg starts from where the last one
+    ended (a stop ends at 0 exactly, the ramp's end speed), the legs of length 0 are skipped,
+    and after the last the vehicle goes straight on; φ follows ∫ V cos ψ dτ / R
+    (:func:`dg_env.kinematics.north_distance`). One compiled loop over the episodes
+    (:func:`dg_env.kernels.route`)."""
+    grid = (len(values), 2 * scenario.n_steps + 1)
+    out = Route(np.empty(grid), np.empty(grid), np.empty(grid))
+    start = np.ascontiguousarray(values[:, :3], dtype=float)
+    kernels.route(start, np.ascontiguousarray(legs, dtype=float), scenario.episode.dt_s, *out)
+    return out
 
 
 def omega_eta(latitude: Array, v_east: Array) -> Array:
