@@ -76,7 +76,7 @@ class Args:
     """the hyperparameter file of the --train-seeds runs"""
     td3_seeds: str = ""
     """comma-separated seeds of train/td3_weave.py (the off-policy baseline) to evaluate too,
-    reused or trained as --train-seeds (about 18 min each)"""
+    reused or trained as --train-seeds (about 20 min each)"""
     td3_hyperparameters: Path = TRAIN_CONFIG_DIR / "td3-weave.yaml"
     """the hyperparameter file of the --td3-seeds runs"""
     runs_dir: Path = Path("runs/weave")

@@ -1,7 +1,7 @@
 # TD3 hyperparameters for train/td3_weave.py: the off-policy baseline on the four-action weave
 # env (weave-randomized). td3.yaml's recipe (rl-zoo3's layout; noise_type/noise_std is Gaussian
 # exploration noise on each of the four action entries), except the horizon: a weave pays off
-# tens of steps later, so γ = 0.98 as in ppo-weave.yaml, and a budget that trains in about 18
+# tens of steps later, so γ = 0.98 as in ppo-weave.yaml, and a budget that trains in about 20
 # minutes on this machine.
 n_envs: 8
 n_timesteps: 6.0e5
