@@ -86,6 +86,17 @@ def check_block_structure(Phi: Array, what: str) -> None:
 
 
 @numba.njit(cache=True, nogil=True)
+def _times_h_transpose(M: Array, H: Array, out: Array) -> None:  # pragma: no cover - compiled
+    # out = M Hᵀ for M (9, 9), H (2, 9)
+    for i in range(M.shape[0]):
+        for a in range(H.shape[0]):
+            s = 0.0
+            for k in range(M.shape[1]):
+                s += M[i, k] * H[a, k]
+            out[i, a] = s
+
+
+@numba.njit(cache=True, nogil=True)
 def covariance_step(  # pragma: no cover - compiled (its Python body is not what runs)
     P: Array,
     Phi: Array,
@@ -179,12 +190,7 @@ def covariance_step(  # pragma: no cover - compiled (its Python body is not what
             for b in range(2):
                 Rm[a, b] = R[e, a, b] * (te[a] * te[b]) + ((1.0 - te[a]) if a == b else 0.0)
         # --- update: S = H P⁻ Hᵀ + R, S⁻¹, K = P⁻ Hᵀ S⁻¹
-        for i in range(n):
-            for a in range(2):
-                s = 0.0
-                for k in range(n):
-                    s += Pp[i, k] * Hm[a, k]
-                PHt[i, a] = s
+        _times_h_transpose(Pp, Hm, PHt)
         s00 = Rm[0, 0]
         s01 = Rm[0, 1]
         s10 = Rm[1, 0]
@@ -222,12 +228,7 @@ def covariance_step(  # pragma: no cover - compiled (its Python body is not what
                 A[i, j] = Pp[i, j] - (k0 * PHt[j, 0] + k1 * PHt[j, 1])
             KR[i, 0] = k0 * Rm[0, 0] + k1 * Rm[1, 0]
             KR[i, 1] = k0 * Rm[0, 1] + k1 * Rm[1, 1]
-        for i in range(n):
-            for a in range(2):
-                s = 0.0
-                for k in range(n):
-                    s += A[i, k] * Hm[a, k]
-                AHt[i, a] = s
+        _times_h_transpose(A, Hm, AHt)
         for i in range(n):
             for j in range(i, n):
                 kj0 = K[e, j, 0]
