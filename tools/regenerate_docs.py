@@ -104,7 +104,9 @@ STEPS = (
                 for f in ("model.zip", "vecnormalize.json", "agent.json")
             ),
         ),
-        30,
+        # with the six runs in runs/weave reused; without them it trains them first, one after
+        # the other (3 PPO seeds of about 16 min, 3 TD3 seeds of about 20 min)
+        2,
     ),
     Step(
         "paper",
