@@ -93,6 +93,23 @@ def limits_from_observation(obs: ArrayLike) -> NDArray[np.float64]:
     return REFERENCE_LIMITS * 10.0**logs
 
 
+def action_for_limits(
+    action: ArrayLike, limits: NDArray[np.float64], obs: ArrayLike
+) -> NDArray[np.float64]:
+    """The actions (N, 3), unclipped, that give under each v1 observation's own limits (N, 28)
+    the corrections ``action`` gives under ``limits`` (3,) [SI]: a · u_max ÷ u_max,row (to the
+    float32 rounding of the observed limits).
+
+    Examples
+    --------
+    >>> obs = np.zeros((1, OBS_DIM_V1)); obs[0, OBS_LIMITS] = [0.0, -1.0, 0.0]
+    >>> action_for_limits([[0.5, 0.05, 0.5]], REFERENCE_LIMITS, obs).round(12).tolist()
+    [[0.5, 0.5, 0.5]]
+    """
+    # u = a ∘ u_max = a_row ∘ u_max,row
+    return np.asarray(action, dtype=float) * (limits / limits_from_observation(obs))
+
+
 def control_limits_vector(limits: ControlLimits) -> NDArray[np.float64]:
     """(3,) largest |u|: ω_x^k [rad/s], ω_z^k [rad/s], integrator correction [m/s²]."""
     return np.array([limits.omega_x_radps, limits.omega_z_radps, limits.accel_mps2])

@@ -76,6 +76,7 @@ RUN_FILES = (
     "run.json",
     "model.zip",
     "vecnormalize.json",
+    "policy.json",
     "learning_curve.json",
     "evaluation.json",
     "evaluation.md",

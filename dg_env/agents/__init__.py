@@ -9,7 +9,7 @@ name                controller
 ``lqg``             finite-horizon LQG optimum of the env's quadratic reward
 ``mpc``             receding-horizon constrained LQ on the estimate, the exact box (OSQP)
 ``zero``            no feedback
-``sb3:PATH``        a saved Stable-Baselines3 model (with ``vecnormalize.json`` beside it)
+``sb3:PATH``        a saved Stable-Baselines3 model (``vecnormalize.json``, ``policy.json``)
 ``rllib:PATH``      an RLlib checkpoint (``train/rllib_ppo.py``; needs the ``sweep`` extra)
 ``ppo-nominal``     the shipped PPO specialist, trained on ``nominal`` (``train/ppo.py``)
 ``ppo-generalist``  the shipped PPO generalist, trained on ``randomized-wide`` with the v1

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dg_env.model import N_STATES
-from dg_env.spaces import ACTION_DIM, OBS_DIM, OBS_DIM_V1, limits_from_observation
+from dg_env.spaces import ACTION_DIM, OBS_DIM, OBS_DIM_V1, action_for_limits
 
 Array = NDArray[np.float64]
 Starts = NDArray[np.bool_] | None
@@ -128,7 +128,7 @@ class Agent(abc.ABC):
         action = np.asarray(action, dtype=np.float64).reshape(len(obs), ACTION_DIM)
         if width == OBS_DIM_V1 and self.limits_vector is not None:
             # the same correction u under each row's own limits: a = u / u_max,row
-            action = action * (self.limits_vector / limits_from_observation(obs))
+            action = action_for_limits(action, self.limits_vector, obs)
         # the env clips to the action limits; so does every agent, so the reward sees a = what
         # the agent returned
         clipped = np.clip(action, -1.0, 1.0).astype(np.float32)

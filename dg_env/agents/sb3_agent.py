@@ -46,7 +46,7 @@ from dg_env.agents.model_files import (
     stored_space,
 )
 from dg_env.env import action_space, observation_space
-from dg_env.spaces import ACTION_DIM, OBS_DIM, OBS_DIM_V1
+from dg_env.spaces import ACTION_DIM, OBS_DIM, OBS_DIM_V1, REFERENCE_LIMITS
 
 if TYPE_CHECKING:
     from dg_env.params import Scenario
@@ -55,6 +55,16 @@ VECNORMALIZE_FILE = "vecnormalize.json"
 """Name of the statistics file looked for beside the model (JSON: runs no code)."""
 VECNORMALIZE_PICKLE = "vecnormalize.pkl"
 """Name of a VecNormalize pickle beside the model (read only with ``allow_pickle=True``)."""
+POLICY_FILE = "policy.json"
+"""Name of the file beside the model that says what its actions mean: ``{"action_limits":
+"episode"}`` or ``{"action_limits": "reference"}`` (:data:`ACTION_LIMITS`); none: ``episode``."""
+ACTION_LIMITS = ("episode", "reference")
+"""The units a policy's action a ∈ [−1, 1]³ may be in: ``episode`` (the env's own mapping),
+a ∘ u_max with each episode's limits; ``reference``, a ∘ u_ref with the default limits
+(:data:`dg_env.spaces.REFERENCE_LIMITS`), the same correction whatever the episode's limits,
+which clip it (a v1 policy only: it reads the limits from the observation). A law in physical
+units, as the model-based agents are, is then the same function of the estimate under every
+limit."""
 _CHECKPOINT_MODEL = re.compile(r"model_((?:interrupted_)?\d+_steps)\.zip")
 
 
@@ -65,6 +75,38 @@ def stats_files(model: Path) -> tuple[Path, Path]:
     m = _CHECKPOINT_MODEL.fullmatch(model.name)
     stem = f"model_vecnormalize_{m.group(1)}" if m else Path(VECNORMALIZE_FILE).stem
     return model.with_name(stem + ".json"), model.with_name(stem + ".pkl")
+
+
+def policy_file_text(action_limits: str) -> str:
+    """The content of :data:`POLICY_FILE` for a policy whose actions are in ``action_limits``."""
+    if action_limits not in ACTION_LIMITS:
+        raise ValueError(
+            f"action_limits must be one of {list(ACTION_LIMITS)}, got {action_limits!r}"
+        )
+    return json.dumps({"action_limits": action_limits}) + "\n"
+
+
+def read_policy_file(path: Path) -> str:
+    """The ``action_limits`` of the policy file ``path`` (:data:`POLICY_FILE`).
+
+    Raises
+    ------
+    ValueError
+        Naming the file, if it is not a JSON object whose only key is ``action_limits`` with one
+        of :data:`ACTION_LIMITS`.
+    """
+    try:
+        content = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable policy file ({exc})") from exc
+    if not isinstance(content, dict) or set(content) != {"action_limits"}:
+        raise ValueError(f'{path}: expected {{"action_limits": ...}}, got {content!r:.80}')
+    value = content["action_limits"]
+    if value not in ACTION_LIMITS:
+        raise ValueError(
+            f"{path}: action_limits must be one of {list(ACTION_LIMITS)}, got {value!r}"
+        )
+    return str(value)
 
 
 def _known_algorithms() -> dict[str, type[BaseAlgorithm]]:
@@ -331,7 +373,9 @@ class SB3Agent(Agent):
     ----------
     path : str or Path
         The model zip (``.zip`` may be left out). Its statistics file (:func:`stats_files`:
-        ``vecnormalize.json`` in the same folder) is used for observation normalization.
+        ``vecnormalize.json`` in the same folder) is used for observation normalization, and
+        its :data:`POLICY_FILE` (``policy.json`` in the same folder, if any) says what its
+        actions mean.
     allow_pickle : bool
         Also read pickles: the zip's pickled entries, and a ``vecnormalize.pkl`` where no
         JSON is. Model files from others are code: only for files you trust.
@@ -345,11 +389,13 @@ class SB3Agent(Agent):
         a zip entry only unpickling could rebuild (naming the file and the opt-in).
     ValueError
         If the file is not a loadable SB3 model, its spaces do not fit the env's, or the
-        statistics file is unreadable.
+        statistics or policy file is unreadable.
     """
 
     path: Path | None
     """The model zip (None for a model in memory, see :meth:`from_model`)."""
+    action_limits: str = "episode"
+    """The units of the policy's actions (:data:`ACTION_LIMITS`), from :data:`POLICY_FILE`."""
 
     def __init__(self, path: str | Path, allow_pickle: bool = False) -> None:
         import torch
@@ -370,13 +416,37 @@ class SB3Agent(Agent):
             else None
         )
         self.name = f"sb3:{self.path}"
+        policy_file = self.path.with_name(POLICY_FILE)
+        if policy_file.is_file():
+            self._set_action_limits(read_policy_file(policy_file), str(policy_file))
+
+    def _set_action_limits(self, action_limits: str, where: str) -> None:
+        # reference units: the base class rescales each action to the row's observed limits
+        if action_limits not in ACTION_LIMITS:
+            raise ValueError(
+                f"{where}: action_limits must be one of {list(ACTION_LIMITS)}, got "
+                f"{action_limits!r}"
+            )
+        if action_limits == "reference":
+            if self.observation_dim != OBS_DIM_V1:
+                raise ValueError(
+                    f"{where}: action_limits reference needs a v1 model (the limits observed), "
+                    f"this one takes {self.observation_dim} entries"
+                )
+            self.limits_vector = REFERENCE_LIMITS
+        self.action_limits = action_limits
 
     @classmethod
     def from_model(
-        cls, model: BaseAlgorithm, vecnorm: VecNormalize | None, name: str = "sb3:in-memory"
+        cls,
+        model: BaseAlgorithm,
+        vecnorm: VecNormalize | None,
+        name: str = "sb3:in-memory",
+        action_limits: str = "episode",
     ) -> SB3Agent:
         """A model in memory (one being trained) as an agent, its observations normalized
-        with the current statistics of ``vecnorm`` (None: not normalized)."""
+        with the current statistics of ``vecnorm`` (None: not normalized), its actions in
+        ``action_limits`` (:data:`ACTION_LIMITS`)."""
         agent = cls.__new__(cls)
         agent.path = None
         agent.model, agent.algorithm = model, type(model).__name__
@@ -388,6 +458,7 @@ class SB3Agent(Agent):
             else ObsNormalizer.from_vecnormalize(vecnorm, name, agent.observation_dim)
         )
         agent.name = name
+        agent._set_action_limits(action_limits, name)
         return agent
 
     def act(self, obs: Array) -> Array:

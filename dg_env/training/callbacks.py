@@ -46,6 +46,8 @@ class PairedEvalCallback(BaseCallback):
         ``learning_curve.json``.
     on_point : callable, optional
         Called with each new point (a hyperparameter search reports it to Ray Tune).
+    action_limits : str
+        The units of the policy's actions (:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`).
     """
 
     def __init__(
@@ -55,9 +57,11 @@ class PairedEvalCallback(BaseCallback):
         episodes: int,
         out: Path,
         on_point: Callable[[dict[str, float]], None] | None = None,
+        action_limits: str = "episode",
     ) -> None:
         super().__init__()
         self.on_point = on_point
+        self.action_limits = action_limits
         self.scenario = scenario
         self.eval_freq = eval_freq
         self.episodes = episodes
@@ -95,7 +99,9 @@ class PairedEvalCallback(BaseCallback):
     def evaluate_now(self) -> dict[str, float]:
         """Evaluate the policy now (deterministic, the VecNormalize statistics of this step);
         log the point and rewrite ``learning_curve.json``."""
-        agent = SB3Agent.from_model(self.model, unwrap_vec_normalize(self.training_env))
+        agent = SB3Agent.from_model(
+            self.model, unwrap_vec_normalize(self.training_env), action_limits=self.action_limits
+        )
         ret = rollout(agent, self.scenario, self.episodes, EVAL_SEED).rewards.sum(1)
         fixed, lqg = self.baselines[REFERENCE], self.baselines[OPTIMUM]
         minus_fixed = paired_difference(ret, fixed)

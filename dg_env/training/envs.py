@@ -1,15 +1,19 @@
 """The seed plan (training, evaluation during training, final evaluation: disjoint seeds) and
-the training VecEnv it seeds.
+the training VecEnv it seeds, with the policy's action in the units its hyperparameter file
+names (``action_limits``).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from dg_env.params import Scenario
 from dg_env.sb3 import DirectionalGyroSB3VecEnv
+from dg_env.spaces import OBS_DIM_V1, REFERENCE_LIMITS, action_for_limits
 
 TRAIN_SEED_STRIDE = 10_000
 """Training envs of seed s use env seeds s·10 000 + i: disjoint across training seeds."""
@@ -19,20 +23,59 @@ FINAL_EVAL_SEED = 2_000_000
 """First seed of the held-out episodes of the final evaluation."""
 
 
+class ReferenceLimitActions(VecEnvWrapper):
+    """Actions in the units of the default limits (``action_limits: reference``): the policy's
+    a ∈ [−1, 1]³ is the correction a ∘ u_ref (u_ref = :data:`REFERENCE_LIMITS`), which the env
+    gets as a ∘ u_ref ÷ u_max of each env's own limits, clipped to [−1, 1] (the env's box).
+
+    The limits are read from each env's latest v1 observation, as
+    :class:`dg_env.agents.SB3Agent` reads them when it acts for a policy trained so: one
+    mapping (:func:`dg_env.spaces.action_for_limits`) in training and in use.
+    """
+
+    def __init__(self, venv: VecEnv) -> None:
+        if venv.observation_space.shape != (OBS_DIM_V1,):
+            raise ValueError(
+                "action_limits: reference needs the limits in the observation (env version 1)"
+            )
+        super().__init__(venv)
+        self._obs: np.ndarray | None = None
+
+    def reset(self) -> VecEnvObs:
+        obs = self.venv.reset()
+        self._obs = np.asarray(obs)
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        assert self._obs is not None, "reset() before step()"
+        a = np.clip(action_for_limits(actions, REFERENCE_LIMITS, self._obs), -1.0, 1.0)
+        self.venv.step_async(a.astype(np.float32))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self._obs = np.asarray(obs)  # after an autoreset: the next episode's first observation
+        return obs, rewards, dones, infos
+
+
 def make_vec_env(
     scenario: Scenario,
     n_envs: int,
     seed: int,
     normalize: dict[str, Any] | None,
     observe_limits: bool = False,
+    action_limits: str = "episode",
 ) -> VecEnv:
     """The native batched env through its SB3 adapter, monitored and (optionally) normalized;
-    ``observe_limits``: v1 observations (with the correction limits)."""
+    ``observe_limits``: v1 observations (with the correction limits); ``action_limits``
+    ``reference``: the policy's actions in the default limits' units
+    (:class:`ReferenceLimitActions`)."""
     venv: VecEnv = DirectionalGyroSB3VecEnv(
         num_envs=n_envs, scenario=scenario, observe_limits=observe_limits
     )
     venv.seed(seed * TRAIN_SEED_STRIDE)
     venv = VecMonitor(venv)
+    if action_limits == "reference":
+        venv = ReferenceLimitActions(venv)
     if normalize is not None:
         venv = VecNormalize(venv, **normalize)
     return venv

@@ -2,7 +2,8 @@
 
 The folder gets the run's ``model.zip`` with its optimizer state emptied (a policy to act
 with, not to resume training from: the weights are unchanged and the file a third of the
-size), its ``vecnormalize.json``, and ``agent.json``: the command, seed, budget and wall time
+size), its ``vecnormalize.json`` and ``policy.json`` (what its actions mean), and
+``agent.json``: the command, seed, budget and wall time
 that trained it, and the headline figures of its final paired evaluation, read from the run's
 own files.
 """
@@ -14,7 +15,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from dg_env.agents.sb3_agent import VECNORMALIZE_FILE, SB3Agent
+from dg_env.agents.sb3_agent import POLICY_FILE, VECNORMALIZE_FILE, SB3Agent, policy_file_text
 from dg_env.package_data import PACKAGE_DIR
 from dg_env.training.errors import TrainingError
 from dg_env.training.files import atomic_write_many, atomic_write_text, model_writer
@@ -39,7 +40,7 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
         if not p.is_file():
             raise TrainingError(f"{run_dir}: no {p.name}: not a finished run")
     agent = SB3Agent(model_path)  # the safe loader: nothing of the run is unpickled
-    _write_policy(agent.model, stats, folder)
+    _write_policy(agent.model, stats, folder, agent.action_limits)
     meta = read_run_json(run_dir)
     info: dict[str, Any] = {
         "name": name,
@@ -56,18 +57,20 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
     return folder
 
 
-def _write_policy(model: Any, stats: Path, folder: Path) -> None:
-    # model.zip with the weights only (Adam's moments are what training would resume from)
-    # and the statistics file, both atomically
+def _write_policy(model: Any, stats: Path, folder: Path, action_limits: str | None = None) -> None:
+    # model.zip with the weights only (Adam's moments are what training would resume from),
+    # the statistics file and (for a three-action policy) what its actions mean, atomically
     model.policy.optimizer.state = defaultdict(dict)
     folder.mkdir(parents=True, exist_ok=True)
     stats_text = stats.read_bytes()
-    atomic_write_many(
-        [
-            (folder / MODEL_FILE, model_writer(model)),
-            (folder / VECNORMALIZE_FILE, lambda f: f.write(stats_text)),
-        ]
-    )
+    files = [
+        (folder / MODEL_FILE, model_writer(model)),
+        (folder / VECNORMALIZE_FILE, lambda f: f.write(stats_text)),
+    ]
+    if action_limits is not None:
+        policy_text = policy_file_text(action_limits).encode()
+        files.append((folder / POLICY_FILE, lambda f: f.write(policy_text)))
+    atomic_write_many(files)
 
 
 SUMMARY_KEYS = ("return", "return_minus_reference", "gap_to_lqg", "gap_to_best_reference", "score")

@@ -1,5 +1,6 @@
 """Hyperparameter files in the rl-zoo3 layout, read strictly: every key an argument of the SB3
-algorithm or one of rl-zoo3's four (``n_envs``, ``n_timesteps``, ``policy``, ``normalize``).
+algorithm, one of rl-zoo3's (``n_envs``, ``n_timesteps``, ``policy``, ``normalize``, the action
+noise) or this project's ``action_limits``.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dg_env.agents.features import FEATURES_EXTRACTORS
+from dg_env.agents.sb3_agent import ACTION_LIMITS
 from dg_env.spaces import ACTION_DIM
 from dg_env.training.errors import TrainingError
 from dg_env.yaml_files import read_yaml_mapping
@@ -26,6 +28,9 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise
 """rl-zoo3's keys that are not algorithm keyword arguments (``noise_type: normal`` with
 ``noise_std``: Gaussian exploration noise of that σ on every action entry, SB3's
 ``NormalActionNoise``, for the off-policy algorithms)."""
+OWN_KEYS = ("action_limits",)
+"""This project's keys, beside rl-zoo3's: ``action_limits``, the units of the policy's action
+(:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`)."""
 NOISE_TYPES = ("normal",)
 """Values of ``noise_type``."""
 NOT_FROM_FILE = ("self", "env", "policy", "seed", "device", "tensorboard_log", "verbose")
@@ -50,6 +55,8 @@ class Hyperparameters:
     policy: str
     normalize: dict[str, Any] | None
     """VecNormalize keyword arguments, or None for no normalization."""
+    action_limits: str
+    """The units of the policy's action (``episode`` or ``reference``: :data:`ACTION_LIMITS`)."""
     algo_kwargs: dict[str, Any]
     """Keyword arguments of the algorithm (policy_kwargs' activation_fn as a class)."""
     raw: dict[str, Any]
@@ -157,8 +164,9 @@ def _read_mapping(path: Path) -> dict[str, Any]:
 def load_hyperparameters(
     path: Path, algo: type[BaseAlgorithm], action_dim: int = ACTION_DIM
 ) -> Hyperparameters:
-    """Read ``path`` strictly: every key an argument of ``algo`` or one of rl-zoo3's four
-    (the action noise, if any, on ``action_dim`` entries: 4 for the weave env).
+    """Read ``path`` strictly: every key an argument of ``algo``, one of rl-zoo3's or one of
+    :data:`OWN_KEYS` (the action noise, if any, on ``action_dim`` entries: 4 for the weave
+    env).
 
     Raises
     ------
@@ -171,12 +179,12 @@ def load_hyperparameters(
     valid = sorted(set(params) - set(NOT_FROM_FILE) - {"_init_setup_model"})
     kwargs: dict[str, Any] = {}
     for key, value in raw.items():
-        if key in ZOO_KEYS:
+        if key in ZOO_KEYS or key in OWN_KEYS:
             continue
         if key not in valid:
             raise TrainingError(
                 f"{path}: unknown hyperparameter {key!r} for {algo.__name__}; valid keys: "
-                f"{', '.join([*ZOO_KEYS, *valid])}"
+                f"{', '.join([*ZOO_KEYS, *OWN_KEYS, *valid])}"
             )
         if key in SCHEDULED and isinstance(value, str) and value.startswith(LINEAR_PREFIX):
             kwargs[key] = _linear_schedule(value, f"{path}: {key}")
@@ -187,6 +195,11 @@ def load_hyperparameters(
     if "noise_type" in raw or "noise_std" in raw:
         kwargs["action_noise"] = _action_noise(raw, path, "action_noise" in params, action_dim)
     normalize = _normalize_kwargs(raw.get("normalize", False), path)
+    action_limits = raw.get("action_limits", ACTION_LIMITS[0])
+    if action_limits not in ACTION_LIMITS:
+        raise TrainingError(
+            f"{path}: action_limits must be one of {list(ACTION_LIMITS)}, got {action_limits!r}"
+        )
     try:
         n_envs = int(raw.get("n_envs", 16))
         n_timesteps = int(float(raw.get("n_timesteps", 1e6)))
@@ -197,6 +210,7 @@ def load_hyperparameters(
         n_timesteps=n_timesteps,
         policy=str(raw.get("policy", "MlpPolicy")),
         normalize=normalize,
+        action_limits=action_limits,
         algo_kwargs=kwargs,
         raw=raw,
     )

@@ -129,12 +129,29 @@ def _resolve(algo: type[BaseAlgorithm], args: TrainArgs) -> tuple[Scenario, Hype
     """The scenario and the hyperparameters, ``n_envs`` and ``n_timesteps`` overridden."""
     scenario = load_scenario(args.scenario)
     hyper = load_hyperparameters(args.hyperparameters, algo)
+    if hyper.action_limits == "reference" and args.env_version != 1:
+        raise TrainingError(
+            f"{args.hyperparameters}: action_limits: reference needs --env-version 1 (the "
+            "limits observed)"
+        )
     hyper = dataclasses.replace(
         hyper,
         n_envs=args.n_envs or hyper.n_envs,
         n_timesteps=args.total_timesteps or hyper.n_timesteps,
     )
     return scenario, hyper
+
+
+def _vec_env(scenario: Scenario, hyper: Hyperparameters, args: TrainArgs) -> VecEnv:
+    """The training env of the resolved scenario and hyperparameters."""
+    return make_vec_env(
+        scenario,
+        hyper.n_envs,
+        args.seed,
+        hyper.normalize,
+        args.env_version == 1,
+        hyper.action_limits,
+    )
 
 
 def _lock(run_dir: Path) -> RunLock:
@@ -153,9 +170,7 @@ def _resume(algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
     try:
         restore_args(args, run_dir)
         scenario, hyper = _resolve(algo, args)
-        venv = make_vec_env(
-            scenario, hyper.n_envs, args.seed, hyper.normalize, args.env_version == 1
-        )
+        venv = _vec_env(scenario, hyper, args)
         for folder in (run_dir, run_dir / "checkpoints"):
             for p in remove_temporaries(folder):
                 print(f"note: removed {p}, the partial write of a process that was stopped")
@@ -197,7 +212,7 @@ def _start_or_resume(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs)
     if args.resume:
         return _resume(algo, args)
     scenario, hyper = _resolve(algo, args)
-    venv = make_vec_env(scenario, hyper.n_envs, args.seed, hyper.normalize, args.env_version == 1)
+    venv = _vec_env(scenario, hyper, args)
     run_dir = new_run_dir(args.runs_dir, scenario.name, algo_name, args.seed)
     lock = RunLock(run_dir)
     try:
@@ -276,7 +291,12 @@ def _train_and_evaluate(
     """:func:`run` once the session has started."""
     model, venv, run_dir, scenario, hyper, _ = session
     evaluation = PairedEvalCallback(
-        scenario, args.eval_freq, args.eval_episodes, run_dir / "learning_curve.json", on_evaluation
+        scenario,
+        args.eval_freq,
+        args.eval_episodes,
+        run_dir / "learning_curve.json",
+        on_evaluation,
+        hyper.action_limits,
     )
     checkpoints = checkpoint_callback(run_dir, args.checkpoint_freq, hyper.n_envs)
     callback = CallbackList([evaluation, checkpoints])

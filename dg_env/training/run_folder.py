@@ -17,6 +17,7 @@ import numpy as np
 import torch
 import yaml
 
+from dg_env.agents.sb3_agent import POLICY_FILE, policy_file_text
 from dg_env.params import Scenario
 from dg_env.training.args import TrainArgs
 from dg_env.training.envs import EVAL_SEED, FINAL_EVAL_SEED, TRAIN_SEED_STRIDE
@@ -82,6 +83,8 @@ def write_run_files(
         "# resolved scenario, SI units (rad, rad/s, m/s, m/s², s)\n"
         + yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False, allow_unicode=True),
     )
+    # what the policy's actions mean, beside the model for whoever loads it
+    atomic_write_text(run / POLICY_FILE, policy_file_text(hyper.action_limits))
     resolved = {**hyper.raw, "n_envs": hyper.n_envs, "n_timesteps": hyper.n_timesteps}
     atomic_write_text(
         run / "hyperparameters.yaml",

@@ -28,6 +28,7 @@ from dg_env.sb3 import DirectionalGyroSB3VecEnv
 from dg_env.statistics import paired_difference
 from dg_env.training.callbacks import ProgressCallback
 from dg_env.training.envs import FINAL_EVAL_SEED, TRAIN_SEED_STRIDE
+from dg_env.training.errors import TrainingError
 from dg_env.training.hyperparameters import load_hyperparameters
 from dg_env.weave_env import WEAVE_ACTION_DIM, WeaveVectorEnv
 
@@ -59,6 +60,11 @@ def run_weave(algo_name: str, algo: type[BaseAlgorithm], args: WeaveTrainArgs, s
     scenario = scenario_argument(args.scenario)
     require(scenario.weave.is_set, "--scenario", f"{scenario.name}: no weave section")
     hyper = load_hyperparameters(args.hyperparameters, algo, action_dim=WEAVE_ACTION_DIM)
+    if hyper.action_limits != "episode":
+        raise TrainingError(
+            f"{args.hyperparameters}: action_limits: {hyper.action_limits} is for the v1 env; "
+            "the weave env's actions are in its episodes' limits"
+        )
     output_folder(args.runs_dir, "--runs-dir")
     budget = args.total_timesteps or hyper.n_timesteps
     run = args.runs_dir / f"weave__{algo_name}__{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
