@@ -41,6 +41,7 @@ from dg_env.training import (
     ACTIVATIONS,
     EVAL_SEED,
     FINAL_EVAL_SEED,
+    OWN_KEYS,
     TRAIN_SEED_STRIDE,
     ZOO_KEYS,
     TrainingError,
@@ -212,10 +213,12 @@ def test_missing_file(tmp_path: Path) -> None:
 def test_bundled_configs_are_accepted_by_sb3(path: Path, algo: type[PPO] | type[SAC]) -> None:
     raw = yaml.safe_load(path.read_text())
     hyper = load_hyperparameters(path, algo)
-    # every key of the file is used: an SB3 argument or one of rl-zoo3's keys (the noise keys
-    # become action_noise)
+    # every key of the file is used: an SB3 argument, one of rl-zoo3's keys (the noise keys
+    # become action_noise) or this project's (action_limits)
     noise = {"action_noise"} if "noise_type" in raw else set()
-    assert (set(hyper.algo_kwargs) - noise) | (set(raw) & set(ZOO_KEYS)) == set(raw)
+    own = set(raw) & {*ZOO_KEYS, *OWN_KEYS}
+    assert (set(hyper.algo_kwargs) - noise) | own == set(raw)
+    assert hyper.action_limits == raw.get("action_limits", "episode")
     assert hyper.n_envs == raw["n_envs"]
     assert hyper.n_timesteps == int(float(raw["n_timesteps"]))
     assert hyper.normalize == raw["normalize"]

@@ -32,6 +32,7 @@ from dg_env.training.envs import EVAL_SEED, FINAL_EVAL_SEED, TRAIN_SEED_STRIDE, 
 from dg_env.training.errors import TrainingError
 from dg_env.training.hyperparameters import (
     ACTIVATIONS,
+    OWN_KEYS,
     ZOO_KEYS,
     Hyperparameters,
     load_hyperparameters,
@@ -44,6 +45,7 @@ __all__ = [
     "EVAL_SEED",
     "FINAL_EVAL_SEED",
     "MODEL_FILE",
+    "OWN_KEYS",
     "TRAIN_SEED_STRIDE",
     "ZOO_KEYS",
     "Checkpoint",
