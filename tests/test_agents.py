@@ -507,12 +507,16 @@ def test_shipped_policies_load_safely_and_record_their_training(name: str) -> No
 
     assert name in TRAINED_AGENTS and name in AGENT_NAMES
     folder = TRAINED_AGENT_DIR / name
-    assert {p.name for p in folder.iterdir()} == {"model.zip", "vecnormalize.json", "agent.json"}
+    files = {"model.zip", "vecnormalize.json", "policy.json", "agent.json"}
+    assert {p.name for p in folder.iterdir()} == files
     meta = json.loads((folder / "agent.json").read_text())
     assert meta["name"] == name and meta["command"].startswith("python train/")
     agent = make_agent(name, "nominal")
     assert agent.name == name
-    assert agent.observation_dim == (28 if name == "ppo-generalist" else 25)
+    generalist = name == "ppo-generalist"
+    assert agent.observation_dim == (28 if generalist else 25)
+    # the generalist acts in the default limits' units (its recipe's action_limits)
+    assert agent.action_limits == ("reference" if generalist else "episode")  # type: ignore[attr-defined]
     # a model file of a few hundred KB at most: the weights, no optimizer state
     assert (folder / "model.zip").stat().st_size < 400_000
 
