@@ -77,12 +77,24 @@ def stats_files(model: Path) -> tuple[Path, Path]:
     return model.with_name(stem + ".json"), model.with_name(stem + ".pkl")
 
 
+def check_action_limits(value: Any, where: str) -> str:
+    """``value`` if it is one of :data:`ACTION_LIMITS`.
+
+    Raises
+    ------
+    ValueError
+        Naming ``where`` and the valid values.
+    """
+    if value not in ACTION_LIMITS:
+        raise ValueError(
+            f"{where}: action_limits must be one of {list(ACTION_LIMITS)}, got {value!r}"
+        )
+    return str(value)
+
+
 def policy_file_text(action_limits: str) -> str:
     """The content of :data:`POLICY_FILE` for a policy whose actions are in ``action_limits``."""
-    if action_limits not in ACTION_LIMITS:
-        raise ValueError(
-            f"action_limits must be one of {list(ACTION_LIMITS)}, got {action_limits!r}"
-        )
+    check_action_limits(action_limits, POLICY_FILE)
     return json.dumps({"action_limits": action_limits}) + "\n"
 
 
@@ -101,12 +113,7 @@ def read_policy_file(path: Path) -> str:
         raise ValueError(f"{path}: not a readable policy file ({exc})") from exc
     if not isinstance(content, dict) or set(content) != {"action_limits"}:
         raise ValueError(f'{path}: expected {{"action_limits": ...}}, got {content!r:.80}')
-    value = content["action_limits"]
-    if value not in ACTION_LIMITS:
-        raise ValueError(
-            f"{path}: action_limits must be one of {list(ACTION_LIMITS)}, got {value!r}"
-        )
-    return str(value)
+    return check_action_limits(content["action_limits"], str(path))
 
 
 def _known_algorithms() -> dict[str, type[BaseAlgorithm]]:
@@ -422,11 +429,7 @@ class SB3Agent(Agent):
 
     def _set_action_limits(self, action_limits: str, where: str) -> None:
         # reference units: the base class rescales each action to the row's observed limits
-        if action_limits not in ACTION_LIMITS:
-            raise ValueError(
-                f"{where}: action_limits must be one of {list(ACTION_LIMITS)}, got "
-                f"{action_limits!r}"
-            )
+        check_action_limits(action_limits, where)
         if action_limits == "reference":
             if self.observation_dim != OBS_DIM_V1:
                 raise ValueError(

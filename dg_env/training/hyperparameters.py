@@ -19,7 +19,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dg_env.agents.features import FEATURES_EXTRACTORS
-from dg_env.agents.sb3_agent import ACTION_LIMITS
+from dg_env.agents.sb3_agent import ACTION_LIMITS, check_action_limits
 from dg_env.spaces import ACTION_DIM
 from dg_env.training.errors import TrainingError
 from dg_env.yaml_files import read_yaml_mapping
@@ -195,11 +195,10 @@ def load_hyperparameters(
     if "noise_type" in raw or "noise_std" in raw:
         kwargs["action_noise"] = _action_noise(raw, path, "action_noise" in params, action_dim)
     normalize = _normalize_kwargs(raw.get("normalize", False), path)
-    action_limits = raw.get("action_limits", ACTION_LIMITS[0])
-    if action_limits not in ACTION_LIMITS:
-        raise TrainingError(
-            f"{path}: action_limits must be one of {list(ACTION_LIMITS)}, got {action_limits!r}"
-        )
+    try:
+        action_limits = check_action_limits(raw.get("action_limits", ACTION_LIMITS[0]), str(path))
+    except ValueError as exc:
+        raise TrainingError(str(exc)) from None
     try:
         n_envs = int(raw.get("n_envs", 16))
         n_timesteps = int(float(raw.get("n_timesteps", 1e6)))
