@@ -46,7 +46,7 @@ from dg_env.agents.model_files import (
     vecnormalize_from_state,
     vecnormalize_json,
 )
-from dg_env.agents.sb3_agent import SB3Agent
+from dg_env.agents.sb3_agent import ObsNormalizer, SB3Agent
 from dg_env.config import load_scenario
 from dg_env.env import action_space, observation_space
 from dg_env.training import TrainingError, make_vec_env
@@ -239,6 +239,26 @@ def test_statistics_round_trip_exactly(tmp_path: Path) -> None:
         assert getattr(rebuilt, key) == getattr(venv, key), key
     obs = np.random.default_rng(1).standard_normal((4, 25)).astype(np.float32) * 10
     np.testing.assert_array_equal(rebuilt.normalize_obs(obs), venv.normalize_obs(obs))
+
+
+def test_statistics_without_observation_normalization_round_trip(tmp_path: Path) -> None:
+    # rl-zoo3's {norm_obs: false, norm_reward: true}: VecNormalize keeps no obs_rms, yet the
+    # checkpoints and the final save write its statistics, and the agent reads them
+    venv = make_vec_env(load_scenario(NOMINAL), 2, 0, {"norm_obs": False, "gamma": 0.6})
+    assert isinstance(venv, VecNormalize) and not hasattr(venv, "obs_rms")
+    venv.reset()
+    for _ in range(20):
+        venv.step(np.random.default_rng(0).uniform(-1, 1, (2, 3)))
+    path = tmp_path / "stats.json"
+    path.write_text(vecnormalize_json(venv))
+    doc = read_vecnormalize_json(path, (25,))
+    assert doc["norm_obs"] is False and doc["norm_reward"] is True
+    rebuilt = vecnormalize_from_state(doc, venv.venv)
+    assert not rebuilt.norm_obs and not hasattr(rebuilt, "obs_rms")
+    np.testing.assert_array_equal(rebuilt.ret_rms.var, venv.ret_rms.var)
+    assert ObsNormalizer.from_state(doc) is None  # the agent passes observations through
+    obs = np.random.default_rng(1).standard_normal((4, 25)).astype(np.float32) * 10
+    np.testing.assert_array_equal(rebuilt.normalize_obs(obs), obs)
 
 
 # --------------------------------------------------------------------------- API: crafted files

@@ -485,11 +485,18 @@ def vecnormalize_state(vecnorm: VecNormalize) -> dict[str, Any]:
     ValueError
         For per-key (Dict-space) statistics.
     """
-    if isinstance(vecnorm.obs_rms, dict):
+    # without norm_obs, VecNormalize keeps no obs_rms: the file holds the identity's (mean 0,
+    # var 1), which the readers ignore, so that every statistics file has the same fields
+    obs_rms = (
+        vecnorm.obs_rms
+        if vecnorm.norm_obs
+        else RunningMeanStd(shape=vecnorm.observation_space.shape)
+    )
+    if isinstance(obs_rms, dict):
         raise ValueError("per-key (Dict observation) statistics are not supported")
     return {
         "format": STATS_FORMAT,
-        "obs_rms": _rms_state(vecnorm.obs_rms),
+        "obs_rms": _rms_state(obs_rms),
         "ret_rms": _rms_state(vecnorm.ret_rms),
         "clip_obs": float(vecnorm.clip_obs),
         "clip_reward": float(vecnorm.clip_reward),
@@ -566,7 +573,8 @@ def vecnormalize_from_state(state: dict[str, Any], venv: VecEnv) -> VecNormalize
         gamma=state["gamma"],
         epsilon=state["epsilon"],
     )
-    assert isinstance(vecnorm.obs_rms, RunningMeanStd)
-    _set_rms(vecnorm.obs_rms, state["obs_rms"])
+    if vecnorm.norm_obs:
+        assert isinstance(vecnorm.obs_rms, RunningMeanStd)
+        _set_rms(vecnorm.obs_rms, state["obs_rms"])
     _set_rms(vecnorm.ret_rms, state["ret_rms"])
     return vecnorm
