@@ -490,7 +490,7 @@ def vecnormalize_state(vecnorm: VecNormalize) -> dict[str, Any]:
     obs_rms = (
         vecnorm.obs_rms
         if vecnorm.norm_obs
-        else RunningMeanStd(shape=vecnorm.observation_space.shape)
+        else RunningMeanStd(shape=tuple(vecnorm.observation_space.shape or ()))
     )
     if isinstance(obs_rms, dict):
         raise ValueError("per-key (Dict observation) statistics are not supported")
