@@ -214,11 +214,12 @@ def test_bundled_configs_are_accepted_by_sb3(path: Path, algo: type[PPO] | type[
     raw = yaml.safe_load(path.read_text())
     hyper = load_hyperparameters(path, algo)
     # every key of the file is used: an SB3 argument, one of rl-zoo3's keys (the noise keys
-    # become action_noise) or this project's (action_limits)
+    # become action_noise) or this project's (action_limits, freeze_normalization_after)
     noise = {"action_noise"} if "noise_type" in raw else set()
     own = set(raw) & {*ZOO_KEYS, *OWN_KEYS}
     assert (set(hyper.algo_kwargs) - noise) | own == set(raw)
     assert hyper.action_limits == raw.get("action_limits", "episode")
+    assert hyper.freeze_normalization_after == raw.get("freeze_normalization_after")
     assert hyper.n_envs == raw["n_envs"]
     assert hyper.n_timesteps == int(float(raw["n_timesteps"]))
     assert hyper.normalize == raw["normalize"]

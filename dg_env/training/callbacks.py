@@ -1,6 +1,7 @@
 """The evaluation during training: every so many env steps, the policy on held-out seeds,
 paired with the fixed gains and the LQG optimum on the same seeds (the learning curve); and
-the training's progress display (:mod:`dg_env.progress`), showing the latest evaluation.
+the training's progress display (:mod:`dg_env.progress`), showing the latest evaluation; and
+the end of VecNormalize's updates (``freeze_normalization_after``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
-from stable_baselines3.common.vec_env import unwrap_vec_normalize
+from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
 from dg_env.agents.sb3_agent import SB3Agent
@@ -27,6 +28,36 @@ from dg_env.rollout import rollout
 from dg_env.statistics import optimality_gap, paired_difference
 from dg_env.training.envs import EVAL_SEED
 from dg_env.training.files import atomic_write_text
+
+
+def freeze_normalization(venv: VecEnv, steps: int, after: int | None) -> bool:
+    """Stop the updates of ``venv``'s VecNormalize statistics (``training`` False) once
+    ``steps`` ≥ ``after`` (None: never); True if this call froze them."""
+    vecnorm = unwrap_vec_normalize(venv)
+    if after is None or vecnorm is None or not vecnorm.training or steps < after:
+        return False
+    vecnorm.training = False
+    return True
+
+
+class FreezeNormalization(BaseCallback):
+    """``freeze_normalization_after: N``: VecNormalize's running statistics stop at the first
+    step at which N env steps are done, and stay as they are for the rest of training (a
+    resumed run's are frozen from its start: :func:`freeze_normalization`).
+
+    While the statistics move, a policy's weights stand for different laws: a linear actor's
+    gain on an entry is its weight ÷ that entry's running σ, which shrinks as the policy
+    improves and its episodes' errors with it (docs/results_notes.md, "Off-policy baselines").
+    """
+
+    def __init__(self, after: int) -> None:
+        super().__init__()
+        self.after = after
+
+    def _on_step(self) -> bool:
+        if freeze_normalization(self.training_env, self.num_timesteps, self.after):
+            print(f"normalization statistics frozen at {self.num_timesteps} steps", flush=True)
+        return True
 
 
 class PairedEvalCallback(BaseCallback):

@@ -1,6 +1,6 @@
 """Hyperparameter files in the rl-zoo3 layout, read strictly: every key an argument of the SB3
 algorithm, one of rl-zoo3's (``n_envs``, ``n_timesteps``, ``policy``, ``normalize``, the action
-noise) or this project's ``action_limits``.
+noise) or this project's ``action_limits`` and ``freeze_normalization_after``.
 """
 
 from __future__ import annotations
@@ -28,9 +28,11 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise
 """rl-zoo3's keys that are not algorithm keyword arguments (``noise_type: normal`` with
 ``noise_std``: Gaussian exploration noise of that σ on every action entry, SB3's
 ``NormalActionNoise``, for the off-policy algorithms)."""
-OWN_KEYS = ("action_limits",)
+OWN_KEYS = ("action_limits", "freeze_normalization_after")
 """This project's keys, beside rl-zoo3's: ``action_limits``, the units of the policy's action
-(:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`)."""
+(:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`); ``freeze_normalization_after``, the env steps
+after which VecNormalize's statistics stop updating
+(:class:`dg_env.training.callbacks.FreezeNormalization`; absent: never)."""
 NOISE_TYPES = ("normal",)
 """Values of ``noise_type``."""
 NOT_FROM_FILE = ("self", "env", "policy", "seed", "device", "tensorboard_log", "verbose")
@@ -57,6 +59,8 @@ class Hyperparameters:
     """VecNormalize keyword arguments, or None for no normalization."""
     action_limits: str
     """The units of the policy's action (``episode`` or ``reference``: :data:`ACTION_LIMITS`)."""
+    freeze_normalization_after: int | None
+    """Env steps after which VecNormalize's statistics are frozen (None: never)."""
     algo_kwargs: dict[str, Any]
     """Keyword arguments of the algorithm (policy_kwargs' activation_fn as a class)."""
     raw: dict[str, Any]
@@ -118,6 +122,23 @@ def _policy_kwargs(policy_kwargs: dict[str, Any] | None, path: Path) -> dict[str
                 )
             pk[key] = classes[name]
     return pk
+
+
+def _freeze_after(value: Any, normalize: dict[str, Any] | None, path: Path) -> int | None:
+    """``freeze_normalization_after``: None, or a positive whole number of env steps (1e4 as
+    YAML writes it included), with ``normalize`` on."""
+    if value is None:
+        return None
+    where = f"{path}: freeze_normalization_after"
+    try:
+        steps = float(value) if not isinstance(value, bool) else math.nan
+    except (TypeError, ValueError):
+        steps = math.nan
+    if not (math.isfinite(steps) and steps.is_integer() and steps >= 1):
+        raise TrainingError(f"{where} must be a positive whole number of env steps, got {value!r}")
+    if normalize is None:
+        raise TrainingError(f"{where} needs normalize (there are no statistics to freeze)")
+    return int(steps)
 
 
 def _normalize_kwargs(normalize: Any, path: Path) -> dict[str, Any] | None:
@@ -199,6 +220,7 @@ def load_hyperparameters(
         action_limits = check_action_limits(raw.get("action_limits", ACTION_LIMITS[0]), str(path))
     except ValueError as exc:
         raise TrainingError(str(exc)) from None
+    freeze = _freeze_after(raw.get("freeze_normalization_after"), normalize, path)
     try:
         n_envs = int(raw.get("n_envs", 16))
         n_timesteps = int(float(raw.get("n_timesteps", 1e6)))
@@ -210,6 +232,7 @@ def load_hyperparameters(
         policy=str(raw.get("policy", "MlpPolicy")),
         normalize=normalize,
         action_limits=action_limits,
+        freeze_normalization_after=freeze,
         algo_kwargs=kwargs,
         raw=raw,
     )

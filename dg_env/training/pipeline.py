@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure as configure_logger
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
@@ -35,7 +35,12 @@ from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
 from dg_env.report import markdown_table
 from dg_env.training.args import TrainArgs
-from dg_env.training.callbacks import PairedEvalCallback, ProgressCallback
+from dg_env.training.callbacks import (
+    FreezeNormalization,
+    PairedEvalCallback,
+    ProgressCallback,
+    freeze_normalization,
+)
 from dg_env.training.checkpoints import (
     check_run_folder,
     checkpoint_callback,
@@ -299,7 +304,12 @@ def _train_and_evaluate(
         hyper.action_limits,
     )
     checkpoints = checkpoint_callback(run_dir, args.checkpoint_freq, hyper.n_envs)
-    callback = CallbackList([evaluation, checkpoints])
+    callbacks: list[BaseCallback] = [evaluation, checkpoints]
+    if hyper.freeze_normalization_after is not None:
+        # a resumed run past the point: frozen before its first reset updates them
+        freeze_normalization(venv, model.num_timesteps, hyper.freeze_normalization_after)
+        callbacks.append(FreezeNormalization(hyper.freeze_normalization_after))
+    callback = CallbackList(callbacks)
     remaining = hyper.n_timesteps - model.num_timesteps
     t0 = time.perf_counter()
     done = remaining <= 0 or learn_with_interrupt(

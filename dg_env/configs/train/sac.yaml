@@ -1,6 +1,7 @@
 # SAC hyperparameters for train/sac.py (rl-zoo3's layout, without its eval'd strings).
-# Every key is a keyword argument of stable_baselines3.SAC, except rl-zoo3's four:
-#   n_envs, n_timesteps, policy, normalize (see dg_env/configs/train/ppo.yaml).
+# Every key is a keyword argument of stable_baselines3.SAC, except rl-zoo3's four
+#   (n_envs, n_timesteps, policy, normalize: see dg_env/configs/train/ppo.yaml) and this
+#   project's freeze_normalization_after (the env steps after which VecNormalize stops updating).
 # A linear actor on the filter's estimate alone (observation entries 0-8, normalized): the
 # class of the fixed-gain and steady-state LQG laws. With the whole observation as input, the
 # policy learned near-LQG gains but, at each episode's first step (where the log-sigma and
@@ -23,7 +24,11 @@ tau: 0.005
 train_freq: 1
 gradient_steps: 2    # per vector step of 8 envs: one gradient step per 4 env steps
 ent_coef: auto_0.01  # alpha starts at 0.01, not SAC's 1
-target_entropy: -9.0 # below SAC's default -dim(A) = -3: the task needs precise, small actions
+target_entropy: -3.0 # SAC's default -dim(A): at -9 (sigma ~0.012 before tanh) the actor learned
+                     # constant offsets the critic could not see; -3 explores with sigma ~0.09
+freeze_normalization_after: 10000  # VecNormalize's statistics fixed from then on: while they
+                     # moved, the linear actor's gains (weight / running sigma) grew 1.4x as
+                     # the errors' sigma shrank (docs/results_notes.md, "Off-policy baselines")
 policy_kwargs:
   net_arch:
     pi: []           # linear actor (mean and log-std), then tanh
