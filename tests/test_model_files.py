@@ -221,15 +221,20 @@ def test_safe_load_predicts_as_sb3s_own_load(
         assert model.replay_buffer_class is reference.replay_buffer_class
 
 
-def test_statistics_round_trip_exactly(tmp_path: Path) -> None:
-    venv = make_vec_env(load_scenario(NOMINAL), 2, 0, {"clip_obs": 3.0, "gamma": 0.6})
+def _statistics_file_of(normalize: dict[str, Any], path: Path) -> tuple[VecNormalize, Any]:
+    """A 2-env VecNormalize after 20 random steps, and its statistics written to ``path``
+    and read back (:func:`read_vecnormalize_json`)."""
+    venv = make_vec_env(load_scenario(NOMINAL), 2, 0, normalize)
     assert isinstance(venv, VecNormalize)
     venv.reset()
     for _ in range(20):
         venv.step(np.random.default_rng(0).uniform(-1, 1, (2, 3)))
-    path = tmp_path / "stats.json"
     path.write_text(vecnormalize_json(venv))
-    doc = read_vecnormalize_json(path, (25,))
+    return venv, read_vecnormalize_json(path, (25,))
+
+
+def test_statistics_round_trip_exactly(tmp_path: Path) -> None:
+    venv, doc = _statistics_file_of({"clip_obs": 3.0, "gamma": 0.6}, tmp_path / "stats.json")
     rebuilt = vecnormalize_from_state(doc, venv.venv)
     for a, b in ((rebuilt.obs_rms, venv.obs_rms), (rebuilt.ret_rms, venv.ret_rms)):
         np.testing.assert_array_equal(a.mean, b.mean)  # type: ignore[union-attr]
@@ -244,14 +249,8 @@ def test_statistics_round_trip_exactly(tmp_path: Path) -> None:
 def test_statistics_without_observation_normalization_round_trip(tmp_path: Path) -> None:
     # rl-zoo3's {norm_obs: false, norm_reward: true}: VecNormalize keeps no obs_rms, yet the
     # checkpoints and the final save write its statistics, and the agent reads them
-    venv = make_vec_env(load_scenario(NOMINAL), 2, 0, {"norm_obs": False, "gamma": 0.6})
-    assert isinstance(venv, VecNormalize) and not hasattr(venv, "obs_rms")
-    venv.reset()
-    for _ in range(20):
-        venv.step(np.random.default_rng(0).uniform(-1, 1, (2, 3)))
-    path = tmp_path / "stats.json"
-    path.write_text(vecnormalize_json(venv))
-    doc = read_vecnormalize_json(path, (25,))
+    venv, doc = _statistics_file_of({"norm_obs": False, "gamma": 0.6}, tmp_path / "stats.json")
+    assert not hasattr(venv, "obs_rms")
     assert doc["norm_obs"] is False and doc["norm_reward"] is True
     rebuilt = vecnormalize_from_state(doc, venv.venv)
     assert not rebuilt.norm_obs and not hasattr(rebuilt, "obs_rms")
