@@ -110,6 +110,44 @@ def action_for_limits(
     return np.asarray(action, dtype=float) * (limits / limits_from_observation(obs))
 
 
+ACTION_MAPPINGS = ("linear", "logarithmic")
+"""How a policy's output a ∈ [−1, 1]³ becomes the action the env scales by the limits:
+``linear``, a itself; ``logarithmic``, g(a) of :func:`map_action`, entry by entry."""
+ACTION_DECADES = 3.0
+"""k of the logarithmic mapping: the decades of correction that |a| ∈ [0, 1] spans."""
+
+
+def map_action(action: ArrayLike, mapping: str) -> NDArray[np.float64]:
+    """The action (..., 3) for a policy's output ``action`` under ``mapping``
+    (:data:`ACTION_MAPPINGS`). ``logarithmic``:
+
+    .. math::
+
+        g(a) = \\operatorname{sign}(a)\\,\\frac{10^{k|a|} - 1}{10^{k} - 1}, \\qquad k = 3,
+
+    odd and increasing with g(0) = 0 and g(±1) = ±1: each third of |a| is one decade of
+    correction (g(1/3) ≈ 0.009, g(2/3) ≈ 0.099), and the slope at 0, k ln 10 ÷ (10^k − 1) ≈
+    0.0069, is 145 times finer than the linear mapping's. A policy then resolves a correction of
+    1/1000 of the limit as well as one of the limit itself: a limit 60 times below the default
+    (``torquer-limited``'s 1 deg/min) is |a| ≤ 0.42, not |a| ≤ 0.017.
+
+    Examples
+    --------
+    >>> map_action([1.0, -1 / 3, 0.0], "logarithmic").round(6).tolist()
+    [1.0, -0.009009, 0.0]
+    >>> map_action([0.5, -0.25, 0.0], "linear").tolist()
+    [0.5, -0.25, 0.0]
+    """
+    a = np.asarray(action, dtype=float)
+    if mapping == "linear":
+        return a
+    if mapping != "logarithmic":
+        raise ValueError(f"action mapping must be one of {list(ACTION_MAPPINGS)}, got {mapping!r}")
+    # g(a) = sign(a) (10^{k|a|} − 1) / (10^k − 1), with expm1 for the small |a|
+    rate = ACTION_DECADES * np.log(10.0)
+    return np.sign(a) * np.expm1(rate * np.abs(a)) / np.expm1(rate)
+
+
 def control_limits_vector(limits: ControlLimits) -> NDArray[np.float64]:
     """(3,) largest |u|: ω_x^k [rad/s], ω_z^k [rad/s], integrator correction [m/s²]."""
     return np.array([limits.omega_x_radps, limits.omega_z_radps, limits.accel_mps2])

@@ -407,7 +407,8 @@ def training_throughput(args: Args) -> list[str]:
         wrapped: VecEnv = VecMonitor(venv)
         if hyper.normalize is not None:
             wrapped = VecNormalize(wrapped, **hyper.normalize)
-        model = PPO(hyper.policy, wrapped, seed=args.seed, device="cpu", **hyper.algo_kwargs)
+        policy: Any = hyper.policy  # SB3's name or a dg-env class (PPO takes either)
+        model = PPO(policy, wrapped, seed=args.seed, device="cpu", **hyper.algo_kwargs)
         t0 = time.perf_counter()
         model.learn(args.train_steps)
         fps[name] = model.num_timesteps / (time.perf_counter() - t0)

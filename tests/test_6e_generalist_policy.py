@@ -23,7 +23,7 @@ from dg_env.config import load_scenario
 from dg_env.sb3 import DirectionalGyroSB3VecEnv
 from dg_env.spaces import REFERENCE_LIMITS, limits_from_observation
 from dg_env.training import TrainingError
-from dg_env.training.envs import ReferenceLimitActions, make_vec_env
+from dg_env.training.envs import PolicyActions, make_vec_env
 from dg_env.training.hyperparameters import load_hyperparameters
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,7 +40,7 @@ def _vec(observe_limits: bool = True) -> DirectionalGyroSB3VecEnv:
 
 
 def test_reference_units_are_the_plain_env_under_rescaled_actions() -> None:
-    wrapped, plain = ReferenceLimitActions(_vec()), _vec()
+    wrapped, plain = PolicyActions(_vec()), _vec()
     obs_w, obs_p = wrapped.reset(), plain.reset()
     rng = np.random.default_rng(0)
     for _ in range(400):  # past the first episodes' ends: the autoreset's limits are used
@@ -57,7 +57,7 @@ def test_reference_units_are_the_plain_env_under_rescaled_actions() -> None:
 
 def test_reference_units_need_the_limits_observed() -> None:
     with pytest.raises(ValueError, match="env version 1"):
-        ReferenceLimitActions(_vec(observe_limits=False))
+        PolicyActions(_vec(observe_limits=False))
 
 
 def _ppo(tmp_path: Path) -> tuple[PPO, Path]:
@@ -119,5 +119,5 @@ def test_action_limits_key_is_checked(tmp_path: Path) -> None:
 def test_training_env_applies_the_files_action_limits() -> None:
     sc = load_scenario("randomized-wide")
     venv = make_vec_env(sc, 2, 0, {}, True, "reference")
-    assert isinstance(venv.venv, ReferenceLimitActions)  # under VecNormalize, over the monitor
-    assert not isinstance(make_vec_env(sc, 2, 0, {}, True).venv, ReferenceLimitActions)
+    assert isinstance(venv.venv, PolicyActions)  # under VecNormalize, over the monitor
+    assert not isinstance(make_vec_env(sc, 2, 0, {}, True).venv, PolicyActions)

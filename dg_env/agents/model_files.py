@@ -49,6 +49,7 @@ from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, Line
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from dg_env.agents import features
+from dg_env.agents.policies import POLICIES
 
 PICKLE_RISK = "model files from others are code: only for files you trust"
 """What every opt-in to pickle-based model files says."""
@@ -398,7 +399,8 @@ def _rebuild(
     if key == "action_space":
         return stored_space(entry, action_space, "action", where)
     if key == "policy_class":
-        aliases = {f"{c.__module__}.{c.__qualname__}": c for c in algo.policy_aliases.values()}
+        known = [*algo.policy_aliases.values(), *POLICIES.values()]
+        aliases = {f"{c.__module__}.{c.__qualname__}": c for c in known}
         names = class_names(entry)
         for name in names:
             if name in aliases:

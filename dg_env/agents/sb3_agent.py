@@ -46,7 +46,14 @@ from dg_env.agents.model_files import (
     stored_space,
 )
 from dg_env.env import action_space, observation_space
-from dg_env.spaces import ACTION_DIM, OBS_DIM, OBS_DIM_V1, REFERENCE_LIMITS
+from dg_env.spaces import (
+    ACTION_DIM,
+    ACTION_MAPPINGS,
+    OBS_DIM,
+    OBS_DIM_V1,
+    REFERENCE_LIMITS,
+    map_action,
+)
 
 if TYPE_CHECKING:
     from dg_env.params import Scenario
@@ -57,7 +64,11 @@ VECNORMALIZE_PICKLE = "vecnormalize.pkl"
 """Name of a VecNormalize pickle beside the model (read only with ``allow_pickle=True``)."""
 POLICY_FILE = "policy.json"
 """Name of the file beside the model that says what its actions mean: ``{"action_limits":
-"episode"}`` or ``{"action_limits": "reference"}`` (:data:`ACTION_LIMITS`); none: ``episode``."""
+"episode"}`` or ``{"action_limits": "reference"}`` (:data:`ACTION_LIMITS`), and, for a mapping
+other than ``linear``, ``"action_mapping"`` (:data:`dg_env.spaces.ACTION_MAPPINGS`); no file:
+``episode``, ``linear``."""
+POLICY_KEYS = ("action_limits", "action_mapping")
+"""The keys of :data:`POLICY_FILE` (``action_mapping`` may be left out: ``linear``)."""
 ACTION_LIMITS = ("episode", "reference")
 """The units a policy's action a ∈ [−1, 1]³ may be in: ``episode`` (the env's own mapping),
 a ∘ u_max with each episode's limits; ``reference``, a ∘ u_ref with the default limits
@@ -92,28 +103,58 @@ def check_action_limits(value: Any, where: str) -> str:
     return str(value)
 
 
-def policy_file_text(action_limits: str) -> str:
-    """The content of :data:`POLICY_FILE` for a policy whose actions are in ``action_limits``."""
-    check_action_limits(action_limits, POLICY_FILE)
-    return json.dumps({"action_limits": action_limits}) + "\n"
-
-
-def read_policy_file(path: Path) -> str:
-    """The ``action_limits`` of the policy file ``path`` (:data:`POLICY_FILE`).
+def check_action_mapping(value: Any, where: str) -> str:
+    """``value`` if it is one of :data:`dg_env.spaces.ACTION_MAPPINGS`.
 
     Raises
     ------
     ValueError
-        Naming the file, if it is not a JSON object whose only key is ``action_limits`` with one
-        of :data:`ACTION_LIMITS`.
+        Naming ``where`` and the valid values.
+    """
+    if value not in ACTION_MAPPINGS:
+        raise ValueError(
+            f"{where}: action_mapping must be one of {list(ACTION_MAPPINGS)}, got {value!r}"
+        )
+    return str(value)
+
+
+def policy_file_text(action_limits: str, action_mapping: str = ACTION_MAPPINGS[0]) -> str:
+    """The content of :data:`POLICY_FILE` for a policy whose actions are in ``action_limits``
+    after ``action_mapping`` (written only if not ``linear``)."""
+    content = {"action_limits": check_action_limits(action_limits, POLICY_FILE)}
+    if check_action_mapping(action_mapping, POLICY_FILE) != ACTION_MAPPINGS[0]:
+        content["action_mapping"] = action_mapping
+    return json.dumps(content) + "\n"
+
+
+def read_policy_file(path: Path) -> tuple[str, str]:
+    """The ``action_limits`` and ``action_mapping`` of the policy file ``path``
+    (:data:`POLICY_FILE`; no ``action_mapping``: ``linear``).
+
+    Raises
+    ------
+    ValueError
+        Naming the file, if it is not a JSON object with ``action_limits`` (one of
+        :data:`ACTION_LIMITS`), optionally ``action_mapping`` (one of
+        :data:`dg_env.spaces.ACTION_MAPPINGS`), and no other key.
     """
     try:
         content = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: not a readable policy file ({exc})") from exc
-    if not isinstance(content, dict) or set(content) != {"action_limits"}:
-        raise ValueError(f'{path}: expected {{"action_limits": ...}}, got {content!r:.80}')
-    return check_action_limits(content["action_limits"], str(path))
+    if (
+        not isinstance(content, dict)
+        or "action_limits" not in content
+        or not set(content) <= set(POLICY_KEYS)
+    ):
+        raise ValueError(
+            f'{path}: expected {{"action_limits": ...[, "action_mapping": ...]}}, '
+            f"got {content!r:.80}"
+        )
+    return (
+        check_action_limits(content["action_limits"], str(path)),
+        check_action_mapping(content.get("action_mapping", ACTION_MAPPINGS[0]), str(path)),
+    )
 
 
 def _known_algorithms() -> dict[str, type[BaseAlgorithm]]:
@@ -403,6 +444,9 @@ class SB3Agent(Agent):
     """The model zip (None for a model in memory, see :meth:`from_model`)."""
     action_limits: str = "episode"
     """The units of the policy's actions (:data:`ACTION_LIMITS`), from :data:`POLICY_FILE`."""
+    action_mapping: str = ACTION_MAPPINGS[0]
+    """How the policy's output becomes its action (:func:`dg_env.spaces.map_action`), from
+    :data:`POLICY_FILE`."""
 
     def __init__(self, path: str | Path, allow_pickle: bool = False) -> None:
         import torch
@@ -425,11 +469,12 @@ class SB3Agent(Agent):
         self.name = f"sb3:{self.path}"
         policy_file = self.path.with_name(POLICY_FILE)
         if policy_file.is_file():
-            self._set_action_limits(read_policy_file(policy_file), str(policy_file))
+            self._set_actions(*read_policy_file(policy_file), str(policy_file))
 
-    def _set_action_limits(self, action_limits: str, where: str) -> None:
+    def _set_actions(self, action_limits: str, action_mapping: str, where: str) -> None:
         # reference units: the base class rescales each action to the row's observed limits
         check_action_limits(action_limits, where)
+        self.action_mapping = check_action_mapping(action_mapping, where)
         if action_limits == "reference":
             if self.observation_dim != OBS_DIM_V1:
                 raise ValueError(
@@ -446,10 +491,11 @@ class SB3Agent(Agent):
         vecnorm: VecNormalize | None,
         name: str = "sb3:in-memory",
         action_limits: str = "episode",
+        action_mapping: str = ACTION_MAPPINGS[0],
     ) -> SB3Agent:
         """A model in memory (one being trained) as an agent, its observations normalized
         with the current statistics of ``vecnorm`` (None: not normalized), its actions in
-        ``action_limits`` (:data:`ACTION_LIMITS`)."""
+        ``action_limits`` (:data:`ACTION_LIMITS`) after ``action_mapping``."""
         agent = cls.__new__(cls)
         agent.path = None
         agent.model, agent.algorithm = model, type(model).__name__
@@ -461,7 +507,7 @@ class SB3Agent(Agent):
             else ObsNormalizer.from_vecnormalize(vecnorm, name, agent.observation_dim)
         )
         agent.name = name
-        agent._set_action_limits(action_limits, name)
+        agent._set_actions(action_limits, action_mapping, name)
         return agent
 
     def act(self, obs: Array) -> Array:
@@ -474,7 +520,8 @@ class SB3Agent(Agent):
         action, next_state = self.model.predict(
             model_obs, state=state, episode_start=episode_start, deterministic=True
         )
-        return np.asarray(action, dtype=np.float64), next_state
+        # predict clips the output to [−1, 1], as the training env's wrapper gets it
+        return map_action(action, self.action_mapping), next_state
 
 
 class AgentFactory(Protocol):

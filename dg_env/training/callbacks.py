@@ -79,6 +79,8 @@ class PairedEvalCallback(BaseCallback):
         Called with each new point (a hyperparameter search reports it to Ray Tune).
     action_limits : str
         The units of the policy's actions (:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`).
+    action_mapping : str
+        How the policy's output becomes its action (:data:`dg_env.spaces.ACTION_MAPPINGS`).
     """
 
     def __init__(
@@ -89,10 +91,12 @@ class PairedEvalCallback(BaseCallback):
         out: Path,
         on_point: Callable[[dict[str, float]], None] | None = None,
         action_limits: str = "episode",
+        action_mapping: str = "linear",
     ) -> None:
         super().__init__()
         self.on_point = on_point
         self.action_limits = action_limits
+        self.action_mapping = action_mapping
         self.scenario = scenario
         self.eval_freq = eval_freq
         self.episodes = episodes
@@ -131,7 +135,10 @@ class PairedEvalCallback(BaseCallback):
         """Evaluate the policy now (deterministic, the VecNormalize statistics of this step);
         log the point and rewrite ``learning_curve.json``."""
         agent = SB3Agent.from_model(
-            self.model, unwrap_vec_normalize(self.training_env), action_limits=self.action_limits
+            self.model,
+            unwrap_vec_normalize(self.training_env),
+            action_limits=self.action_limits,
+            action_mapping=self.action_mapping,
         )
         ret = rollout(agent, self.scenario, self.episodes, EVAL_SEED).rewards.sum(1)
         fixed, lqg = self.baselines[REFERENCE], self.baselines[OPTIMUM]

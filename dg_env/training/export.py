@@ -40,7 +40,7 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
         if not p.is_file():
             raise TrainingError(f"{run_dir}: no {p.name}: not a finished run")
     agent = SB3Agent(model_path)  # the safe loader: nothing of the run is unpickled
-    _write_policy(agent.model, stats, folder, agent.action_limits)
+    _write_policy(agent.model, stats, folder, (agent.action_limits, agent.action_mapping))
     meta = read_run_json(run_dir)
     info: dict[str, Any] = {
         "name": name,
@@ -57,7 +57,9 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
     return folder
 
 
-def _write_policy(model: Any, stats: Path, folder: Path, action_limits: str | None = None) -> None:
+def _write_policy(
+    model: Any, stats: Path, folder: Path, actions: tuple[str, str] | None = None
+) -> None:
     # model.zip with the weights only (Adam's moments are what training would resume from),
     # the statistics file and (for a three-action policy) what its actions mean, atomically
     model.policy.optimizer.state = defaultdict(dict)
@@ -67,8 +69,8 @@ def _write_policy(model: Any, stats: Path, folder: Path, action_limits: str | No
         (folder / MODEL_FILE, model_writer(model)),
         (folder / VECNORMALIZE_FILE, lambda f: f.write(stats_text)),
     ]
-    if action_limits is not None:
-        policy_text = policy_file_text(action_limits).encode()
+    if actions is not None:  # action_limits, action_mapping
+        policy_text = policy_file_text(*actions).encode()
         files.append((folder / POLICY_FILE, lambda f: f.write(policy_text)))
     atomic_write_many(files)
 

@@ -1,6 +1,7 @@
 """Hyperparameter files in the rl-zoo3 layout, read strictly: every key an argument of the SB3
 algorithm, one of rl-zoo3's (``n_envs``, ``n_timesteps``, ``policy``, ``normalize``, the action
-noise) or this project's ``action_limits`` and ``freeze_normalization_after``.
+noise) or this project's ``action_limits``, ``action_mapping`` and
+``freeze_normalization_after``.
 """
 
 from __future__ import annotations
@@ -15,12 +16,14 @@ import numpy as np
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dg_env.agents.features import FEATURES_EXTRACTORS
-from dg_env.agents.sb3_agent import ACTION_LIMITS, check_action_limits
-from dg_env.spaces import ACTION_DIM
+from dg_env.agents.policies import POLICIES, GainScheduledPolicy
+from dg_env.agents.sb3_agent import ACTION_LIMITS, check_action_limits, check_action_mapping
+from dg_env.spaces import ACTION_DIM, ACTION_MAPPINGS
 from dg_env.training.errors import TrainingError
 from dg_env.yaml_files import read_yaml_mapping
 
@@ -28,9 +31,11 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise
 """rl-zoo3's keys that are not algorithm keyword arguments (``noise_type: normal`` with
 ``noise_std``: Gaussian exploration noise of that σ on every action entry, SB3's
 ``NormalActionNoise``, for the off-policy algorithms)."""
-OWN_KEYS = ("action_limits", "freeze_normalization_after")
+OWN_KEYS = ("action_limits", "action_mapping", "freeze_normalization_after")
 """This project's keys, beside rl-zoo3's: ``action_limits``, the units of the policy's action
-(:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`); ``freeze_normalization_after``, the env steps
+(:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`); ``action_mapping``, how its output becomes
+the action (:func:`dg_env.spaces.map_action`; absent: ``linear``);
+``freeze_normalization_after``, the env steps
 after which VecNormalize's statistics stop updating
 (:class:`dg_env.training.callbacks.FreezeNormalization`; absent: never)."""
 NOISE_TYPES = ("normal",)
@@ -54,11 +59,14 @@ class Hyperparameters:
 
     n_envs: int
     n_timesteps: int
-    policy: str
+    policy: str | type[BasePolicy]
+    """SB3's policy name, or a class of :data:`dg_env.agents.policies.POLICIES`."""
     normalize: dict[str, Any] | None
     """VecNormalize keyword arguments, or None for no normalization."""
     action_limits: str
     """The units of the policy's action (``episode`` or ``reference``: :data:`ACTION_LIMITS`)."""
+    action_mapping: str
+    """How the policy's output becomes its action (:data:`dg_env.spaces.ACTION_MAPPINGS`)."""
     freeze_normalization_after: int | None
     """Env steps after which VecNormalize's statistics are frozen (None: never)."""
     algo_kwargs: dict[str, Any]
@@ -218,9 +226,18 @@ def load_hyperparameters(
     normalize = _normalize_kwargs(raw.get("normalize", False), path)
     try:
         action_limits = check_action_limits(raw.get("action_limits", ACTION_LIMITS[0]), str(path))
+        action_mapping = check_action_mapping(
+            raw.get("action_mapping", ACTION_MAPPINGS[0]), str(path)
+        )
     except ValueError as exc:
         raise TrainingError(str(exc)) from None
     freeze = _freeze_after(raw.get("freeze_normalization_after"), normalize, path)
+    policy = POLICIES.get(str(raw.get("policy", "MlpPolicy")), str(raw.get("policy", "MlpPolicy")))
+    if policy is GainScheduledPolicy and normalize is not None and normalize.get("norm_obs", True):
+        raise TrainingError(
+            f"{path}: policy GainScheduledPolicy scales the observation itself: give it "
+            "normalize: {norm_obs: false, ...} (VecNormalize's centring would offset its law)"
+        )
     try:
         n_envs = int(raw.get("n_envs", 16))
         n_timesteps = int(float(raw.get("n_timesteps", 1e6)))
@@ -229,9 +246,10 @@ def load_hyperparameters(
     return Hyperparameters(
         n_envs=n_envs,
         n_timesteps=n_timesteps,
-        policy=str(raw.get("policy", "MlpPolicy")),
+        policy=policy,
         normalize=normalize,
         action_limits=action_limits,
+        action_mapping=action_mapping,
         freeze_normalization_after=freeze,
         algo_kwargs=kwargs,
         raw=raw,

@@ -156,6 +156,7 @@ def _vec_env(scenario: Scenario, hyper: Hyperparameters, args: TrainArgs) -> Vec
         hyper.normalize,
         args.env_version == 1,
         hyper.action_limits,
+        hyper.action_mapping,
     )
 
 
@@ -302,6 +303,7 @@ def _train_and_evaluate(
         run_dir / "learning_curve.json",
         on_evaluation,
         hyper.action_limits,
+        hyper.action_mapping,
     )
     checkpoints = checkpoint_callback(run_dir, args.checkpoint_freq, hyper.n_envs)
     callbacks: list[BaseCallback] = [evaluation, checkpoints]

@@ -84,7 +84,9 @@ def write_run_files(
         + yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False, allow_unicode=True),
     )
     # what the policy's actions mean, beside the model for whoever loads it
-    atomic_write_text(run / POLICY_FILE, policy_file_text(hyper.action_limits))
+    atomic_write_text(
+        run / POLICY_FILE, policy_file_text(hyper.action_limits, hyper.action_mapping)
+    )
     resolved = {**hyper.raw, "n_envs": hyper.n_envs, "n_timesteps": hyper.n_timesteps}
     atomic_write_text(
         run / "hyperparameters.yaml",

@@ -65,10 +65,12 @@ def run_weave(algo_name: str, algo: type[BaseAlgorithm], args: WeaveTrainArgs, s
             f"{args.hyperparameters}: action_limits: {hyper.action_limits} is for the v1 env; "
             "the weave env's actions are in its episodes' limits"
         )
-    if hyper.freeze_normalization_after is not None:
-        raise TrainingError(
-            f"{args.hyperparameters}: freeze_normalization_after is not for the weave trainer"
-        )
+    for key, value in (
+        ("freeze_normalization_after", hyper.freeze_normalization_after),
+        ("action_mapping", None if hyper.action_mapping == "linear" else hyper.action_mapping),
+    ):
+        if value is not None:
+            raise TrainingError(f"{args.hyperparameters}: {key} is not for the weave trainer")
     output_folder(args.runs_dir, "--runs-dir")
     budget = args.total_timesteps or hyper.n_timesteps
     run = args.runs_dir / f"weave__{algo_name}__{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"

@@ -4,9 +4,11 @@
 #   n_timesteps  training budget in env steps
 #   policy       SB3 policy name
 #   normalize    VecNormalize: false, true, or a mapping of VecNormalize keyword arguments
-# and this project's two:
+# and this project's three:
 #   action_limits  episode (default: a ∈ [-1, 1] scaled by each episode's own limits) or
 #                  reference (a scaled by the default limits, each episode's clipping it; v1)
+#   action_mapping linear (default: the action is a) or logarithmic (the action is
+#                  sign(a)(10^(3|a|) - 1)/999: each third of |a| one decade, fine near 0)
 #   freeze_normalization_after  env steps after which VecNormalize's statistics stop
 #                  updating (default: never; sac.yaml uses it)
 # policy_kwargs.activation_fn is a name: tanh, relu, elu, leaky_relu, gelu, silu.

@@ -1,0 +1,157 @@
+"""Policy classes a hyperparameter file may name beside SB3's (``policy: GainScheduledPolicy``).
+
+- ``GainScheduledPolicy`` (:class:`GainScheduledPolicy`): an actor-critic whose action is
+  linear in the filter's estimate, with gains that a network sets from everything else the
+  observation holds (gain scheduling):
+
+  .. math::
+
+      \\mu(o) = K(c)\\, y, \\qquad y = \\hat x \\oslash s, \\qquad
+      K = \\mathrm{MLP}_\\pi(c) \\in \\mathbb{R}^{3 \\times 9},
+
+  with c the observation's context (entries 9 on: the σ's, the motion, the GNSS flag, k/T and,
+  in v1, the limits) and s the estimate's units of one action (:data:`ESTIMATE_UNITS`: an angle
+  of 1 deg, whose dead-beat correction in 1 s is the default limit of 1 deg/s; a drift of
+  1 deg/s; a velocity of 0.1 m/s; an accelerometer error of 0.1 m/s²). The LQG law is of this
+  class (u = −G_k x̂, its gains set by the scenario and the step), and so is the paper's. Where
+  the estimate is 0 the action is exactly 0, whatever the context: a policy of this class never
+  torques on nothing, and its error in a correction is relative to the correction. The critic
+  is an MLP of (y clipped to ±10, c). The observation must not be normalized
+  (``normalize: {norm_obs: false, ...}``): the network scales its inputs itself, c's
+  velocities by 1/10 (:data:`CONTEXT_VELOCITY_SCALE`), and VecNormalize's centring would put
+  an offset into the law.
+
+The safe model loader (:mod:`dg_env.agents.model_files`) knows these classes by name.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+from dg_env.model import N_STATES, StateIndex
+from dg_env.params import DEG, DEG_PER_S
+from dg_env.spaces import ACTION_DIM, OBS_ESTIMATE, OBS_MOTION, OBS_STATE_SCALE
+
+ESTIMATE_UNITS = np.array(
+    [DEG, DEG, 0.1] + [DEG_PER_S] * 4 + [0.1, 0.1]
+)  # β, γ [rad]; δV_N [m/s]; ω_x^s, ω_x^r, ω_z^s, ω_z^r [rad/s]; δa^s, δa^r [m/s²]
+"""s: the estimate's units [SI] in which a gain of −1 is the correction of the default limits'
+size that cancels the error in one second (angles, δV_N) or at once (drifts, δa)."""
+CONTEXT_VELOCITY_SCALE = 0.1
+"""The context's V_N, V_E (observed in units of 10 m/s) are scaled by this: units of 100 m/s."""
+ESTIMATE_CLIP = 10.0
+"""The critic sees y clipped to ±this."""
+GAIN_INIT_SCALE = 0.01
+"""Orthogonal-init gain of the last layer of K's network: the first policy's gains are ~0.01."""
+
+assert len(ESTIMATE_UNITS) == N_STATES and StateIndex.DA_R == N_STATES - 1
+
+
+def _mlp(n_in: int, widths: list[int], activation: type[nn.Module]) -> tuple[nn.Sequential, int]:
+    layers: list[nn.Module] = []
+    for width in widths:
+        layers += [nn.Linear(n_in, width), activation()]
+        n_in = width
+    return nn.Sequential(*layers), n_in
+
+
+class GainScheduledExtractor(nn.Module):
+    """The two heads of :class:`GainScheduledPolicy`: ``forward_actor`` gives μ = K(c) y (the
+    mean action itself: the policy's action net is the identity), ``forward_critic`` the
+    critic's last hidden layer."""
+
+    estimate_factor: torch.Tensor
+    context_scale: torch.Tensor
+
+    def __init__(
+        self, obs_dim: int, pi: list[int], vf: list[int], activation: type[nn.Module]
+    ) -> None:
+        super().__init__()
+        # x̂ in observation units → y: x̂_SI = x̂_obs / OBS_STATE_SCALE, y = x̂_SI / s
+        self.register_buffer(
+            "estimate_factor",
+            torch.as_tensor(1.0 / (OBS_STATE_SCALE * ESTIMATE_UNITS), dtype=torch.float32),
+        )
+        context_scale = np.ones(obs_dim - N_STATES)
+        velocities = slice(OBS_MOTION.start - N_STATES, OBS_MOTION.start - N_STATES + 2)
+        context_scale[velocities] = CONTEXT_VELOCITY_SCALE
+        self.register_buffer("context_scale", torch.as_tensor(context_scale, dtype=torch.float32))
+        n_context = obs_dim - N_STATES
+        self.gain_body, width = _mlp(n_context, pi, activation)
+        self.gain_head = nn.Linear(width, ACTION_DIM * N_STATES)
+        self.value_body, self.latent_dim_vf = _mlp(N_STATES + n_context, vf, activation)
+        self.latent_dim_pi = ACTION_DIM
+
+    def _split(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        y = obs[..., OBS_ESTIMATE] * self.estimate_factor
+        return y, obs[..., N_STATES:] * self.context_scale
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.forward_actor(features), self.forward_critic(features)
+
+    def gains(self, features: torch.Tensor) -> torch.Tensor:
+        """K(c) (N, 3, 9) in action units per unit of y."""
+        _, c = self._split(features)
+        return self.gain_head(self.gain_body(c)).view(-1, ACTION_DIM, N_STATES)
+
+    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+        y, _ = self._split(features)
+        # μ = K(c) y: linear in the estimate, no offset
+        return torch.einsum("nij,nj->ni", self.gains(features), y)
+
+    def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+        y, c = self._split(features)
+        return self.value_body(torch.cat([y.clamp(-ESTIMATE_CLIP, ESTIMATE_CLIP), c], dim=-1))
+
+
+class GainScheduledPolicy(ActorCriticPolicy):
+    """SB3's actor-critic with the mean action μ = K(c) y (see the module's docstring); its
+    ``net_arch`` ``{pi: [...], vf: [...]}`` are the hidden widths of K's network and of the
+    critic, its Gaussian exploration SB3's (``log_std_init``)."""
+
+    def __init__(
+        self,
+        observation_space: gym.spaces.Space[Any],
+        action_space: gym.spaces.Space[Any],
+        lr_schedule: Schedule,
+        *args: Any,
+        **kwargs: Any,
+    ) -> None:
+        shape = observation_space.shape or ()
+        if len(shape) != 1 or shape[0] <= N_STATES:
+            raise ValueError(f"GainScheduledPolicy needs a flat observation, got shape {shape}")
+        super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        arch = self.net_arch
+        pi, vf = (
+            (arch.get("pi", []), arch.get("vf", [])) if isinstance(arch, dict) else (arch, arch)
+        )
+        # SB3 types it as its MlpExtractor; this one has the same interface (latent_dim_pi,
+        # latent_dim_vf, forward_actor, forward_critic)
+        self.mlp_extractor = GainScheduledExtractor(  # type: ignore[assignment]
+            int(self.features_dim), list(pi), list(vf), self.activation_fn
+        )
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        super()._build(lr_schedule)
+        # the mean action is the extractor's K(c) y itself (a Linear would add an offset)
+        self.action_net = nn.Identity()
+        extractor = self.mlp_extractor
+        assert isinstance(extractor, GainScheduledExtractor)
+        nn.init.orthogonal_(extractor.gain_head.weight, gain=GAIN_INIT_SCALE)
+        nn.init.zeros_(extractor.gain_head.bias)
+        self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+
+POLICIES: dict[str, type[ActorCriticPolicy]] = {"GainScheduledPolicy": GainScheduledPolicy}
+"""Values of ``policy`` in a hyperparameter file beyond SB3's own, by name."""

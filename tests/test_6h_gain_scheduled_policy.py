@@ -1,0 +1,111 @@
+"""``policy: GainScheduledPolicy`` (dg_env.agents.policies): the mean action μ = K(c) y, linear
+in the filter's estimate with gains set by the rest of the observation.
+
+- Exact: μ is K(c) y with y the estimate in the units of ESTIMATE_UNITS, so it is 0 where the
+  estimate is 0 and linear in the estimate for a fixed context; the first policy's gains are
+  small; the mean action is the extractor's output (no offset).
+- API: a hyperparameter file names it (and must leave the observation unnormalized); the safe
+  loader rebuilds a saved one, which acts as the model does; a non-flat space is refused.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+import yaml
+from stable_baselines3 import PPO
+
+import dg_env
+from dg_env.agents.policies import ESTIMATE_UNITS, GainScheduledPolicy
+from dg_env.agents.sb3_agent import SB3Agent
+from dg_env.spaces import OBS_ESTIMATE, OBS_STATE_SCALE
+from dg_env.training import TrainingError
+from dg_env.training.hyperparameters import load_hyperparameters
+
+KWARGS = {"net_arch": {"pi": [16, 16], "vf": [16]}, "log_std_init": -1.0}
+
+
+def _model(env_id: str = dg_env.ENV_ID_V1) -> PPO:
+    return PPO(GainScheduledPolicy, gym.make(env_id), policy_kwargs=KWARGS, device="cpu", seed=0)
+
+
+def _observations(n: int = 32) -> np.ndarray:
+    env = gym.make(dg_env.ENV_ID_V1)
+    obs, _ = env.reset(seed=3)
+    rows = []
+    rng = np.random.default_rng(0)
+    for _ in range(n):
+        obs, *_ = env.step(rng.uniform(-0.05, 0.05, 3).astype(np.float32))
+        rows.append(obs)
+    return np.array(rows)
+
+
+def _mean(model: PPO, obs: np.ndarray) -> np.ndarray:
+    with torch.no_grad():
+        dist = model.policy.get_distribution(torch.as_tensor(obs))
+        return dist.distribution.mean.numpy()
+
+
+def test_the_mean_action_is_the_gains_times_the_estimate() -> None:
+    model = _model()
+    # trained a little, so that K depends on the context
+    for p in model.policy.mlp_extractor.gain_head.parameters():
+        torch.nn.init.normal_(p, std=0.5)
+    obs = _observations()
+    extractor = model.policy.mlp_extractor
+    with torch.no_grad():
+        K = extractor.gains(torch.as_tensor(obs)).numpy()
+    y = obs[:, OBS_ESTIMATE] / (OBS_STATE_SCALE * ESTIMATE_UNITS)
+    np.testing.assert_allclose(
+        _mean(model, obs), np.einsum("nij,nj->ni", K, y), rtol=1e-4, atol=1e-7
+    )
+    assert np.ptp(K, axis=0).max() > 0.01  # the gains vary with the context
+    # zero where the estimate is zero, linear in it for a fixed context
+    zero = obs.copy()
+    zero[:, OBS_ESTIMATE] = 0.0
+    assert np.all(_mean(model, zero) == 0.0)
+    double = obs.copy()
+    double[:, OBS_ESTIMATE] *= 2.0
+    np.testing.assert_allclose(_mean(model, double), 2 * _mean(model, obs), rtol=1e-5, atol=1e-8)
+
+
+def test_the_first_policy_acts_little() -> None:
+    model = _model()
+    assert isinstance(model.policy.action_net, torch.nn.Identity)
+    obs = _observations()
+    y = obs[:, OBS_ESTIMATE] / (OBS_STATE_SCALE * ESTIMATE_UNITS)
+    mean = _mean(model, obs)
+    # gains of order GAIN_INIT_SCALE: |μ| ≤ a few hundredths of |y|
+    assert np.all(np.abs(mean) <= 0.1 * np.abs(y).sum(axis=1, keepdims=True) + 1e-12)
+
+
+def test_a_saved_policy_is_rebuilt_safely_and_acts_as_the_model(tmp_path: Path) -> None:
+    model = _model()
+    model.learn(64)
+    model.save(tmp_path / "model.zip")
+    agent = SB3Agent(tmp_path / "model.zip")  # no pickle read
+    assert isinstance(agent.model.policy, GainScheduledPolicy)
+    obs = _observations(8)
+    np.testing.assert_array_equal(agent.predict(obs)[0], model.predict(obs, deterministic=True)[0])
+
+
+def test_a_hyperparameter_file_names_it_with_raw_observations(tmp_path: Path) -> None:
+    path = tmp_path / "gs.yaml"
+    path.write_text(
+        yaml.safe_dump({"policy": "GainScheduledPolicy", "normalize": {"norm_obs": False}})
+    )
+    assert load_hyperparameters(path, PPO).policy is GainScheduledPolicy
+    path.write_text(yaml.safe_dump({"policy": "GainScheduledPolicy", "normalize": True}))
+    with pytest.raises(TrainingError, match="norm_obs: false") as info:
+        load_hyperparameters(path, PPO)
+    assert str(path) in str(info.value)
+
+
+def test_a_non_flat_observation_is_refused() -> None:
+    space = gym.spaces.Box(-1, 1, (4, 4))
+    with pytest.raises(ValueError, match="flat observation"):
+        GainScheduledPolicy(space, gym.spaces.Box(-1, 1, (3,)), lambda _: 3e-4)
