@@ -20,8 +20,10 @@ import yaml
 from stable_baselines3 import PPO
 
 import dg_env
-from dg_env.agents.policies import ESTIMATE_UNITS, GainScheduledPolicy
+from dg_env.agents.fixed_gain import FixedGainAgent
+from dg_env.agents.policies import ESTIMATE_UNITS, GainScheduledPolicy, base_gains
 from dg_env.agents.sb3_agent import SB3Agent
+from dg_env.params import ControlLimits
 from dg_env.spaces import OBS_ESTIMATE, OBS_STATE_SCALE
 from dg_env.training import TrainingError
 from dg_env.training.hyperparameters import load_hyperparameters
@@ -73,14 +75,26 @@ def test_the_mean_action_is_the_gains_times_the_estimate() -> None:
     np.testing.assert_allclose(_mean(model, double), 2 * _mean(model, obs), rtol=1e-5, atol=1e-8)
 
 
-def test_the_first_policy_acts_little() -> None:
+def test_the_first_policy_is_its_base_law() -> None:
     model = _model()
     assert isinstance(model.policy.action_net, torch.nn.Identity)
     obs = _observations()
     y = obs[:, OBS_ESTIMATE] / (OBS_STATE_SCALE * ESTIMATE_UNITS)
     mean = _mean(model, obs)
-    # gains of order GAIN_INIT_SCALE: |μ| ≤ a few hundredths of |y|
-    assert np.all(np.abs(mean) <= 0.1 * np.abs(y).sum(axis=1, keepdims=True) + 1e-12)
+    # the paper's law in the default limits' units, to ΔK ~ GAIN_INIT_SCALE
+    paper = FixedGainAgent(ControlLimits()).act(obs[:, :25].astype(float))
+    np.testing.assert_allclose(mean, paper, atol=0.05 * np.abs(y).max())
+    assert np.abs(paper).max() > 0.05 * np.abs(y).max()  # the comparison is not of zeros
+    zero = PPO(
+        GainScheduledPolicy,
+        gym.make(dg_env.ENV_ID_V1),
+        policy_kwargs={**KWARGS, "base_law": "zero"},
+        device="cpu",
+        seed=0,
+    )
+    assert np.abs(_mean(zero, obs)).max() <= 0.1 * np.abs(y).max()
+    with pytest.raises(ValueError, match="base_law must be one of"):
+        base_gains("lqg")
 
 
 def test_a_saved_policy_is_rebuilt_safely_and_acts_as_the_model(tmp_path: Path) -> None:
@@ -105,7 +119,11 @@ def test_a_hyperparameter_file_names_it_with_raw_observations(tmp_path: Path) ->
     assert str(path) in str(info.value)
 
 
-def test_a_non_flat_observation_is_refused() -> None:
+def test_a_non_flat_observation_or_other_actions_are_refused() -> None:
     space = gym.spaces.Box(-1, 1, (4, 4))
     with pytest.raises(ValueError, match="flat observation"):
         GainScheduledPolicy(space, gym.spaces.Box(-1, 1, (3,)), lambda _: 3e-4)
+    with pytest.raises(ValueError, match="shape"):  # the weave env's four actions
+        GainScheduledPolicy(
+            gym.spaces.Box(-1, 1, (28,)), gym.spaces.Box(-1, 1, (4,)), lambda _: 3e-4
+        )

@@ -6,13 +6,18 @@
 
   .. math::
 
-      \\mu(o) = K(c)\\, y, \\qquad y = \\hat x \\oslash s, \\qquad
-      K = \\mathrm{MLP}_\\pi(c) \\in \\mathbb{R}^{3 \\times 9},
+      \\mu(o) = \\left(K_0 + \\Delta K(c)\\right) y, \\qquad y = \\hat x \\oslash s, \\qquad
+      \\Delta K = \\mathrm{MLP}_\\pi(c) \\in \\mathbb{R}^{3 \\times 9},
 
   with c the observation's context (entries 9 on: the σ's, the motion, the GNSS flag, k/T and,
   in v1, the limits) and s the estimate's units of one action (:data:`ESTIMATE_UNITS`: an angle
   of 1 deg, whose dead-beat correction in 1 s is the default limit of 1 deg/s; a drift of
-  1 deg/s; a velocity of 0.1 m/s; an accelerometer error of 0.1 m/s²). The LQG law is of this
+  1 deg/s; a velocity of 0.1 m/s; an accelerometer error of 0.1 m/s²) and K_0 the base law's
+  gains (``base_law``: ``paper``, the paper's fixed gains in these units, the default; or
+  ``zero``), so that the first policy, whose ΔK ≈ 0, is the base law. The paper's law keeps the
+  velocity loop stable (k3 = −0.1/s on δV̂_N), which the reward sees only through the tilt over
+  many steps: with ``zero``, the learned δV̂_N → a_v gain drifted positive in training and the
+  velocity error diverged in saturated episodes. The LQG law is of this
   class (u = −G_k x̂, its gains set by the scenario and the step), and so is the paper's. Where
   the estimate is 0 the action is exactly 0, whatever the context: a policy of this class never
   torques on nothing, and its error in a correction is relative to the correction. The critic
@@ -36,7 +41,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from dg_env.model import N_STATES, StateIndex
-from dg_env.params import DEG, DEG_PER_S
+from dg_env.params import DEG, DEG_PER_S, ControlLimits
 from dg_env.spaces import ACTION_DIM, OBS_ESTIMATE, OBS_MOTION, OBS_STATE_SCALE
 
 ESTIMATE_UNITS = np.array(
@@ -49,7 +54,28 @@ CONTEXT_VELOCITY_SCALE = 0.1
 ESTIMATE_CLIP = 10.0
 """The critic sees y clipped to ±this."""
 GAIN_INIT_SCALE = 0.01
-"""Orthogonal-init gain of the last layer of K's network: the first policy's gains are ~0.01."""
+"""Orthogonal-init gain of the last layer of ΔK's network: the first ΔK is ~0.01."""
+BASE_LAWS = ("paper", "zero")
+"""Values of the policy's ``base_law``: K_0 the paper's gains, or 0."""
+
+
+def base_gains(base_law: str) -> np.ndarray:
+    """K_0 (3, 9) of ``base_law`` in action units (the default limits') per unit of y: the
+    paper's law a = −G x̂ (:class:`dg_env.agents.fixed_gain.FixedGainAgent` under the default
+    limits) is K_0 = −G diag(s).
+
+    >>> base_gains("paper")[[0, 1, 2], [0, 1, 2]].round(6).tolist()  # k1, k2, k3 × 1 s
+    [-0.2, -0.2, -0.1]
+    """
+    if base_law not in BASE_LAWS:
+        raise ValueError(f"base_law must be one of {list(BASE_LAWS)}, got {base_law!r}")
+    if base_law == "zero":
+        return np.zeros((ACTION_DIM, N_STATES))
+    from dg_env.agents.fixed_gain import FixedGainAgent  # the agents package imports this one
+
+    gains = FixedGainAgent(ControlLimits()).linear_gains(1)[0]  # G of a = −G x̂
+    return -gains * ESTIMATE_UNITS
+
 
 assert len(ESTIMATE_UNITS) == N_STATES and StateIndex.DA_R == N_STATES - 1
 
@@ -69,11 +95,18 @@ class GainScheduledExtractor(nn.Module):
 
     estimate_factor: torch.Tensor
     context_scale: torch.Tensor
+    base: torch.Tensor
 
     def __init__(
-        self, obs_dim: int, pi: list[int], vf: list[int], activation: type[nn.Module]
+        self,
+        obs_dim: int,
+        pi: list[int],
+        vf: list[int],
+        activation: type[nn.Module],
+        base_law: str = BASE_LAWS[0],
     ) -> None:
         super().__init__()
+        self.register_buffer("base", torch.as_tensor(base_gains(base_law), dtype=torch.float32))
         # x̂ in observation units → y: x̂_SI = x̂_obs / OBS_STATE_SCALE, y = x̂_SI / s
         self.register_buffer(
             "estimate_factor",
@@ -97,13 +130,13 @@ class GainScheduledExtractor(nn.Module):
         return self.forward_actor(features), self.forward_critic(features)
 
     def gains(self, features: torch.Tensor) -> torch.Tensor:
-        """K(c) (N, 3, 9) in action units per unit of y."""
+        """K_0 + ΔK(c) (N, 3, 9) in action units per unit of y."""
         _, c = self._split(features)
-        return self.gain_head(self.gain_body(c)).view(-1, ACTION_DIM, N_STATES)
+        return self.base + self.gain_head(self.gain_body(c)).view(-1, ACTION_DIM, N_STATES)
 
     def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
         y, _ = self._split(features)
-        # μ = K(c) y: linear in the estimate, no offset
+        # μ = (K_0 + ΔK(c)) y: linear in the estimate, no offset
         return torch.einsum("nij,nj->ni", self.gains(features), y)
 
     def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
@@ -112,9 +145,10 @@ class GainScheduledExtractor(nn.Module):
 
 
 class GainScheduledPolicy(ActorCriticPolicy):
-    """SB3's actor-critic with the mean action μ = K(c) y (see the module's docstring); its
-    ``net_arch`` ``{pi: [...], vf: [...]}`` are the hidden widths of K's network and of the
-    critic, its Gaussian exploration SB3's (``log_std_init``)."""
+    """SB3's actor-critic with the mean action μ = (K_0 + ΔK(c)) y (see the module's
+    docstring); its ``net_arch`` ``{pi: [...], vf: [...]}`` are the hidden widths of ΔK's
+    network and of the critic, ``base_law`` K_0's law (:data:`BASE_LAWS`), its Gaussian
+    exploration SB3's (``log_std_init``)."""
 
     def __init__(
         self,
@@ -122,12 +156,23 @@ class GainScheduledPolicy(ActorCriticPolicy):
         action_space: gym.spaces.Space[Any],
         lr_schedule: Schedule,
         *args: Any,
+        base_law: str = BASE_LAWS[0],
         **kwargs: Any,
     ) -> None:
+        base_gains(base_law)  # checked before anything is built
+        self.base_law = base_law
         shape = observation_space.shape or ()
         if len(shape) != 1 or shape[0] <= N_STATES:
             raise ValueError(f"GainScheduledPolicy needs a flat observation, got shape {shape}")
+        if action_space.shape != (ACTION_DIM,):
+            raise ValueError(
+                f"GainScheduledPolicy sets the {ACTION_DIM} corrections, got an action space "
+                f"of shape {action_space.shape}"
+            )
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "base_law": self.base_law}
 
     def _build_mlp_extractor(self) -> None:
         arch = self.net_arch
@@ -137,7 +182,7 @@ class GainScheduledPolicy(ActorCriticPolicy):
         # SB3 types it as its MlpExtractor; this one has the same interface (latent_dim_pi,
         # latent_dim_vf, forward_actor, forward_critic)
         self.mlp_extractor = GainScheduledExtractor(  # type: ignore[assignment]
-            int(self.features_dim), list(pi), list(vf), self.activation_fn
+            int(self.features_dim), list(pi), list(vf), self.activation_fn, self.base_law
         )
 
     def _build(self, lr_schedule: Schedule) -> None:
