@@ -1,9 +1,9 @@
-"""``policy: GainScheduledPolicy`` (dg_env.agents.policies): the mean action μ = K(c) y, linear
-in the filter's estimate with gains set by the rest of the observation.
+"""``policy: GainScheduledPolicy`` (dg_env.agents.policies): the mean action μ = K(c) ȳ, linear
+in small estimates, with gains set by the rest of the observation.
 
-- Exact: μ is K(c) y with y the estimate in the units of ESTIMATE_UNITS, so it is 0 where the
-  estimate is 0 and linear in the estimate for a fixed context; the first policy's gains are
-  small; the mean action is the extractor's output (no offset).
+- Exact: μ is K(c) ȳ, ȳ = b tanh(y / b) of the estimate y in the units of ESTIMATE_UNITS, so
+  it is 0 where the estimate is 0 and linear in small estimates for a fixed context; the first
+  policy is its base law (the paper's gains); the mean action is the extractor's output.
 - API: a hyperparameter file names it (and must leave the observation unnormalized); the safe
   loader rebuilds a saved one, which acts as the model does; a non-flat space is refused.
 """
@@ -21,7 +21,12 @@ from stable_baselines3 import PPO
 
 import dg_env
 from dg_env.agents.fixed_gain import FixedGainAgent
-from dg_env.agents.policies import ESTIMATE_UNITS, GainScheduledPolicy, base_gains
+from dg_env.agents.policies import (
+    ESTIMATE_BOUND,
+    ESTIMATE_UNITS,
+    GainScheduledPolicy,
+    base_gains,
+)
 from dg_env.agents.sb3_agent import SB3Agent
 from dg_env.params import ControlLimits
 from dg_env.spaces import OBS_ESTIMATE, OBS_STATE_SCALE
@@ -62,17 +67,20 @@ def test_the_mean_action_is_the_gains_times_the_estimate() -> None:
     with torch.no_grad():
         K = extractor.gains(torch.as_tensor(obs)).numpy()
     y = obs[:, OBS_ESTIMATE] / (OBS_STATE_SCALE * ESTIMATE_UNITS)
+    bounded = ESTIMATE_BOUND * np.tanh(y / ESTIMATE_BOUND)
     np.testing.assert_allclose(
-        _mean(model, obs), np.einsum("nij,nj->ni", K, y), rtol=1e-4, atol=1e-7
+        _mean(model, obs), np.einsum("nij,nj->ni", K, bounded), rtol=1e-4, atol=1e-7
     )
     assert np.ptp(K, axis=0).max() > 0.01  # the gains vary with the context
-    # zero where the estimate is zero, linear in it for a fixed context
+    assert np.abs(y).max() > ESTIMATE_BOUND  # some entries are bounded
+    # zero where the estimate is zero, linear in small estimates for a fixed context
     zero = obs.copy()
     zero[:, OBS_ESTIMATE] = 0.0
     assert np.all(_mean(model, zero) == 0.0)
-    double = obs.copy()
-    double[:, OBS_ESTIMATE] *= 2.0
-    np.testing.assert_allclose(_mean(model, double), 2 * _mean(model, obs), rtol=1e-5, atol=1e-8)
+    small, double = obs.copy(), obs.copy()
+    small[:, OBS_ESTIMATE] *= 1e-3
+    double[:, OBS_ESTIMATE] *= 2e-3
+    np.testing.assert_allclose(_mean(model, double), 2 * _mean(model, small), rtol=1e-4, atol=1e-9)
 
 
 def test_the_first_policy_is_its_base_law() -> None:

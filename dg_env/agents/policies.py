@@ -6,7 +6,8 @@
 
   .. math::
 
-      \\mu(o) = \\left(K_0 + \\Delta K(c)\\right) y, \\qquad y = \\hat x \\oslash s, \\qquad
+      \\mu(o) = \\left(K_0 + \\Delta K(c)\\right) \\bar y, \\qquad
+      \\bar y = b \\tanh(y / b), \\qquad y = \\hat x \\oslash s, \\qquad
       \\Delta K = \\mathrm{MLP}_\\pi(c) \\in \\mathbb{R}^{3 \\times 9},
 
   with c the observation's context (entries 9 on: the σ's, the motion, the GNSS flag, k/T and,
@@ -17,7 +18,10 @@
   ``zero``), so that the first policy, whose ΔK ≈ 0, is the base law. The paper's law keeps the
   velocity loop stable (k3 = −0.1/s on δV̂_N), which the reward sees only through the tilt over
   many steps: with ``zero``, the learned δV̂_N → a_v gain drifted positive in training and the
-  velocity error diverged in saturated episodes. The LQG law is of this
+  velocity error diverged in saturated episodes. ȳ is y bounded softly at b = 3
+  (:data:`ESTIMATE_BOUND`), linear to 1 % up to |y| ≈ 0.5: without it a velocity error of tens
+  of m/s (y in the hundreds) turned a cross gain of 0.02 into a saturated tilt correction in the
+  wrong direction, and tilt and velocity errors grew together. The LQG law is of this
   class (u = −G_k x̂, its gains set by the scenario and the step), and so is the paper's. Where
   the estimate is 0 the action is exactly 0, whatever the context: a policy of this class never
   torques on nothing, and its error in a correction is relative to the correction. The critic
@@ -53,6 +57,9 @@ CONTEXT_VELOCITY_SCALE = 0.1
 """The context's V_N, V_E (observed in units of 10 m/s) are scaled by this: units of 100 m/s."""
 ESTIMATE_CLIP = 10.0
 """The critic sees y clipped to ±this."""
+ESTIMATE_BOUND = 3.0
+"""b of the actor's ȳ = b tanh(y / b): 3 deg, 0.3 m/s, 0.3 m/s² (the drifts, 3 deg/s, never
+reach it)."""
 GAIN_INIT_SCALE = 0.01
 """Orthogonal-init gain of the last layer of ΔK's network: the first ΔK is ~0.01."""
 BASE_LAWS = ("paper", "zero")
@@ -136,8 +143,9 @@ class GainScheduledExtractor(nn.Module):
 
     def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
         y, _ = self._split(features)
-        # μ = (K_0 + ΔK(c)) y: linear in the estimate, no offset
-        return torch.einsum("nij,nj->ni", self.gains(features), y)
+        # μ = (K_0 + ΔK(c)) ȳ, ȳ = b tanh(y / b): linear in small estimates, no offset
+        bounded = ESTIMATE_BOUND * torch.tanh(y / ESTIMATE_BOUND)
+        return torch.einsum("nij,nj->ni", self.gains(features), bounded)
 
     def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
         y, c = self._split(features)
