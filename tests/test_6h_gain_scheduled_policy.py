@@ -24,6 +24,7 @@ from dg_env.agents.fixed_gain import FixedGainAgent
 from dg_env.agents.policies import (
     ESTIMATE_BOUND,
     ESTIMATE_UNITS,
+    INTEGRATOR_ROW,
     GainScheduledPolicy,
     base_gains,
 )
@@ -103,6 +104,21 @@ def test_the_first_policy_is_its_base_law() -> None:
     assert np.abs(_mean(zero, obs)).max() <= 0.1 * np.abs(y).max()
     with pytest.raises(ValueError, match="base_law must be one of"):
         base_gains("lqg")
+
+
+@pytest.mark.parametrize("learn_integrator", [False, True])
+def test_the_integrator_row_is_the_base_laws_unless_learned(learn_integrator: bool) -> None:
+    kwargs = {**KWARGS, "learn_integrator": learn_integrator}
+    model = PPO(GainScheduledPolicy, gym.make(dg_env.ENV_ID_V1), policy_kwargs=kwargs, device="cpu")
+    for p in model.policy.mlp_extractor.gain_head.parameters():
+        torch.nn.init.normal_(p, std=0.5)
+    with torch.no_grad():
+        K = model.policy.mlp_extractor.gains(torch.as_tensor(_observations(8))).numpy()
+    base = base_gains("paper")
+    # the torquer rows are learned either way
+    assert np.abs(K[:, :INTEGRATOR_ROW] - base[:INTEGRATOR_ROW]).max() > 0.1
+    row = K[:, INTEGRATOR_ROW] - base[INTEGRATOR_ROW].astype(np.float32)  # the buffer's dtype
+    assert (np.abs(row).max() > 0.1) if learn_integrator else np.all(row == 0.0)
 
 
 def test_a_saved_policy_is_rebuilt_safely_and_acts_as_the_model(tmp_path: Path) -> None:

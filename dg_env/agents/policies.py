@@ -21,7 +21,11 @@
   velocity error diverged in saturated episodes. ȳ is y bounded softly at b = 3
   (:data:`ESTIMATE_BOUND`), linear to 1 % up to |y| ≈ 0.5: without it a velocity error of tens
   of m/s (y in the hundreds) turned a cross gain of 0.02 into a saturated tilt correction in the
-  wrong direction, and tilt and velocity errors grew together. The LQG law is of this
+  wrong direction, and tilt and velocity errors grew together. The integrator correction's row
+  of ΔK is 0 unless ``learn_integrator`` is true: learned, its gains drifted to a positive
+  δV̂_N gain (+0.21, the paper's −0.1) where the Z torquer was limited, and the velocity error
+  grew to 18 m/s; the reward sees the velocity loop only through the tilt, long after γ = 0.6's
+  horizon. The LQG law is of this
   class (u = −G_k x̂, its gains set by the scenario and the step), and so is the paper's. Where
   the estimate is 0 the action is exactly 0, whatever the context: a policy of this class never
   torques on nothing, and its error in a correction is relative to the correction. The critic
@@ -62,6 +66,8 @@ ESTIMATE_BOUND = 3.0
 reach it)."""
 GAIN_INIT_SCALE = 0.01
 """Orthogonal-init gain of the last layer of ΔK's network: the first ΔK is ~0.01."""
+INTEGRATOR_ROW = 2
+"""The action entry of the integrator correction (a_v; 0 and 1 are the torquer rates)."""
 BASE_LAWS = ("paper", "zero")
 """Values of the policy's ``base_law``: K_0 the paper's gains, or 0."""
 
@@ -103,6 +109,7 @@ class GainScheduledExtractor(nn.Module):
     estimate_factor: torch.Tensor
     context_scale: torch.Tensor
     base: torch.Tensor
+    learned_rows: torch.Tensor
 
     def __init__(
         self,
@@ -111,8 +118,13 @@ class GainScheduledExtractor(nn.Module):
         vf: list[int],
         activation: type[nn.Module],
         base_law: str = BASE_LAWS[0],
+        learn_integrator: bool = False,
     ) -> None:
         super().__init__()
+        # which rows of ΔK are learned: the two torquer rates, and the integrator's if asked
+        rows = torch.ones(ACTION_DIM, 1)
+        rows[INTEGRATOR_ROW] = float(learn_integrator)
+        self.register_buffer("learned_rows", rows)
         self.register_buffer("base", torch.as_tensor(base_gains(base_law), dtype=torch.float32))
         # x̂ in observation units → y: x̂_SI = x̂_obs / OBS_STATE_SCALE, y = x̂_SI / s
         self.register_buffer(
@@ -139,7 +151,8 @@ class GainScheduledExtractor(nn.Module):
     def gains(self, features: torch.Tensor) -> torch.Tensor:
         """K_0 + ΔK(c) (N, 3, 9) in action units per unit of y."""
         _, c = self._split(features)
-        return self.base + self.gain_head(self.gain_body(c)).view(-1, ACTION_DIM, N_STATES)
+        delta = self.gain_head(self.gain_body(c)).view(-1, ACTION_DIM, N_STATES)
+        return self.base + delta * self.learned_rows
 
     def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
         y, _ = self._split(features)
@@ -155,7 +168,8 @@ class GainScheduledExtractor(nn.Module):
 class GainScheduledPolicy(ActorCriticPolicy):
     """SB3's actor-critic with the mean action μ = (K_0 + ΔK(c)) y (see the module's
     docstring); its ``net_arch`` ``{pi: [...], vf: [...]}`` are the hidden widths of ΔK's
-    network and of the critic, ``base_law`` K_0's law (:data:`BASE_LAWS`), its Gaussian
+    network and of the critic, ``base_law`` K_0's law (:data:`BASE_LAWS`),
+    ``learn_integrator`` whether ΔK has an integrator row (default: no), its Gaussian
     exploration SB3's (``log_std_init``)."""
 
     def __init__(
@@ -165,10 +179,12 @@ class GainScheduledPolicy(ActorCriticPolicy):
         lr_schedule: Schedule,
         *args: Any,
         base_law: str = BASE_LAWS[0],
+        learn_integrator: bool = False,
         **kwargs: Any,
     ) -> None:
         base_gains(base_law)  # checked before anything is built
         self.base_law = base_law
+        self.learn_integrator = bool(learn_integrator)
         shape = observation_space.shape or ()
         if len(shape) != 1 or shape[0] <= N_STATES:
             raise ValueError(f"GainScheduledPolicy needs a flat observation, got shape {shape}")
@@ -180,7 +196,8 @@ class GainScheduledPolicy(ActorCriticPolicy):
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "base_law": self.base_law}
+        own = {"base_law": self.base_law, "learn_integrator": self.learn_integrator}
+        return {**super()._get_constructor_parameters(), **own}
 
     def _build_mlp_extractor(self) -> None:
         arch = self.net_arch
@@ -190,7 +207,12 @@ class GainScheduledPolicy(ActorCriticPolicy):
         # SB3 types it as its MlpExtractor; this one has the same interface (latent_dim_pi,
         # latent_dim_vf, forward_actor, forward_critic)
         self.mlp_extractor = GainScheduledExtractor(  # type: ignore[assignment]
-            int(self.features_dim), list(pi), list(vf), self.activation_fn, self.base_law
+            int(self.features_dim),
+            list(pi),
+            list(vf),
+            self.activation_fn,
+            self.base_law,
+            self.learn_integrator,
         )
 
     def _build(self, lr_schedule: Schedule) -> None:
