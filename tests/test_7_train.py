@@ -35,6 +35,7 @@ from stable_baselines3 import PPO, SAC, TD3
 
 from dg_env.agents import make_agent
 from dg_env.agents.model_files import read_vecnormalize_json
+from dg_env.agents.policies import POLICIES
 from dg_env.config import load_scenario
 from dg_env.rollout import rollout
 from dg_env.training import (
@@ -57,6 +58,7 @@ PPO_YAML = ROOT / "dg_env/configs/train/ppo.yaml"
 SAC_YAML = ROOT / "dg_env/configs/train/sac.yaml"
 TD3_YAML = ROOT / "dg_env/configs/train/td3.yaml"
 GENERALIST_YAML = ROOT / "dg_env/configs/train/ppo-generalist.yaml"
+GAIN_SCHEDULED_YAML = ROOT / "dg_env/configs/train/ppo-generalist-gain-scheduled.yaml"
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
 TINY = [
     "--n-envs",
@@ -207,8 +209,15 @@ def test_missing_file(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("path", "algo"),
-    [(PPO_YAML, PPO), (SAC_YAML, SAC), (TD3_YAML, TD3), (GENERALIST_YAML, PPO)],
-    ids=["ppo", "sac", "td3", "ppo-generalist"],
+    [
+        (PPO_YAML, PPO),
+        (SAC_YAML, SAC),
+        (TD3_YAML, TD3),
+        (GENERALIST_YAML, PPO),
+        (GAIN_SCHEDULED_YAML, PPO),
+        (ROOT / "dg_env/configs/train/ppo-stock.yaml", PPO),
+    ],
+    ids=["ppo", "sac", "td3", "ppo-generalist", "ppo-generalist-gain-scheduled", "ppo-stock"],
 )
 def test_bundled_configs_are_accepted_by_sb3(path: Path, algo: type[PPO] | type[SAC]) -> None:
     raw = yaml.safe_load(path.read_text())
@@ -219,12 +228,15 @@ def test_bundled_configs_are_accepted_by_sb3(path: Path, algo: type[PPO] | type[
     own = set(raw) & {*ZOO_KEYS, *OWN_KEYS}
     assert (set(hyper.algo_kwargs) - noise) | own == set(raw)
     assert hyper.action_limits == raw.get("action_limits", "episode")
+    assert hyper.action_mapping == raw.get("action_mapping", "linear")
+    assert hyper.policy == POLICIES.get(raw["policy"], raw["policy"])
     assert hyper.freeze_normalization_after == raw.get("freeze_normalization_after")
     assert hyper.n_envs == raw["n_envs"]
     assert hyper.n_timesteps == int(float(raw["n_timesteps"]))
-    assert hyper.normalize == raw["normalize"]
-    activation = raw["policy_kwargs"]["activation_fn"]
-    assert hyper.algo_kwargs["policy_kwargs"]["activation_fn"] is ACTIVATIONS[activation]
+    assert hyper.normalize == ({} if raw["normalize"] is True else raw["normalize"])
+    if "policy_kwargs" in raw:
+        activation = raw["policy_kwargs"]["activation_fn"]
+        assert hyper.algo_kwargs["policy_kwargs"]["activation_fn"] is ACTIVATIONS[activation]
     # and SB3 itself takes every value (8 envs: a whole PPO minibatch; no training)
     venv = make_vec_env(load_scenario("nominal"), 8, 0, hyper.normalize)
     model = algo(hyper.policy, venv, device="cpu", **hyper.algo_kwargs)
@@ -795,11 +807,12 @@ def test_action_noise_keys(tmp_path: Path) -> None:
         load_hyperparameters(ppo, PPO)
 
 
-def test_the_generalist_recipe_trains_on_v1_and_evaluates(tmp_path: Path) -> None:
+@pytest.mark.parametrize("path", [GENERALIST_YAML, GAIN_SCHEDULED_YAML], ids=["mlp", "gain"])
+def test_the_generalist_recipe_trains_on_v1_and_evaluates(tmp_path: Path, path: Path) -> None:
     # randomized-wide with the limits observed: the model takes (28,), its final evaluation
     # (v1 rollouts, the baselines beside it) completes, and sb3:PATH loads it
     extra = ("--scenario", "randomized-wide", "--env-version", "1")
-    run, _ = tiny_training("train/ppo.py", GENERALIST_YAML, tmp_path / "runs", *extra)
+    run, _ = tiny_training("train/ppo.py", path, tmp_path / "runs", *extra)
     assert run.name.startswith("randomized-wide__ppo__0__")
     assert json.loads((run / "run.json").read_text())["args"]["env_version"] == 1
     assert (run / "evaluation.json").is_file()
