@@ -88,34 +88,28 @@ def stats_files(model: Path) -> tuple[Path, Path]:
     return model.with_name(stem + ".json"), model.with_name(stem + ".pkl")
 
 
-def check_action_limits(value: Any, where: str) -> str:
-    """``value`` if it is one of :data:`ACTION_LIMITS`.
+def _check_choice(key: str, value: Any, choices: tuple[str, ...], where: str) -> str:
+    """``value`` if it is one of ``choices``.
 
     Raises
     ------
     ValueError
-        Naming ``where`` and the valid values.
+        Naming ``where``, ``key`` and the valid values.
     """
-    if value not in ACTION_LIMITS:
-        raise ValueError(
-            f"{where}: action_limits must be one of {list(ACTION_LIMITS)}, got {value!r}"
-        )
+    if value not in choices:
+        raise ValueError(f"{where}: {key} must be one of {list(choices)}, got {value!r}")
     return str(value)
+
+
+def check_action_limits(value: Any, where: str) -> str:
+    """``value`` if it is one of :data:`ACTION_LIMITS` (else a ValueError naming ``where``)."""
+    return _check_choice("action_limits", value, ACTION_LIMITS, where)
 
 
 def check_action_mapping(value: Any, where: str) -> str:
-    """``value`` if it is one of :data:`dg_env.spaces.ACTION_MAPPINGS`.
-
-    Raises
-    ------
-    ValueError
-        Naming ``where`` and the valid values.
-    """
-    if value not in ACTION_MAPPINGS:
-        raise ValueError(
-            f"{where}: action_mapping must be one of {list(ACTION_MAPPINGS)}, got {value!r}"
-        )
-    return str(value)
+    """``value`` if it is one of :data:`dg_env.spaces.ACTION_MAPPINGS` (else a ValueError
+    naming ``where``)."""
+    return _check_choice("action_mapping", value, ACTION_MAPPINGS, where)
 
 
 def policy_file_text(action_limits: str, action_mapping: str = ACTION_MAPPINGS[0]) -> str:
