@@ -3,7 +3,8 @@ in small estimates, with gains set by the rest of the observation.
 
 - Exact: μ is K(c) ȳ, ȳ = b tanh(y / b) of the estimate y in the units of ESTIMATE_UNITS, so
   it is 0 where the estimate is 0 and linear in small estimates for a fixed context; the first
-  policy is its base law (the paper's gains); the mean action is the extractor's output.
+  policy is the paper's law; every gain stays in its box, the LQG law inside; the mean
+  action is the extractor's output.
 - API: a hyperparameter file names it (and must leave the observation unnormalized); the safe
   loader rebuilds a saved one, which acts as the model does; a non-flat space is refused.
 """
@@ -21,16 +22,20 @@ from stable_baselines3 import PPO
 
 import dg_env
 from dg_env.agents.fixed_gain import FixedGainAgent
+from dg_env.agents.lqg import LQGAgent
 from dg_env.agents.policies import (
     ESTIMATE_BOUND,
     ESTIMATE_UNITS,
     INTEGRATOR_ROW,
+    OWN_ERROR,
     GainScheduledPolicy,
     base_gains,
+    gain_bounds,
 )
 from dg_env.agents.sb3_agent import SB3Agent
 from dg_env.params import ControlLimits
-from dg_env.spaces import OBS_ESTIMATE, OBS_STATE_SCALE
+from dg_env.config import load_scenario
+from dg_env.spaces import OBS_ESTIMATE, OBS_STATE_SCALE, REFERENCE_LIMITS
 from dg_env.training import TrainingError
 from dg_env.training.hyperparameters import load_hyperparameters
 
@@ -94,16 +99,38 @@ def test_the_first_policy_is_its_base_law() -> None:
     paper = FixedGainAgent(ControlLimits()).act(obs[:, :25].astype(float))
     np.testing.assert_allclose(mean, paper, atol=0.05 * np.abs(y).max())
     assert np.abs(paper).max() > 0.05 * np.abs(y).max()  # the comparison is not of zeros
-    zero = PPO(
-        GainScheduledPolicy,
-        gym.make(dg_env.ENV_ID_V1),
-        policy_kwargs={**KWARGS, "base_law": "zero"},
-        device="cpu",
-        seed=0,
-    )
-    assert np.abs(_mean(zero, obs)).max() <= 0.1 * np.abs(y).max()
-    with pytest.raises(ValueError, match="base_law must be one of"):
-        base_gains("lqg")
+    # z = 0 is the paper's gains exactly (to float32)
+    extractor = model.policy.mlp_extractor
+    for p in extractor.gain_head.parameters():
+        torch.nn.init.zeros_(p)
+    with torch.no_grad():
+        K = extractor.gains(torch.as_tensor(obs)).numpy()
+    np.testing.assert_allclose(K, np.broadcast_to(base_gains(), K.shape), atol=1e-6)
+
+
+def test_every_gain_stays_in_its_box_and_the_optimum_is_inside() -> None:
+    model = _model()
+    extractor = model.policy.mlp_extractor
+    for p in extractor.gain_head.parameters():  # a network far from its start
+        torch.nn.init.normal_(p, std=20.0)
+    with torch.no_grad():
+        K = extractor.gains(torch.as_tensor(_observations())).numpy()
+    low, high = (bound.astype(np.float32) for bound in gain_bounds())  # K's dtype
+    learned = slice(0, INTEGRATOR_ROW)
+    assert np.all((K[:, learned] >= low[learned]) & (K[:, learned] <= high[learned]))
+    # the saturated network sits at the ends of the box, both ends reached
+    span = (high - low)[learned]
+    at_low = K[:, learned] < low[learned] + 0.01 * span
+    at_high = K[:, learned] > high[learned] - 0.01 * span
+    assert (at_low | at_high).mean() > 0.5 and at_low.any() and at_high.any()
+    # a correction's own error: (1 + K) per second stable; the LQG law of nominal, in the
+    # policy's units, lies strictly inside
+    own = [(row, int(col)) for row, col in enumerate(OWN_ERROR)]
+    assert all(-2.0 < low[i] and high[i] <= 0.0 for i in own)
+    lqg = LQGAgent(load_scenario("nominal"))
+    for k in (0, 150, 299):
+        G = -lqg.control_gains_si(k) * ESTIMATE_UNITS / REFERENCE_LIMITS[:, None]
+        assert np.all((low < G) & (G < high))
 
 
 @pytest.mark.parametrize("learn_integrator", [False, True])
@@ -114,7 +141,7 @@ def test_the_integrator_row_is_the_base_laws_unless_learned(learn_integrator: bo
         torch.nn.init.normal_(p, std=0.5)
     with torch.no_grad():
         K = model.policy.mlp_extractor.gains(torch.as_tensor(_observations(8))).numpy()
-    base = base_gains("paper")
+    base = base_gains()
     # the torquer rows are learned either way
     assert np.abs(K[:, :INTEGRATOR_ROW] - base[:INTEGRATOR_ROW]).max() > 0.1
     row = K[:, INTEGRATOR_ROW] - base[INTEGRATOR_ROW].astype(np.float32)  # the buffer's dtype

@@ -6,26 +6,40 @@
 
   .. math::
 
-      \\mu(o) = \\left(K_0 + \\Delta K(c)\\right) \\bar y, \\qquad
+      \\mu(o) = K(c) \\bar y, \\qquad
       \\bar y = b \\tanh(y / b), \\qquad y = \\hat x \\oslash s, \\qquad
-      \\Delta K = \\mathrm{MLP}_\\pi(c) \\in \\mathbb{R}^{3 \\times 9},
+      K(c) = K_{lo} + (K_{hi} - K_{lo}) \\odot \\sigma\\left(\\mathrm{MLP}_\\pi(c) + z_0\\right)
+      \\in \\mathbb{R}^{3 \\times 9},
 
   with c the observation's context (entries 9 on: the σ's, the motion, the GNSS flag, k/T and,
   in v1, the limits) and s the estimate's units of one action (:data:`ESTIMATE_UNITS`: an angle
   of 1 deg, whose dead-beat correction in 1 s is the default limit of 1 deg/s; a drift of
-  1 deg/s; a velocity of 0.1 m/s; an accelerometer error of 0.1 m/s²) and K_0 the base law's
-  gains (``base_law``: ``paper``, the paper's fixed gains in these units, the default; or
-  ``zero``), so that the first policy, whose ΔK ≈ 0, is the base law. The paper's law keeps the
-  velocity loop stable (k3 = −0.1/s on δV̂_N), which the reward sees only through the tilt over
-  many steps: with ``zero``, the learned δV̂_N → a_v gain drifted positive in training and the
-  velocity error diverged in saturated episodes. ȳ is y bounded softly at b = 3
+  1 deg/s; a velocity of 0.1 m/s; an accelerometer error of 0.1 m/s²) and K_0 the paper's fixed
+  gains in these units (:func:`base_gains`), so that the first policy, whose network output
+  z ≈ 0, is the paper's law. The paper's law keeps the velocity loop stable (k3 = −0.1/s on
+  δV̂_N), which the reward sees only through the tilt over many steps.
+
+  Every gain stays in a box (:func:`gain_bounds`), K = K_lo + (K_hi − K_lo) σ(z + z_0), z the
+  network's output and z_0 the offset that makes z = 0 the paper's gains:
+
+  - a correction's gain on its own error (the tilt torquer's on β̂, the azimuth torquer's on
+    γ̂, the integrator's on δV̂_N) in (−1.9, 0): the one-step loop of that error, (1 + K) per
+    second, neither grows nor flips sign beyond 0.9 (K = −1 is dead-beat);
+  - a torquer's gains on its own axis' drifts (ω̂_x for the tilt, ω̂_z for the azimuth) in
+    (−2, 2): −1 cancels the drift;
+  - every other gain in (−0.2, 0.2).
+
+  The LQG law of every bundled scenario lies inside (its gains are −1, −0.5 to −1 on the own
+  errors and drifts, 0 elsewhere, the integrator's 0). Without the box, two of four training
+  seeds had runaway episodes (returns of −2 400 to −42 000 against fixed-gain where the
+  heading is barely observable and in `urban`). ȳ is y bounded softly at b = 3
   (:data:`ESTIMATE_BOUND`), linear to 1 % up to |y| ≈ 0.5: without it a velocity error of tens
   of m/s (y in the hundreds) turned a cross gain of 0.02 into a saturated tilt correction in the
   wrong direction, and tilt and velocity errors grew together. The integrator correction's row
-  of ΔK is 0 unless ``learn_integrator`` is true: learned, its gains drifted to a positive
-  δV̂_N gain (+0.21, the paper's −0.1) where the Z torquer was limited, and the velocity error
-  grew to 18 m/s; the reward sees the velocity loop only through the tilt, long after γ = 0.6's
-  horizon. The LQG law is of this
+  is the paper's unless ``learn_integrator`` is true: learned (before the box), its gains
+  drifted to a positive δV̂_N gain (+0.21, the paper's −0.1) where the Z torquer was limited,
+  and the velocity error grew to 18 m/s; the reward sees the velocity loop only through the
+  tilt, long after γ = 0.6's horizon. The LQG law is of this
   class (u = −G_k x̂, its gains set by the scenario and the step), and so is the paper's. Where
   the estimate is 0 the action is exactly 0, whatever the context: a policy of this class never
   torques on nothing, and its error in a correction is relative to the correction. The critic
@@ -65,29 +79,52 @@ ESTIMATE_BOUND = 3.0
 """b of the actor's ȳ = b tanh(y / b): 3 deg, 0.3 m/s, 0.3 m/s² (the drifts, 3 deg/s, never
 reach it)."""
 GAIN_INIT_SCALE = 0.01
-"""Orthogonal-init gain of the last layer of ΔK's network: the first ΔK is ~0.01."""
+"""Orthogonal-init gain of the last layer of the gains' network: the first z is ~0.01."""
 INTEGRATOR_ROW = 2
 """The action entry of the integrator correction (a_v; 0 and 1 are the torquer rates)."""
-BASE_LAWS = ("paper", "zero")
-"""Values of the policy's ``base_law``: K_0 the paper's gains, or 0."""
+OWN_ERROR = (StateIndex.BETA, StateIndex.GAMMA, StateIndex.DV_N)
+"""The error each correction (tilt torquer, azimuth torquer, integrator) acts on directly."""
+OWN_DRIFTS = (
+    (StateIndex.OMEGA_X_S, StateIndex.OMEGA_X_R),
+    (StateIndex.OMEGA_Z_S, StateIndex.OMEGA_Z_R),
+)
+"""The drifts of each torquer's axis (the integrator has none)."""
+OWN_ERROR_GAIN = (-1.9, 0.0)
+"""Bounds of a correction's gain on its own error: (1 + K) per second in (−0.9, 1)."""
+DRIFT_GAIN = (-2.0, 2.0)
+"""Bounds of a torquer's gains on its own axis' drifts (−1 cancels the drift)."""
+CROSS_GAIN = (-0.2, 0.2)
+"""Bounds of every other gain."""
 
 
-def base_gains(base_law: str) -> np.ndarray:
-    """K_0 (3, 9) of ``base_law`` in action units (the default limits') per unit of y: the
+def base_gains() -> np.ndarray:
+    """K_0 (3, 9), the paper's gains in action units (the default limits') per unit of y: the
     paper's law a = −G x̂ (:class:`dg_env.agents.fixed_gain.FixedGainAgent` under the default
     limits) is K_0 = −G diag(s).
 
-    >>> base_gains("paper")[[0, 1, 2], [0, 1, 2]].round(6).tolist()  # k1, k2, k3 × 1 s
+    >>> base_gains()[[0, 1, 2], [0, 1, 2]].round(6).tolist()  # k1, k2, k3 × 1 s
     [-0.2, -0.2, -0.1]
     """
-    if base_law not in BASE_LAWS:
-        raise ValueError(f"base_law must be one of {list(BASE_LAWS)}, got {base_law!r}")
-    if base_law == "zero":
-        return np.zeros((ACTION_DIM, N_STATES))
     from dg_env.agents.fixed_gain import FixedGainAgent  # the agents package imports this one
 
     gains = FixedGainAgent(ControlLimits()).linear_gains(1)[0]  # G of a = −G x̂
     return -gains * ESTIMATE_UNITS
+
+
+def gain_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """(K_lo, K_hi), each (3, 9): the box of every gain (module docstring), K_0 inside.
+
+    >>> lo, hi = gain_bounds()
+    >>> bool(np.all((lo < base_gains()) & (base_gains() < hi)))
+    True
+    """
+    low = np.full((ACTION_DIM, N_STATES), CROSS_GAIN[0])
+    high = np.full((ACTION_DIM, N_STATES), CROSS_GAIN[1])
+    for row, drifts in enumerate(OWN_DRIFTS):
+        low[row, list(drifts)], high[row, list(drifts)] = DRIFT_GAIN
+    for row, error in enumerate(OWN_ERROR):
+        low[row, error], high[row, error] = OWN_ERROR_GAIN
+    return low, high
 
 
 assert len(ESTIMATE_UNITS) == N_STATES and StateIndex.DA_R == N_STATES - 1
@@ -109,6 +146,9 @@ class GainScheduledExtractor(nn.Module):
     estimate_factor: torch.Tensor
     context_scale: torch.Tensor
     base: torch.Tensor
+    gain_low: torch.Tensor
+    gain_range: torch.Tensor
+    gain_offset: torch.Tensor
     learned_rows: torch.Tensor
 
     def __init__(
@@ -117,15 +157,22 @@ class GainScheduledExtractor(nn.Module):
         pi: list[int],
         vf: list[int],
         activation: type[nn.Module],
-        base_law: str = BASE_LAWS[0],
         learn_integrator: bool = False,
     ) -> None:
         super().__init__()
-        # which rows of ΔK are learned: the two torquer rates, and the integrator's if asked
+        # which rows of K are learned: the two torquer rates, and the integrator's if asked
         rows = torch.ones(ACTION_DIM, 1)
         rows[INTEGRATOR_ROW] = float(learn_integrator)
         self.register_buffer("learned_rows", rows)
-        self.register_buffer("base", torch.as_tensor(base_gains(base_law), dtype=torch.float32))
+        base = base_gains()
+        low, high = gain_bounds()
+        self.register_buffer("base", torch.as_tensor(base, dtype=torch.float32))
+        self.register_buffer("gain_low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("gain_range", torch.as_tensor(high - low, dtype=torch.float32))
+        # z_0 = logit((K_0 − K_lo) / (K_hi − K_lo)): z = 0 gives K_0
+        fraction = (base - low) / (high - low)
+        offset = np.log(fraction / (1.0 - fraction))
+        self.register_buffer("gain_offset", torch.as_tensor(offset, dtype=torch.float32))
         # x̂ in observation units → y: x̂_SI = x̂_obs / OBS_STATE_SCALE, y = x̂_SI / s
         self.register_buffer(
             "estimate_factor",
@@ -149,14 +196,16 @@ class GainScheduledExtractor(nn.Module):
         return self.forward_actor(features), self.forward_critic(features)
 
     def gains(self, features: torch.Tensor) -> torch.Tensor:
-        """K_0 + ΔK(c) (N, 3, 9) in action units per unit of y."""
+        """K(c) (N, 3, 9) in action units per unit of y: K_lo + (K_hi − K_lo) σ(z + z_0) on
+        the learned rows, K_0 on the others."""
         _, c = self._split(features)
-        delta = self.gain_head(self.gain_body(c)).view(-1, ACTION_DIM, N_STATES)
-        return self.base + delta * self.learned_rows
+        z = self.gain_head(self.gain_body(c)).view(-1, ACTION_DIM, N_STATES)
+        boxed = self.gain_low + self.gain_range * torch.sigmoid(z + self.gain_offset)
+        return torch.where(self.learned_rows > 0, boxed, self.base)
 
     def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
         y, _ = self._split(features)
-        # μ = (K_0 + ΔK(c)) ȳ, ȳ = b tanh(y / b): linear in small estimates, no offset
+        # μ = K(c) ȳ, ȳ = b tanh(y / b): linear in small estimates, no offset
         bounded = ESTIMATE_BOUND * torch.tanh(y / ESTIMATE_BOUND)
         return torch.einsum("nij,nj->ni", self.gains(features), bounded)
 
@@ -166,11 +215,10 @@ class GainScheduledExtractor(nn.Module):
 
 
 class GainScheduledPolicy(ActorCriticPolicy):
-    """SB3's actor-critic with the mean action μ = (K_0 + ΔK(c)) y (see the module's
-    docstring); its ``net_arch`` ``{pi: [...], vf: [...]}`` are the hidden widths of ΔK's
-    network and of the critic, ``base_law`` K_0's law (:data:`BASE_LAWS`),
-    ``learn_integrator`` whether ΔK has an integrator row (default: no), its Gaussian
-    exploration SB3's (``log_std_init``)."""
+    """SB3's actor-critic with the mean action μ = K(c) ȳ (see the module's docstring); its
+    ``net_arch`` ``{pi: [...], vf: [...]}`` are the hidden widths of the gains' network and of
+    the critic, ``learn_integrator`` whether the integrator row is learned (default: no,
+    the paper's), its Gaussian exploration SB3's (``log_std_init``)."""
 
     def __init__(
         self,
@@ -178,12 +226,9 @@ class GainScheduledPolicy(ActorCriticPolicy):
         action_space: gym.spaces.Space[Any],
         lr_schedule: Schedule,
         *args: Any,
-        base_law: str = BASE_LAWS[0],
         learn_integrator: bool = False,
         **kwargs: Any,
     ) -> None:
-        base_gains(base_law)  # checked before anything is built
-        self.base_law = base_law
         self.learn_integrator = bool(learn_integrator)
         shape = observation_space.shape or ()
         if len(shape) != 1 or shape[0] <= N_STATES:
@@ -196,7 +241,7 @@ class GainScheduledPolicy(ActorCriticPolicy):
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        own = {"base_law": self.base_law, "learn_integrator": self.learn_integrator}
+        own = {"learn_integrator": self.learn_integrator}
         return {**super()._get_constructor_parameters(), **own}
 
     def _build_mlp_extractor(self) -> None:
@@ -211,7 +256,6 @@ class GainScheduledPolicy(ActorCriticPolicy):
             list(pi),
             list(vf),
             self.activation_fn,
-            self.base_law,
             self.learn_integrator,
         )
 
