@@ -3,8 +3,9 @@ in small estimates, with gains set by the rest of the observation.
 
 - Exact: μ is K(c) ȳ, ȳ = b tanh(y / b) of the estimate y in the units of ESTIMATE_UNITS, so
   it is 0 where the estimate is 0 and linear in small estimates for a fixed context; the first
-  policy is the paper's law; every gain stays in its box, the LQG law inside; the mean
-  action is the extractor's output.
+  policy is the paper's law; the learned gains (own error and drifts) stay in their boxes, the
+  others are the paper's, and the LQG law is of the class; the mean action is the extractor's
+  output.
 - API: a hyperparameter file names it (and must leave the observation unnormalized); the safe
   loader rebuilds a saved one, which acts as the model does; a non-flat space is refused.
 """
@@ -30,11 +31,12 @@ from dg_env.agents.policies import (
     OWN_ERROR,
     GainScheduledPolicy,
     base_gains,
-    gain_bounds,
+    learned_gains,
 )
 from dg_env.agents.sb3_agent import SB3Agent
-from dg_env.params import ControlLimits
 from dg_env.config import load_scenario
+from dg_env.model import StateIndex
+from dg_env.params import ControlLimits
 from dg_env.spaces import OBS_ESTIMATE, OBS_STATE_SCALE, REFERENCE_LIMITS
 from dg_env.training import TrainingError
 from dg_env.training.hyperparameters import load_hyperparameters
@@ -108,44 +110,56 @@ def test_the_first_policy_is_its_base_law() -> None:
     np.testing.assert_allclose(K, np.broadcast_to(base_gains(), K.shape), atol=1e-6)
 
 
-def test_every_gain_stays_in_its_box_and_the_optimum_is_inside() -> None:
+def test_the_learned_gains_stay_in_their_boxes_and_the_optimum_is_inside() -> None:
     model = _model()
     extractor = model.policy.mlp_extractor
     for p in extractor.gain_head.parameters():  # a network far from its start
         torch.nn.init.normal_(p, std=20.0)
     with torch.no_grad():
         K = extractor.gains(torch.as_tensor(_observations())).numpy()
-    low, high = (bound.astype(np.float32) for bound in gain_bounds())  # K's dtype
-    learned = slice(0, INTEGRATOR_ROW)
-    assert np.all((K[:, learned] >= low[learned]) & (K[:, learned] <= high[learned]))
-    # the saturated network sits at the ends of the box, both ends reached
-    span = (high - low)[learned]
-    at_low = K[:, learned] < low[learned] + 0.01 * span
-    at_high = K[:, learned] > high[learned] - 0.01 * span
+    rows, cols, low, high = learned_gains()
+    # each torquer's own error and drifts: 3 gains a row, the integrator none
+    assert sorted(zip(rows.tolist(), cols.tolist(), strict=True)) == [
+        (0, StateIndex.BETA), (0, StateIndex.OMEGA_X_S), (0, StateIndex.OMEGA_X_R),
+        (1, StateIndex.GAMMA), (1, StateIndex.OMEGA_Z_S), (1, StateIndex.OMEGA_Z_R),
+    ]  # fmt: skip
+    learned = K[:, rows, cols]
+    low32, high32 = low.astype(np.float32), high.astype(np.float32)  # K's dtype
+    assert np.all((learned >= low32) & (learned <= high32))
+    # the saturated network sits at the ends of the boxes, both ends reached
+    at_low, at_high = learned < low + 0.01 * (high - low), learned > high - 0.01 * (high - low)
     assert (at_low | at_high).mean() > 0.5 and at_low.any() and at_high.any()
-    # a correction's own error: (1 + K) per second stable; the LQG law of nominal, in the
-    # policy's units, lies strictly inside
-    own = [(row, int(col)) for row, col in enumerate(OWN_ERROR)]
-    assert all(-2.0 < low[i] and high[i] <= 0.0 for i in own)
+    # every other gain is the paper's, whatever the network
+    others = np.ones((3, 9), dtype=bool)
+    others[rows, cols] = False
+    paper = base_gains().astype(np.float32)
+    assert np.all(K[:, others] == paper[others])
+    # a correction's gain on its own error keeps (1 + K) per second stable
+    own = np.array([OWN_ERROR[r] == c for r, c in zip(rows, cols, strict=True)])
+    assert own.sum() == 2 and np.all((low[own] > -2.0) & (high[own] <= 0.0))
+    # the LQG law of nominal, in the policy's units, is of the class: inside, 0 elsewhere
     lqg = LQGAgent(load_scenario("nominal"))
     for k in (0, 150, 299):
         G = -lqg.control_gains_si(k) * ESTIMATE_UNITS / REFERENCE_LIMITS[:, None]
-        assert np.all((low < G) & (G < high))
+        assert np.all((low < G[rows, cols]) & (G[rows, cols] < high))
+        assert np.abs(G[others]).max() < 1e-3
 
 
 @pytest.mark.parametrize("learn_integrator", [False, True])
-def test_the_integrator_row_is_the_base_laws_unless_learned(learn_integrator: bool) -> None:
+def test_the_integrator_gain_is_the_papers_unless_learned(learn_integrator: bool) -> None:
     kwargs = {**KWARGS, "learn_integrator": learn_integrator}
     model = PPO(GainScheduledPolicy, gym.make(dg_env.ENV_ID_V1), policy_kwargs=kwargs, device="cpu")
     for p in model.policy.mlp_extractor.gain_head.parameters():
         torch.nn.init.normal_(p, std=0.5)
     with torch.no_grad():
         K = model.policy.mlp_extractor.gains(torch.as_tensor(_observations(8))).numpy()
-    base = base_gains()
+    base = base_gains().astype(np.float32)  # the buffer's dtype
     # the torquer rows are learned either way
     assert np.abs(K[:, :INTEGRATOR_ROW] - base[:INTEGRATOR_ROW]).max() > 0.1
-    row = K[:, INTEGRATOR_ROW] - base[INTEGRATOR_ROW].astype(np.float32)  # the buffer's dtype
-    assert (np.abs(row).max() > 0.1) if learn_integrator else np.all(row == 0.0)
+    row = K[:, INTEGRATOR_ROW] - base[INTEGRATOR_ROW]
+    own = OWN_ERROR[INTEGRATOR_ROW]
+    assert (np.abs(row[:, own]).max() > 0.01) if learn_integrator else np.all(row == 0.0)
+    assert np.all(np.delete(row, own, axis=1) == 0.0)  # its other gains are the paper's
 
 
 def test_a_saved_policy_is_rebuilt_safely_and_acts_as_the_model(tmp_path: Path) -> None:

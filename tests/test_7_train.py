@@ -58,7 +58,7 @@ PPO_YAML = ROOT / "dg_env/configs/train/ppo.yaml"
 SAC_YAML = ROOT / "dg_env/configs/train/sac.yaml"
 TD3_YAML = ROOT / "dg_env/configs/train/td3.yaml"
 GENERALIST_YAML = ROOT / "dg_env/configs/train/ppo-generalist.yaml"
-GAIN_SCHEDULED_YAML = ROOT / "dg_env/configs/train/ppo-generalist-gain-scheduled.yaml"
+GENERALIST_MLP_YAML = ROOT / "dg_env/configs/train/ppo-generalist-mlp.yaml"
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
 TINY = [
     "--n-envs",
@@ -214,10 +214,10 @@ def test_missing_file(tmp_path: Path) -> None:
         (SAC_YAML, SAC),
         (TD3_YAML, TD3),
         (GENERALIST_YAML, PPO),
-        (GAIN_SCHEDULED_YAML, PPO),
+        (GENERALIST_MLP_YAML, PPO),
         (ROOT / "dg_env/configs/train/ppo-stock.yaml", PPO),
     ],
-    ids=["ppo", "sac", "td3", "ppo-generalist", "ppo-generalist-gain-scheduled", "ppo-stock"],
+    ids=["ppo", "sac", "td3", "ppo-generalist", "ppo-generalist-mlp", "ppo-stock"],
 )
 def test_bundled_configs_are_accepted_by_sb3(path: Path, algo: type[PPO] | type[SAC]) -> None:
     raw = yaml.safe_load(path.read_text())
@@ -807,7 +807,7 @@ def test_action_noise_keys(tmp_path: Path) -> None:
         load_hyperparameters(ppo, PPO)
 
 
-@pytest.mark.parametrize("path", [GENERALIST_YAML, GAIN_SCHEDULED_YAML], ids=["mlp", "gain"])
+@pytest.mark.parametrize("path", [GENERALIST_YAML, GENERALIST_MLP_YAML], ids=["gain", "mlp"])
 def test_the_generalist_recipe_trains_on_v1_and_evaluates(tmp_path: Path, path: Path) -> None:
     # randomized-wide with the limits observed: the model takes (28,), its final evaluation
     # (v1 rollouts, the baselines beside it) completes, and sb3:PATH loads it

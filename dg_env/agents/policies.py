@@ -19,27 +19,33 @@
   z ≈ 0, is the paper's law. The paper's law keeps the velocity loop stable (k3 = −0.1/s on
   δV̂_N), which the reward sees only through the tilt over many steps.
 
-  Every gain stays in a box (:func:`gain_bounds`), K = K_lo + (K_hi − K_lo) σ(z + z_0), z the
-  network's output and z_0 the offset that makes z = 0 the paper's gains:
+  The network sets only the gains of a correction on its own error and drifts, each in a box,
+  K = K_lo + (K_hi − K_lo) σ(z + z_0), z the network's output and z_0 the offset that makes
+  z = 0 the paper's gains (:func:`learned_gains`):
 
   - a correction's gain on its own error (the tilt torquer's on β̂, the azimuth torquer's on
-    γ̂, the integrator's on δV̂_N) in (−1.9, 0): the one-step loop of that error, (1 + K) per
-    second, neither grows nor flips sign beyond 0.9 (K = −1 is dead-beat);
+    γ̂, the integrator's on δV̂_N if learned) in (−1.9, 0): the one-step loop of that error,
+    (1 + K) per second, neither grows nor flips sign beyond 0.9 (K = −1 is dead-beat);
   - a torquer's gains on its own axis' drifts (ω̂_x for the tilt, ω̂_z for the azimuth) in
-    (−2, 2): −1 cancels the drift;
-  - every other gain in (−0.2, 0.2).
+    (−2, 2): −1 cancels the drift.
 
-  The LQG law of every bundled scenario lies inside (its gains are −1, −0.5 to −1 on the own
-  errors and drifts, 0 elsewhere, the integrator's 0). Without the box, two of four training
-  seeds had runaway episodes (returns of −2 400 to −42 000 against fixed-gain where the
-  heading is barely observable and in `urban`). ȳ is y bounded softly at b = 3
-  (:data:`ESTIMATE_BOUND`), linear to 1 % up to |y| ≈ 0.5: without it a velocity error of tens
-  of m/s (y in the hundreds) turned a cross gain of 0.02 into a saturated tilt correction in the
-  wrong direction, and tilt and velocity errors grew together. The integrator correction's row
-  is the paper's unless ``learn_integrator`` is true: learned (before the box), its gains
-  drifted to a positive δV̂_N gain (+0.21, the paper's −0.1) where the Z torquer was limited,
-  and the velocity error grew to 18 m/s; the reward sees the velocity loop only through the
-  tilt, long after γ = 0.6's horizon. The LQG law is of this
+  Every other gain is the paper's, 0: the channels couple only through the Earth rate
+  (ω_η γ in β̇, ω_η β in γ̇, ω_η ≤ 7.3·10⁻⁵/s) and δV_N/R, so over one-second steps a cross
+  gain can only put one channel's estimate into another's correction; the LQG law of every
+  bundled scenario has none (its gains are −1, or −0.5 to −1 under limits, on the own errors
+  and drifts, 0 elsewhere, the integrator's 0), and lies inside. Learned cross gains (in
+  ±0.2) cost seed 0 −9.2 against fixed-gain on `torquer-limited`: a β̂ → tilt gain of −0.09 on
+  γ̂ cancelled the tilt correction while the limited azimuth torquer left γ̂ at 2–3 deg for two
+  minutes. Without the boxes (every gain learned and unbounded) two of four training seeds had
+  runaway episodes (returns of −2 400 to −42 000 against fixed-gain where the heading is
+  barely observable and in `urban`). ȳ is y bounded softly at b = 3 (:data:`ESTIMATE_BOUND`),
+  linear to 1 % up to |y| ≈ 0.5: without it a velocity error of tens of m/s (y in the
+  hundreds) turned a cross gain of 0.02 into a saturated tilt correction in the wrong
+  direction, and tilt and velocity errors grew together. The integrator's gain on δV̂_N is the
+  paper's unless ``learn_integrator`` is true: learned as a whole row (before the boxes), its
+  δV̂_N gain drifted to +0.21 (the paper's −0.1) where the Z torquer was limited, and the
+  velocity error grew to 18 m/s; the reward sees the velocity loop only through the tilt, long
+  after γ = 0.6's horizon. The LQG law is of this
   class (u = −G_k x̂, its gains set by the scenario and the step), and so is the paper's. Where
   the estimate is 0 the action is exactly 0, whatever the context: a policy of this class never
   torques on nothing, and its error in a correction is relative to the correction. The critic
@@ -93,8 +99,6 @@ OWN_ERROR_GAIN = (-1.9, 0.0)
 """Bounds of a correction's gain on its own error: (1 + K) per second in (−0.9, 1)."""
 DRIFT_GAIN = (-2.0, 2.0)
 """Bounds of a torquer's gains on its own axis' drifts (−1 cancels the drift)."""
-CROSS_GAIN = (-0.2, 0.2)
-"""Bounds of every other gain."""
 
 
 def base_gains() -> np.ndarray:
@@ -111,20 +115,25 @@ def base_gains() -> np.ndarray:
     return -gains * ESTIMATE_UNITS
 
 
-def gain_bounds() -> tuple[np.ndarray, np.ndarray]:
-    """(K_lo, K_hi), each (3, 9): the box of every gain (module docstring), K_0 inside.
+def learned_gains(
+    learn_integrator: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, cols, K_lo, K_hi) of the gains the network sets (module docstring): each
+    torquer's on its own error and drifts, and the integrator's on δV̂_N if ``learn_integrator``;
+    the paper's gains are inside their boxes.
 
-    >>> lo, hi = gain_bounds()
-    >>> bool(np.all((lo < base_gains()) & (base_gains() < hi)))
-    True
+    >>> rows, cols, low, high = learned_gains()
+    >>> paper = base_gains()[rows, cols]
+    >>> len(rows), bool(np.all((low < paper) & (paper < high)))
+    (6, True)
     """
-    low = np.full((ACTION_DIM, N_STATES), CROSS_GAIN[0])
-    high = np.full((ACTION_DIM, N_STATES), CROSS_GAIN[1])
-    for row, drifts in enumerate(OWN_DRIFTS):
-        low[row, list(drifts)], high[row, list(drifts)] = DRIFT_GAIN
-    for row, error in enumerate(OWN_ERROR):
-        low[row, error], high[row, error] = OWN_ERROR_GAIN
-    return low, high
+    entries = []
+    for row, error in enumerate(OWN_ERROR[: INTEGRATOR_ROW + int(learn_integrator)]):
+        entries.append((row, int(error), *OWN_ERROR_GAIN))
+        for drift in OWN_DRIFTS[row] if row < len(OWN_DRIFTS) else ():
+            entries.append((row, int(drift), *DRIFT_GAIN))
+    rows, cols, low, high = zip(*entries, strict=True)
+    return np.array(rows), np.array(cols), np.array(low), np.array(high)
 
 
 assert len(ESTIMATE_UNITS) == N_STATES and StateIndex.DA_R == N_STATES - 1
@@ -146,10 +155,11 @@ class GainScheduledExtractor(nn.Module):
     estimate_factor: torch.Tensor
     context_scale: torch.Tensor
     base: torch.Tensor
+    gain_rows: torch.Tensor
+    gain_cols: torch.Tensor
     gain_low: torch.Tensor
     gain_range: torch.Tensor
     gain_offset: torch.Tensor
-    learned_rows: torch.Tensor
 
     def __init__(
         self,
@@ -160,17 +170,17 @@ class GainScheduledExtractor(nn.Module):
         learn_integrator: bool = False,
     ) -> None:
         super().__init__()
-        # which rows of K are learned: the two torquer rates, and the integrator's if asked
-        rows = torch.ones(ACTION_DIM, 1)
-        rows[INTEGRATOR_ROW] = float(learn_integrator)
-        self.register_buffer("learned_rows", rows)
+        # the gains the network sets: each torquer's on its own error and drifts (and the
+        # integrator's on δV̂_N if asked), each in its box; the others are K_0's
         base = base_gains()
-        low, high = gain_bounds()
+        rows, cols, low, high = learned_gains(learn_integrator)
         self.register_buffer("base", torch.as_tensor(base, dtype=torch.float32))
+        self.register_buffer("gain_rows", torch.as_tensor(rows))
+        self.register_buffer("gain_cols", torch.as_tensor(cols))
         self.register_buffer("gain_low", torch.as_tensor(low, dtype=torch.float32))
         self.register_buffer("gain_range", torch.as_tensor(high - low, dtype=torch.float32))
         # z_0 = logit((K_0 − K_lo) / (K_hi − K_lo)): z = 0 gives K_0
-        fraction = (base - low) / (high - low)
+        fraction = (base[rows, cols] - low) / (high - low)
         offset = np.log(fraction / (1.0 - fraction))
         self.register_buffer("gain_offset", torch.as_tensor(offset, dtype=torch.float32))
         # x̂ in observation units → y: x̂_SI = x̂_obs / OBS_STATE_SCALE, y = x̂_SI / s
@@ -184,7 +194,7 @@ class GainScheduledExtractor(nn.Module):
         self.register_buffer("context_scale", torch.as_tensor(context_scale, dtype=torch.float32))
         n_context = obs_dim - N_STATES
         self.gain_body, width = _mlp(n_context, pi, activation)
-        self.gain_head = nn.Linear(width, ACTION_DIM * N_STATES)
+        self.gain_head = nn.Linear(width, len(rows))
         self.value_body, self.latent_dim_vf = _mlp(N_STATES + n_context, vf, activation)
         self.latent_dim_pi = ACTION_DIM
 
@@ -197,11 +207,14 @@ class GainScheduledExtractor(nn.Module):
 
     def gains(self, features: torch.Tensor) -> torch.Tensor:
         """K(c) (N, 3, 9) in action units per unit of y: K_lo + (K_hi − K_lo) σ(z + z_0) on
-        the learned rows, K_0 on the others."""
+        the learned entries, K_0 on the others."""
         _, c = self._split(features)
-        z = self.gain_head(self.gain_body(c)).view(-1, ACTION_DIM, N_STATES)
-        boxed = self.gain_low + self.gain_range * torch.sigmoid(z + self.gain_offset)
-        return torch.where(self.learned_rows > 0, boxed, self.base)
+        z = self.gain_head(self.gain_body(c))
+        gains = self.base.expand(z.shape[0], ACTION_DIM, N_STATES).clone()
+        gains[:, self.gain_rows, self.gain_cols] = self.gain_low + self.gain_range * torch.sigmoid(
+            z + self.gain_offset
+        )
+        return gains
 
     def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
         y, _ = self._split(features)

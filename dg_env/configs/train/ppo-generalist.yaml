@@ -1,15 +1,19 @@
 # PPO hyperparameters of the generalist: python train/ppo.py --scenario randomized-wide
 # --env-version 1 --hyperparameters dg_env/configs/train/ppo-generalist.yaml (rl-zoo3 layout;
 # the keys are those of dg_env/configs/train/ppo.yaml). The specialist's recipe, with more
-# envs per rollout (the wide distribution's episodes differ more than nominal's), a wider
-# network, a budget that fits 30 minutes on this machine's two cores, and the action in the
-# default limits' units (action_limits: reference; each episode's own limits clip it), so
-# that one correction law serves every drawn limit instead of one rescaled by 1/u_max for each.
+# envs per rollout (the wide distribution's episodes differ more than nominal's), a budget that
+# fits 30 minutes on this machine's two cores, the action in the default limits' units
+# (action_limits: reference; each episode's own limits clip it), and a gain-scheduled actor:
+# its mean action is K(c) ȳ, linear in the filter's estimate (softly bounded), each torquer's
+# gains on its own error and drifts set by a 128 x 128 network from the rest of the
+# observation, each in a box, the other gains the paper's (dg_env/agents/policies.py). It
+# scales its inputs itself, so VecNormalize normalizes the reward only. The MLP actor's recipe
+# is ppo-generalist-mlp.yaml (docs/results_notes.md compares them).
 n_envs: 128
 n_timesteps: 1.0e7
-policy: MlpPolicy
+policy: GainScheduledPolicy
 normalize:
-  norm_obs: true
+  norm_obs: false
   norm_reward: true
   gamma: 0.6
 learning_rate: 3.0e-4
