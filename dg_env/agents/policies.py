@@ -38,7 +38,8 @@
   γ̂ cancelled the tilt correction while the limited azimuth torquer left γ̂ at 2–3 deg for two
   minutes. Without the boxes (every gain learned and unbounded) two of four training seeds had
   runaway episodes (returns of −2 400 to −42 000 against fixed-gain where the heading is
-  barely observable and in `urban`). ȳ is y bounded softly at b = 3 (:data:`ESTIMATE_BOUND`),
+  barely observable and in `urban`): there the tilt torquer's gain on β̂ had turned positive
+  (+0.15 to +0.23), and the tilt grew until the episode ended. ȳ is y bounded softly at b = 3 (:data:`ESTIMATE_BOUND`),
   linear to 1 % up to |y| ≈ 0.5: without it a velocity error of tens of m/s (y in the
   hundreds) turned a cross gain of 0.02 into a saturated tilt correction in the wrong
   direction, and tilt and velocity errors grew together. The integrator's gain on δV̂_N is the
