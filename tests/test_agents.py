@@ -517,6 +517,11 @@ def test_shipped_policies_load_safely_and_record_their_training(name: str) -> No
     assert agent.observation_dim == (28 if generalist else 25)
     # the generalist acts in the default limits' units (its recipe's action_limits)
     assert agent.action_limits == ("reference" if generalist else "episode")  # type: ignore[attr-defined]
+    # the generalist's actor is the gain-scheduled one of its recipe
+    from dg_env.agents.policies import GainScheduledPolicy
+
+    policy = agent.model.policy  # type: ignore[attr-defined]
+    assert isinstance(policy, GainScheduledPolicy) == generalist
     # a model file of a few hundred KB at most: the weights, no optimizer state
     assert (folder / "model.zip").stat().st_size < 400_000
 

@@ -37,14 +37,14 @@
   ±0.2) cost seed 0 −9.2 against fixed-gain on `torquer-limited`: a β̂ → tilt gain of −0.09 on
   γ̂ cancelled the tilt correction while the limited azimuth torquer left γ̂ at 2–3 deg for two
   minutes. Without the boxes (every gain learned and unbounded) two of four training seeds had
-  runaway episodes (returns of −2 400 to −42 000 against fixed-gain where the heading is
-  barely observable and in `urban`): there the tilt torquer's gain on β̂ had turned positive
-  (+0.15 to +0.23), and the tilt grew until the episode ended. ȳ is y bounded softly at b = 3 (:data:`ESTIMATE_BOUND`),
-  linear to 1 % up to |y| ≈ 0.5: without it a velocity error of tens of m/s (y in the
-  hundreds) turned a cross gain of 0.02 into a saturated tilt correction in the wrong
-  direction, and tilt and velocity errors grew together. The integrator's gain on δV̂_N is the
-  paper's unless ``learn_integrator`` is true: learned as a whole row (before the boxes), its
-  δV̂_N gain drifted to +0.21 (the paper's −0.1) where the Z torquer was limited, and the
+  runaway episodes (returns of −2 400 to −42 000 against fixed-gain where the heading is barely
+  observable and in `urban`): there the tilt torquer's gain on β̂ had turned positive (+0.15 to
+  +0.23), and the tilt grew until the episode ended. ȳ is y bounded softly at b = 3
+  (:data:`ESTIMATE_BOUND`), linear to 1 % up to |y| ≈ 0.5: without it a velocity error of tens
+  of m/s (y in the hundreds) turned a cross gain of 0.02 into a saturated tilt correction in the
+  wrong direction, and tilt and velocity errors grew together. The integrator's gain on δV̂_N is
+  the paper's unless ``learn_integrator`` is true: learned as a whole row (before the boxes),
+  its δV̂_N gain drifted to +0.21 (the paper's −0.1) where the Z torquer was limited, and the
   velocity error grew to 18 m/s; the reward sees the velocity loop only through the tilt, long
   after γ = 0.6's horizon. The LQG law is of this
   class (u = −G_k x̂, its gains set by the scenario and the step), and so is the paper's. Where
