@@ -20,16 +20,16 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.envs.registration import register, registry
 
-from dg_env.config import ScenarioError, bundled_scenarios, load_scenario, weave_scenarios
-from dg_env.normalized_score import score
+from dg_env.analysis.score import score
 from dg_env.params import Scenario
+from dg_env.scenarios.loader import ScenarioError, bundled_scenarios, load_scenario, weave_scenarios
 
 __version__ = "0.1.0"
 ENV_ID = "DirectionalGyro-v0"
 ENV_ID_V1 = "DirectionalGyro-v1"
 """v1: the observation ends with the correction limits (28 entries; the env's Version History)."""
 ENV_ID_WEAVE = "DirectionalGyroWeave-v0"
-"""The weave env: a fourth action, the heading rate off the route (:mod:`dg_env.weave_env`)."""
+"""The weave env: a fourth action, the heading rate off the route (:mod:`dg_env.envs.weave`)."""
 NAMESPACE = "dg_env"
 V0_NOTICE = r".*is out of date\. You should consider upgrading to version `v1`"
 """The message of Gymnasium's DeprecationWarning on making a v0 id once its v1 is registered
@@ -64,8 +64,8 @@ def _register(env_id: str, scenario: str, observe_limits: bool, weave: bool = Fa
         kwargs: dict[str, Any] = {"scenario": scenario}
         if observe_limits and not weave:
             kwargs["observe_limits"] = True
-        module, name = ("weave_env", "Weave") if weave else ("env", "DirectionalGyro")
-        vector = "weave_env:WeaveVectorEnv" if weave else "vector_env:DirectionalGyroVectorEnv"
+        module, name = ("envs.weave", "Weave") if weave else ("envs.single", "DirectionalGyro")
+        vector = "envs.weave:WeaveVectorEnv" if weave else "envs.vector:DirectionalGyroVectorEnv"
         register(
             id=env_id,
             entry_point=f"dg_env.{module}:{name}Env",

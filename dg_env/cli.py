@@ -39,8 +39,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
-from dg_env.memory import MemoryBudgetError, check_memory
 from dg_env.params import Scenario
+from dg_env.sim.memory import MemoryBudgetError, check_memory
 
 T = TypeVar("T")
 
@@ -184,7 +184,7 @@ def require(condition: bool, argument: str, message: str) -> None:
 def scenario_arguments(text: str, argument: str = "--scenarios") -> list[Scenario]:
     """The scenarios named in a comma-separated argument (an empty one: every bundled
     scenario), loaded; a scenario that does not load exits naming ``argument``."""
-    from dg_env.config import bundled_scenarios
+    from dg_env.scenarios.loader import bundled_scenarios
 
     names = [n.strip() for n in text.split(",") if n.strip()] or sorted(bundled_scenarios())
     return [scenario_argument(n, argument) for n in names]
@@ -193,7 +193,7 @@ def scenario_arguments(text: str, argument: str = "--scenarios") -> list[Scenari
 def scenario_argument(text: str, argument: str = "--scenario") -> Scenario:
     """The scenario named by an argument (a bundled name or a YAML path), loaded; one that does
     not load exits naming ``argument``."""
-    from dg_env.config import ScenarioError, load_scenario
+    from dg_env.scenarios.loader import ScenarioError, load_scenario
 
     try:
         return load_scenario(text)
@@ -203,7 +203,7 @@ def scenario_argument(text: str, argument: str = "--scenario") -> Scenario:
 
 def require_memory(n_bytes: float, argument: str, what: str) -> None:
     """Exit naming ``argument`` if ``what`` would not fit in the memory budget
-    (:func:`dg_env.memory.check_memory`; an estimate, made before allocating)."""
+    (:func:`dg_env.sim.memory.check_memory`; an estimate, made before allocating)."""
     try:
         check_memory(n_bytes, what)
     except MemoryBudgetError as exc:

@@ -6,15 +6,17 @@ timed), each figure the best of ``--repeats`` timed runs after one untimed warm-
 - the single env through ``gym.make`` (with the wrappers it adds: TimeLimit, OrderEnforcing,
   PassiveEnvChecker), reset by hand when an episode ends, and the same env unwrapped;
 - Gymnasium's ``SyncVectorEnv`` of ``--sync-envs`` such single envs;
-- the native vector env :class:`dg_env.vector_env.DirectionalGyroVectorEnv` at each of
+- the native vector env :class:`dg_env.envs.vector.DirectionalGyroVectorEnv` at each of
   ``--native-envs`` (one episode length of steps per timed run, autoresets included);
 - a reference loop stepping the same model env by env with one ``filterpy`` ``KalmanFilter``
-  each (:func:`dg_env.filterpy_reference.make_filterpy`), the truth propagated with Φ, Γ, L, H of
-  :func:`dg_env.discretize.model_sequence` and the episode noise of :mod:`dg_env.truth`.
+  each (:func:`dg_env.filter.filterpy_oracle.make_filterpy`), the truth propagated with Φ, Γ, L, H
+  of
+  :func:`dg_env.physics.discretize.model_sequence` and the episode noise of
+  :mod:`dg_env.physics.truth`.
   Before timing, the script checks that this reference reproduces the native env's
   observations and rewards for the same seeds and actions (to rounding).
 
-Then, from the same run, training throughput: PPO with ``dg_env/configs/train/ppo.yaml``'s
+Then, from the same run, training throughput: PPO with ``configs/train/ppo.yaml``'s
 hyperparameters (``--train-steps`` env steps) on the native batched env through its SB3
 adapter, and on SB3's ``DummyVecEnv`` of as many single ``gym.make`` envs; each reported as
 PPO fps (env steps per second of ``learn``, updates included) beside the env-only steps/s of
@@ -60,16 +62,18 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 import dg_env
-from dg_env import ENV_ID, filterpy_reference, truth
+from dg_env import ENV_ID
+from dg_env.analysis.rollout import rollout_bytes
 from dg_env.cli import given_path, output_folder, parse_args, require_memory, scenario_argument
-from dg_env.compiled import CompiledScenario, compile_scenario
-from dg_env.config import load_scenario
-from dg_env.cost import diverged, reward_terms
-from dg_env.package_data import TRAIN_CONFIG_DIR
-from dg_env.rollout import rollout_bytes
-from dg_env.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE, action_to_control
-from dg_env.vector_env import DirectionalGyroVectorEnv
-from dg_env.weave_env import WEAVE_ACTION_DIM, WeaveVectorEnv
+from dg_env.envs.vector import DirectionalGyroVectorEnv
+from dg_env.envs.weave import WEAVE_ACTION_DIM, WeaveVectorEnv
+from dg_env.files.package_data import TRAIN_CONFIG_DIR
+from dg_env.filter import filterpy_oracle as filterpy_reference
+from dg_env.physics import truth
+from dg_env.scenarios.loader import load_scenario
+from dg_env.sim.plan import CompiledScenario, compile_scenario
+from dg_env.task.cost import diverged, reward_terms
+from dg_env.task.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE, action_to_control
 
 Array = NDArray[np.float64]
 RANDOMIZED_PREFIX = "native vector env, scenario randomized"
@@ -193,7 +197,7 @@ def native_vector_run(
     scenario: str, seed: int, actions: NDArray[np.float32], observe_limits: bool = False
 ) -> Callable[[], int]:
     """Steps the native vector env through ``actions`` (steps, N, 3), its reset included; the
-    weave env (:class:`dg_env.weave_env.WeaveVectorEnv`) for actions (steps, N, 4)."""
+    weave env (:class:`dg_env.envs.weave.WeaveVectorEnv`) for actions (steps, N, 4)."""
     venv: DirectionalGyroVectorEnv
     if actions.shape[2] == WEAVE_ACTION_DIM:
         venv = WeaveVectorEnv(num_envs=actions.shape[1], scenario=scenario)
@@ -218,9 +222,9 @@ class ReferenceEnv:
     """One env stepped the textbook way: truth with Φ, Γ, L, H; a filterpy KalmanFilter.
 
     Draws its episodes exactly as the env does, on a generator seeded like
-    ``env.reset(seed=...)``: the initial state (:func:`dg_env.truth.draw_initial`), then the
+    ``env.reset(seed=...)``: the initial state (:func:`dg_env.physics.truth.draw_initial`), then the
     noise in blocks of ``compiled.noise_block`` steps as the episode reaches them
-    (:func:`dg_env.truth.draw_noise`), so it is comparable step for step.
+    (:func:`dg_env.physics.truth.draw_noise`), so it is comparable step for step.
     """
 
     def __init__(self, compiled: CompiledScenario, seed: int) -> None:
@@ -375,7 +379,7 @@ def training_throughput(args: Args) -> list[str]:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
 
-    from dg_env.sb3 import DirectionalGyroSB3VecEnv
+    from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
     from dg_env.training import load_hyperparameters
 
     torch.set_num_threads(1)

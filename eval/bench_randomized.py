@@ -2,7 +2,7 @@
 
 Every env has its own matrices (drawn and discretized at its reset, batched over the envs
 reset together) and its own covariance P stepped online, so this is the per-env path of
-:mod:`dg_env.simulator`, not the shared fast one. The timed window starts with the
+:mod:`dg_env.sim.step`, not the shared fast one. The timed window starts with the
 ``reset`` of all N envs and runs whole episodes (autoresets included), so the cost of
 drawing and discretizing every episode is counted; actions are small (uniform in ±0.05,
 drawn beforehand from a seeded Generator), so episodes run to their 300-step time-out.
@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dg_env.analysis.rollout import rollout_bytes
 from dg_env.cli import parse_args, require_memory, scenario_argument
-from dg_env.rollout import rollout_bytes
-from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env.envs.vector import DirectionalGyroVectorEnv
 
 
 @dataclass

@@ -35,12 +35,12 @@ from pathlib import Path
 from typing import Any
 
 from dg_env.agents import AGENT_NAMES, make_agent
+from dg_env.analysis.evaluation import MAX_EPISODES, evaluate
+from dg_env.analysis.plots import plot_rms_curves
+from dg_env.analysis.report import markdown_table
+from dg_env.analysis.rollout import rollout_bytes
 from dg_env.cli import output_folder, parse_args, require, require_memory, scenario_arguments
-from dg_env.evaluation import MAX_EPISODES, evaluate
 from dg_env.params import Scenario
-from dg_env.plots import plot_rms_curves
-from dg_env.report import markdown_table
-from dg_env.rollout import rollout_bytes
 
 
 @dataclass

@@ -5,8 +5,9 @@ Per scenario, the expected episode cost J = −E[return] of
   action box) and ``mpc`` (constrained receding-horizon LQ), each as run in the env: Monte
   Carlo on ``--episodes`` paired episodes, with control variates where the scenario's loop is
   linear (the same episodes under the unclipped fixed-gain and LQG laws, whose exact expected
-  costs are known: :mod:`dg_env.references`), with its 95 % interval;
-- the unclipped linear laws' exact costs (moment propagation, :mod:`dg_env.moments`) where the
+  costs are known: :mod:`dg_env.analysis.references`), with its 95 % interval;
+- the unclipped linear laws' exact costs (moment propagation, :mod:`dg_env.analysis.moments`) where
+the
   loop is linear;
 - the proven lower bound where the filter's model is exact (the exact cost of unconstrained
   LQG: no admissible policy beats it), the best reference (the better of ``lqg`` and ``mpc``,
@@ -34,8 +35,18 @@ from typing import Any
 
 import numpy as np
 
-from dg_env import moments
 from dg_env.agents import make_agent
+from dg_env.analysis import moments
+from dg_env.analysis.evaluation import (
+    episode_metrics,
+    expected_cost,
+    scenario_fingerprint,
+    scenario_precision,
+    with_controls,
+)
+from dg_env.analysis.rollout import rollout, rollout_bytes
+from dg_env.analysis.score import SCHEMA
+from dg_env.analysis.statistics import NORMAL_Z, paired_difference
 from dg_env.cli import (
     given_path,
     output_folder,
@@ -44,18 +55,8 @@ from dg_env.cli import (
     require_memory,
     scenario_arguments,
 )
-from dg_env.evaluation import (
-    episode_metrics,
-    expected_cost,
-    scenario_fingerprint,
-    scenario_precision,
-    with_controls,
-)
-from dg_env.normalized_score import SCHEMA
 from dg_env.params import Scenario
 from dg_env.progress import track
-from dg_env.rollout import rollout, rollout_bytes
-from dg_env.statistics import NORMAL_Z, paired_difference
 
 AGENTS = ("zero", "fixed-gain", "lqg", "mpc")
 """The agents whose costs the table holds."""

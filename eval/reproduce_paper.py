@@ -3,10 +3,10 @@
 The paper's correction law (:class:`dg_env.agents.fixed_gain.FixedGainAgent`'s ``control``: feedback
 of the Kalman estimates, u = [k1 β̂, k2 γ̂, k3 δV̂_N] with k = (−0.2, −0.2, −0.1) 1/s; the
 improved variant also feeds the estimated systematic Z drift forward, u_z = k2 γ̂ − ω̂_z^s) runs
-on every scenario of the table through :func:`dg_env.rollout.closed_loop` (one batch, no
+on every scenario of the table through :func:`dg_env.analysis.rollout.closed_loop` (one batch, no
 loop over runs). Heading results are the paper's metric, |γ averaged over the last 50 s|
-(:func:`dg_env.evaluation.paper_metric`), with 95 % normal intervals
-(:func:`dg_env.statistics.mean_ci`); the paper's values come from ``--paper-values``.
+(:func:`dg_env.analysis.evaluation.paper_metric`), with 95 % normal intervals
+(:func:`dg_env.analysis.statistics.mean_ci`); the paper's values come from ``--paper-values``.
 
 Writes to ``--out-dir`` (default ``runs/reproduce/<time>/``; ``docs/paper/`` through
 ``tools/regenerate_docs.py``): ``fig4.png`` (γ, β, δV_N against time),
@@ -33,25 +33,25 @@ import yaml
 from numpy.typing import NDArray
 
 from dg_env.agents.fixed_gain import PAPER_GAINS_PER_S, FixedGainAgent
+from dg_env.analysis.evaluation import paper_metric
+from dg_env.analysis.observability import gramian_report, prior_floor, rank_report
+from dg_env.analysis.plots import plot_error_histories, plot_estimates_vs_truth
+from dg_env.analysis.rollout import ClosedLoopRun, closed_loop, rollout_bytes
+from dg_env.analysis.statistics import mean_ci
 from dg_env.cli import output_folder, parse_args, require, require_memory
-from dg_env.compiled import compile_scenario
-from dg_env.config import load_scenario
-from dg_env.evaluation import paper_metric
-from dg_env.kinematics import velocity_components
-from dg_env.model import (
+from dg_env.params import ARCMIN, DEG_PER_H, Scenario
+from dg_env.physics.kinematics import velocity_components
+from dg_env.physics.model import (
     STATE_SYMBOLS,
     StateIndex,
     continuous_model,
     heading_coupling_rate,
 )
-from dg_env.observability import gramian_report, prior_floor, rank_report
-from dg_env.observation import tilt_heading_sigma_arcmin
-from dg_env.params import ARCMIN, DEG_PER_H, Scenario
-from dg_env.plots import plot_error_histories, plot_estimates_vs_truth
 from dg_env.progress import track
-from dg_env.rollout import ClosedLoopRun, closed_loop, rollout_bytes
-from dg_env.spaces import OBS_STATE_SCALE, OBS_STATE_UNITS
-from dg_env.statistics import mean_ci
+from dg_env.scenarios.loader import load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.task.observation import tilt_heading_sigma_arcmin
+from dg_env.task.spaces import OBS_STATE_SCALE, OBS_STATE_UNITS
 
 Array = NDArray[np.float64]
 
@@ -412,7 +412,7 @@ def write_figures(runs: dict[str, ClosedLoopRun], out_dir: Path) -> None:
 
 
 CLOSED_LOOP_FLOATS_PER_STEP = 9 + 9 + 3
-"""Floats :class:`dg_env.rollout.ClosedLoopRun` records per run and step (x, x̂, u)."""
+"""Floats :class:`dg_env.analysis.rollout.ClosedLoopRun` records per run and step (x, x̂, u)."""
 
 
 def main(args: Args) -> dict[str, Any]:

@@ -38,17 +38,17 @@ import numpy as np
 
 from dg_env.agents import make_agent
 from dg_env.agents.lqg import LQGAgent
+from dg_env.analysis.evaluation import evaluate
+from dg_env.analysis.plots import plot_learning_curves
+from dg_env.analysis.report import markdown_table
 from dg_env.cli import output_folder, parse_args, require, scenario_arguments
-from dg_env.config import load_scenario
 from dg_env.distributed import require_ray
-from dg_env.evaluation import evaluate
+from dg_env.envs.vector import DirectionalGyroVectorEnv
+from dg_env.files.yaml_mapping import read_yaml_mapping
 from dg_env.params import Scenario
-from dg_env.plots import plot_learning_curves
-from dg_env.report import markdown_table
-from dg_env.spaces import OBS_DIM, OBS_STATE_SCALE, action_to_control, control_limits_vector
+from dg_env.scenarios.loader import load_scenario
+from dg_env.task.spaces import OBS_DIM, OBS_STATE_SCALE, action_to_control, control_limits_vector
 from dg_env.training.run_folder import is_finished
-from dg_env.vector_env import DirectionalGyroVectorEnv
-from dg_env.yaml_files import read_yaml_mapping
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS_SEED = 3_000_000
@@ -75,7 +75,7 @@ RECIPES = {
     "ppo-generalist": Recipe(
         "ppo",
         "randomized-wide",
-        ("--env-version", "1", "--hyperparameters", "dg_env/configs/train/ppo-generalist.yaml"),
+        ("--env-version", "1", "--hyperparameters", "configs/train/ppo-generalist.yaml"),
     ),
 }
 """The policies this page can train, by name: the nominal specialists of each algorithm, and
@@ -95,7 +95,7 @@ class Args:
     """comma-separated evaluation scenarios (empty: every bundled scenario)"""
     episodes: int = field(default=0, metadata={"lo": 0})
     """held-out paired episodes per agent and scenario; 0: sized per scenario for a 1-point
-    half-width of the fixed-gain gap (dg_env.evaluation.episodes_needed)"""
+    half-width of the fixed-gain gap (dg_env.analysis.evaluation.episodes_needed)"""
     runs_dir: Path = Path("runs/results")
     """where the training runs go (or are found with --reuse)"""
     reuse: bool = True
@@ -577,7 +577,7 @@ SHIPPED = {"ppo": "ppo-nominal", "ppo-generalist": "ppo-generalist"}
 
 def ship_agents(runs: dict[str, dict[int, Path]]) -> None:
     """Export each :data:`SHIPPED` recipe's seed-0 run into ``dg_env/data/agents/<name>/``."""
-    from dg_env.package_data import TRAINED_AGENT_DIR
+    from dg_env.files.package_data import TRAINED_AGENT_DIR
     from dg_env.training.export import export_agent
 
     for recipe, name in SHIPPED.items():

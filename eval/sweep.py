@@ -4,17 +4,20 @@ For each heading (a coarse grid plus a fine one around 0 and 180 deg, where the 
 that the error reaches about 0.5 deg because V_E and with it the term −V_E γ in y2 vanish) and
 each latitude, the scenario's vehicle is set to it, the ``fixed-gain`` agent (the paper's law,
 :func:`dg_env.agents.make_agent`) runs ``--episodes`` seeded episodes through
-:func:`dg_env.rollout.rollout`, and two metrics are taken per episode: the RMS of the true γ
+:func:`dg_env.analysis.rollout.rollout`, and two metrics are taken per episode: the RMS of the true
+γ
 over the last 50 s (:func:`last_window_rms`, plotted) and the paper's metric, |mean γ| over
-the same window (:func:`dg_env.evaluation.paper_metric`); each is averaged over episodes with
-a 95 % normal interval (:func:`dg_env.statistics.mean_ci`), beside the filter's own σ_γ at the
+the same window (:func:`dg_env.analysis.evaluation.paper_metric`); each is averaged over episodes
+with
+a 95 % normal interval (:func:`dg_env.analysis.statistics.mean_ci`), beside the filter's own σ_γ at
+the
 end of the run.
 
 Writes to ``--out-dir`` (default ``runs/sweep/<time>/``; ``docs/sweeps/`` through
 ``tools/regenerate_docs.py``): ``sweep.png`` (heading error against
 heading and against latitude), ``urban_sigma_gamma.png`` (σ_γ over time, ``urban`` against the
 straight ``paper`` run) and ``sweep.json`` (every number plotted). The figures are drawn by
-:func:`dg_env.plots.plot_sweeps` and :func:`dg_env.plots.plot_sigma_gamma`.
+:func:`dg_env.analysis.plots.plot_sweeps` and :func:`dg_env.analysis.plots.plot_sigma_gamma`.
 
 Usage: ``python eval/sweep.py --episodes 64 --seed 0`` (``--help`` for all options).
 """
@@ -31,15 +34,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dg_env.agents import AGENT_NAMES, make_agent
+from dg_env.analysis.evaluation import last_window_steps, paper_metric
+from dg_env.analysis.plots import plot_sigma_gamma, plot_sweeps
+from dg_env.analysis.rollout import rollout
+from dg_env.analysis.statistics import mean_ci
 from dg_env.cli import output_folder, parse_args, require, scenario_argument
-from dg_env.compiled import compile_scenario
-from dg_env.config import load_scenario
-from dg_env.evaluation import last_window_steps, paper_metric
-from dg_env.model import StateIndex
 from dg_env.params import DEG, MAX_LATITUDE_DEG, Scenario
-from dg_env.plots import plot_sigma_gamma, plot_sweeps
-from dg_env.rollout import rollout
-from dg_env.statistics import mean_ci
+from dg_env.physics.model import StateIndex
+from dg_env.scenarios.loader import load_scenario
+from dg_env.sim.plan import compile_scenario
 
 FINE_OFFSETS_DEG = (-4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0)
 """Headings around 0 and 180 deg where the paper's degradation sits."""

@@ -11,9 +11,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dg_env.compiled import CompiledScenario, compile_scenario
-from dg_env.config import load_scenario
 from dg_env.params import Scenario
+from dg_env.scenarios.loader import load_scenario
+from dg_env.sim.plan import CompiledScenario, compile_scenario
 
 
 @pytest.fixture(scope="session")
@@ -63,7 +63,7 @@ def scaled_cov(P: np.ndarray, scale: np.ndarray) -> np.ndarray:
 
 def prior_scale(scenario: Scenario) -> np.ndarray:
     """D: the prior σ of each state (all nonzero in the bundled scenarios)."""
-    from dg_env.truth import initial_law
+    from dg_env.physics.truth import initial_law
 
     return np.sqrt(np.diag(initial_law(scenario).P0))
 

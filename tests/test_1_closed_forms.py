@@ -17,10 +17,10 @@ import scipy.integrate
 import scipy.linalg
 from conftest import prior_scale, scaled_cov
 
-from dg_env import covariance, kalman, row_products
-from dg_env.compiled import CompiledScenario, closed_loop_matrix
-from dg_env.discretize import model_sequence, van_loan
-from dg_env.model import (
+from dg_env.filter import covariance, kalman
+from dg_env.params import DEG, Scenario
+from dg_env.physics.discretize import model_sequence, van_loan
+from dg_env.physics.model import (
     EARTH_RADIUS_M,
     EARTH_RATE_RADPS,
     GRAVITY_MPS2,
@@ -29,7 +29,8 @@ from dg_env.model import (
     continuous_model,
     trihedron_rates,
 )
-from dg_env.params import DEG, Scenario
+from dg_env.sim import row_products
+from dg_env.sim.plan import CompiledScenario, closed_loop_matrix
 
 # ---------------------------------------------------------------- scalar Riccati fixed point
 

@@ -11,12 +11,13 @@ import pytest
 from conftest import prior_scale, scaled_cov, seeded_rngs
 from filterpy.common import van_loan_discretization
 
-from dg_env import filterpy_reference, kalman
-from dg_env.compiled import CompiledScenario, compile_scenario
-from dg_env.discretize import model_sequence, van_loan
-from dg_env.model import continuous_model
+from dg_env.filter import filterpy_oracle as filterpy_reference
+from dg_env.filter import kalman
 from dg_env.params import Scenario
-from dg_env.simulator import reset_batch, step_batch
+from dg_env.physics.discretize import model_sequence, van_loan
+from dg_env.physics.model import continuous_model
+from dg_env.sim.plan import CompiledScenario, compile_scenario
+from dg_env.sim.step import reset_batch, step_batch
 
 RTOL = 1e-10
 

@@ -19,14 +19,15 @@ import pytest
 from conftest import seeded_rngs
 from scipy import stats
 
-from dg_env import kalman, kernels
-from dg_env.compiled import CompiledScenario
-from dg_env.config import load_scenario
-from dg_env.covariance import covariance_sequence
-from dg_env.discretize import model_sequence
-from dg_env.randomize import draw_values, episode_models
-from dg_env.simulator import reset_batch, step_batch
-from dg_env.truth import initial_law
+from dg_env.filter import kalman
+from dg_env.filter.covariance import covariance_sequence
+from dg_env.physics.discretize import model_sequence
+from dg_env.physics.truth import initial_law
+from dg_env.scenarios.loader import load_scenario
+from dg_env.sim import kernels
+from dg_env.sim.plan import CompiledScenario
+from dg_env.sim.randomize import draw_values, episode_models
+from dg_env.sim.step import reset_batch, step_batch
 
 N_RUNS = 400
 CHECK_STEPS = (1, 10, 100, 300)

@@ -30,13 +30,14 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import dg_env
-from dg_env import ENV_ID, V0_NOTICE, render
-from dg_env.config import ScenarioError, bundled_scenarios, load_scenario
-from dg_env.env import DirectionalGyroEnv
-from dg_env.model import StateIndex
-from dg_env.sb3 import DirectionalGyroSB3VecEnv
-from dg_env.spaces import control_to_action, estimate_from_observation
-from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env import ENV_ID, V0_NOTICE
+from dg_env.envs import render
+from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
+from dg_env.envs.single import DirectionalGyroEnv
+from dg_env.envs.vector import DirectionalGyroVectorEnv
+from dg_env.physics.model import StateIndex
+from dg_env.scenarios.loader import ScenarioError, bundled_scenarios, load_scenario
+from dg_env.task.spaces import control_to_action, estimate_from_observation
 
 SCENARIOS = sorted(dg_env.bundled_scenarios())
 HORIZON = 300
@@ -268,7 +269,7 @@ def test_fresh_interpreter_makes_env_by_module_prefix(tmp_path: Path) -> None:
 def test_registering_twice_is_harmless() -> None:
     importlib.reload(dg_env)
     importlib.reload(dg_env)
-    assert gym.spec(ENV_ID).entry_point == "dg_env.env:DirectionalGyroEnv"
+    assert gym.spec(ENV_ID).entry_point == "dg_env.envs.single:DirectionalGyroEnv"
     assert isinstance(gym.make(ENV_ID).unwrapped, DirectionalGyroEnv)
 
 
@@ -432,8 +433,8 @@ def test_ppo_learns_on_sb3_adapter() -> None:
     # (imported here: the rest of this file needs neither the agents nor the evaluation)
     from dg_env.agents import make_agent
     from dg_env.agents.sb3_agent import SB3Agent
-    from dg_env.rollout import rollout
-    from dg_env.statistics import paired_difference
+    from dg_env.analysis.rollout import rollout
+    from dg_env.analysis.statistics import paired_difference
 
     torch.set_num_threads(1)
     scenario = load_scenario("paper")
@@ -444,7 +445,7 @@ def test_ppo_learns_on_sb3_adapter() -> None:
         n_steps=64,
         batch_size=128,
         learning_rate=1e-3,
-        gamma=0.6,  # as dg_env/configs/train/ppo.yaml: a correction acts on the next step's error
+        gamma=0.6,  # as configs/train/ppo.yaml: a correction acts on the next step's error
         gae_lambda=0.9,
         policy_kwargs={"log_std_init": -1.0, "net_arch": [32, 32]},
         seed=0,

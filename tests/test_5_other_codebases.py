@@ -27,7 +27,7 @@ import yaml
 from gymnasium.vector import AutoresetMode
 
 import dg_env
-from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env.envs.vector import DirectionalGyroVectorEnv
 
 REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / "docs" / "other_codebases.md"

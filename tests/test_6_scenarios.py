@@ -20,13 +20,14 @@ from conftest import seeded_rngs
 from scipy import integrate, stats
 
 import dg_env
-from dg_env import ENV_ID, filterpy_reference
-from dg_env.compiled import CompiledScenario, compile_scenario
-from dg_env.config import ScenarioError, load_scenario
-from dg_env.earth import EARTH_RADIUS_M
-from dg_env.kinematics import kinematics, vehicle_acceleration
+from dg_env import ENV_ID
+from dg_env.filter import filterpy_oracle as filterpy_reference
 from dg_env.params import DEG, Scenario
-from dg_env.simulator import reset_batch, step_batch
+from dg_env.params.earth import EARTH_RADIUS_M
+from dg_env.physics.kinematics import kinematics, vehicle_acceleration
+from dg_env.scenarios.loader import ScenarioError, load_scenario
+from dg_env.sim.plan import CompiledScenario, compile_scenario
+from dg_env.sim.step import reset_batch, step_batch
 
 WriteYaml = Callable[..., Path]
 NEW_SCENARIOS = (
@@ -116,7 +117,7 @@ def test_csv_table_reproduces_the_legs_it_samples(write_yaml: WriteYaml) -> None
 def test_outage_steps_equal_filterpy_with_y1_only() -> None:
     # urban: time-varying Φ, H and a 30 s outage. filterpy, given H and R of the measurements
     # taken at each step (y1 only in the outage), must give our estimates and covariances
-    from dg_env import kalman
+    from dg_env.filter import kalman
 
     core = compile_scenario(load_scenario("urban"))
     m = core.model
@@ -243,7 +244,7 @@ def _mean_innovation_nis(core: CompiledScenario, steps: tuple[int, ...]) -> list
     already), x̂⁻ = Φ x̂ + Γ u, ν = y − H x̂⁻, x̂ = x̂⁻ + K ν. Then
     E NIS_k = m_kᵀ S_k⁻¹ m_k + E zᵀz ≥ m_kᵀ S_k⁻¹ m_k (z = S^{-1/2}(ν − m)).
     """
-    from dg_env.mismatch import truth_model
+    from dg_env.physics.mismatch import truth_model
 
     tm = truth_model(core.scenario)
     t, f, cov = tm.model, core.model, core.cov
@@ -270,7 +271,7 @@ def _offset_bias_nees(core: CompiledScenario, steps: tuple[int, ...]) -> list[fl
     plus b_k: b⁻ = Φ b + d_x, b = b⁻ − K (H Φ b + d_y), b_0 = 0 (d_y holds H d_x already;
     the correction u enters x and x̂ alike and cancels in e).
     """
-    from dg_env.mismatch import truth_model
+    from dg_env.physics.mismatch import truth_model
 
     tm = truth_model(core.scenario)
     assert core.truth_offset is not None
@@ -287,7 +288,7 @@ def _offset_bias_nees(core: CompiledScenario, steps: tuple[int, ...]) -> list[fl
 
 
 def test_no_mismatch_means_the_same_model_object() -> None:
-    from dg_env.mismatch import truth_model
+    from dg_env.physics.mismatch import truth_model
 
     for name in ("paper", "urban", "highway"):
         sc = load_scenario(name)

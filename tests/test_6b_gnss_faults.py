@@ -25,11 +25,11 @@ from conftest import seeded_rngs
 from scipy import stats
 
 from dg_env import ENV_ID
-from dg_env.compiled import CompiledScenario, compile_scenario
-from dg_env.config import ScenarioError, load_scenario
-from dg_env.model import StateIndex
 from dg_env.params import Scenario
-from dg_env.simulator import reset_batch, step_batch
+from dg_env.physics.model import StateIndex
+from dg_env.scenarios.loader import ScenarioError, load_scenario
+from dg_env.sim.plan import CompiledScenario, compile_scenario
+from dg_env.sim.step import reset_batch, step_batch
 
 WriteYaml = Callable[..., Path]
 GAINS = np.array([-0.2, -0.2, -0.1])

@@ -1,6 +1,7 @@
 """Domain randomization: per-episode values, per-env matrices.
 
-- Each env's matrices equal :func:`dg_env.discretize.model_sequence` of the scenario with its
+- Each env's matrices equal :func:`dg_env.physics.discretize.model_sequence` of the scenario with
+its
   drawn values written in (exact discretization, to rounding).
 - The drawn values lie in their ranges and are deterministic under the seed; the vector env
   equals N single envs bit for bit (also ``tests/test_4_env_api.py``, over every bundled
@@ -22,13 +23,13 @@ from conftest import seeded_rngs
 from scipy import stats
 
 from dg_env import ENV_ID
-from dg_env.compiled import compile_scenario
-from dg_env.config import ScenarioError, load_scenario
-from dg_env.discretize import model_sequence
 from dg_env.params import DEG, Scenario, Vehicle
-from dg_env.randomize import EpisodeModels, draw_values, episode_models
-from dg_env.simulator import reset_batch, step_batch
-from dg_env.truth import initial_law
+from dg_env.physics.discretize import model_sequence
+from dg_env.physics.truth import initial_law
+from dg_env.scenarios.loader import ScenarioError, load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.randomize import EpisodeModels, draw_values, episode_models
+from dg_env.sim.step import reset_batch, step_batch
 
 WriteYaml = Callable[..., Path]
 GAINS = np.array([-0.2, -0.2, -0.1])
@@ -225,7 +226,7 @@ def test_ranges_convert_to_si() -> None:
 def test_gain_two_measurements_equals_the_general_gain() -> None:
     # the closed-form 2×2 inverse against kalman.gain's LAPACK solve, on the randomized
     # episodes' own P⁻, H, R (P spans 1e-13..1e-3: compared in prior-scaled units)
-    from dg_env import kalman
+    from dg_env.filter import kalman
 
     sc = load_scenario("randomized")
     values = np.stack([draw_values(rng, sc) for rng in seeded_rngs(73, 64)])
@@ -246,7 +247,7 @@ def _covariance_kernel(
     P: np.ndarray, em: EpisodeModels, taken: np.ndarray, rows: slice = slice(None)
 ) -> tuple[np.ndarray, np.ndarray]:
     # kernels.covariance_step on the episodes ``rows`` of em, P in place
-    from dg_env import kernels
+    from dg_env.sim import kernels
 
     K, S_inv = np.empty((len(P), 9, 2)), np.empty((len(P), 2, 2))
     m = (em.Phi[rows], em.Qd[rows], em.H[rows], em.R[rows])
@@ -259,7 +260,7 @@ def test_the_compiled_covariance_step_equals_the_numpy_formulas() -> None:
     # kalman.predict_covariance + gain_two_measurements on the rows taken, over 30 steps of 64
     # randomized episodes, with y2 left out on a third of the updates (an outage); compared in
     # prior-scaled units as above
-    from dg_env import kalman
+    from dg_env.filter import kalman
 
     sc = load_scenario("randomized")
     values = np.stack([draw_values(rng, sc) for rng in seeded_rngs(79, 64)])
@@ -286,8 +287,8 @@ def test_the_compiled_loops_give_each_row_the_bits_it_has_alone() -> None:
     # N envs equal N single envs: each row of the compiled loops (the covariance step, the
     # per-step rewrite of a procedural trajectory, the propagation) is bit for bit what it is
     # as a batch of one
-    from dg_env import kernels, procedural
-    from dg_env.model import GRAVITY_MPS2
+    from dg_env.physics.model import GRAVITY_MPS2
+    from dg_env.sim import kernels, procedural
 
     sc = load_scenario("randomized-wide")
     n, k = 24, 7
@@ -344,7 +345,9 @@ def test_the_compiled_loops_give_each_row_the_bits_it_has_alone() -> None:
 def test_the_propagation_loop_is_the_two_products() -> None:
     # kernels.propagate against the truth's step map and the filter's innovation map built
     # from the same Φ, Γ, H (kalman.innovation_matrix), as the other paths multiply them
-    from dg_env import kalman, kernels, truth
+    from dg_env.filter import kalman
+    from dg_env.physics import truth
+    from dg_env.sim import kernels
 
     sc = load_scenario("randomized")
     n = 32
@@ -362,7 +365,7 @@ def test_the_propagation_loop_is_the_two_products() -> None:
 
 
 def test_a_coupled_error_state_is_refused_by_the_block_structured_step() -> None:
-    from dg_env import kernels
+    from dg_env.sim import kernels
 
     Phi = np.broadcast_to(np.eye(9), (3, 9, 9)).copy()
     kernels.check_block_structure(Phi, "identity")

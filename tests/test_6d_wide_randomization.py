@@ -23,13 +23,13 @@ from scipy import stats
 import dg_env
 from dg_env import ENV_ID, ENV_ID_V1
 from dg_env.agents import make_agent
-from dg_env.compiled import compile_scenario
-from dg_env.config import ScenarioError, load_scenario, scenario_from_dict
+from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.params import ControlLimits, Outage, Vehicle
-from dg_env.randomize import N_VALUES, VALUE_NAMES, draw_values
-from dg_env.simulator import filter_sigma, reset_batch, step_batch
-from dg_env.spaces import OBS_DIM, OBS_DIM_V1, OBS_GNSS, OBS_LIMITS, REFERENCE_LIMITS
-from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env.scenarios.loader import ScenarioError, load_scenario, scenario_from_dict
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.randomize import N_VALUES, VALUE_NAMES, draw_values
+from dg_env.sim.step import filter_sigma, reset_batch, step_batch
+from dg_env.task.spaces import OBS_DIM, OBS_DIM_V1, OBS_GNSS, OBS_LIMITS, REFERENCE_LIMITS
 
 WIDE = "randomized-wide"
 N_DRAWS = 4000
@@ -271,7 +271,7 @@ def _fixed_legs(sc, values: np.ndarray, legs: np.ndarray):  # type: ignore[no-un
 
 
 def test_the_interpolated_step_model_is_the_exact_one() -> None:
-    from dg_env.procedural import exact_step_model, moving_model
+    from dg_env.sim.procedural import exact_step_model, moving_model
 
     sc = load_scenario(WIDE)
     model = moving_model(sc)
@@ -282,8 +282,8 @@ def test_the_interpolated_step_model_is_the_exact_one() -> None:
 
 
 def test_the_truth_noise_factor_reproduces_qd() -> None:
-    from dg_env.procedural import exact_step_model, noise_factor_rows
-    from dg_env.truth import initial_law
+    from dg_env.physics.truth import initial_law
+    from dg_env.sim.procedural import exact_step_model, noise_factor_rows
 
     sc = load_scenario(WIDE)
     step = exact_step_model(sc, np.linspace(-1e-4, 1e-4, 7))
@@ -332,13 +332,13 @@ def test_a_procedural_episode_runs_the_filter_of_its_fixed_legs() -> None:
 
 
 def state_obs(core, state):  # type: ignore[no-untyped-def]
-    from dg_env.simulator import observe
+    from dg_env.sim.step import observe
 
     return observe(core, state)
 
 
 def test_procedural_draws_cover_the_kinds_and_keep_speeds_in_range() -> None:
-    from dg_env.procedural import draw_legs
+    from dg_env.sim.procedural import draw_legs
 
     sc = load_scenario(WIDE)
     tr = sc.randomize.trajectory

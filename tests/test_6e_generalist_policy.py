@@ -19,15 +19,15 @@ from stable_baselines3 import PPO
 
 import dg_env
 from dg_env.agents.sb3_agent import POLICY_FILE, SB3Agent, policy_file_text, read_policy_file
-from dg_env.config import load_scenario
-from dg_env.sb3 import DirectionalGyroSB3VecEnv
-from dg_env.spaces import REFERENCE_LIMITS, limits_from_observation
+from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
+from dg_env.scenarios.loader import load_scenario
+from dg_env.task.spaces import REFERENCE_LIMITS, limits_from_observation
 from dg_env.training import TrainingError
-from dg_env.training.envs import PolicyActions, make_vec_env
 from dg_env.training.hyperparameters import load_hyperparameters
+from dg_env.training.vec_envs import PolicyActions, make_vec_env
 
 ROOT = Path(__file__).resolve().parent.parent
-GENERALIST_YAML = ROOT / "dg_env/configs/train/ppo-generalist.yaml"
+GENERALIST_YAML = ROOT / "configs/train/ppo-generalist.yaml"
 N_ENVS = 6
 
 

@@ -1,4 +1,4 @@
-"""``action_mapping: logarithmic`` (dg_env.spaces.map_action): a policy's output a ↦ g(a) with
+"""``action_mapping: logarithmic`` (dg_env.task.spaces.map_action): a policy's output a ↦ g(a) with
 fine resolution near zero, before the limits scale it.
 
 - Exact: g's values (each third of |a| a decade, the ends, odd and increasing); the training
@@ -21,15 +21,15 @@ from stable_baselines3 import PPO
 
 import dg_env
 from dg_env.agents.sb3_agent import POLICY_FILE, SB3Agent, policy_file_text, read_policy_file
-from dg_env.config import load_scenario
-from dg_env.sb3 import DirectionalGyroSB3VecEnv
-from dg_env.spaces import ACTION_DECADES, REFERENCE_LIMITS, limits_from_observation, map_action
+from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
+from dg_env.scenarios.loader import load_scenario
+from dg_env.task.spaces import ACTION_DECADES, REFERENCE_LIMITS, limits_from_observation, map_action
 from dg_env.training import TrainingError
-from dg_env.training.envs import PolicyActions, make_vec_env
 from dg_env.training.hyperparameters import load_hyperparameters
+from dg_env.training.vec_envs import PolicyActions, make_vec_env
 
 ROOT = Path(__file__).resolve().parent.parent
-GENERALIST_YAML = ROOT / "dg_env/configs/train/ppo-generalist.yaml"
+GENERALIST_YAML = ROOT / "configs/train/ppo-generalist.yaml"
 N_ENVS = 6
 
 
@@ -134,7 +134,7 @@ def test_hyperparameter_key_is_checked_and_applied(tmp_path: Path) -> None:
 
 
 def test_weave_trainer_refuses_the_mapping(tmp_path: Path) -> None:
-    from dg_env.training.weave import WeaveTrainArgs, run_weave
+    from dg_env.training.weave_runs import WeaveTrainArgs, run_weave
 
     path = tmp_path / "weave.yaml"
     path.write_text(yaml.safe_dump({"n_envs": 2, "action_mapping": "logarithmic"}))

@@ -36,8 +36,8 @@ from stable_baselines3 import PPO, SAC, TD3
 from dg_env.agents import make_agent
 from dg_env.agents.model_files import read_vecnormalize_json
 from dg_env.agents.policies import POLICIES
-from dg_env.config import load_scenario
-from dg_env.rollout import rollout
+from dg_env.analysis.rollout import rollout
+from dg_env.scenarios.loader import load_scenario
 from dg_env.training import (
     ACTIVATIONS,
     EVAL_SEED,
@@ -54,11 +54,11 @@ from dg_env.training.files import RunLock
 ROOT = Path(__file__).resolve().parents[1]
 torch.set_num_threads(1)
 
-PPO_YAML = ROOT / "dg_env/configs/train/ppo.yaml"
-SAC_YAML = ROOT / "dg_env/configs/train/sac.yaml"
-TD3_YAML = ROOT / "dg_env/configs/train/td3.yaml"
-GENERALIST_YAML = ROOT / "dg_env/configs/train/ppo-generalist.yaml"
-GENERALIST_MLP_YAML = ROOT / "dg_env/configs/train/ppo-generalist-mlp.yaml"
+PPO_YAML = ROOT / "configs/train/ppo.yaml"
+SAC_YAML = ROOT / "configs/train/sac.yaml"
+TD3_YAML = ROOT / "configs/train/td3.yaml"
+GENERALIST_YAML = ROOT / "configs/train/ppo-generalist.yaml"
+GENERALIST_MLP_YAML = ROOT / "configs/train/ppo-generalist-mlp.yaml"
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
 TINY = [
     "--n-envs",
@@ -215,7 +215,7 @@ def test_missing_file(tmp_path: Path) -> None:
         (TD3_YAML, TD3),
         (GENERALIST_YAML, PPO),
         (GENERALIST_MLP_YAML, PPO),
-        (ROOT / "dg_env/configs/train/ppo-stock.yaml", PPO),
+        (ROOT / "configs/train/ppo-stock.yaml", PPO),
     ],
     ids=["ppo", "sac", "td3", "ppo-generalist", "ppo-generalist-mlp", "ppo-stock"],
 )
@@ -284,7 +284,7 @@ def _resume_without_checkpoint(tmp: Path) -> tuple[list[str], list[str]]:
 def _resume_corrupt_checkpoint(tmp: Path) -> tuple[list[str], list[str]]:
     (tmp / "run" / "checkpoints").mkdir(parents=True)
     args = {
-        "hyperparameters": "dg_env/configs/train/ppo.yaml",
+        "hyperparameters": "configs/train/ppo.yaml",
         "n_envs": 4,
         "total_timesteps": 4096,
     }

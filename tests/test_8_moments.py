@@ -1,4 +1,4 @@
-"""Exact expected costs of linear laws (dg_env.moments): closed forms → statistics → API.
+"""Exact expected costs of linear laws (dg_env.analysis.moments): closed forms → statistics → API.
 
 The exact value is checked against independent closed forms first (the LQG cost where the
 filter is exact, the open loop's moments, the filter's own covariance, the optimality of the
@@ -22,20 +22,20 @@ from dg_env.agents.lqg import (
     lqg_solution,
     unclipped_lqg_cost,
 )
-from dg_env.compiled import compile_scenario
-from dg_env.config import load_scenario
-from dg_env.cost import cost_matrices
-from dg_env.model import N_STATES
-from dg_env.moments import (
+from dg_env.analysis.moments import (
     episode_generators,
     expected_cost,
     law_gains_from_si,
     linearity_error,
     per_episode_costs,
 )
+from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.params import ErrorSource, Scenario
-from dg_env.simulator import reset_batch, step_batch
-from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env.physics.model import N_STATES
+from dg_env.scenarios.loader import load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.step import reset_batch, step_batch
+from dg_env.task.cost import cost_matrices
 
 NOMINAL = load_scenario("nominal")
 FOUR_SE = 4.0

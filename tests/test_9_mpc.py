@@ -27,14 +27,14 @@ from dg_env.agents.mpc import (
     mpc_problem,
     prediction_matrices,
 )
-from dg_env.compiled import compile_scenario
-from dg_env.config import bundled_scenarios, load_scenario
-from dg_env.evaluation import episode_metrics
+from dg_env.analysis.evaluation import episode_metrics
+from dg_env.analysis.rollout import rollout
+from dg_env.analysis.statistics import paired_difference
 from dg_env.params import Scenario
-from dg_env.rollout import rollout
-from dg_env.simulator import observe, reset_batch, step_batch
-from dg_env.spaces import OBS_ELAPSED, OBS_ESTIMATE, OBS_STATE_SCALE
-from dg_env.statistics import paired_difference
+from dg_env.scenarios.loader import bundled_scenarios, load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.step import observe, reset_batch, step_batch
+from dg_env.task.spaces import OBS_ELAPSED, OBS_ESTIMATE, OBS_STATE_SCALE
 
 NOMINAL = load_scenario("nominal")
 SMALL = MPCConfig(horizon_steps=8)

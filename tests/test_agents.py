@@ -26,17 +26,17 @@ from dg_env.agents.lqg import (
     lqg_solution,
     riccati_recursion,
 )
-from dg_env.compiled import compile_scenario
-from dg_env.config import load_scenario
-from dg_env.cost import cost_matrices, reward_terms
-from dg_env.discretize import model_sequence
-from dg_env.evaluation import episode_metrics
-from dg_env.model import StateIndex
+from dg_env.analysis.evaluation import episode_metrics
+from dg_env.analysis.rollout import Rollout, rollout
+from dg_env.analysis.statistics import paired_difference
 from dg_env.params import ARCMIN, DEG_PER_H
-from dg_env.rollout import Rollout, rollout
-from dg_env.simulator import observe, reset_batch, step_batch
-from dg_env.spaces import OBS_DIM, OBS_ELAPSED, OBS_STATE_SCALE, control_limits_vector
-from dg_env.statistics import paired_difference
+from dg_env.physics.discretize import model_sequence
+from dg_env.physics.model import StateIndex
+from dg_env.scenarios.loader import load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.step import observe, reset_batch, step_batch
+from dg_env.task.cost import cost_matrices, reward_terms
+from dg_env.task.spaces import OBS_DIM, OBS_ELAPSED, OBS_STATE_SCALE, control_limits_vector
 
 NOMINAL = load_scenario("nominal")
 
@@ -503,7 +503,7 @@ def test_evaluate_script_writes_its_documented_outputs(tmp_path: Path) -> None:
 @pytest.mark.parametrize("name", ["ppo-nominal", "ppo-generalist"])
 def test_shipped_policies_load_safely_and_record_their_training(name: str) -> None:
     from dg_env.agents import TRAINED_AGENTS
-    from dg_env.package_data import TRAINED_AGENT_DIR
+    from dg_env.files.package_data import TRAINED_AGENT_DIR
 
     assert name in TRAINED_AGENTS and name in AGENT_NAMES
     folder = TRAINED_AGENT_DIR / name
@@ -529,7 +529,7 @@ def test_shipped_policies_load_safely_and_record_their_training(name: str) -> No
 @pytest.mark.parametrize("name", ["ppo-nominal", "ppo-generalist"])
 def test_shipped_policies_beat_the_paper_gains_on_nominal(name: str) -> None:
     # 300 held-out episodes (seeds never used in training), paired with fixed-gain
-    from dg_env.evaluation import evaluate
+    from dg_env.analysis.evaluation import evaluate
 
     res = evaluate(make_agent, [name, "fixed-gain"], [load_scenario("nominal")], 300, 4_000_000)
     diff = res["scenarios"]["nominal"]["agents"][name]["return_minus_reference"]

@@ -25,8 +25,8 @@ from test_outputs import ROOT, run_cleanly
 
 from dg_env.distributed import INSTALL_HINT
 from dg_env.distributed.grid import grid_name
-from dg_env.distributed.search import SEARCH_SPACES, apply, write_searched
-from dg_env.package_data import TRAIN_CONFIG_DIR
+from dg_env.distributed.tune_search import SEARCH_SPACES, apply, write_searched
+from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.training import load_hyperparameters
 
 pytestmark = pytest.mark.xdist_group("ray")  # one local Ray at a time (tests/test_outputs.py)

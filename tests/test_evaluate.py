@@ -1,7 +1,8 @@
 """Tests of the paired Monte Carlo evaluation: closed forms → oracles → seeded statistics → API.
 
-The engine is :mod:`dg_env.evaluation`, the CLI ``eval/evaluate.py`` (run in a subprocess);
-the paper's own closed loop (:func:`dg_env.rollout.closed_loop` with the fixed-gain law, the
+The engine is :mod:`dg_env.analysis.evaluation`, the CLI ``eval/evaluate.py`` (run in a subprocess);
+the paper's own closed loop (:func:`dg_env.analysis.rollout.closed_loop` with the fixed-gain law,
+the
 reproduction's path) is the oracle the evaluation must agree with. All randomness comes from
 explicit Generators with fixed seeds; each statistical test states the false-alarm rate its
 bound would have over fresh seeds.
@@ -26,17 +27,17 @@ import pytest
 from scipy import stats
 
 import dg_env
-import dg_env.vector_env  # importing dg_env registers DirectionalGyro-v0
-from dg_env import moments
+import dg_env.envs.vector  # importing dg_env registers DirectionalGyro-v0
 from dg_env.agents import AGENT_NAMES, make_agent
 from dg_env.agents.fixed_gain import FixedGainAgent
 from dg_env.agents.lqg import lower_bound
-from dg_env.config import bundled_scenarios, load_scenario
-from dg_env.evaluation import episode_metrics, evaluate, paper_metric, summarize
-from dg_env.model import StateIndex
+from dg_env.analysis import moments
+from dg_env.analysis.evaluation import episode_metrics, evaluate, paper_metric, summarize
+from dg_env.analysis.rollout import ClosedLoopRun, Rollout, closed_loop, rollout
+from dg_env.analysis.statistics import bootstrap, control_variate_mean, mean_ci, paired_difference
 from dg_env.params import ARCMIN
-from dg_env.rollout import ClosedLoopRun, Rollout, closed_loop, rollout
-from dg_env.statistics import bootstrap, control_variate_mean, mean_ci, paired_difference
+from dg_env.physics.model import StateIndex
+from dg_env.scenarios.loader import bundled_scenarios, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -170,7 +171,7 @@ def test_evaluation_and_reproduction_agree_run_by_run_on_common_streams(
         assert seed is not None and first <= seed < first + n, seed
         return np.random.default_rng(children[seed - first]), seed
 
-    monkeypatch.setattr(dg_env.vector_env, "seeding", SimpleNamespace(np_random=np_random))
+    monkeypatch.setattr(dg_env.envs.vector, "seeding", SimpleNamespace(np_random=np_random))
     r = rollout(make_agent("fixed-gain", sc), sc, n, first)
     run = _paper_loop(runs=n, seed=root)
     m = episode_metrics(r)

@@ -15,12 +15,12 @@ import pytest
 
 import dg_env
 from dg_env.agents import make_agent
-from dg_env.config import ScenarioError, load_scenario
-from dg_env.env import DirectionalGyroEnv
-from dg_env.evaluation import evaluate
-from dg_env.rollout import closed_loop, rollout
-from dg_env.sb3 import DirectionalGyroSB3VecEnv
-from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env.analysis.evaluation import evaluate
+from dg_env.analysis.rollout import closed_loop, rollout
+from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
+from dg_env.envs.single import DirectionalGyroEnv
+from dg_env.envs.vector import DirectionalGyroVectorEnv
+from dg_env.scenarios.loader import ScenarioError, load_scenario
 
 CLEAR = (ValueError, TypeError, RuntimeError, FileNotFoundError, gym.error.Error)
 """The kinds of error the API raises for misuse (ScenarioError and MemoryBudgetError are

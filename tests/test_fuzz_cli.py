@@ -106,12 +106,12 @@ CASES: list[tuple[str, str, str]] = [
     ("train/td3_weave.py", "--seed 100", "--seed"),
     ("train/td3_weave.py", "--scenario paper", "--scenario"),
     ("train/td3_weave.py", "--hyperparameters /nonexistent.yaml", "/nonexistent.yaml"),
-    ("eval/weave.py", "--episodes 1", "--episodes"),
-    ("eval/weave.py", "--td3-seeds x", "--td3-seeds"),
-    ("eval/weave.py", "--amplitudes-deg x", "--amplitudes-deg"),
-    ("eval/weave.py", "--periods-s -3", "--periods-s"),
-    ("eval/weave.py", "--scenarios paper", "--scenarios"),
-    ("eval/weave.py", "--policies /nonexistent/run", "--policies"),
+    ("eval/evaluate_weave.py", "--episodes 1", "--episodes"),
+    ("eval/evaluate_weave.py", "--td3-seeds x", "--td3-seeds"),
+    ("eval/evaluate_weave.py", "--amplitudes-deg x", "--amplitudes-deg"),
+    ("eval/evaluate_weave.py", "--periods-s -3", "--periods-s"),
+    ("eval/evaluate_weave.py", "--scenarios paper", "--scenarios"),
+    ("eval/evaluate_weave.py", "--policies /nonexistent/run", "--policies"),
 ]
 
 

@@ -31,9 +31,9 @@ import numpy as np
 import pytest
 from scenario_schema import FieldSpec, emit, scenario_fields, tree_with
 
-from dg_env.config import MAX_CSV_BYTES, MAX_EXTENDS_DEPTH, ScenarioError, load_scenario
+from dg_env.files.yaml_mapping import MAX_YAML_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES
 from dg_env.params import DEG
-from dg_env.yaml_files import MAX_YAML_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES
+from dg_env.scenarios.loader import MAX_CSV_BYTES, MAX_EXTENDS_DEPTH, ScenarioError, load_scenario
 
 resource = pytest.importorskip("resource")  # POSIX: the cases run in forked, limited children
 if not hasattr(os, "fork"):
@@ -953,7 +953,7 @@ def _attr(obj: Any, dotted: str) -> float:
 
 
 def _env_check(scenario: Any) -> str:
-    from dg_env.vector_env import DirectionalGyroVectorEnv
+    from dg_env.envs.vector import DirectionalGyroVectorEnv
 
     env = DirectionalGyroVectorEnv(num_envs=2, scenario=scenario)
     space = env.single_observation_space

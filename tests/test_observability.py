@@ -12,12 +12,7 @@ import numpy as np
 import pytest
 from conftest import prior_scale
 
-from dg_env.config import load_scenario
-from dg_env.discretize import model_sequence
-from dg_env.earth import EARTH_RADIUS_M
-from dg_env.exact import exact_rank, to_exact
-from dg_env.model import RANDOM_STATES, StateIndex, continuous_model
-from dg_env.observability import (
+from dg_env.analysis.observability import (
     analytic_directions,
     exact_observability_matrix,
     gramian_report,
@@ -26,8 +21,13 @@ from dg_env.observability import (
     prior_floor,
     rank_report,
 )
+from dg_env.analysis.rational import exact_rank, to_exact
 from dg_env.params import Scenario
-from dg_env.truth import initial_law
+from dg_env.params.earth import EARTH_RADIUS_M
+from dg_env.physics.discretize import model_sequence
+from dg_env.physics.model import RANDOM_STATES, StateIndex, continuous_model
+from dg_env.physics.truth import initial_law
+from dg_env.scenarios.loader import load_scenario
 
 WriteYaml = Callable[..., Path]
 
@@ -208,7 +208,7 @@ def test_main_reports_a_window_for_a_turn(
 
 def test_module_help_lists_its_options() -> None:
     res = subprocess.run(
-        [sys.executable, "-m", "dg_env.observability", "--help"],
+        [sys.executable, "-m", "dg_env.analysis.observability", "--help"],
         capture_output=True,
         text=True,
         check=True,

@@ -1,4 +1,4 @@
-"""The paper's closed loop (:func:`dg_env.rollout.closed_loop` with the fixed-gain law) as
+"""The paper's closed loop (:func:`dg_env.analysis.rollout.closed_loop` with the fixed-gain law) as
 an API, and ``eval/reproduce_paper.py`` itself in a subprocess (smoke)."""
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import pytest
 
 from dg_env import cli as _cli
 from dg_env.agents.fixed_gain import FixedGainAgent
-from dg_env.config import load_scenario
-from dg_env.model import StateIndex
-from dg_env.rollout import ClosedLoopRun, closed_loop
+from dg_env.analysis.rollout import ClosedLoopRun, closed_loop
+from dg_env.physics.model import StateIndex
+from dg_env.scenarios.loader import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 ROW_IDS = [

@@ -25,11 +25,11 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scenario_schema import FieldSpec, scenario_fields
 
-from dg_env.compiled import compile_scenario
-from dg_env.config import ScenarioError, load_scenario
+from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.params import limits as lim
-from dg_env.spaces import OBS_LOG_SIGMA
-from dg_env.vector_env import DirectionalGyroVectorEnv
+from dg_env.scenarios.loader import ScenarioError, load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.task.spaces import OBS_LOG_SIGMA
 
 FIELDS = {f.dotted: f for f in scenario_fields()}
 MAX_TEST_STEPS = 120

@@ -1,4 +1,4 @@
-"""The weave env (``DirectionalGyroWeave-v0``, :mod:`dg_env.weave`): active sensing.
+"""The weave env (``DirectionalGyroWeave-v0``, :mod:`dg_env.sim.weave_route`): active sensing.
 
 - Exact: with the fourth action at zero the weave env is ``DirectionalGyro-v1`` bit for bit
   (observations, rewards, true states, autoresets included); the single env is the vector env
@@ -25,12 +25,12 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import dg_env
 from dg_env.agents import make_agent
-from dg_env.agents.weave import NoWeave, PeriodicWeave, WeaveAgent
-from dg_env.config import ScenarioError, load_scenario
+from dg_env.agents.weave_agents import NoWeave, PeriodicWeave, WeaveAgent
+from dg_env.analysis.rollout import rollout_weave
+from dg_env.envs.vector import DirectionalGyroVectorEnv
+from dg_env.envs.weave import WeaveEnv, WeaveVectorEnv
 from dg_env.params import DEG
-from dg_env.rollout import rollout_weave
-from dg_env.vector_env import DirectionalGyroVectorEnv
-from dg_env.weave_env import WeaveEnv, WeaveVectorEnv
+from dg_env.scenarios.loader import ScenarioError, load_scenario
 
 ALPHA = 1e-4
 WEAVE_SCENARIOS = ("weave-heading-1deg", "weave-heading-179deg", "weave-randomized")
@@ -184,8 +184,8 @@ def test_a_trained_weave_policy_loads_without_pickles_and_ships(tmp_path: Path) 
     from stable_baselines3.common.vec_env import VecNormalize
 
     from dg_env.agents.model_files import vecnormalize_json
-    from dg_env.agents.weave import WeavePolicy
-    from dg_env.sb3 import DirectionalGyroSB3VecEnv
+    from dg_env.agents.weave_agents import WeavePolicy
+    from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
     from dg_env.training.export import export_weave_agent
 
     venv = VecNormalize(DirectionalGyroSB3VecEnv(vector_env=WeaveVectorEnv(4, "weave-randomized")))
@@ -218,9 +218,9 @@ def test_the_off_policy_recipe_explores_all_four_actions() -> None:
     # (the three-action recipes keep three)
     from stable_baselines3 import TD3
 
-    from dg_env.package_data import TRAIN_CONFIG_DIR
+    from dg_env.envs.weave import WEAVE_ACTION_DIM
+    from dg_env.files.package_data import TRAIN_CONFIG_DIR
     from dg_env.training.hyperparameters import load_hyperparameters
-    from dg_env.weave_env import WEAVE_ACTION_DIM
 
     weave = load_hyperparameters(TRAIN_CONFIG_DIR / "td3-weave.yaml", TD3, WEAVE_ACTION_DIM)
     noise = weave.algo_kwargs["action_noise"]

@@ -35,9 +35,9 @@ else:
     raise AssertionError(f"import agents found {agents.__file__}")
 import dg_env.agents
 from dg_env.agents import AGENT_NAMES, make_agent
-from dg_env.config import bundled_scenarios, load_scenario
-from dg_env.evaluation import evaluate
-from dg_env.sb3 import DirectionalGyroSB3VecEnv
+from dg_env.scenarios.loader import bundled_scenarios, load_scenario
+from dg_env.analysis.evaluation import evaluate
+from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
 names = sorted(bundled_scenarios())
 assert len(names) == 14, names
 for name in names:
@@ -55,7 +55,8 @@ assert load_scenario(copied).vehicle.heading_rad > 0.5
 results = evaluate(make_agent, ["fixed-gain", "lqg"], [load_scenario("nominal")], 2, 1000, 10)
 print(json.dumps(sorted(results)))
 print(dg_env.score("nominal", -1.0))
-done = subprocess.run([sys.executable, "-m", "dg_env.observability", "--scenario", "paper"],
+done = subprocess.run([sys.executable, "-m", "dg_env.analysis.observability", "--scenario",
+"paper"],
                       capture_output=True, text=True)
 assert done.returncode == 0, done.stderr
 print("installed ok")

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from dg_env.cli import parse_args
-from dg_env.config import bundled_scenarios
+from dg_env.scenarios.loader import bundled_scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
 EVAL_SCENARIOS = ",".join(bundled_scenarios())
@@ -91,7 +91,7 @@ STEPS = (
     Step(
         "weave",
         (
-            "eval/weave.py",
+            "eval/evaluate_weave.py",
             *("--out-dir", "docs", "--train-seeds", "0,1,2", "--td3-seeds", "0,1,2", "--ship"),
         ),
         (

@@ -1,7 +1,7 @@
 """Train PPO on DirectionalGyro-v0 and compare it, on held-out seeds, with the paper's fixed
 gains and the LQG optimum.
 
-``python train/ppo.py`` (no arguments) trains on ``nominal`` with ``dg_env/configs/train/ppo.yaml``
+``python train/ppo.py`` (no arguments) trains on ``nominal`` with ``configs/train/ppo.yaml``
 through the native batched vector env (SB3 adapter, VecNormalize), then prints the paired
 comparison on ``nominal`` and ``paper``. Everything goes to
 ``runs/<scenario>__ppo__<seed>__<time>/``: resolved scenario, hyperparameters, seeds, package
@@ -18,7 +18,7 @@ from pathlib import Path
 from stable_baselines3 import PPO
 
 from dg_env.cli import parse_args
-from dg_env.package_data import TRAIN_CONFIG_DIR
+from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.training import TrainArgs, TrainingError, run
 
 

@@ -2,11 +2,11 @@
 rate off the route) and compare it, on held-out seeds, with lqg without a weave.
 
 ``python train/ppo_weave.py`` trains on ``weave-randomized`` with
-``dg_env/configs/train/ppo-weave.yaml`` through the native batched weave env (SB3 adapter,
+``configs/train/ppo-weave.yaml`` through the native batched weave env (SB3 adapter,
 VecNormalize), saves ``model.zip``, ``vecnormalize.json`` and ``run.json`` in
 ``runs/weave__ppo__<seed>__<time>/``, and prints the paired comparison on the weave test
 scenarios (``weave-heading-1deg``, ``weave-heading-179deg``). The full comparison with the
-weave references is ``eval/weave.py``; the machinery is :mod:`dg_env.training.weave`.
+weave references is ``eval/evaluate_weave.py``; the machinery is :mod:`dg_env.training.weave_runs`.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from pathlib import Path
 from stable_baselines3 import PPO
 
 from dg_env.cli import parse_args
-from dg_env.package_data import TRAIN_CONFIG_DIR
+from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.training import TrainingError
-from dg_env.training.weave import WeaveTrainArgs, run_weave
+from dg_env.training.weave_runs import WeaveTrainArgs, run_weave
 
 
 @dataclass

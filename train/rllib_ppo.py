@@ -5,7 +5,8 @@ paper's gains and the LQG optimum on held-out seeds.
 (:func:`dg_env.distributed.rllib.ppo_config`: the project's PPO recipe where RLlib has the
 knob) on ``--scenario``, trains ``--iterations`` iterations of ``--train-batch`` env steps
 collected by ``--env-runners`` Ray actors (each stepping ``--envs-per-runner`` envs), saves the
-algorithm, then runs the project's paired evaluation (``dg_env.evaluation.evaluate``) of the
+algorithm, then runs the project's paired evaluation (``dg_env.analysis.evaluation.evaluate``) of
+the
 policy (``rllib:<checkpoint>``, :class:`dg_env.agents.rllib_agent.RLlibAgent`) against
 ``fixed-gain`` and ``lqg`` on ``--eval-episodes`` held-out episodes of ``--eval-scenarios``.
 
@@ -69,11 +70,11 @@ def main(args: Args) -> None:
     import ray
 
     from dg_env.agents import make_agent
+    from dg_env.analysis.evaluation import evaluate
+    from dg_env.analysis.report import markdown_table
     from dg_env.distributed import init_ray
     from dg_env.distributed.rllib import ppo_config
-    from dg_env.evaluation import evaluate
     from dg_env.params import Scenario
-    from dg_env.report import markdown_table
     from dg_env.training import summary_lines
 
     out_dir = output_folder(args.out_dir)

@@ -2,8 +2,8 @@
 
 ``python train/search.py --algo ppo --scenario nominal --trials 16 --budget 1000000`` runs
 ``--trials`` training runs of ``train/<algo>.py`` (the base file ``--hyperparameters``, default
-``dg_env/configs/train/<algo>.yaml``, with each trial's values of
-``dg_env.distributed.search.SEARCH_SPACES``), each as a Ray Tune trial of ``--budget`` env
+``configs/train/<algo>.yaml``, with each trial's values of
+``dg_env.distributed.tune_search.SEARCH_SPACES``), each as a Ray Tune trial of ``--budget`` env
 steps that reports its paired return − fixed-gain on held-out episodes every ``--eval-freq``
 steps; ASHA stops the bottom half at each rung from ``--grace`` steps on, and Optuna's TPE
 proposes the next trial's values from the finished ones. Local Ray on this machine's cores
@@ -13,7 +13,7 @@ Writes to ``--out-dir`` (default ``runs/search/<time>/``): ``<algo>-<scenario>.y
 base file with the best trial's values and the search's provenance (trials, budget, metric,
 the best trial's held-out final evaluation) in comments, loadable by
 ``train/<algo>.py --hyperparameters`` (and copied to ``--save-as``, e.g. into
-``dg_env/configs/train/``); ``search.json``, every trial's values and results; the
+``configs/train/``); ``search.json``, every trial's values and results; the
 Tune experiment (``tune/``) and each trial's files (``trials/<id>/``: its hyperparameter file,
 training log and run folder).
 """
@@ -35,7 +35,7 @@ from dg_env.cli import (
     scenario_argument,
 )
 from dg_env.distributed import require_ray
-from dg_env.package_data import TRAIN_CONFIG_DIR
+from dg_env.files.package_data import TRAIN_CONFIG_DIR
 
 ROOT = Path(__file__).resolve().parent.parent
 ALGOS = ("ppo", "sac", "td3")
@@ -51,7 +51,7 @@ class Args:
     """scenario trained and evaluated on: a bundled name or a YAML path"""
     hyperparameters: Path = Path("")
     """base hyperparameter YAML whose keys the search replaces (default:
-    dg_env/configs/train/<algo>.yaml)"""
+    configs/train/<algo>.yaml)"""
     env_version: int = field(default=0, metadata={"lo": 0, "hi": 1})
     """0: DirectionalGyro-v0's observation; 1: v1's (with the correction limits)"""
     trials: int = field(default=16, metadata={"lo": 1, "hi": 10_000})
@@ -80,7 +80,7 @@ class Args:
     out_dir: Path = Path("runs/search/{time}")
     """folder for the searched YAML, search.json and the Tune experiment"""
     save_as: Path = Path("")
-    """also write the searched YAML here, e.g. dg_env/configs/train/ppo-searched.yaml to
+    """also write the searched YAML here, e.g. configs/train/ppo-searched.yaml to
     train with it by name ("": only in --out-dir)"""
 
 
@@ -108,15 +108,15 @@ def main(args: Args) -> None:
 
     from dg_env.agents.sb3_agent import KNOWN_ALGORITHMS
     from dg_env.distributed import init_ray
-    from dg_env.distributed.search import (
+    from dg_env.distributed.tune_search import (
         METRIC,
         SEARCH_SPACES,
         search_trial,
         tune_space,
         write_searched,
     )
+    from dg_env.files.yaml_mapping import read_yaml_mapping
     from dg_env.training import TrainingError, load_hyperparameters
-    from dg_env.yaml_files import read_yaml_mapping
 
     algo_class: type[BaseAlgorithm] = KNOWN_ALGORITHMS[args.algo.upper()]
     try:

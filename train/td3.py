@@ -1,6 +1,6 @@
 """Train TD3 on DirectionalGyro-v0 and compare it, on held-out seeds, with the paper's fixed
 gains and the LQG optimum. Same run folder, evaluation, checkpoints and ``--resume`` as
-``train/ppo.py``; hyperparameters from ``dg_env/configs/train/td3.yaml``.
+``train/ppo.py``; hyperparameters from ``configs/train/td3.yaml``.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 from stable_baselines3 import TD3
 
 from dg_env.cli import parse_args
-from dg_env.package_data import TRAIN_CONFIG_DIR
+from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.training import TrainArgs, TrainingError, run
 
 

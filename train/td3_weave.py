@@ -1,5 +1,5 @@
 """Train TD3 (the off-policy baseline) on the weave env and compare it, on held-out seeds,
-with lqg without a weave: ``train/ppo_weave.py`` with ``dg_env/configs/train/td3-weave.yaml``
+with lqg without a weave: ``train/ppo_weave.py`` with ``configs/train/td3-weave.yaml``
 (same run folder, ``runs/weave__td3__<seed>__<time>/``, and final comparison).
 """
 
@@ -11,9 +11,9 @@ from pathlib import Path
 from stable_baselines3 import TD3
 
 from dg_env.cli import parse_args
-from dg_env.package_data import TRAIN_CONFIG_DIR
+from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.training import TrainingError
-from dg_env.training.weave import WeaveTrainArgs, run_weave
+from dg_env.training.weave_runs import WeaveTrainArgs, run_weave
 
 
 @dataclass

@@ -2,8 +2,9 @@
 
 RLlib's env runners build their envs from a registered creator (:func:`register`, which each
 runner calls through ``tune.register_env``'s registry). Each runner steps
-``num_envs_per_env_runner`` single :class:`dg_env.env.DirectionalGyroEnv` through gymnasium's
-``SyncVectorEnv``, not the native batched :class:`dg_env.vector_env.DirectionalGyroVectorEnv`:
+``num_envs_per_env_runner`` single :class:`dg_env.envs.single.DirectionalGyroEnv` through
+gymnasium's
+``SyncVectorEnv``, not the native batched :class:`dg_env.envs.vector.DirectionalGyroVectorEnv`:
 RLlib's API accepts a vector entry point (``gym_env_vectorize_mode="VECTOR_ENTRY_POINT"``),
 but its single-agent env runner assumes gymnasium's default ``NEXT_STEP`` autoreset (the
 observation after a final one is a reset observation, for any action), while the native
@@ -23,7 +24,7 @@ ENV_NAME = "dg_env"
 def make_env(env_config: dict[str, Any]) -> Any:
     """RLlib's env creator: the single env for ``env_config`` (``scenario``: a bundled name or
     a YAML path, default ``nominal``; ``observe_limits``: the v1 observation)."""
-    from dg_env.env import DirectionalGyroEnv
+    from dg_env.envs.single import DirectionalGyroEnv
 
     unknown = set(env_config) - {"scenario", "observe_limits"}
     if unknown:
@@ -54,7 +55,7 @@ def ppo_config(
     observe_limits: bool = False,
 ) -> Any:
     """RLlib's PPO on the env with the project's PPO recipe where RLlib has the same knob
-    (``dg_env/configs/train/ppo.yaml``: γ 0.6, λ 0.9, lr 3e-4, clip 0.2, no entropy bonus,
+    (``configs/train/ppo.yaml``: γ 0.6, λ 0.9, lr 3e-4, clip 0.2, no entropy bonus,
     separate [64, 64] tanh policy and value networks), its defaults elsewhere. The value loss is
     not clipped (RLlib's default clip of 10 is in reward units, and this env's returns are
     hundreds)."""

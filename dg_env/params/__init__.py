@@ -2,7 +2,7 @@
 
 One dataclass per concern, composed into a :class:`Scenario`. Every field is SI (rad, rad/s,
 m/s, m/s², s); datasheet units (deg/h, arcmin, mg, deg) exist only in the YAML files under
-``dg_env/configs/scenarios/`` and are converted once, at load, by :mod:`dg_env.config`. The YAML
+``configs/scenarios/`` and are converted once, at load, by :mod:`dg_env.scenarios.loader`. The YAML
 key, its unit factor and its allowed range are stated in each field's ``metadata`` so the loader and
 the documentation share one source.
 

@@ -6,8 +6,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from dg_env.earth import EARTH_RADIUS_M
 from dg_env.params import limits as lim
+from dg_env.params.earth import EARTH_RADIUS_M
 from dg_env.params.episode import ControlLimits, Episode, Reward
 from dg_env.params.gnss import Gnss
 from dg_env.params.instrument import ErrorSource, InitialErrors, Instrument
@@ -107,7 +107,7 @@ class Scenario:
         if not rz.trajectory.is_set:
             return
         lat = rz.latitude_rad or (self.vehicle.latitude_rad, self.vehicle.latitude_rad)
-        # the fastest speed a leg reaches (dg_env.procedural.speed_range)
+        # the fastest speed a leg reaches (dg_env.sim.procedural.speed_range)
         v_max = rz.speed_mps[1] if rz.speed_mps is not None else 1.5 * self.vehicle.speed_mps
         reach = v_max * self.episode.n_steps * self.episode.dt_s / EARTH_RADIUS_M
         worst = max(abs(lat[0]), abs(lat[1])) + reach

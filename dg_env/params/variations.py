@@ -12,7 +12,8 @@ from dg_env.params.units import DEG, DEG_PER_S, MAX_LATITUDE_DEG
 
 @dataclass(frozen=True)
 class Mismatch:
-    """How the truth differs from the filter's model (:mod:`dg_env.mismatch`); none by default."""
+    """How the truth differs from the filter's model (:mod:`dg_env.physics.mismatch`); none by
+    default."""
 
     drift_factor: float = _f(
         "drift_factor",
@@ -92,7 +93,7 @@ Range = tuple[float, float]
 
 @dataclass(frozen=True)
 class ProceduralTrajectory:
-    """Legs drawn per episode (``randomize.trajectory``; the law: :mod:`dg_env.procedural`).
+    """Legs drawn per episode (``randomize.trajectory``; the law: :mod:`dg_env.sim.procedural`).
 
     Each episode flies a drawn number of legs from its drawn initial state, each a turn, a
     speed change, a stop (a deceleration toward 0) or straight on, then goes straight on.
@@ -176,7 +177,7 @@ class Randomize:
     unless ``trajectory`` draws its legs. Beyond the five ranges, an episode may stand
     still, take its heading near 0 or 180 deg, scale its correction limits, have one GNSS
     outage, or give its filter the nominal levels (the distributions:
-    :mod:`dg_env.randomize`). ``drift_scale`` multiplies both gyro drifts
+    :mod:`dg_env.sim.randomize`). ``drift_scale`` multiplies both gyro drifts
     (systematic values and Gauss-Markov RMS, X and Z); ``noise_scale`` multiplies the white
     noises of y1 and y2. The filter always knows the drawn latitude, heading and speed (the
     GNSS and the map give them); it knows the drawn drift and noise levels when
@@ -316,7 +317,7 @@ class Randomize:
 
 @dataclass(frozen=True)
 class Weave:
-    """Heading manoeuvres for active sensing (the ``weave`` section; :mod:`dg_env.weave`).
+    """Heading manoeuvres for active sensing (the ``weave`` section; :mod:`dg_env.sim.weave_route`).
 
     With a ``heading_rate_limit_dps``, the weave env (``DirectionalGyroWeave-v0``) takes a
     fourth action: a heading rate relative to the route, within ±this limit. The vehicle's

@@ -1,7 +1,7 @@
 """The training machinery behind ``train/ppo.py`` and ``train/sac.py``, which stay flat scripts
 (CleanRL): each one parses its ``Args`` (a :class:`TrainArgs`) and calls :func:`run` (the weave
 env's scripts, ``train/ppo_weave.py`` and ``train/td3_weave.py``, call
-:func:`dg_env.training.weave.run_weave`).
+:func:`dg_env.training.weave_runs.run_weave`).
 
 ==========================  =====================================================================
 module                      what it holds
@@ -13,7 +13,8 @@ module                      what it holds
 ``callbacks``               the paired evaluation during training (``learning_curve.json``)
 ``checkpoints``             periodic and Ctrl-C checkpoints, and ``--resume``
 ``pipeline``                :func:`run`: train, save, final evaluation and its printed summary
-``weave``                   :func:`~dg_env.training.weave.run_weave`: the same for the weave env
+``weave``                   :func:`~dg_env.training.weave_runs.run_weave`: the same for the weave
+env
 ``errors``                  :class:`TrainingError`, what every bad input raises
 ==========================  =====================================================================
 
@@ -28,7 +29,6 @@ from __future__ import annotations
 from dg_env.training.args import TrainArgs
 from dg_env.training.callbacks import PairedEvalCallback
 from dg_env.training.checkpoints import Checkpoint, latest_checkpoint
-from dg_env.training.envs import EVAL_SEED, FINAL_EVAL_SEED, TRAIN_SEED_STRIDE, make_vec_env
 from dg_env.training.errors import TrainingError
 from dg_env.training.hyperparameters import (
     ACTIVATIONS,
@@ -39,6 +39,7 @@ from dg_env.training.hyperparameters import (
 )
 from dg_env.training.pipeline import final_evaluation, run, summary_lines
 from dg_env.training.run_folder import MODEL_FILE
+from dg_env.training.vec_envs import EVAL_SEED, FINAL_EVAL_SEED, TRAIN_SEED_STRIDE, make_vec_env
 
 __all__ = [
     "ACTIVATIONS",

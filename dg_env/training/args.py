@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dg_env.package_data import TRAIN_CONFIG_DIR
+from dg_env.files.package_data import TRAIN_CONFIG_DIR
 
 
 @dataclass

@@ -21,13 +21,13 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
 from dg_env.agents.sb3_agent import SB3Agent
-from dg_env.evaluation import OPTIMUM, REFERENCE
+from dg_env.analysis.evaluation import OPTIMUM, REFERENCE
+from dg_env.analysis.rollout import rollout
+from dg_env.analysis.statistics import optimality_gap, paired_difference
 from dg_env.params import Scenario
 from dg_env.progress import Progress
-from dg_env.rollout import rollout
-from dg_env.statistics import optimality_gap, paired_difference
-from dg_env.training.envs import EVAL_SEED
 from dg_env.training.files import atomic_write_text
+from dg_env.training.vec_envs import EVAL_SEED
 
 
 def freeze_normalization(venv: VecEnv, steps: int, after: int | None) -> bool:
@@ -80,7 +80,7 @@ class PairedEvalCallback(BaseCallback):
     action_limits : str
         The units of the policy's actions (:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`).
     action_mapping : str
-        How the policy's output becomes its action (:data:`dg_env.spaces.ACTION_MAPPINGS`).
+        How the policy's output becomes its action (:data:`dg_env.task.spaces.ACTION_MAPPINGS`).
     """
 
     def __init__(

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from dg_env.agents.sb3_agent import POLICY_FILE, VECNORMALIZE_FILE, SB3Agent, policy_file_text
-from dg_env.package_data import PACKAGE_DIR
+from dg_env.files.package_data import PACKAGE_DIR
 from dg_env.training.errors import TrainingError
 from dg_env.training.files import atomic_write_many, atomic_write_text, model_writer
 from dg_env.training.run_folder import MODEL_FILE, read_run_json
@@ -116,7 +116,7 @@ def export_weave_agent(run_dir: Path, folder: Path, command: str) -> Path:
     TrainingError
         If the run has no model, statistics or ``run.json``.
     """
-    from dg_env.agents.weave import WeavePolicy
+    from dg_env.agents.weave_agents import WeavePolicy
 
     model_path, stats, record = (
         run_dir / MODEL_FILE,

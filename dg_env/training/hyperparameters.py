@@ -23,9 +23,9 @@ from stable_baselines3.common.vec_env import VecNormalize
 from dg_env.agents.features import FEATURES_EXTRACTORS
 from dg_env.agents.policies import POLICIES, GainScheduledPolicy
 from dg_env.agents.sb3_agent import ACTION_LIMITS, check_action_limits, check_action_mapping
-from dg_env.spaces import ACTION_DIM, ACTION_MAPPINGS
+from dg_env.files.yaml_mapping import read_yaml_mapping
+from dg_env.task.spaces import ACTION_DIM, ACTION_MAPPINGS
 from dg_env.training.errors import TrainingError
-from dg_env.yaml_files import read_yaml_mapping
 
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise_std")
 """rl-zoo3's keys that are not algorithm keyword arguments (``noise_type: normal`` with
@@ -34,7 +34,7 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise
 OWN_KEYS = ("action_limits", "action_mapping", "freeze_normalization_after")
 """This project's keys, beside rl-zoo3's: ``action_limits``, the units of the policy's action
 (:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`); ``action_mapping``, how its output becomes
-the action (:func:`dg_env.spaces.map_action`; absent: ``linear``);
+the action (:func:`dg_env.task.spaces.map_action`; absent: ``linear``);
 ``freeze_normalization_after``, the env steps
 after which VecNormalize's statistics stop updating
 (:class:`dg_env.training.callbacks.FreezeNormalization`; absent: never)."""
@@ -66,7 +66,7 @@ class Hyperparameters:
     action_limits: str
     """The units of the policy's action (``episode`` or ``reference``: :data:`ACTION_LIMITS`)."""
     action_mapping: str
-    """How the policy's output becomes its action (:data:`dg_env.spaces.ACTION_MAPPINGS`)."""
+    """How the policy's output becomes its action (:data:`dg_env.task.spaces.ACTION_MAPPINGS`)."""
     freeze_normalization_after: int | None
     """Env steps after which VecNormalize's statistics are frozen (None: never)."""
     algo_kwargs: dict[str, Any]

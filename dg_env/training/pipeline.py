@@ -23,6 +23,8 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
 from dg_env.agents.sb3_agent import VECNORMALIZE_FILE, VECNORMALIZE_PICKLE
+from dg_env.analysis.evaluation import evaluate
+from dg_env.analysis.report import markdown_table
 from dg_env.cli import (
     check_bounds,
     output_folder,
@@ -30,10 +32,8 @@ from dg_env.cli import (
     scenario_argument,
     scenario_arguments,
 )
-from dg_env.config import load_scenario
-from dg_env.evaluation import evaluate
 from dg_env.params import Scenario
-from dg_env.report import markdown_table
+from dg_env.scenarios.loader import load_scenario
 from dg_env.training.args import TrainArgs
 from dg_env.training.callbacks import (
     FreezeNormalization,
@@ -48,7 +48,6 @@ from dg_env.training.checkpoints import (
     load_checkpoint,
     restore_args,
 )
-from dg_env.training.envs import FINAL_EVAL_SEED, make_vec_env
 from dg_env.training.errors import TrainingError
 from dg_env.training.files import RunLock, atomic_write_text, remove_temporaries, save_pair
 from dg_env.training.hyperparameters import Hyperparameters, load_hyperparameters
@@ -59,6 +58,7 @@ from dg_env.training.run_folder import (
     write_run_files,
     write_run_json,
 )
+from dg_env.training.vec_envs import FINAL_EVAL_SEED, make_vec_env
 
 
 def final_evaluation(run: Path, algo: str, scenarios: list[str], episodes: int) -> dict[str, Any]:

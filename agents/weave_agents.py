@@ -1,0 +1,193 @@
+"""Agents of the weave env (:mod:`dg_env.envs.weave`): three corrections and a heading rate.
+
+A reference is a correction agent of the three-action suite (``lqg``, ``fixed-gain``, …, on
+the observation's first 28 entries) with a steering law for the fourth action:
+
+- :class:`NoWeave`: follow the route (rate 0);
+- :class:`PeriodicWeave`: track δψ*(t) = A sin(2π t / P) off the route;
+- :class:`SigmaWeave`: the periodic weave while the filter's σ_γ exceeds a threshold, then
+  steer back onto the route (an information-driven heuristic).
+
+A steering law tracks its target heading offset δψ* with the rate that reaches it at the
+step's end, (δψ*(t_{k+1}) − δψ_k)/h, clipped to the limit. :class:`WeavePolicy` is a trained
+four-action SB3 policy. All are on SB3's ``predict`` protocol.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from dg_env.agents.base import Agent
+from dg_env.params import Scenario
+from dg_env.sim.weave_route import CROSS_TRACK_OBS_SCALE
+from dg_env.task.spaces import ACTION_DIM, OBS_DIM_V1, OBS_ELAPSED, OBS_LOG_SIGMA, OBS_MOTION
+
+Array = NDArray[np.float64]
+WEAVE_OBS_DIM = OBS_DIM_V1 + 3
+HEADING_OFFSET = OBS_DIM_V1
+"""Observation index of δψ [rad]."""
+CROSS_TRACK = OBS_DIM_V1 + 1
+"""Observation index of e [km]."""
+SIGMA_GAMMA = OBS_LOG_SIGMA.start + 1
+"""Observation index of log10 σ_γ [arcmin]."""
+RETURN_TIME_S = 20.0
+""":class:`SigmaWeave` steers back with the heading offset that closes e in about this time."""
+
+
+def weave_batch(observation: ArrayLike) -> tuple[Array, tuple[int, ...]]:
+    """Weave observations as a float64 (N, 31) batch, and the leading shape to restore."""
+    obs = np.asarray(observation, dtype=np.float64)
+    if obs.ndim not in (1, 2) or obs.shape[-1] != WEAVE_OBS_DIM:
+        raise ValueError(
+            f"observation must have shape ({WEAVE_OBS_DIM},) or (N, {WEAVE_OBS_DIM}) (the weave "
+            f"env's), got {obs.shape}"
+        )
+    if not np.all(np.isfinite(obs)):
+        raise ValueError("observation has non-finite entries (NaN or inf)")
+    return obs.reshape(-1, WEAVE_OBS_DIM), obs.shape[:-1]
+
+
+class Steering:
+    """A law for the fourth action; :meth:`target` is its heading offset δψ* at t_{k+1}."""
+
+    name = "no-weave"
+
+    def __init__(self, scenario: Scenario) -> None:
+        limit = scenario.weave.heading_rate_limit_rad
+        if limit is None:
+            raise ValueError(f"scenario {scenario.name!r} has no weave section")
+        self.rate_limit = limit
+        self.dt = scenario.episode.dt_s
+        self.n_steps = scenario.n_steps
+
+    def target(self, obs: Array) -> Array:
+        """(N,) δψ* at each env's next step's end [rad]: the route (0)."""
+        return np.zeros(len(obs))
+
+    def rate_action(self, obs: Array) -> Array:
+        """(N,) the fourth action: the rate that reaches δψ* at the step's end, ÷ the limit."""
+        rate = (self.target(obs) - obs[:, HEADING_OFFSET]) / self.dt
+        return np.clip(rate / self.rate_limit, -1.0, 1.0)
+
+    def next_time(self, obs: Array) -> Array:
+        """(N,) t_{k+1} [s] from the elapsed fraction k/T."""
+        k = np.rint(obs[:, OBS_ELAPSED] * self.n_steps)
+        return (k + 1.0) * self.dt
+
+
+class NoWeave(Steering):
+    """Follow the route."""
+
+
+class PeriodicWeave(Steering):
+    """δψ*(t) = A sin(2π t / P)."""
+
+    name = "periodic-weave"
+
+    def __init__(self, scenario: Scenario, amplitude_rad: float, period_s: float) -> None:
+        super().__init__(scenario)
+        if not (amplitude_rad >= 0.0 and period_s > 0.0):
+            raise ValueError(
+                f"amplitude must be >= 0 and period > 0, got {amplitude_rad}, {period_s}"
+            )
+        self.amplitude = float(amplitude_rad)
+        self.period = float(period_s)
+
+    def target(self, obs: Array) -> Array:
+        result: Array = self.amplitude * np.sin(2.0 * np.pi * self.next_time(obs) / self.period)
+        return result
+
+
+class SigmaWeave(PeriodicWeave):
+    """The periodic weave while σ_γ > ``threshold_arcmin``; then back onto the route, with the
+    offset −e / (V · RETURN_TIME_S) (at most the amplitude) that closes the cross-track
+    distance e."""
+
+    name = "sigma-weave"
+
+    def __init__(
+        self, scenario: Scenario, amplitude_rad: float, period_s: float, threshold_arcmin: float
+    ) -> None:
+        super().__init__(scenario, amplitude_rad, period_s)
+        self.threshold = float(threshold_arcmin)
+
+    def target(self, obs: Array) -> Array:
+        sigma_gamma = 10.0 ** obs[:, SIGMA_GAMMA]
+        v = np.hypot(obs[:, OBS_MOTION.start], obs[:, OBS_MOTION.start + 1]) * 10.0
+        e = obs[:, CROSS_TRACK] / CROSS_TRACK_OBS_SCALE
+        back = -e / np.maximum(v, 1.0) / RETURN_TIME_S
+        back = np.clip(back, -self.amplitude, self.amplitude)
+        return np.where(sigma_gamma > self.threshold, super().target(obs), back)
+
+
+class WeavePredictor:
+    """SB3's ``predict`` on weave observations (31,) or (N, 31): subclasses give :meth:`act`."""
+
+    name = "weave-agent"
+
+    def act(self, obs: Array) -> Array:
+        """Actions (N, 4) for float64 observations (N, 31)."""
+        raise NotImplementedError
+
+    def predict(
+        self,
+        observation: ArrayLike,
+        state: Any = None,
+        episode_start: ArrayLike | None = None,
+        deterministic: bool = False,
+    ) -> tuple[NDArray[np.float32], Any]:
+        """Action (4,) for an observation (31,), or (N, 4) for (N, 31), in [−1, 1]."""
+        obs, lead = weave_batch(observation)
+        action = np.clip(self.act(obs), -1.0, 1.0).astype(np.float32)
+        return action.reshape((*lead, ACTION_DIM + 1)), state
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r})"
+
+
+class WeaveAgent(WeavePredictor):
+    """A correction agent with a steering law: the four actions of the weave env."""
+
+    def __init__(self, corrections: Agent, steering: Steering) -> None:
+        self.corrections = corrections
+        self.steering = steering
+        self.name = f"{corrections.name}+{steering.name}"
+
+    def act(self, obs: Array) -> Array:
+        """The corrections' action on v1's 28 entries, then the steering law's rate."""
+        a, _ = self.corrections.predict(obs[:, :OBS_DIM_V1])
+        return np.concatenate([a, self.steering.rate_action(obs)[:, None]], axis=1)
+
+
+class WeavePolicy(WeavePredictor):
+    """A trained four-action SB3 policy (``model.zip`` with ``vecnormalize.json`` beside it),
+    deterministic, loaded without unpickling (:func:`dg_env.agents.sb3_agent.load_model`)."""
+
+    def __init__(self, path: str | Path) -> None:
+        import torch
+
+        from dg_env.agents.sb3_agent import (
+            ObsNormalizer,
+            load_model,
+            resolve_model_path,
+            stats_files,
+        )
+        from dg_env.envs.weave import weave_action_space, weave_observation_space
+
+        torch.set_num_threads(1)
+        self.path = resolve_model_path(path)
+        spaces = (weave_observation_space(), weave_action_space())
+        self.model, self.algorithm = load_model(self.path, env_spaces=spaces)
+        stats = stats_files(self.path)[0]
+        self.normalizer = ObsNormalizer.load(stats, dim=WEAVE_OBS_DIM) if stats.is_file() else None
+        self.name = f"weave-sb3:{self.path}"
+
+    def act(self, obs: Array) -> Array:
+        """The policy's deterministic action on the (normalized) observations."""
+        model_obs = obs.astype(np.float32) if self.normalizer is None else self.normalizer(obs)
+        action, _ = self.model.predict(model_obs, deterministic=True)
+        return np.asarray(action, dtype=np.float64)

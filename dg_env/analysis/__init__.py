@@ -1,0 +1,2 @@
+"""Analysis: rollouts, paired evaluation, statistics, exact moments, references, the score,
+plots."""

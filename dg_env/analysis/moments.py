@@ -1,0 +1,331 @@
+"""The exact expected cost of a linear feedback law, by propagating the closed loop's moments.
+
+A law :math:`a_k = -G_k \\hat x_k` on the filter's estimate (no clipping) closes a linear loop
+around the truth and the Kalman filter, driven by Gaussian noise and known offsets: the joint
+vector :math:`z_k = [x_k;\\ \\hat x_k]` (18,) has a Gaussian law whose mean and covariance
+follow exactly, step by step, and the expected quadratic cost of every step follows from
+them (:func:`expected_cost`). :func:`per_episode_costs` simulates the same law on the env's
+own simulator and seeds, episode by episode: with the exact mean of :func:`expected_cost`,
+a control variate for evaluations that share those seeds.
+
+Where the law and the scenario are linear, nothing here is approximate: no sampling, no
+linearization. The reference laws live in :mod:`agents` (this package does not import it):
+the LQG gains are ``dg_env.agents.lqg.lqg_solution(scenario).K``, already in action units, and the
+paper's law :math:`u = [k_1 \\hat\\beta,\\ k_2 \\hat\\gamma,\\ k_3 \\widehat{\\delta V}_N]`
+(``dg_env.agents.fixed_gain.PAPER_GAINS_PER_S``) is linear in x̂ with SI gains that
+:func:`law_gains_from_si` turns into action units.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from gymnasium.utils import seeding
+from numpy.typing import ArrayLike, NDArray
+
+from dg_env.params import Scenario
+from dg_env.physics.mismatch import truth_model
+from dg_env.physics.model import N_CONTROLS, N_STATES
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.step import reset_batch, step_batch
+from dg_env.task.cost import cost_matrices, reward_terms
+
+Array = NDArray[np.float64]
+N_JOINT = 2 * N_STATES
+"""Entries of the joint vector z = [x; x̂]: the truth's 9 states, then the filter's 9."""
+
+
+class ExpectedCost(NamedTuple):
+    """The exact expected cost of a linear law, step by step, and the moments behind it."""
+
+    total: float
+    """E[Σ_k cost_k] = −E[return] over the T steps (without the divergence termination)."""
+    state_cost: Array
+    """(T,) E[x_{k+1}ᵀ Q x_{k+1}] of step k."""
+    action_cost: Array
+    """(T,) E[a_kᵀ R a_k] of step k."""
+    mean: Array
+    """(T + 1, 18) E[z_k], z = [x; x̂] [SI], k = 0 … T."""
+    covariance: Array
+    """(T + 1, 18, 18) Cov[z_k]."""
+
+
+def linearity_error(scenario: Scenario) -> str | None:
+    """Why the scenario's closed loop under a linear law is not linear, or None if it is.
+
+    An innovation gate makes the update depend on the data; GNSS faults add spikes (a mixture,
+    not Gaussian); a randomized scenario draws its model per episode (a mixture of loops).
+    """
+    reasons = [
+        why
+        for bad, why in (
+            (scenario.filter_options.gating, "an innovation gate (filter.gate_probability)"),
+            (scenario.gnss.has_faults, "GNSS faults (gnss.markov_*/outlier_*)"),
+            (scenario.randomize.is_set, "randomization (a randomize section)"),
+        )
+        if bad
+    ]
+    if not reasons:
+        return None
+    return (
+        f"scenario {scenario.name!r} is not linear: it has {', '.join(reasons)}; the exact "
+        "expected cost of a linear law exists only without these"
+    )
+
+
+def law_gains_from_si(G_si: ArrayLike, u_max: ArrayLike) -> Array:
+    """Gains in action units, G = diag(u_max)⁻¹ G_si, for a law u = −G_si x̂ [SI].
+
+    Parameters
+    ----------
+    G_si : ndarray, shape (..., 3, 9)
+        u = −G_si x̂ with u in [rad/s, rad/s, m/s²] and x̂ in SI.
+    u_max : ndarray, shape (3,)
+        The correction limits (``compile_scenario(s).u_max``): action ±1 ↦ ±u_max.
+
+    Examples
+    --------
+    The paper's ω_x^k = k1 β̂ with k1 = −0.2 1/s and ω_x,max = 1 deg/s:
+
+    >>> from dg_env.params import DEG
+    >>> G_si = np.zeros((3, 9))
+    >>> G_si[0, 0] = 0.2
+    >>> G = law_gains_from_si(G_si, [DEG, DEG, 0.1])
+    >>> round(float(G[0, 0] * DEG), 12)  # a_x per radian of β̂, times 1 deg
+    0.2
+    """
+    # a = u / u_max = −diag(u_max)⁻¹ G_si x̂
+    return np.asarray(G_si, dtype=float) / np.asarray(u_max, dtype=float)[:, None]
+
+
+def _law_gains(scenario: Scenario, gains: ArrayLike) -> Array:
+    # (T, 3, 9) gains, one per step (a single (3, 9) gain is used at every step)
+    T = scenario.n_steps
+    G = np.asarray(gains, dtype=float)
+    if G.shape not in ((N_CONTROLS, N_STATES), (T, N_CONTROLS, N_STATES)):
+        raise ValueError(
+            f"gains must have shape ({T}, {N_CONTROLS}, {N_STATES}) or "
+            f"({N_CONTROLS}, {N_STATES}) for scenario {scenario.name!r}, got {G.shape}"
+        )
+    if not np.isfinite(G).all():
+        raise ValueError("gains must be finite")
+    return np.broadcast_to(G, (T, N_CONTROLS, N_STATES))
+
+
+class _ClosedLoop(NamedTuple):
+    # z_{k+1} = A_k z_k + c_k + noise of covariance W_k, for all k at once
+    A: Array
+    """(T, 18, 18)"""
+    W: Array
+    """(T, 18, 18)"""
+    c: Array
+    """(T, 18)"""
+
+
+def _closed_loop(scenario: Scenario, G: Array) -> _ClosedLoop:
+    # the closed loop's matrices, for every step at once (module Notes of expected_cost)
+    compiled = compile_scenario(scenario)
+    T, n = scenario.n_steps, N_STATES
+    filt, truth = compiled.model, truth_model(scenario)
+    tm = truth.model
+    K = compiled.cov.K
+    # u_k = diag(u_max) a_k = −G^u_k x̂_k
+    Gu = compiled.u_max[:, None] * G
+    # x_{k+1} = Φt x_k − Γt G^u x̂_k + w_k (+ dx_k)
+    truth_xhat = -tm.Gamma @ Gu
+    # x̂⁻ = (Φ − Γ G^u) x̂_k
+    prior = filt.Phi - filt.Gamma @ Gu
+    # x̂_{k+1} = (I − K H) x̂⁻ + K y,  y = Ht (x_{k+1} − dx_k) + v + dy_k
+    KHt = K @ tm.H
+    A = np.empty((T, 2 * n, 2 * n))
+    A[:, :n, :n] = tm.Phi
+    A[:, :n, n:] = truth_xhat
+    A[:, n:, :n] = KHt @ tm.Phi
+    A[:, n:, n:] = (np.eye(n) - K @ filt.H) @ prior + KHt @ truth_xhat
+    # noise [w; K Ht w + K v]: W = M Qd_t Mᵀ + [0; K] R_t [0; K]ᵀ, with M = [I; K Ht]
+    M = np.concatenate([np.broadcast_to(np.eye(n), (T, n, n)), KHt], axis=1)
+    W = M @ tm.Qd @ M.transpose(0, 2, 1)
+    W[:, n:, n:] += K @ tm.R @ K.transpose(0, 2, 1)
+    c = np.zeros((T, 2 * n))
+    if truth.offset is not None:
+        # the truth's known input: dx_k on x_{k+1}, dy_k on y (so K dy_k on x̂_{k+1})
+        dx, dy = truth.offset[:, :n], truth.offset[:, n:]
+        c[:, :n] = dx
+        c[:, n:] = np.einsum("tij,tj->ti", K, dy)
+    return _ClosedLoop(A=A, W=W, c=c)
+
+
+def expected_cost(scenario: Scenario, gains: ArrayLike) -> ExpectedCost:
+    r"""The exact E[Σ cost] of the unclipped linear law a_k = −G_k x̂_k on a linear scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Any scenario without an innovation gate, GNSS faults or randomization; time-varying
+        trajectories, GNSS outages and a mismatched truth are exact.
+    gains : ndarray, shape (T, 3, 9) or (3, 9)
+        G_k in action units per SI state (a (3, 9) gain is held at every step). The LQG
+        law's are ``dg_env.agents.lqg.lqg_solution(scenario).K``; SI gains convert with
+        :func:`law_gains_from_si`.
+
+    Returns
+    -------
+    ExpectedCost
+        The total, the state and action costs of each step, and the moments of z = [x; x̂].
+
+    Raises
+    ------
+    ValueError
+        If the scenario is not linear (:func:`linearity_error`): an innovation gate
+        (``filter.gate_probability``), GNSS faults or randomization; or the gains have the
+        wrong shape.
+
+    Notes
+    -----
+    Step k holds :math:`u_k = \operatorname{diag}(u_{\max})\, a_k = -G^u_k \hat x_k` over the
+    step. The truth (matrices of :func:`dg_env.physics.mismatch.truth_model`, subscript t) and the
+    filter (the scenario's own model, gains :math:`K_k` of ``compiled.cov.K``, a zero column
+    in a GNSS outage) are
+
+    .. math::
+
+        x_{k+1} = \Phi_t x_k + \Gamma_t u_k + w_k + d^x_k, \qquad
+        y_{k+1} = H_t (x_{k+1} - d^x_k) + v_{k+1} + d^y_k,
+
+        \hat x_{k+1} = (I - K_k H)(\Phi - \Gamma G^u_k)\, \hat x_k + K_k y_{k+1},
+
+    with :math:`w_k \sim N(0, Q_{d,t})`, :math:`v \sim N(0, R_t)` and the known offsets
+    :math:`[d^x_k;\ d^y_k]` = ``compiled.truth_offset`` (zero without a mismatch). So
+    :math:`z_{k+1} = A_k z_k + c_k + \epsilon_k` with
+
+    .. math::
+
+        A_k = \begin{bmatrix} \Phi_t & -\Gamma_t G^u_k \\
+              K_k H_t \Phi_t & (I - K_k H)(\Phi - \Gamma G^u_k) - K_k H_t \Gamma_t G^u_k
+              \end{bmatrix}, \quad
+        c_k = \begin{bmatrix} d^x_k \\ K_k d^y_k \end{bmatrix},
+
+        \operatorname{Cov} \epsilon_k = W_k = M_k Q_{d,t} M_k^T
+            + \begin{bmatrix} 0 \\ K_k \end{bmatrix} R_t
+              \begin{bmatrix} 0 & K_k^T \end{bmatrix}, \quad
+        M_k = \begin{bmatrix} I \\ K_k H_t \end{bmatrix},
+
+    from :math:`m_0 = [\mu_0;\ \hat x_0]`, :math:`\Sigma_0 = \operatorname{blkdiag}
+    (\operatorname{diag}\sigma_0^2, 0)` (``compiled.law``). The moments follow exactly,
+
+    .. math::
+
+        m_{k+1} = A_k m_k + c_k, \qquad \Sigma_{k+1} = A_k \Sigma_k A_k^T + W_k,
+
+    and with :math:`E[z z^T] = \Sigma + m m^T` the expected cost of step k is
+
+    .. math::
+
+        E\,[x_{k+1}^T Q x_{k+1}] + E\,[a_k^T R a_k]
+        = \operatorname{tr}(Q\, E[x_{k+1} x_{k+1}^T])
+          + \operatorname{tr}(G_k^T R G_k\, E[\hat x_k \hat x_k^T]),
+
+    Q, R of :func:`dg_env.task.cost.cost_matrices`. The env ends an episode early when |β| or |γ|
+    passes the divergence limit; that is ignored here: the value is the cost of the whole T
+    steps, which is the env's expected cost for any law that never diverges (a sane law on
+    these scenarios, whose limit is tens of σ away). The actions are not clipped either:
+    where the env's clipping binds, the env's law is no longer this linear one.
+
+    Examples
+    --------
+    >>> from dg_env.scenarios.loader import load_scenario
+    >>> zero = expected_cost(load_scenario("nominal"), np.zeros((3, 9)))
+    >>> zero.state_cost.shape, bool(zero.action_cost.any())
+    ((300,), False)
+    """
+    why = linearity_error(scenario)
+    if why is not None:
+        raise ValueError(why)
+    G = _law_gains(scenario, gains)
+    compiled = compile_scenario(scenario)
+    law = compiled.law
+    T, n = scenario.n_steps, N_STATES
+    A, W, c = _closed_loop(scenario, G)
+    m = np.empty((T + 1, 2 * n))
+    S = np.empty((T + 1, 2 * n, 2 * n))
+    # m_0 = [μ0; x̂0], Σ0 = blkdiag(diag σ0², 0)
+    m[0, :n], m[0, n:] = law.truth_mean, law.x0_filter
+    S[0] = 0.0
+    S[0, :n, :n] = np.diag(law.truth_std**2)
+    for k in range(T):
+        # m_{k+1} = A m_k + c_k
+        m[k + 1] = A[k] @ m[k] + c[k]
+        # Σ_{k+1} = A Σ_k Aᵀ + W_k, symmetrized against rounding
+        Sk = A[k] @ S[k] @ A[k].T + W[k]
+        S[k + 1] = 0.5 * (Sk + Sk.T)
+    # E[z zᵀ] = Σ + m mᵀ
+    second = S + m[:, :, None] * m[:, None, :]
+    Q, R = cost_matrices(scenario.reward)
+    # tr(Q E[x_{k+1} x_{k+1}ᵀ])
+    state_cost = np.einsum("ij,tji->t", Q, second[1:, :n, :n])
+    # tr(G_kᵀ R G_k E[x̂_k x̂_kᵀ])
+    action_weight = np.einsum("tai,ab,tbj->tij", G, R, G)
+    action_cost = np.einsum("tij,tji->t", action_weight, second[:-1, n:, n:])
+    return ExpectedCost(
+        total=float(state_cost.sum() + action_cost.sum()),
+        state_cost=state_cost,
+        action_cost=action_cost,
+        mean=m,
+        covariance=S,
+    )
+
+
+def episode_generators(seed: int, episodes: int) -> list[np.random.Generator]:
+    """The generators of a vector env's sub-envs 0 … episodes − 1 after ``reset(seed=seed)``.
+
+    Sub-env i gets ``gymnasium.utils.seeding.np_random(seed + i)``
+    (:class:`dg_env.envs.vector.DirectionalGyroVectorEnv`); the same call here, so the streams
+    are the same.
+    """
+    return [seeding.np_random(int(seed) + i)[0] for i in range(episodes)]
+
+
+def per_episode_costs(
+    scenario: Scenario, gains: ArrayLike, episodes: int, seed: int
+) -> NDArray[np.float64]:
+    """The cost Σ_k cost_k of each of ``episodes`` episodes of the unclipped law a_k = −G_k x̂_k.
+
+    Simulated by the env's own batched step (:func:`dg_env.sim.step.step_batch`) with the
+    vector env's seeding (:func:`episode_generators`): episode i draws from
+    ``gymnasium.utils.seeding.np_random(seed + i)``, the generator that
+    :class:`dg_env.envs.vector.DirectionalGyroVectorEnv` gives sub-env i on
+    ``reset(seed=seed)``, so episode i has the initial state and noise of that sub-env's first
+    episode (common random numbers with any agent evaluated on those seeds). The cost is the
+    env's (:func:`dg_env.task.cost.reward_terms` of the unclipped action); the divergence
+    termination is ignored, as in :func:`expected_cost`, whose total is the mean of these on
+    a linear scenario. Any scenario runs (a gate, faults, randomization included); there the
+    mean has no closed form.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    gains : ndarray, shape (T, 3, 9) or (3, 9)
+        As for :func:`expected_cost`.
+    episodes : int
+        Number of episodes, ≥ 1.
+    seed : int
+        Episode i uses seed + i.
+
+    Returns
+    -------
+    ndarray, shape (episodes,)
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    G = _law_gains(scenario, gains)
+    compiled = compile_scenario(scenario)
+    state = reset_batch(compiled, episode_generators(seed, episodes))
+    total = np.zeros(episodes)
+    for k in range(scenario.n_steps):
+        # a_k = −G_k x̂_k, unclipped; u_k = a_k ∘ u_max
+        a = -state.x_hat @ G[k].T
+        state, _ = step_batch(compiled, state, a * compiled.u_max)
+        # cost_k = x_{k+1}ᵀ Q x_{k+1} + a_kᵀ R a_k = −r_k
+        total -= reward_terms(compiled.cost, state.x, a).reward
+    return total

@@ -1,0 +1,1 @@
+"""Reading the project's files: strict YAML mappings and the package's bundled data."""

@@ -1,0 +1,2 @@
+"""The Kalman filter: its update on each covariance path, the covariance recursion, filterpy's
+oracle."""

@@ -1,0 +1,1 @@
+"""Scenarios: the strict YAML loader, ``extends``, trajectory CSVs and the typed builder."""

@@ -1,0 +1,258 @@
+"""A scenario compiled for the batched step: everything its episodes share, computed once.
+
+:func:`compile_scenario` turns a :class:`dg_env.params.Scenario` into the arrays the step
+reads (the model sequence, the truth's initial law, the filter's covariance recursion, the
+static observation columns, the cost's weights, the fault constants) and picks, once, the
+step's paths: how truth and filter propagate (:mod:`dg_env.sim.propagate`) and how the filter
+updates (:mod:`dg_env.filter.update`). The step then runs no ``if`` on the kind of scenario.
+
+Every array is read-only, and the result is cached per scenario (scenarios are frozen and
+hashable), so every env of one scenario shares it.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+from dg_env.filter import covariance, kalman
+from dg_env.filter import update as filter_update
+from dg_env.params import Scenario
+from dg_env.physics import mismatch, truth
+from dg_env.physics.discretize import ModelSequence, model_sequence
+from dg_env.physics.gnss_faults import GnssFaults, gnss_faults
+from dg_env.physics.model import N_CONTROLS, N_STATES
+from dg_env.sim import procedural
+from dg_env.sim import propagate as propagation
+from dg_env.sim.state import BatchState, StepIndex
+from dg_env.task.cost import CostWeights, cost_weights
+from dg_env.task.observation import static_columns, tilt_heading_sigma_arcmin
+from dg_env.task.spaces import control_limits_vector
+
+Array = NDArray[np.float64]
+Propagate = Callable[
+    ["CompiledScenario", BatchState, Array, StepIndex, "Array | None"], propagation.Propagation
+]
+"""A propagation path of :mod:`dg_env.sim.propagate`."""
+Update = Callable[
+    ["CompiledScenario", BatchState, Array, Array, "int | NDArray[np.int64]", "Array | None"],
+    filter_update.FilterUpdate,
+]
+"""An update path of :mod:`dg_env.filter.update`."""
+
+NOISE_BLOCK_MAX = 64
+"""Largest block of steps drawn per call: the episode is split into ⌈T/64⌉ equal blocks, so an
+episode that ends early (a divergence) has not drawn noise for the steps it never runs."""
+
+
+class CompiledScenario(NamedTuple):
+    """Everything about a scenario that all its episodes share (computed once, cached)."""
+
+    scenario: Scenario
+    model: ModelSequence
+    law: truth.InitialLaw
+    cov: covariance.CovarianceSequence
+    static_obs: NDArray[np.float32]
+    """(T + 1, 16) observation entries 9–24 at each step (:func:`static_columns`)."""
+    n_steps: int
+    truth_map: Array
+    """(T or 1, 11, 23) :func:`dg_env.physics.truth.step_matrix` of each step (1 if
+    time-invariant)."""
+    innovation_map: Array
+    """(T or 1, 11, 14) :func:`dg_env.filter.kalman.innovation_matrix` of each step (1 if
+    time-invariant); the gains are ``cov.K``."""
+    gain_rows: Array
+    """(T, 18) ``cov.K`` as :func:`dg_env.filter.kalman.gain_rows` (the shared-covariance
+    update)."""
+    nis_weights: Array
+    """(T, 3) [s₀₀, 2 s₀₁, s₁₁] of each step's S⁻¹ (:func:`dg_env.filter.kalman.nis_weights`)."""
+    nu_mask: Array | None
+    """(T, 2) 1 where a measurement is taken at step k's update, 0 in a GNSS outage (ν is
+    reported as 0 there); None when every measurement is always taken."""
+    nis_dof: NDArray[np.int64]
+    """(T,) measurements in step k's update (2; 1 during a GNSS outage): the NIS's χ² dof."""
+    noise_block: int
+    """Steps of noise an env draws per generator call (the episode in a few blocks)."""
+    u_max: Array
+    """(3,) correction limits: action ±1 ↦ ±u_max (:func:`dg_env.task.spaces.action_to_control`)."""
+    cost: CostWeights
+    """The weights of β², γ², ‖a‖² in the cost (:mod:`dg_env.task.cost`)."""
+    divergence_limit: float
+    """The divergence limit on |β|, |γ| [rad]."""
+    sigma_arcmin: Array
+    """(T + 1, 2) the shared filter σ of β and γ [arcmin] at each step (for ``info``)."""
+    truth_offset: Array | None
+    """(T, 11) deterministic input added to the truth's [x_{k+1}; y_{k+1}] (mismatch), or None."""
+    faults: GnssFaults | None
+    """The truth's GNSS velocity faults in y2, or None."""
+    gate: Array | None
+    """(T,) NIS threshold of step k's update (χ² quantile at ``filter.gate_probability`` with
+    ``nis_dof[k]`` degrees of freedom), or None: no gate."""
+    closed_loop_T: Array | None
+    """(32, 22) :func:`closed_loop_matrix` transposed, for the fused propagation, if both the
+    truth and the filter model are time-invariant and not randomized; else None."""
+    per_env_covariance: bool
+    """True when each env steps its own P (a gate or randomization)."""
+    moving: procedural.MovingModel | None
+    """The interpolant of the step model in ω_η for procedural trajectories, else None."""
+    propagate: Propagate
+    """The propagation path (:mod:`dg_env.sim.propagate`)."""
+    update: Update
+    """The update path (:mod:`dg_env.filter.update`)."""
+
+
+def closed_loop_matrix(truth_map: Array, innovation_map: Array) -> Array:
+    r"""The (22, 32) matrix of a whole step, truth and filter: [x; u; z; e; x̂] ↦ [x⁺; y; x̂⁻; ν].
+
+    From the truth's :func:`dg_env.physics.truth.step_matrix` T (rows [x⁺; y] on [x; u; z; e]) and
+    the filter's :func:`dg_env.filter.kalman.innovation_matrix` F = [F_x̂ | F_u | F_y] (rows [x̂⁻; ν]
+    on [x̂; u; y]).
+
+    Notes
+    -----
+    The filter's input y is itself T_y [x; u; z; e], so both are one linear map:
+
+    .. math::
+
+        \begin{bmatrix} x_{k+1} \\ y_{k+1} \\ \hat x^-_{k+1} \\ \nu_{k+1} \end{bmatrix} =
+        \begin{bmatrix} T & 0 \\ F_y T_y + [\,0 \;|\; F_u \;|\; 0\,] & F_{\hat x} \end{bmatrix}
+        \begin{bmatrix} x_k \\ u_k \\ z_k \\ e_{k+1} \\ \hat x_k \end{bmatrix}
+
+    (F_y is 0 on the x̂⁻ rows and I on the ν rows, so those products are exact). One product
+    a step instead of two; what the truth adds beyond it (mismatch input, GNSS faults) moves
+    y and ν alike.
+    """
+    n_xy, n_in = truth_map.shape
+    n, m = N_STATES, N_CONTROLS
+    C = np.zeros((n_xy + innovation_map.shape[0], n_in + n))
+    C[:n_xy, :n_in] = truth_map
+    # the filter's rows: F_y T_y on [x; u; z; e], F_u on u, F_x̂ on x̂
+    C[n_xy:, :n_in] = innovation_map[:, n + m :] @ truth_map[n:]
+    C[n_xy:, n : n + m] += innovation_map[:, n : n + m]
+    C[n_xy:, n_in:] = innovation_map[:, :n]
+    return C
+
+
+class _Schedule(NamedTuple):
+    # which measurements each update takes, and what follows for the NIS and its gate
+    available: NDArray[np.bool_] | None
+    nu_mask: Array | None
+    nis_dof: NDArray[np.int64]
+    gate: Array | None
+
+
+def _schedule(scenario: Scenario, model: ModelSequence) -> _Schedule:
+    T = scenario.n_steps
+    gnss = model.gnss_available
+    available = None
+    nu_mask = None
+    nis_dof = np.full(T, 2)
+    if not gnss.all():
+        # step k's update at t_{k+1}: y1 always, y2 when the GNSS is available; without GNSS,
+        # K's y2 column is 0 (covariance.covariance_sequence) and ν2 is reported as 0
+        available = np.stack([np.ones(T, dtype=bool), gnss[1:]], axis=-1)
+        nu_mask = available.astype(float)
+        nis_dof = available.sum(axis=-1)
+    gate = None
+    if scenario.filter_options.gating:
+        # threshold of the NIS: χ²(measurements taken) quantile; probability 1 gives inf
+        gate = stats.chi2.ppf(scenario.filter_options.gate_probability, nis_dof).astype(float)
+    return _Schedule(available, nu_mask, nis_dof, gate)
+
+
+class _Paths(NamedTuple):
+    propagate: Propagate
+    update: Update
+
+
+def _paths(scenario: Scenario, closed_loop_T: Array | None) -> _Paths:
+    # the step's paths, chosen once
+    if scenario.randomize.is_set:
+        return _Paths(propagation.per_env, filter_update.per_env)
+    propagate = propagation.fused if closed_loop_T is not None else propagation.per_step
+    gated = scenario.filter_options.gating
+    return _Paths(propagate, filter_update.gated if gated else filter_update.shared)
+
+
+@functools.lru_cache(maxsize=64)
+def compile_scenario(scenario: Scenario) -> CompiledScenario:
+    """The model sequence, initial law, covariance recursion, static observations, cost and
+    step paths of a scenario (cached)."""
+    model = model_sequence(scenario)
+    # the truth's model: the filter's own object unless the scenario has a mismatch section
+    truth_side = mismatch.truth_model(scenario)
+    law = truth_side.law
+    T = scenario.n_steps
+    sched = _schedule(scenario, model)
+    cov = covariance.covariance_sequence(
+        law.P0,
+        model.Phi,
+        model.Qd,
+        model.H,
+        model.R,
+        time_invariant=model.time_invariant,
+        available=sched.available,
+    )
+    static = static_columns(
+        cov.sigma_post,
+        model.v_north_mps,
+        model.v_east_mps,
+        model.latitude_rad,
+        model.heading_rad,
+        model.gnss_available,
+    )
+    tm = truth_side.model
+    n_truth = 1 if tm.time_invariant else T
+    truth_map = truth.step_matrix(
+        tm.Phi[:n_truth], tm.Gamma[:n_truth], tm.L[:n_truth], tm.H[:n_truth], tm.R_sqrt
+    )
+    n_filter = 1 if model.time_invariant else T
+    innov = kalman.innovation_matrix(
+        model.Phi[:n_filter], model.Gamma[:n_filter], model.H[:n_filter]
+    )
+    randomized = scenario.randomize.is_set
+    closed_loop_T = None
+    if n_truth == 1 and n_filter == 1 and not randomized:
+        # time-invariant: one matrix for the whole step, transposed for the blocked product
+        closed_loop_T = np.ascontiguousarray(closed_loop_matrix(truth_map[0], innov[0]).T)
+    paths = _paths(scenario, closed_loop_T)
+    arrays: dict[str, Any] = {
+        "static_obs": static,
+        "truth_map": truth_map,
+        "innovation_map": innov,
+        "gain_rows": kalman.gain_rows(cov.K),
+        "nis_weights": kalman.nis_weights(cov.S_inv),
+        "sigma_arcmin": tilt_heading_sigma_arcmin(cov.sigma_post),
+        "nis_dof": sched.nis_dof,
+        "gate": sched.gate,
+        "closed_loop_T": closed_loop_T,
+    }
+    for a in arrays.values():
+        if a is not None:
+            a.setflags(write=False)
+    return CompiledScenario(
+        scenario=scenario,
+        model=model,
+        law=law,
+        cov=cov,
+        n_steps=T,
+        nu_mask=sched.nu_mask,
+        noise_block=-(-T // -(-T // NOISE_BLOCK_MAX)),
+        u_max=control_limits_vector(scenario.limits),
+        cost=cost_weights(scenario.reward),
+        divergence_limit=float(scenario.episode.divergence_limit_rad),
+        truth_offset=truth_side.offset,
+        faults=gnss_faults(scenario),
+        per_env_covariance=sched.gate is not None or randomized,
+        moving=(
+            procedural.moving_model(scenario) if scenario.randomize.trajectory.is_set else None
+        ),
+        propagate=paths.propagate,
+        update=paths.update,
+        **arrays,
+    )
