@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     check_numbers(args, scenarios, len(names))
     factory = make_agent
     if args.allow_pickle:
-        from dg_env.agents.sb3_agent import agent_factory
+        from dg_env.agents import agent_factory
 
         factory = agent_factory(allow_pickle=True)
     try:  # load saved models once up front, so a bad path fails before any rollout

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from dg_env.params import Scenario
-from dg_env.scenarios.loader import load_scenario
-from dg_env.sim.plan import CompiledScenario, compile_scenario
+from dg_env.scenarios import load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.state import CompiledScenario
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any, get_args, get_origin
 
 from dg_env.params import Scenario
-from dg_env.scenarios.loader import field_bounds
+from dg_env.scenarios import field_bounds
 
 Tree = dict[str, Any]
 """A YAML document to emit: mappings, lists of mappings, and leaves that are YAML tokens."""

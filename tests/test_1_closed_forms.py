@@ -18,6 +18,7 @@ import scipy.linalg
 from conftest import prior_scale, scaled_cov
 
 from dg_env.filter import covariance, kalman
+from dg_env.numerics import row_products
 from dg_env.params import DEG, Scenario
 from dg_env.physics.discretize import model_sequence, van_loan
 from dg_env.physics.model import (
@@ -29,8 +30,8 @@ from dg_env.physics.model import (
     continuous_model,
     trihedron_rates,
 )
-from dg_env.sim import row_products
-from dg_env.sim.plan import CompiledScenario, closed_loop_matrix
+from dg_env.sim.plan import closed_loop_matrix
+from dg_env.sim.state import CompiledScenario
 
 # ---------------------------------------------------------------- scalar Riccati fixed point
 

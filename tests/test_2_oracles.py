@@ -16,7 +16,8 @@ from dg_env.filter import kalman
 from dg_env.params import Scenario
 from dg_env.physics.discretize import model_sequence, van_loan
 from dg_env.physics.model import continuous_model
-from dg_env.sim.plan import CompiledScenario, compile_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.state import CompiledScenario
 from dg_env.sim.step import reset_batch, step_batch
 
 RTOL = 1e-10

@@ -19,14 +19,13 @@ import pytest
 from conftest import seeded_rngs
 from scipy import stats
 
-from dg_env.filter import kalman
+from dg_env.filter import covariance_loop, kalman
 from dg_env.filter.covariance import covariance_sequence
 from dg_env.physics.discretize import model_sequence
 from dg_env.physics.truth import initial_law
-from dg_env.scenarios.loader import load_scenario
-from dg_env.sim import kernels
-from dg_env.sim.plan import CompiledScenario
+from dg_env.scenarios import load_scenario
 from dg_env.sim.randomize import draw_values, episode_models
+from dg_env.sim.state import CompiledScenario
 from dg_env.sim.step import reset_batch, step_batch
 
 N_RUNS = 400
@@ -166,7 +165,8 @@ def test_shared_covariance_sequence_stays_spd_and_below_the_open_loop(name: str)
 def test_randomized_per_env_covariances_stay_spd_over_a_million_updates() -> None:
     # the per-env path of a randomized scenario (filter_update.per_env): each of 1000 episodes
     # with its own drawn matrices (randomize.draw_values, episode_models, as at a reset) steps
-    # its own P with the compiled predict and Joseph update (kernels.covariance_step, which the
+    # its own P with the compiled predict and Joseph update (covariance_loop.covariance_step, which
+    # the
     # env runs), 1000 steps each: 10⁶ updates, every one checked
     sc = load_scenario("randomized")
     n_envs, n_steps = 1000, 1000
@@ -180,7 +180,7 @@ def test_randomized_per_env_covariances_stay_spd_over_a_million_updates() -> Non
     for _ in range(n_steps):
         # P⁻ = Φ P Φᵀ + Q_d, then the Joseph update
         P_prior = kalman.predict_covariance(P, em.Phi, em.Qd)
-        kernels.covariance_step(P, em.Phi, em.Qd, em.H, em.R, taken, K, S_inv)
+        covariance_loop.covariance_step(P, em.Phi, em.Qd, em.H, em.R, taken, K, S_inv)
         P_ol = kalman.predict_covariance(P_ol, em.Phi, em.Qd)
         _assert_spd_and_symmetric(P, D)
         assert np.all(_variances(P) <= _variances(P_prior) * (1 + UPDATE_RTOL))

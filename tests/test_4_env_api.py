@@ -36,7 +36,7 @@ from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
 from dg_env.envs.single import DirectionalGyroEnv
 from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.physics.model import StateIndex
-from dg_env.scenarios.loader import ScenarioError, bundled_scenarios, load_scenario
+from dg_env.scenarios import ScenarioError, bundled_scenarios, load_scenario
 from dg_env.task.spaces import control_to_action, estimate_from_observation
 
 SCENARIOS = sorted(dg_env.bundled_scenarios())

@@ -25,8 +25,9 @@ from dg_env.filter import filterpy_oracle as filterpy_reference
 from dg_env.params import DEG, Scenario
 from dg_env.params.earth import EARTH_RADIUS_M
 from dg_env.physics.kinematics import kinematics, vehicle_acceleration
-from dg_env.scenarios.loader import ScenarioError, load_scenario
-from dg_env.sim.plan import CompiledScenario, compile_scenario
+from dg_env.scenarios import ScenarioError, load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.state import CompiledScenario
 from dg_env.sim.step import reset_batch, step_batch
 
 WriteYaml = Callable[..., Path]

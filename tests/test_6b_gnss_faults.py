@@ -27,8 +27,9 @@ from scipy import stats
 from dg_env import ENV_ID
 from dg_env.params import Scenario
 from dg_env.physics.model import StateIndex
-from dg_env.scenarios.loader import ScenarioError, load_scenario
-from dg_env.sim.plan import CompiledScenario, compile_scenario
+from dg_env.scenarios import ScenarioError, load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.state import CompiledScenario
 from dg_env.sim.step import reset_batch, step_batch
 
 WriteYaml = Callable[..., Path]

@@ -26,7 +26,7 @@ from dg_env import ENV_ID
 from dg_env.params import DEG, Scenario, Vehicle
 from dg_env.physics.discretize import model_sequence
 from dg_env.physics.truth import initial_law
-from dg_env.scenarios.loader import ScenarioError, load_scenario
+from dg_env.scenarios import ScenarioError, load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.randomize import EpisodeModels, draw_values, episode_models
 from dg_env.sim.step import reset_batch, step_batch
@@ -246,17 +246,18 @@ def test_gain_two_measurements_equals_the_general_gain() -> None:
 def _covariance_kernel(
     P: np.ndarray, em: EpisodeModels, taken: np.ndarray, rows: slice = slice(None)
 ) -> tuple[np.ndarray, np.ndarray]:
-    # kernels.covariance_step on the episodes ``rows`` of em, P in place
-    from dg_env.sim import kernels
+    # covariance_loop.covariance_step on the episodes ``rows`` of em, P in place
+    from dg_env.filter import covariance_loop
 
     K, S_inv = np.empty((len(P), 9, 2)), np.empty((len(P), 2, 2))
     m = (em.Phi[rows], em.Qd[rows], em.H[rows], em.R[rows])
-    kernels.covariance_step(P, *m, taken[rows], K, S_inv)
+    covariance_loop.covariance_step(P, *m, taken[rows], K, S_inv)
     return K, S_inv
 
 
 def test_the_compiled_covariance_step_equals_the_numpy_formulas() -> None:
-    # kernels.covariance_step (block-structured predict, Joseph form factor by factor) against
+    # covariance_loop.covariance_step (block-structured predict, Joseph form factor by factor)
+    # against
     # kalman.predict_covariance + gain_two_measurements on the rows taken, over 30 steps of 64
     # randomized episodes, with y2 left out on a third of the updates (an outage); compared in
     # prior-scaled units as above
@@ -288,7 +289,7 @@ def test_the_compiled_loops_give_each_row_the_bits_it_has_alone() -> None:
     # per-step rewrite of a procedural trajectory, the propagation) is bit for bit what it is
     # as a batch of one
     from dg_env.physics.model import GRAVITY_MPS2
-    from dg_env.sim import kernels, procedural
+    from dg_env.sim import model_loops, procedural
 
     sc = load_scenario("randomized-wide")
     n, k = 24, 7
@@ -303,7 +304,7 @@ def test_the_compiled_loops_give_each_row_the_bits_it_has_alone() -> None:
 
     def refresh(rows: slice) -> tuple[np.ndarray, ...]:
         out = (em.truth_map[rows].copy(), em.Qd[rows].copy(), em.H[rows].copy())
-        kernels.refresh_step(
+        model_loops.refresh_step(
             em.omega_mid[rows, k] / moving.omega_max,
             em.v_east_next[rows, k],
             em.values[rows, 3],
@@ -327,7 +328,7 @@ def test_the_compiled_loops_give_each_row_the_bits_it_has_alone() -> None:
     x, x_hat, u = gen.standard_normal((n, 9)), gen.standard_normal((n, 9)), gen.random((n, 3))
     noise = gen.standard_normal((n, 11))
     prop = [np.empty((n, 9)), np.empty((n, 2)), np.empty((n, 9)), np.empty((n, 2))]
-    kernels.propagate(batch[0], x, u, noise, x_hat, *prop)
+    model_loops.propagate(batch[0], x, u, noise, x_hat, *prop)
     for i in (0, 5, n - 1):
         one = slice(i, i + 1)
         for a, b in zip(refresh(one), batch, strict=True):
@@ -337,17 +338,17 @@ def test_the_compiled_loops_give_each_row_the_bits_it_has_alone() -> None:
         assert P_one.tobytes() == P_batch[one].tobytes()
         assert K_one.tobytes() == K[one].tobytes() and S_one.tobytes() == S_inv[one].tobytes()
         alone = [np.empty((1, 9)), np.empty((1, 2)), np.empty((1, 9)), np.empty((1, 2))]
-        kernels.propagate(batch[0][one], x[one], u[one], noise[one], x_hat[one], *alone)
+        model_loops.propagate(batch[0][one], x[one], u[one], noise[one], x_hat[one], *alone)
         for a, b in zip(alone, prop, strict=True):
             assert a.tobytes() == b[one].tobytes()
 
 
 def test_the_propagation_loop_is_the_two_products() -> None:
-    # kernels.propagate against the truth's step map and the filter's innovation map built
+    # model_loops.propagate against the truth's step map and the filter's innovation map built
     # from the same Φ, Γ, H (kalman.innovation_matrix), as the other paths multiply them
     from dg_env.filter import kalman
     from dg_env.physics import truth
-    from dg_env.sim import kernels
+    from dg_env.sim import model_loops
 
     sc = load_scenario("randomized")
     n = 32
@@ -356,7 +357,7 @@ def test_the_propagation_loop_is_the_two_products() -> None:
     x, x_hat = gen.standard_normal((n, 9)) * 1e-3, gen.standard_normal((n, 9)) * 1e-3
     u, noise = gen.standard_normal((n, 3)) * 1e-5, gen.standard_normal((n, 11))
     out = [np.empty((n, 9)), np.empty((n, 2)), np.empty((n, 9)), np.empty((n, 2))]
-    kernels.propagate(em.truth_map, x, u, noise, x_hat, *out)
+    model_loops.propagate(em.truth_map, x, u, noise, x_hat, *out)
     measured = truth.propagate_and_measure(x, u, noise, em.truth_map)
     innov = kalman.innovation_matrix(em.Phi, em.truth_map[:, :9, 9:12], em.H)
     inn = kalman.innovation_step(x_hat, u, measured.y, innov)
@@ -365,10 +366,10 @@ def test_the_propagation_loop_is_the_two_products() -> None:
 
 
 def test_a_coupled_error_state_is_refused_by_the_block_structured_step() -> None:
-    from dg_env.sim import kernels
+    from dg_env.filter import covariance_loop
 
     Phi = np.broadcast_to(np.eye(9), (3, 9, 9)).copy()
-    kernels.check_block_structure(Phi, "identity")
+    covariance_loop.check_block_structure(Phi, "identity")
     Phi[1, 4, 3] = 1e-9
     with pytest.raises(ValueError, match=r"test Φ: the error states of Φ are coupled"):
-        kernels.check_block_structure(Phi, "test Φ")
+        covariance_loop.check_block_structure(Phi, "test Φ")

@@ -25,7 +25,7 @@ from dg_env import ENV_ID, ENV_ID_V1
 from dg_env.agents import make_agent
 from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.params import ControlLimits, Outage, Vehicle
-from dg_env.scenarios.loader import ScenarioError, load_scenario, scenario_from_dict
+from dg_env.scenarios import ScenarioError, load_scenario, scenario_from_dict
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.randomize import N_VALUES, VALUE_NAMES, draw_values
 from dg_env.sim.step import filter_sigma, reset_batch, step_batch

@@ -20,7 +20,7 @@ from stable_baselines3 import PPO
 import dg_env
 from dg_env.agents.sb3_agent import POLICY_FILE, SB3Agent, policy_file_text, read_policy_file
 from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.task.spaces import REFERENCE_LIMITS, limits_from_observation
 from dg_env.training import TrainingError
 from dg_env.training.hyperparameters import load_hyperparameters

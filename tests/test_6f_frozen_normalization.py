@@ -17,7 +17,7 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dg_env.files.package_data import TRAIN_CONFIG_DIR
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.training import TrainingError, make_vec_env
 from dg_env.training.callbacks import FreezeNormalization
 from dg_env.training.hyperparameters import load_hyperparameters

@@ -36,7 +36,7 @@ from dg_env.agents.policies import (
 from dg_env.agents.sb3_agent import SB3Agent
 from dg_env.params import ControlLimits
 from dg_env.physics.model import StateIndex
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.task.spaces import OBS_ESTIMATE, OBS_STATE_SCALE, REFERENCE_LIMITS
 from dg_env.training import TrainingError
 from dg_env.training.hyperparameters import load_hyperparameters

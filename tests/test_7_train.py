@@ -37,7 +37,7 @@ from dg_env.agents import make_agent
 from dg_env.agents.model_files import read_vecnormalize_json
 from dg_env.agents.policies import POLICIES
 from dg_env.analysis.rollout import rollout
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.training import (
     ACTIVATIONS,
     EVAL_SEED,

@@ -32,7 +32,7 @@ from dg_env.analysis.moments import (
 from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.params import ErrorSource, Scenario
 from dg_env.physics.model import N_STATES
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.step import reset_batch, step_batch
 from dg_env.task.cost import cost_matrices

@@ -31,7 +31,7 @@ from dg_env.analysis.evaluation import episode_metrics
 from dg_env.analysis.rollout import rollout
 from dg_env.analysis.statistics import paired_difference
 from dg_env.params import Scenario
-from dg_env.scenarios.loader import bundled_scenarios, load_scenario
+from dg_env.scenarios import bundled_scenarios, load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.step import observe, reset_batch, step_batch
 from dg_env.task.spaces import OBS_ELAPSED, OBS_ESTIMATE, OBS_STATE_SCALE

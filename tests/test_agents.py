@@ -32,7 +32,7 @@ from dg_env.analysis.statistics import paired_difference
 from dg_env.params import ARCMIN, DEG_PER_H
 from dg_env.physics.discretize import model_sequence
 from dg_env.physics.model import StateIndex
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.step import observe, reset_batch, step_batch
 from dg_env.task.cost import cost_matrices, reward_terms

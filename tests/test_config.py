@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from dg_env.params import DEG, DEG_PER_H, Scenario
-from dg_env.scenarios.loader import ScenarioError, bundled_scenarios, load_scenario
+from dg_env.scenarios import ScenarioError, bundled_scenarios, load_scenario
 
 WriteYaml = Callable[..., Path]
 

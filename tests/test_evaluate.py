@@ -37,7 +37,7 @@ from dg_env.analysis.rollout import ClosedLoopRun, Rollout, closed_loop, rollout
 from dg_env.analysis.statistics import bootstrap, control_variate_mean, mean_ci, paired_difference
 from dg_env.params import ARCMIN
 from dg_env.physics.model import StateIndex
-from dg_env.scenarios.loader import bundled_scenarios, load_scenario
+from dg_env.scenarios import bundled_scenarios, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 

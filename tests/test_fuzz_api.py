@@ -20,7 +20,7 @@ from dg_env.analysis.rollout import closed_loop, rollout
 from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
 from dg_env.envs.single import DirectionalGyroEnv
 from dg_env.envs.vector import DirectionalGyroVectorEnv
-from dg_env.scenarios.loader import ScenarioError, load_scenario
+from dg_env.scenarios import ScenarioError, load_scenario
 
 CLEAR = (ValueError, TypeError, RuntimeError, FileNotFoundError, gym.error.Error)
 """The kinds of error the API raises for misuse (ScenarioError and MemoryBudgetError are

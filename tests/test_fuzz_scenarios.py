@@ -33,7 +33,7 @@ from scenario_schema import FieldSpec, emit, scenario_fields, tree_with
 
 from dg_env.files.yaml_mapping import MAX_YAML_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES
 from dg_env.params import DEG
-from dg_env.scenarios.loader import MAX_CSV_BYTES, MAX_EXTENDS_DEPTH, ScenarioError, load_scenario
+from dg_env.scenarios import MAX_CSV_BYTES, MAX_EXTENDS_DEPTH, ScenarioError, load_scenario
 
 resource = pytest.importorskip("resource")  # POSIX: the cases run in forked, limited children
 if not hasattr(os, "fork"):

@@ -48,7 +48,7 @@ from dg_env.agents.model_files import (
 )
 from dg_env.agents.sb3_agent import ObsNormalizer, SB3Agent
 from dg_env.envs.single import action_space, observation_space
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.training import TrainingError, make_vec_env
 from dg_env.training.files import RunLock, atomic_write_many, atomic_write_text
 from dg_env.training.run_folder import new_run_dir

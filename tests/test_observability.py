@@ -21,13 +21,13 @@ from dg_env.analysis.observability import (
     prior_floor,
     rank_report,
 )
-from dg_env.analysis.rational import exact_rank, to_exact
+from dg_env.numerics.rational import exact_rank, to_exact
 from dg_env.params import Scenario
 from dg_env.params.earth import EARTH_RADIUS_M
 from dg_env.physics.discretize import model_sequence
 from dg_env.physics.model import RANDOM_STATES, StateIndex, continuous_model
 from dg_env.physics.truth import initial_law
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 
 WriteYaml = Callable[..., Path]
 

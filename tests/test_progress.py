@@ -20,7 +20,7 @@ import torch
 from stable_baselines3 import PPO, SAC
 
 from dg_env.progress import INTERVAL_ENV, Progress, interval_from_env, track
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.training import make_vec_env
 from dg_env.training.callbacks import ProgressCallback, final_timesteps
 

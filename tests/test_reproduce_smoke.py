@@ -17,7 +17,7 @@ from dg_env import cli as _cli
 from dg_env.agents.fixed_gain import FixedGainAgent
 from dg_env.analysis.rollout import ClosedLoopRun, closed_loop
 from dg_env.physics.model import StateIndex
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 ROW_IDS = [

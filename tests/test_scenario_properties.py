@@ -27,7 +27,7 @@ from scenario_schema import FieldSpec, scenario_fields
 
 from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.params import limits as lim
-from dg_env.scenarios.loader import ScenarioError, load_scenario
+from dg_env.scenarios import ScenarioError, load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.task.spaces import OBS_LOG_SIGMA
 

@@ -30,7 +30,7 @@ from dg_env.analysis.rollout import rollout_weave
 from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.envs.weave import WeaveEnv, WeaveVectorEnv
 from dg_env.params import DEG
-from dg_env.scenarios.loader import ScenarioError, load_scenario
+from dg_env.scenarios import ScenarioError, load_scenario
 
 ALPHA = 1e-4
 WEAVE_SCENARIOS = ("weave-heading-1deg", "weave-heading-179deg", "weave-randomized")

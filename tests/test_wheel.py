@@ -35,7 +35,7 @@ else:
     raise AssertionError(f"import agents found {agents.__file__}")
 import dg_env.agents
 from dg_env.agents import AGENT_NAMES, make_agent
-from dg_env.scenarios.loader import bundled_scenarios, load_scenario
+from dg_env.scenarios import bundled_scenarios, load_scenario
 from dg_env.analysis.evaluation import evaluate
 from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
 names = sorted(bundled_scenarios())

@@ -41,7 +41,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env.sim.row_products import matvec
+from dg_env.numerics.row_products import matvec
 
 Array = NDArray[Any]
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -86,15 +87,27 @@ def _leg_motion(scenario: Scenario, t: NDArray[np.float64]) -> _Motion:
     )
 
 
+def _north_distance(h: float, v: float, w: float, a: float, tau: float) -> float:
+    # one leg's ∫₀^τ V cos ψ dt, compiled twice: a ufunc (north_distance) and a scalar function
+    # for the compiled route loop (dg_env.sim.route_loops)
+    if w == 0.0:
+        return (v * tau + 0.5 * a * tau * tau) * np.cos(h)
+    return v * (np.sin(h + w * tau) - np.sin(h)) / w
+
+
+_F8_5 = "float64(float64, float64, float64, float64, float64)"
+_north_distance_ufunc = numba.vectorize([_F8_5], cache=True)(_north_distance)
+north_distance_jit = numba.njit(cache=True)(_north_distance)
+"""The scalar north distance of :func:`north_distance`, compiled for numba loops."""
+
+
 def north_distance(h: ArrayLike, v: ArrayLike, w: ArrayLike, a: ArrayLike, tau: ArrayLike) -> Any:
     """∫₀^τ V cos ψ dt [m] over a leg from heading ``h``, speed ``v``, at rate ``w`` and
     acceleration ``a`` (one of them 0), broadcast: a turn (w ≠ 0, a = 0) gives
     V (sin(ψ + wτ) − sin ψ) / w; a straight leg (w = 0) with V = V_j + a τ gives
     (V_j τ + a τ² / 2) cos ψ."""
-    from dg_env.sim.kernels import north_distance as ufunc
-
     # the compiled ufunc, one definition for the fixed legs and the procedural routes
-    return ufunc(*(np.asarray(q, dtype=float) for q in (h, v, w, a, tau)))
+    return _north_distance_ufunc(*(np.asarray(q, dtype=float) for q in (h, v, w, a, tau)))
 
 
 def _table_motion(scenario: Scenario, t: NDArray[np.float64]) -> _Motion:

@@ -18,7 +18,8 @@ import tracemalloc
 import numpy as np
 
 from dg_env.params import Scenario
-from dg_env.sim.plan import CompiledScenario, compile_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.state import CompiledScenario
 from dg_env.sim.step import reset_batch
 
 MEMORY_FRACTION = 0.5
@@ -38,7 +39,7 @@ def physical_memory() -> int:
 def state_bytes_per_env(scenario: Scenario) -> float:
     """Bytes one env's batch state holds (measured; module docstring).
 
-    >>> from dg_env.scenarios.loader import load_scenario
+    >>> from dg_env.scenarios import load_scenario
     >>> 1e3 < state_bytes_per_env(load_scenario("paper")) < 1e5
     True
     """

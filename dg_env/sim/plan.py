@@ -4,7 +4,7 @@
 reads (the model sequence, the truth's initial law, the filter's covariance recursion, the
 static observation columns, the cost's weights, the fault constants) and picks, once, the
 step's paths: how truth and filter propagate (:mod:`dg_env.sim.propagate`) and how the filter
-updates (:mod:`dg_env.filter.update`). The step then runs no ``if`` on the kind of scenario.
+updates (:mod:`dg_env.sim.filter_step`). The step then runs no ``if`` on the kind of scenario.
 
 Every array is read-only, and the result is cached per scenario (scenarios are frozen and
 hashable), so every env of one scenario shares it.
@@ -13,7 +13,6 @@ hashable), so every env of one scenario shares it.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -21,89 +20,23 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from dg_env.filter import covariance, kalman
-from dg_env.filter import update as filter_update
 from dg_env.params import Scenario
 from dg_env.physics import mismatch, truth
 from dg_env.physics.discretize import ModelSequence, model_sequence
-from dg_env.physics.gnss_faults import GnssFaults, gnss_faults
+from dg_env.physics.gnss_faults import gnss_faults
 from dg_env.physics.model import N_CONTROLS, N_STATES
+from dg_env.sim import filter_step as filter_update
 from dg_env.sim import procedural
 from dg_env.sim import propagate as propagation
-from dg_env.sim.state import BatchState, StepIndex
-from dg_env.task.cost import CostWeights, cost_weights
+from dg_env.sim.state import CompiledScenario, Propagate, Update
+from dg_env.task.cost import cost_weights
 from dg_env.task.observation import static_columns, tilt_heading_sigma_arcmin
 from dg_env.task.spaces import control_limits_vector
 
 Array = NDArray[np.float64]
-Propagate = Callable[
-    ["CompiledScenario", BatchState, Array, StepIndex, "Array | None"], propagation.Propagation
-]
-"""A propagation path of :mod:`dg_env.sim.propagate`."""
-Update = Callable[
-    ["CompiledScenario", BatchState, Array, Array, "int | NDArray[np.int64]", "Array | None"],
-    filter_update.FilterUpdate,
-]
-"""An update path of :mod:`dg_env.filter.update`."""
-
 NOISE_BLOCK_MAX = 64
 """Largest block of steps drawn per call: the episode is split into ⌈T/64⌉ equal blocks, so an
 episode that ends early (a divergence) has not drawn noise for the steps it never runs."""
-
-
-class CompiledScenario(NamedTuple):
-    """Everything about a scenario that all its episodes share (computed once, cached)."""
-
-    scenario: Scenario
-    model: ModelSequence
-    law: truth.InitialLaw
-    cov: covariance.CovarianceSequence
-    static_obs: NDArray[np.float32]
-    """(T + 1, 16) observation entries 9–24 at each step (:func:`static_columns`)."""
-    n_steps: int
-    truth_map: Array
-    """(T or 1, 11, 23) :func:`dg_env.physics.truth.step_matrix` of each step (1 if
-    time-invariant)."""
-    innovation_map: Array
-    """(T or 1, 11, 14) :func:`dg_env.filter.kalman.innovation_matrix` of each step (1 if
-    time-invariant); the gains are ``cov.K``."""
-    gain_rows: Array
-    """(T, 18) ``cov.K`` as :func:`dg_env.filter.kalman.gain_rows` (the shared-covariance
-    update)."""
-    nis_weights: Array
-    """(T, 3) [s₀₀, 2 s₀₁, s₁₁] of each step's S⁻¹ (:func:`dg_env.filter.kalman.nis_weights`)."""
-    nu_mask: Array | None
-    """(T, 2) 1 where a measurement is taken at step k's update, 0 in a GNSS outage (ν is
-    reported as 0 there); None when every measurement is always taken."""
-    nis_dof: NDArray[np.int64]
-    """(T,) measurements in step k's update (2; 1 during a GNSS outage): the NIS's χ² dof."""
-    noise_block: int
-    """Steps of noise an env draws per generator call (the episode in a few blocks)."""
-    u_max: Array
-    """(3,) correction limits: action ±1 ↦ ±u_max (:func:`dg_env.task.spaces.action_to_control`)."""
-    cost: CostWeights
-    """The weights of β², γ², ‖a‖² in the cost (:mod:`dg_env.task.cost`)."""
-    divergence_limit: float
-    """The divergence limit on |β|, |γ| [rad]."""
-    sigma_arcmin: Array
-    """(T + 1, 2) the shared filter σ of β and γ [arcmin] at each step (for ``info``)."""
-    truth_offset: Array | None
-    """(T, 11) deterministic input added to the truth's [x_{k+1}; y_{k+1}] (mismatch), or None."""
-    faults: GnssFaults | None
-    """The truth's GNSS velocity faults in y2, or None."""
-    gate: Array | None
-    """(T,) NIS threshold of step k's update (χ² quantile at ``filter.gate_probability`` with
-    ``nis_dof[k]`` degrees of freedom), or None: no gate."""
-    closed_loop_T: Array | None
-    """(32, 22) :func:`closed_loop_matrix` transposed, for the fused propagation, if both the
-    truth and the filter model are time-invariant and not randomized; else None."""
-    per_env_covariance: bool
-    """True when each env steps its own P (a gate or randomization)."""
-    moving: procedural.MovingModel | None
-    """The interpolant of the step model in ω_η for procedural trajectories, else None."""
-    propagate: Propagate
-    """The propagation path (:mod:`dg_env.sim.propagate`)."""
-    update: Update
-    """The update path (:mod:`dg_env.filter.update`)."""
 
 
 def closed_loop_matrix(truth_map: Array, innovation_map: Array) -> Array:

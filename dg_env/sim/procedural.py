@@ -28,7 +28,7 @@ to rounding (:class:`MovingModel` checks this when it is built). Each step then 
 per env, the entries that vary with ω_η (about 100 of the 270) instead of a matrix
 exponential; the truth's noise factor is the Cholesky factor of its Q_d on the states that
 have noise (β, γ, δV_N and the three Gauss-Markov states). Both run in one compiled loop over
-the envs (:func:`dg_env.sim.kernels.refresh_step`).
+the envs (:func:`dg_env.sim.model_loops.refresh_step`).
 
 References
 ----------
@@ -42,6 +42,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from dg_env.filter import covariance_loop
 from dg_env.params import Scenario
 from dg_env.params.earth import EARTH_RADIUS_M, EARTH_RATE_RADPS
 from dg_env.physics.discretize import van_loan
@@ -55,7 +56,7 @@ from dg_env.physics.model import (
     noise_matrix,
     system_matrix,
 )
-from dg_env.sim import kernels
+from dg_env.sim import model_loops, route_loops
 from dg_env.task.observation import motion_columns
 
 Array = NDArray[np.float64]
@@ -144,11 +145,11 @@ def route_kinematics(scenario: Scenario, values: Array, legs: Array) -> Route:
     ended (a stop ends at 0 exactly, the ramp's end speed), the legs of length 0 are skipped,
     and after the last the vehicle goes straight on; φ follows ∫ V cos ψ dτ / R
     (:func:`dg_env.physics.kinematics.north_distance`). One compiled loop over the episodes
-    (:func:`dg_env.sim.kernels.route`)."""
+    (:func:`dg_env.sim.route_loops.route`)."""
     grid = (len(values), 2 * scenario.n_steps + 1)
     out = Route(np.empty(grid), np.empty(grid), np.empty(grid))
     start = np.ascontiguousarray(values[:, :3], dtype=float)
-    kernels.route(start, np.ascontiguousarray(legs, dtype=float), scenario.episode.dt_s, *out)
+    route_loops.route(start, np.ascontiguousarray(legs, dtype=float), scenario.episode.dt_s, *out)
     return out
 
 
@@ -204,9 +205,9 @@ class MovingModel(NamedTuple):
 
     def at(self, omega: Array) -> StepModel:
         """The step model at rates ``omega`` (n,); each row's arithmetic does not depend on n
-        (:func:`dg_env.sim.kernels.step_model`), so N envs equal N single envs."""
+        (:func:`dg_env.sim.model_loops.step_model`), so N envs equal N single envs."""
         flat = np.empty((len(omega), self.coefficients.shape[1]))
-        kernels.step_model(
+        model_loops.step_model(
             np.asarray(omega, dtype=float) / self.omega_max, self.coefficients, self.varying, flat
         )
         return _unflatten(flat)
@@ -258,7 +259,7 @@ def moving_model(scenario: Scenario) -> MovingModel:
     varying = np.flatnonzero(np.any(coefficients[1:] != 0.0, axis=0))
     model = MovingModel(omega_max, coefficients, varying)
     check = np.linspace(-1.0, 1.0, 16) * omega_max
-    kernels.check_block_structure(model.at(check).Phi, "the interpolated Φ")
+    covariance_loop.check_block_structure(model.at(check).Phi, "the interpolated Φ")
     for fitted, ref in zip(model.at(check), exact_step_model(scenario, check), strict=True):
         # each entry to 1e-12 of its own size, plus rounding of the matrix's largest entry
         tol = 1e-12 * np.abs(ref).max(axis=0) + 1e-15 * np.abs(ref).max()
@@ -269,8 +270,8 @@ def moving_model(scenario: Scenario) -> MovingModel:
 def noise_factor_rows(Qd: Array) -> Array:
     """L (n, 9, 9) with L Lᵀ = Q_d for n PSD matrices: their Cholesky factor on
     :data:`NOISE_STATES` (zero elsewhere), the factorization of
-    :func:`dg_env.sim.kernels.refresh_step`; a pivot that rounds to ≤ 0 (a state with no noise)
+    :func:`dg_env.sim.model_loops.refresh_step`; a pivot that rounds to ≤ 0 (a state with no noise)
     gives a zero column."""
     out = np.empty_like(Qd)
-    kernels.noise_factors(np.ascontiguousarray(Qd, dtype=float), NOISE_STATE_INDEX, out)
+    model_loops.noise_factors(np.ascontiguousarray(Qd, dtype=float), NOISE_STATE_INDEX, out)
     return out

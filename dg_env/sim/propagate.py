@@ -9,7 +9,7 @@ Each is one matrix product on the stacked vectors (:func:`dg_env.physics.truth.s
 
 - :func:`fused`: a time-invariant scenario, where truth and filter are one linear map for every
   env and step (:func:`dg_env.sim.plan.closed_loop_matrix`), through the blocked BLAS product
-  (:func:`dg_env.sim.row_products.block_matvec`);
+  (:func:`dg_env.numerics.row_products.block_matvec`);
 - :func:`per_step`: matrices that change with the step (a trajectory), gathered per env;
 - :func:`per_env`: each env's own matrices (a randomized scenario).
 
@@ -19,20 +19,15 @@ y, and ν moves with it (ν = y − H x̂⁻ is linear in y).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
-
 import numpy as np
 from numpy.typing import NDArray
 
 from dg_env.filter import kalman
+from dg_env.numerics.row_products import block_matvec, take_rows
 from dg_env.physics import truth
 from dg_env.physics.model import N_CONTROLS, N_MEASUREMENTS, N_STATES
-from dg_env.sim import kernels
-from dg_env.sim.row_products import block_matvec, take_rows
-from dg_env.sim.state import BatchState, StepIndex
-
-if TYPE_CHECKING:
-    from dg_env.sim.plan import CompiledScenario
+from dg_env.sim import model_loops
+from dg_env.sim.state import BatchState, CompiledScenario, Propagation, StepIndex
 
 Array = NDArray[np.float64]
 
@@ -42,19 +37,6 @@ X_U_NOISE = X_U + truth.NOISE_PER_STEP
 """Columns [x; u; z; e] of the fused product's input rows (then x̂)."""
 X_Y = N_STATES + N_MEASUREMENTS
 """Rows [x⁺; y] of the fused product's output (then x̂⁻, ν)."""
-
-
-class Propagation(NamedTuple):
-    """The step's data part for N envs."""
-
-    x_next: Array
-    """(N, 9) x_{k+1} before any deterministic input of the truth (``dx``)."""
-    y: Array
-    """(N, 2) y_{k+1}, faults and mismatch included."""
-    x_prior: Array
-    """(N, 9) x̂⁻_{k+1}."""
-    nu: Array
-    """(N, 2) ν_{k+1} = y_{k+1} − H x̂⁻_{k+1} (before any outage mask)."""
 
 
 def noise_rows(blocks: Array, row: int | NDArray[np.int64]) -> Array:
@@ -109,14 +91,14 @@ def per_env(
     compiled: CompiledScenario, state: BatchState, u: Array, at: StepIndex, dy: Array | None
 ) -> Propagation:
     """Each env's own step map (a randomized scenario), truth and filter in one compiled loop
-    (:func:`dg_env.sim.kernels.propagate`, which reads the filter's map from the truth's)."""
+    (:func:`dg_env.sim.model_loops.propagate`, which reads the filter's map from the truth's)."""
     em = state.episode
     assert em is not None
     N = len(u)
     x_next, x_prior = np.empty((N, N_STATES)), np.empty((N, N_STATES))
     y, nu = np.empty((N, N_MEASUREMENTS)), np.empty((N, N_MEASUREMENTS))
     noise = np.ascontiguousarray(noise_rows(state.noise, at.row))
-    kernels.propagate(
+    model_loops.propagate(
         em.truth_map,
         state.x,
         np.ascontiguousarray(u, dtype=float),

@@ -49,6 +49,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from dg_env.filter import covariance_loop
 from dg_env.params import Scenario
 from dg_env.physics import truth
 from dg_env.physics.discretize import measurement_sigma, noise_factor, van_loan
@@ -63,7 +64,7 @@ from dg_env.physics.model import (
     noise_matrix,
     system_matrix,
 )
-from dg_env.sim import kernels, procedural
+from dg_env.sim import model_loops, procedural
 from dg_env.task.observation import motion_columns
 from dg_env.task.spaces import control_limits_vector
 
@@ -155,7 +156,7 @@ class EpisodeModels(NamedTuple):
     Γ
     and H (only their noise levels may differ), so its first 12 columns are also the filter's
     :func:`dg_env.filter.kalman.innovation_matrix` ([Φ | Γ] and H [Φ | Γ];
-    :func:`dg_env.sim.kernels.propagate`)."""
+    :func:`dg_env.sim.model_loops.propagate`)."""
     Qd: Array
     """(n, 9, 9) the filter's process noise."""
     H: Array
@@ -298,7 +299,7 @@ def _straight_run(
     # Q_d = s_d² Q_d^gyro + Q_d^acc
     Qd_truth = s2 * d.Qd + Qd_acc
     Qd_filter = np.where(knows[:, None, None], Qd_truth, d.Qd + Qd_acc)
-    kernels.check_block_structure(d.Phi, "the straight runs' Φ")
+    covariance_loop.check_block_structure(d.Phi, "the straight runs' Φ")
     truth_map = truth.step_matrix(d.Phi, d.Gamma, noise_factor(Qd_truth), H, r_nominal)
     return Qd_filter, truth_map
 
@@ -338,14 +339,15 @@ def refresh_step(
     written
     block by block into the buffers: their σ_y and identity blocks do not change).
 
-    One compiled loop over the envs (:func:`dg_env.sim.kernels.refresh_step`): of the 270 entries
+    One compiled loop over the envs (:func:`dg_env.sim.model_loops.refresh_step`): of the 270
+    entries
     of [Φ | Γ | Q_d^gyro | Q_d^acc] it evaluates only the ones that vary with ω_η, and the
     truth's noise factor is the Cholesky factor of its Q_d = s_d² Q_d^gyro + Q_d^acc on
     :data:`dg_env.sim.procedural.NOISE_STATES`. The truth and
     filter then step as on a straight run (:func:`dg_env.sim.propagate.per_env`).
     """
     rows = np.arange(len(em.values))
-    kernels.refresh_step(
+    model_loops.refresh_step(
         em.omega_mid[rows, k] / model.omega_max,
         em.v_east_next[rows, k],
         em.values[:, 3],

@@ -1,4 +1,5 @@
-"""The per-env state of a batch of N episodes, and what one step of it produces (types only).
+"""The types of the batched step (types only): a scenario compiled into its plan, the per-env
+state of a batch of N episodes, and what each of the step's paths produces.
 
 Fields a scenario does not need are None: per-env covariances only with a gate or
 randomization, fault buffers only with GNSS faults, the scratch rows only on the fused path.
@@ -6,12 +7,19 @@ randomization, fault buffers only with GNSS faults, the scratch rows only on the
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env.sim import randomize
+from dg_env.filter import covariance
+from dg_env.params import Scenario
+from dg_env.physics import truth
+from dg_env.physics.discretize import ModelSequence
+from dg_env.physics.gnss_faults import GnssFaults
+from dg_env.sim import procedural, randomize
+from dg_env.task.cost import CostWeights
 
 Array = NDArray[np.float64]
 
@@ -74,3 +82,94 @@ class StepIndex(NamedTuple):
     row: int | NDArray[np.int64]
     """The noise row: k mod B (an int), or per env the flat row i·B + k_i mod B of the
     (N·B, ·) view of the noise blocks."""
+
+
+class Propagation(NamedTuple):
+    """The step's data part for N envs."""
+
+    x_next: Array
+    """(N, 9) x_{k+1} before any deterministic input of the truth (``dx``)."""
+    y: Array
+    """(N, 2) y_{k+1}, faults and mismatch included."""
+    x_prior: Array
+    """(N, 9) x̂⁻_{k+1}."""
+    nu: Array
+    """(N, 2) ν_{k+1} = y_{k+1} − H x̂⁻_{k+1} (before any outage mask)."""
+
+
+class FilterUpdate(NamedTuple):
+    """The posterior estimate of N envs and the step's NIS."""
+
+    x: Array
+    """(N, 9) x̂_{k+1}."""
+    nis: Array
+    """(N,) νᵀ S⁻¹ ν."""
+    rejected: NDArray[np.bool_] | None = None
+    """(N,) True where the gate rejected the update (the gated path), else None."""
+
+
+Propagate = Callable[
+    ["CompiledScenario", BatchState, Array, StepIndex, "Array | None"], Propagation
+]
+"""A propagation path of :mod:`dg_env.sim.propagate` (given to :class:`CompiledScenario`)."""
+Update = Callable[
+    ["CompiledScenario", BatchState, Array, Array, "int | NDArray[np.int64]", "Array | None"],
+    FilterUpdate,
+]
+"""An update path of :mod:`dg_env.sim.filter_step`."""
+
+
+class CompiledScenario(NamedTuple):
+    """Everything about a scenario that all its episodes share (computed once, cached)."""
+
+    scenario: Scenario
+    model: ModelSequence
+    law: truth.InitialLaw
+    cov: covariance.CovarianceSequence
+    static_obs: NDArray[np.float32]
+    """(T + 1, 16) observation entries 9–24 at each step (:func:`static_columns`)."""
+    n_steps: int
+    truth_map: Array
+    """(T or 1, 11, 23) :func:`dg_env.physics.truth.step_matrix` of each step (1 if
+    time-invariant)."""
+    innovation_map: Array
+    """(T or 1, 11, 14) :func:`dg_env.filter.kalman.innovation_matrix` of each step (1 if
+    time-invariant); the gains are ``cov.K``."""
+    gain_rows: Array
+    """(T, 18) ``cov.K`` as :func:`dg_env.filter.kalman.gain_rows` (the shared-covariance
+    update)."""
+    nis_weights: Array
+    """(T, 3) [s₀₀, 2 s₀₁, s₁₁] of each step's S⁻¹ (:func:`dg_env.filter.kalman.nis_weights`)."""
+    nu_mask: Array | None
+    """(T, 2) 1 where a measurement is taken at step k's update, 0 in a GNSS outage (ν is
+    reported as 0 there); None when every measurement is always taken."""
+    nis_dof: NDArray[np.int64]
+    """(T,) measurements in step k's update (2; 1 during a GNSS outage): the NIS's χ² dof."""
+    noise_block: int
+    """Steps of noise an env draws per generator call (the episode in a few blocks)."""
+    u_max: Array
+    """(3,) correction limits: action ±1 ↦ ±u_max (:func:`dg_env.task.spaces.action_to_control`)."""
+    cost: CostWeights
+    """The weights of β², γ², ‖a‖² in the cost (:mod:`dg_env.task.cost`)."""
+    divergence_limit: float
+    """The divergence limit on |β|, |γ| [rad]."""
+    sigma_arcmin: Array
+    """(T + 1, 2) the shared filter σ of β and γ [arcmin] at each step (for ``info``)."""
+    truth_offset: Array | None
+    """(T, 11) deterministic input added to the truth's [x_{k+1}; y_{k+1}] (mismatch), or None."""
+    faults: GnssFaults | None
+    """The truth's GNSS velocity faults in y2, or None."""
+    gate: Array | None
+    """(T,) NIS threshold of step k's update (χ² quantile at ``filter.gate_probability`` with
+    ``nis_dof[k]`` degrees of freedom), or None: no gate."""
+    closed_loop_T: Array | None
+    """(32, 22) :func:`closed_loop_matrix` transposed, for the fused propagation, if both the
+    truth and the filter model are time-invariant and not randomized; else None."""
+    per_env_covariance: bool
+    """True when each env steps its own P (a gate or randomization)."""
+    moving: procedural.MovingModel | None
+    """The interpolant of the step model in ω_η for procedural trajectories, else None."""
+    propagate: Propagate
+    """The propagation path (:mod:`dg_env.sim.propagate`)."""
+    update: Update
+    """The update path (:mod:`dg_env.sim.filter_step`)."""

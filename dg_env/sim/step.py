@@ -5,11 +5,11 @@ The single env is the batch of one: no dynamics are written twice. State goes in
 out (:class:`dg_env.sim.state.BatchState`, updated in place so that a step allocates
 little); the pieces are small pure functions: the propagation of truth and filter
 (:mod:`dg_env.sim.propagate`), the truth's faults (:mod:`dg_env.physics.gnss_faults`), the filter's
-update (:mod:`dg_env.filter.update`), the observation (:mod:`dg_env.task.observation`) and the
+update (:mod:`dg_env.sim.filter_step`), the observation (:mod:`dg_env.task.observation`) and the
 cost (:mod:`dg_env.task.cost`).
 
 Every product keeps each row's arithmetic independent of N and of the row's place in the batch
-(:mod:`dg_env.sim.row_products`), which is what makes N envs equal N single envs bit for bit.
+(:mod:`dg_env.numerics.row_products`), which is what makes N envs equal N single envs bit for bit.
 When all envs are at the same step (the usual case) they share that step's matrices; envs that
 fall out of step (an episode ended early and restarted) gather just the gain and S⁻¹ of their
 own step. Each env draws its noise in a few blocks per episode, one generator call each.
@@ -22,16 +22,15 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env.filter.update import measurements_taken
+from dg_env.numerics.row_products import padded_rows, take_rows
 from dg_env.params import Scenario
 from dg_env.physics import truth
 from dg_env.physics.gnss_faults import NORMALS_PER_STEP, fault_step
 from dg_env.physics.model import N_STATES
 from dg_env.sim import procedural, randomize
-from dg_env.sim.plan import CompiledScenario
+from dg_env.sim.filter_step import measurements_taken
 from dg_env.sim.propagate import noise_rows
-from dg_env.sim.row_products import padded_rows, take_rows
-from dg_env.sim.state import BatchState, StepIndex, StepResult
+from dg_env.sim.state import BatchState, CompiledScenario, StepIndex, StepResult
 from dg_env.task.observation import observation
 from dg_env.task.spaces import limit_columns
 

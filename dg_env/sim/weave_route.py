@@ -46,9 +46,8 @@ from numpy.typing import NDArray
 
 from dg_env.params import DEG_PER_S, Scenario
 from dg_env.physics.kinematics import velocity_components
-from dg_env.sim import kernels, procedural
-from dg_env.sim.plan import CompiledScenario
-from dg_env.sim.state import BatchState
+from dg_env.sim import procedural, route_loops
+from dg_env.sim.state import BatchState, CompiledScenario
 from dg_env.task.observation import motion_columns
 
 Array = NDArray[np.float64]
@@ -77,7 +76,7 @@ def check_scenario(scenario: Scenario) -> None:
     if not scenario.weave.is_set:
         raise ValueError(
             f"scenario {scenario.name!r} has no weave section (weave.heading_rate_limit_dps): "
-            "the weave env needs one (bundled: dg_env.scenarios.loader.weave_scenarios())"
+            "the weave env needs one (bundled: dg_env.scenarios.weave_scenarios())"
         )
 
 
@@ -107,7 +106,7 @@ def steer(compiled: CompiledScenario, state: BatchState, ws: WeaveState, rate: A
     k = state.k
     n = len(k)
     lat_mid, east_mid, moved = np.empty(n), np.empty(n), np.empty(n, dtype=bool)
-    kernels.weave_step(
+    route_loops.weave_step(
         k,
         np.ascontiguousarray(rate, dtype=float),
         h,

@@ -11,7 +11,7 @@ One function per path, chosen once per scenario by :func:`dg_env.sim.plan.compil
   update of :func:`dg_env.filter.kalman.gain_two_measurements`, on the rows taken where a GNSS
   outage
   leaves y2 out: :func:`dg_env.filter.kalman.masked_measurements`), all envs in one compiled loop
-  (:func:`dg_env.sim.kernels.covariance_step`).
+  (:func:`dg_env.filter.covariance_loop.covariance_step`).
 - :func:`gated`: an innovation gate (``filter.gate_probability``): a rejected update makes P
   depend on the data, so each env carries its own P and steps it with
   :func:`dg_env.filter.kalman.gated_update` (Joseph form).
@@ -21,31 +21,15 @@ Each writes the new per-env covariance (and the gate's counters) into ``state`` 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
-
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env.filter import kalman
-from dg_env.sim import kernels, randomize
-from dg_env.sim.row_products import take_rows
-from dg_env.sim.state import BatchState
-
-if TYPE_CHECKING:
-    from dg_env.sim.plan import CompiledScenario
+from dg_env.filter import covariance_loop, kalman
+from dg_env.numerics.row_products import take_rows
+from dg_env.sim import randomize
+from dg_env.sim.state import BatchState, CompiledScenario, FilterUpdate
 
 Array = NDArray[np.float64]
-
-
-class FilterUpdate(NamedTuple):
-    """The posterior estimate of N envs and the step's NIS."""
-
-    x: Array
-    """(N, 9) x̂_{k+1}."""
-    nis: Array
-    """(N,) νᵀ S⁻¹ ν."""
-    rejected: NDArray[np.bool_] | None = None
-    """(N,) True where the gate rejected the update (the gated path), else None."""
 
 
 def measurements_taken(
@@ -92,7 +76,7 @@ def per_env(
 ) -> FilterUpdate:
     """Each env's own matrices and P (a randomized scenario; it forbids a gate): the predict
     and Joseph update of every env's P in one compiled loop
-    (:func:`dg_env.sim.kernels.covariance_step`,
+    (:func:`dg_env.filter.covariance_loop.covariance_step`,
     the formulas of :func:`dg_env.filter.kalman.predict_covariance` and
     :func:`dg_env.filter.kalman.gain_two_measurements`, with the rows taken where a GNSS outage
     leaves
@@ -105,7 +89,7 @@ def per_env(
     rows_taken = (
         _ALL_TAKEN if taken is None else np.ascontiguousarray(np.broadcast_to(taken, nu.shape))
     )
-    kernels.covariance_step(P, em.Phi, em.Qd, em.H, em.R, rows_taken, K, S_inv)
+    covariance_loop.covariance_step(P, em.Phi, em.Qd, em.H, em.R, rows_taken, K, S_inv)
     return FilterUpdate(kalman.correct_state(x_prior, nu, K), kalman.nis(nu, S_inv))
 
 
