@@ -1,13 +1,7 @@
-"""The agent protocol shared by every controller: Stable-Baselines3's ``predict``.
+"""The agent protocol shared by every controller: Stable-Baselines3's ``predict``, from the
+env's observation (:mod:`dg_env.task.spaces`: the estimate, its σ, the context, k/T; never the
+truth) to an action in [−1, 1]³, for one observation or a batch.
 
-An agent maps the env's observation (:mod:`dg_env.task.spaces`, 25 float32 entries) to an action
-in ``[-1, 1]³``. It sees what the env shows, never the truth: the filter estimate (recovered by
-:func:`dg_env.task.spaces.estimate_from_observation`), its σ, the kinematic context and the elapsed
-fraction k/T at index 24. One evaluation path then serves the fixed gains, the LQG optimum and
-a loaded SB3 policy alike.
-
-Examples
---------
 >>> import numpy as np
 >>> action, state = ZeroAgent().predict(np.zeros((4, 25), dtype=np.float32))
 >>> action.shape, action.dtype, state
@@ -33,14 +27,8 @@ Starts = NDArray[np.bool_] | None
 
 
 def batch_observation(observation: ArrayLike) -> tuple[Array, tuple[int, ...]]:
-    """Observations as a float64 (N, 25) or (N, 28) batch (v0 or v1), and the leading shape
-    to restore (() or (N,)).
-
-    Raises
-    ------
-    ValueError
-        If the observation is not (25,), (28,), (N, 25) or (N, 28), or has a NaN or inf entry.
-    """
+    """Observations as a float64 (N, 25) or (N, 28) batch (v0 or v1), and the leading shape to
+    restore (() or (N,)); a ValueError unless real, finite and (25,), (28,), (N, 25) or (N, 28)."""
     raw = np.asarray(observation)
     if raw.dtype.kind not in "biuf":
         raise ValueError(f"observation must be a real numeric array, got dtype {raw.dtype}")
@@ -100,21 +88,27 @@ class Agent(abc.ABC):
         episode_start: ArrayLike | None = None,
         deterministic: bool = False,
     ) -> tuple[NDArray[np.float32], Any]:
-        """Action for an observation (25,) → (3,), or a batch (N, 25) → (N, 3).
+        """Action (3,) for an observation (D,), or (N, 3) for (N, D), D = 25 (v0) or 28 (v1).
 
         Parameters
         ----------
-        observation : array_like, shape (D,) or (N, D), D = 25 (v0) or 28 (v1)
-        state : recurrent state, passed through (None for the stateless agents)
+        observation : array_like, shape (D,) or (N, D)
+        state : the recurrent state (None for the stateless agents)
         episode_start : array_like of bool, shape (N,), optional
-            True where an episode begins (used by recurrent SB3 policies only).
+            True where an episode begins (recurrent policies only).
         deterministic : bool
             Accepted for SB3 compatibility; the agents here are deterministic.
 
         Returns
         -------
         action : ndarray of float32, shape (3,) or (N, 3), in [−1, 1]
-        state : the next recurrent state (None for the stateless agents)
+        state : the next recurrent state
+
+        Raises
+        ------
+        ValueError
+            For a bad observation (:func:`batch_observation`) or one narrower than
+            :attr:`observation_dim`.
         """
         obs, lead = batch_observation(observation)
         width = obs.shape[-1]

@@ -6,7 +6,7 @@
   and steady-state LQG laws, without the σ and k/T entries whose prior values at an
   episode's first step lie far from the rest.
 
-The safe model loader (:mod:`dg_env.agents.model_files`) knows these classes by name.
+The safe model loader (:mod:`dg_env.agents.sb3_zip`) knows these classes by name.
 """
 
 from __future__ import annotations

@@ -1,24 +1,8 @@
-"""The paper's correction law: proportional feedback on the Kalman estimates.
-
-Notes
------
-The paper's eq. (2) closes the loop with
-
-.. math::
-
-    u = \\left[k_1 \\hat\\beta,\\; k_2 \\hat\\gamma - c\\,\\hat\\omega_z^s,\\;
-    k_3 \\widehat{\\delta V}_N\\right], \\qquad a = \\operatorname{clip}(u / u_{\\max}, -1, 1),
-
-with :math:`k = (-0.2, -0.2, -0.1)` 1/s (Fig. 4), :math:`c = 0` for the basic law and
-:math:`c = 1` for the improved one that feeds the estimated systematic Z drift forward (the
-paper's :math:`B_{\\gamma,3} = -1`). :math:`u_{\\max}` are the scenario's control limits
-(:func:`dg_env.task.spaces.control_to_action`).
-
-References
-----------
+"""The paper's correction law (its eq. (2)): proportional feedback on the Kalman estimates,
+u = [k1 β̂, k2 γ̂ − c ω̂_z^s, k3 δV̂_N], a = clip(u / u_max, −1, 1), k = (−0.2, −0.2, −0.1) 1/s
+(Fig. 4); c = 1 feeds the estimated systematic Z drift forward (the paper's B_γ,3 = −1).
 ``docs/model.md``, "Correction inputs", "Vector-matrix form" and "Parameters of the paper
-scenario".
-"""
+scenario"."""
 
 from __future__ import annotations
 
@@ -46,14 +30,12 @@ class FixedGainAgent(Agent):
     limits : ControlLimits
         The scenario's control limits u_max (action ±1).
     gains_per_s : (float, float, float)
-        k1, k2, k3 [1/s]; the paper's (−0.2, −0.2, −0.1) by default.
+        k1, k2, k3 [1/s]; the paper's (−0.2, −0.2, −0.1) by default (else a ValueError unless
+        3 finite numbers).
     z_compensation : bool
         Feed the estimated systematic Z drift forward (c = 1): ``fixed-gain-zcomp``.
 
-    Examples
-    --------
     >>> import numpy as np
-    >>> from dg_env.params import ARCMIN, DEG
     >>> obs = np.zeros(25, dtype=np.float32)
     >>> obs[1] = 60.0  # γ̂ = 60 arcmin = 1 deg
     >>> action, _ = FixedGainAgent(ControlLimits()).predict(obs)

@@ -1,65 +1,9 @@
 """The LQG optimum for the env's quadratic reward: finite-horizon Riccati gains on the estimate.
 
-The env's reward at step k is :math:`r_k = -[(\\gamma_{k+1}/\\gamma_{ref})^2 + w_\\beta
-(\\beta_{k+1}/\\beta_{ref})^2 + w_u \\lVert a_k \\rVert^2]` on the true state after the step
-(:mod:`dg_env.task.cost`), so an episode's return is −J with
-
-.. math::
-
-    J = \\sum_{k=1}^{T} x_k^T Q x_k + \\sum_{k=0}^{T-1} a_k^T R a_k, \\qquad
-    Q = \\operatorname{diag}(w_\\beta/\\beta_{ref}^2,\\ 1/\\gamma_{ref}^2,\\ 0, \\dots, 0),
-    \\quad R = w_u I_3,
-
-for the dynamics :math:`x_{k+1} = \\Phi_k x_k + B_k a_k + w_k`, :math:`w_k \\sim N(0, W_k)`,
-with the action input :math:`B_k = \\Gamma_k \\operatorname{diag}(u_{\\max})`
-(:func:`dg_env.physics.discretize.model_sequence`, :func:`dg_env.task.spaces.action_to_control`) and
-:math:`W_k = Q_{d,k}`.
-
-Notes
------
-The 9-state infinite-horizon DARE has no solution: the systematic drifts are uncontrollable
-with eigenvalue 1. The episode is finite, so the gains come from the time-varying Riccati
-recursion over it, backwards from :math:`P_T = Q`, :math:`c_T = 0`:
-
-.. math::
-
-    K_k = (R + B_k^T P_{k+1} B_k)^{-1} B_k^T P_{k+1} \\Phi_k,
-
-    P_k = Q + (\\Phi_k - B_k K_k)^T P_{k+1} (\\Phi_k - B_k K_k) + K_k^T R K_k,
-
-    c_k = c_{k+1} + \\operatorname{tr}(P_{k+1} W_k).
-
-With full state information, :math:`V_k(x) = x^T P_k x + c_k` is the optimal expected cost
-from step k counting its own state cost :math:`x^T Q x`, and it solves the Bellman equation
-
-.. math::
-
-    V_k(x) = x^T Q x + \\min_a \\left[a^T R a + E\\, V_{k+1}(\\Phi_k x + B_k a + w_k)\\right],
-
-whose minimizer is :math:`a = -K_k x`; the optimal :math:`E J` from a known :math:`x_0` is
-:math:`V_0(x_0) - x_0^T Q x_0`. The disturbance states (drifts, bias) enter through
-:math:`\\Phi_k`, so their columns of :math:`K_k` feed them forward exactly.
-
-The filter's estimate :math:`\\hat x_k` is the conditional mean of :math:`x_k` when its model is
-right (scenario ``nominal``), and then the certainty-equivalent law
-:math:`a_k = -K_k \\hat x_k` is the optimal LQG controller for :math:`E J` (separation
-principle). Its expected cost is the full-information one plus the price of the estimation
-error :math:`e_k = x_k - \\hat x_k`, whose covariance :math:`P^f_k` is the filter's posterior:
-
-.. math::
-
-    E J = E[x_0^T (P_0 - Q) x_0] + c_0
-        + \\sum_{k=0}^{T-1} \\operatorname{tr}
-          \\left(K_k^T (R + B_k^T P_{k+1} B_k) K_k P^f_k\\right).
-
-The agent clips :math:`a_k` to [−1, 1] (the action limits); where that binds, the law is no
-longer exactly optimal. It reads k from the observation's elapsed fraction k/T.
-
-References
-----------
-D. P. Bertsekas, *Dynamic Programming and Optimal Control*, vol. 1, ch. 4 (finite-horizon
-LQ, certainty equivalence). ``docs/model.md``, "Results the paper reports" (6): the paper expects
-optimal control to improve on its gains.
+:class:`LQGAgent` acts a_k = clip(−K_k x̂_k, −1, 1), K_k from the backward Riccati recursion of
+the env's cost on the scenario's nominal model, x_{k+1} = Φ_k x_k + B_k a_k + w_k with
+B_k = Γ_k diag(u_max). Derivation: ``docs/optimum.md``, "The finite-horizon Riccati gains" and
+"Why the LQG cost bounds every policy".
 """
 
 from __future__ import annotations
@@ -98,29 +42,26 @@ class RiccatiSolution(NamedTuple):
 def riccati_recursion(
     Phi: Array, B: Array, Q: Array, R: Array, W: Array | None = None
 ) -> RiccatiSolution:
-    """Backward Riccati recursion of the finite-horizon LQ problem (see the module Notes).
+    """Backward Riccati recursion of the finite-horizon LQ problem, from P_T = Q, c_T = 0:
+    K_k = (R + B_kᵀP_{k+1}B_k)⁻¹ B_kᵀP_{k+1}Φ_k,
+    P_k = Q + (Φ_k − B_kK_k)ᵀP_{k+1}(Φ_k − B_kK_k) + K_kᵀRK_k, c_k = c_{k+1} + tr(P_{k+1}W_k);
+    a ValueError if the shapes do not fit one another.
 
     Parameters
     ----------
-    Phi : ndarray, shape (T, n, n)
-        State transition of each step.
-    B : ndarray, shape (T, n, m)
-        Input matrix of each step.
-    Q : ndarray, shape (n, n)
-        State weight, on x_1 … x_T (symmetric PSD).
-    R : ndarray, shape (m, m)
-        Input weight (symmetric PD).
+    Phi, B : ndarray, shapes (T, n, n), (T, n, m)
+        Each step's transition and input matrix.
+    Q, R : ndarray, shapes (n, n), (m, m)
+        State weight on x_1 … x_T (symmetric PSD), input weight (symmetric PD).
     W : ndarray, shape (T, n, n), optional
-        Process-noise covariance of each step; gives the constants c_k (not the gains).
+        Each step's process-noise covariance; gives the constants c_k (not the gains).
 
     Returns
     -------
     RiccatiSolution
         K_0 … K_{T−1}, P_0 … P_T, c_0 … c_T.
 
-    Examples
-    --------
-    A scalar x_{k+1} = x_k + a_k with q = r = 1 over one step: P_1 = 1, K_0 = 1/2, P_0 = 3/2.
+    x_{k+1} = x_k + a_k, q = r = 1, one step: P_1 = 1, K_0 = 1/2, P_0 = 3/2.
 
     >>> one = np.ones((1, 1, 1))
     >>> sol = riccati_recursion(one, one, np.eye(1), np.eye(1))
@@ -156,7 +97,8 @@ def riccati_recursion(
 
 @functools.lru_cache(maxsize=32)
 def lqg_solution(scenario: Scenario) -> RiccatiSolution:
-    """The Riccati solution for a scenario's nominal model and reward (cached per scenario)."""
+    """The :func:`riccati_recursion` of a scenario's nominal model, reward and limits, with
+    W_k = Q_d,k (cached per scenario)."""
     model = model_sequence(scenario)
     cost = cost_matrices(scenario.reward)
     B = action_input_matrix(model.Gamma, scenario.limits)
@@ -172,26 +114,20 @@ def expected_lqg_cost(
     x0_cov: Array,
     P_filter: Array,
 ) -> float:
-    """E J of the unclipped certainty-equivalent law a_k = −K_k x̂_k, where the filter is exact.
-
-    The closed form of the module Notes: it holds only where the filter's estimate is the
-    conditional mean and ``P_filter`` is the covariance of its error, that is where
-    ``scenario.filter_is_exact`` (every initial state drawn from the filter's own prior, no
-    mismatch, faults, gate or randomization). Elsewhere it is not the law's cost: on
-    ``paper`` (systematic errors fixed at their values, not drawn from P0) it returns
-    nominal's 226.85 while the law's exact cost is 227.72. The cost on any linear scenario is
-    :func:`unclipped_lqg_cost` (moment propagation, :func:`dg_env.analysis.moments.expected_cost`);
-    this closed form is kept as the independent check of it where both hold.
+    """E J of the unclipped law a_k = −K_k x̂_k in closed form, E[x_0ᵀ(P_0 − Q)x_0] + c_0 +
+    Σ_k tr(K_kᵀ(R + B_kᵀP_{k+1}B_k)K_k P^f_k): valid only where ``scenario.filter_is_exact``
+    (elsewhere :func:`unclipped_lqg_cost`; ``docs/optimum.md``, "The finite-horizon Riccati gains").
 
     Parameters
     ----------
     solution : RiccatiSolution
         From :func:`riccati_recursion` with the noise covariances W given.
-    B : ndarray, shape (T, n, m)
-    Q, R : the cost weights
-    x0_mean, x0_cov : mean (n,) and covariance (n, n) of the true initial state
-    P_filter : ndarray, shape (T + 1, n, n) or more
-        The filter's posterior covariance at steps 0 … T−1 (only the first T are used).
+    B, Q, R : ndarray, shapes (T, n, m), (n, n), (m, m)
+        The input matrices and the cost weights.
+    x0_mean, x0_cov : ndarray, shapes (n,), (n, n)
+        Mean and covariance of the true initial state.
+    P_filter : ndarray, shape (≥ T, n, n)
+        The filter's posterior covariance P^f_k at steps 0 … T−1 (only the first T are used).
     """
     K, P, c = solution
     T = len(K)
@@ -206,20 +142,11 @@ def expected_lqg_cost(
 
 
 def unclipped_lqg_cost(scenario: Scenario) -> float:
-    """Exact E J of the unclipped law a_k = −K_k x̂_k on any linear scenario.
+    """Exact E J of the unclipped law a_k = −K_k x̂_k on any linear scenario, by moment propagation
+    (:func:`dg_env.analysis.moments.expected_cost`) with :func:`lqg_solution`'s gains; a
+    ValueError for a scenario that is not linear (:func:`dg_env.analysis.moments.linearity_error`).
 
-    By moment propagation of truth and filter (:func:`dg_env.analysis.moments.expected_cost`), with
-    the gains of :func:`lqg_solution`; equal to :func:`expected_lqg_cost` where the filter is
-    exact, and right also where it is not (fixed systematic values, a mismatched truth).
-
-    Raises
-    ------
-    ValueError
-        If the scenario is not linear (:func:`dg_env.analysis.moments.linearity_error`).
-
-    Examples
-    --------
-    >>> from dg_env.scenarios.loader import load_scenario
+    >>> from dg_env.scenarios import load_scenario
     >>> round(unclipped_lqg_cost(load_scenario("paper")), 2)
     227.72
     """
@@ -227,36 +154,12 @@ def unclipped_lqg_cost(scenario: Scenario) -> float:
 
 
 def lower_bound(scenario: Scenario) -> float | None:
-    r"""A proven lower bound on every admissible policy's E J where the filter is exact, else
-    None: the exact cost of the unclipped LQG law (:func:`unclipped_lqg_cost`).
+    """A proven lower bound on every admissible policy's E J where ``scenario.filter_is_exact``
+    (for the policies whose episodes run to T): the exact cost of the unclipped LQG law
+    (:func:`unclipped_lqg_cost`); else None. Proof: ``docs/optimum.md``, "Why the LQG cost
+    bounds every policy".
 
-    Notes
-    -----
-    Where ``scenario.filter_is_exact``, the Kalman filter's x̂_k is the conditional mean of
-    x_k given the measurements, and by the separation principle the law a_k = −K_k x̂_k
-    minimizes E J over every causal policy, a_k any function (randomized or not) of
-    y_1 … y_k and a_0 … a_{k−1}, with a_k unbounded. An admissible policy of the env is one
-    of these: it sees observations that are functions of that history, and the env applies
-    its action clipped to the box [−1, 1]³, which only removes policies. So
-
-    .. math::
-
-        \min_{\pi\ \text{causal}} E J \;\le\;
-        \min_{\pi\ \text{causal},\ |a_k| \le 1} E J \;\le\; E J(\pi)
-        \quad \text{for every admissible } \pi .
-
-    J counts all T steps (as :func:`dg_env.analysis.moments.expected_cost` does). The env ends an
-    episode whose |β| or |γ| passes the divergence limit and charges nothing after it, so the
-    bound covers the env's cost of policies whose episodes run to T; one that diverges is not
-    covered by this argument, though on ``nominal`` the step that crosses the limit alone
-    costs (10 deg / 10 arcmin)² = 3600, sixteen times the bound. Where the filter is not
-    exact (fixed systematic values, a mismatch, faults, a gate, randomization) the filter's x̂
-    is not the conditional mean, a better estimator could beat this law, and there is no
-    bound: None.
-
-    Examples
-    --------
-    >>> from dg_env.scenarios.loader import load_scenario
+    >>> from dg_env.scenarios import load_scenario
     >>> round(lower_bound(load_scenario("nominal")), 2), lower_bound(load_scenario("paper"))
     (226.85, None)
     """
@@ -266,7 +169,7 @@ def lower_bound(scenario: Scenario) -> float | None:
 
 
 def elapsed_steps(obs: Array, n_steps: int) -> NDArray[np.int64]:
-    """Step k (N,) from the observations' elapsed fraction k/T (index 24).
+    """Step k (N,) from the observations' (N, ≥ 25) elapsed fraction k/T (index 24).
 
     Raises
     ------
@@ -286,18 +189,15 @@ def elapsed_steps(obs: Array, n_steps: int) -> NDArray[np.int64]:
 
 
 class LQGAgent(Agent):
-    """a_k = −K_k x̂_k, clipped: the LQG optimum of the env's expected cost (module Notes).
+    """a_k = −K_k x̂_k, clipped: the LQG optimum of the env's expected cost (module docstring).
 
     Parameters
     ----------
     scenario : Scenario
         Its nominal model gives Φ_k, Γ_k; its reward Q, R; its limits B_k; its T the horizon.
 
-    Examples
-    --------
-    >>> from dg_env.scenarios.loader import load_scenario
-    >>> agent = LQGAgent(load_scenario("nominal"))
-    >>> agent.gains.shape
+    >>> from dg_env.scenarios import load_scenario
+    >>> LQGAgent(load_scenario("nominal")).gains.shape
     (300, 3, 9)
     """
 
@@ -310,18 +210,20 @@ class LQGAgent(Agent):
         self.gains = lqg_solution(scenario).K
 
     def control_gains_si(self, k: int = 0) -> Array:
-        """(3, 9) gain of step k in SI, u = −G x̂ with G = diag(u_max) K_k [1/s on β, γ]."""
+        """(3, 9) gain G of step k in SI, u = −G x̂ with G = diag(u_max) K_k [1/s on β, γ]."""
         # u = diag(u_max) a = −diag(u_max) K_k x̂
         return control_limits_vector(self.scenario.limits)[:, None] * self.gains[k]
 
     def linear_gains(self, n_steps: int) -> Array:
-        """G_k = K_k (T, 3, 9): the unclipped law a_k = −K_k x̂_k."""
+        """G_k = K_k (T, 3, 9) of the unclipped law a_k = −K_k x̂_k; a ValueError unless ``n_steps``
+        is the scenario's T."""
         if n_steps != self.n_steps:
             raise ValueError(f"lqg gains are for T = {self.n_steps} steps, asked for {n_steps}")
         return np.array(self.gains)
 
     def act(self, obs: Array) -> Array:
-        """a = −K_k x̂ (unclipped), k read from the observation; at k = T, K_{T−1}."""
+        """a = −K_k x̂ (N, 3), unclipped, k read from the observation (at k = T, K_{T−1}); a
+        ValueError if k/T gives no step of this scenario (:func:`elapsed_steps`)."""
         k = np.minimum(elapsed_steps(obs, self.n_steps), self.n_steps - 1)
         x_hat = estimate_from_observation(obs)
         # a_k = −K_k x̂_k

@@ -1,54 +1,9 @@
 """Receding-horizon constrained LQ control (MPC) on the filter's estimate, solved with OSQP.
 
-At step k the agent reads the filter estimate :math:`\\hat x_k` from the observation and solves
-the finite-horizon problem of the env's own cost (:mod:`dg_env.task.cost`,
-:mod:`dg_env.agents.lqg`) over
-the next :math:`H_k = \\min(H, T - k)` steps, with the action box of the scenario,
-
-.. math::
-
-    \\min_{a_k, \\dots, a_{k+H_k-1}} \\ \\sum_{i=1}^{H_k} x_{k+i}^T Q x_{k+i}
-        + \\sum_{i=0}^{H_k-1} a_{k+i}^T R a_{k+i}
-        + x_{k+H_k}^T (P_{k+H_k} - Q) x_{k+H_k}
-    \\quad \\text{s.t.} \\quad x_k = \\hat x_k, \\quad
-    x_{j+1} = \\Phi_j x_j + B_j a_j, \\quad -1 \\le a_j \\le 1,
-
-and applies :math:`a_k`. :math:`\\Phi_j` and :math:`B_j = \\Gamma_j \\operatorname{diag}(u_{\\max})`
-are the scenario's model sequence (time-varying where the scenario is; for ``randomized``, the
-nominal model, as :class:`dg_env.agents.lqg.LQGAgent` uses), and :math:`P_j` the finite-horizon
-Riccati value matrices of :func:`dg_env.agents.lqg.lqg_solution` (:math:`P_T = Q`, so the terminal
-term vanishes where the horizon is truncated at T). The terminal term makes the problem the
-Bellman tail of the unconstrained LQ problem: where no constraint binds, its solution is the
-LQG law, :math:`a_k = -K_k \\hat x_k` exactly. The env's reward at step k is
-:math:`-(x_{k+1}^T Q x_{k+1} + a_k^T R a_k)`, so the problem's first stage is the reward of the
-step the action is applied to.
-
-The condensed problem and its exact shortcut are in :mod:`dg_env.agents.mpc_qp`; the
-configuration in :mod:`dg_env.agents.mpc_config`.
-
-Notes
------
-**Solving.** One OSQP solver per step k (its :math:`\\mathcal H` is the same for every env at
-that step), set up on first use and kept; each env that needs it is one
-``update(q=...)``, ``warm_start(x, y)``, ``solve()``. The warm start is the env's previous
-solution and dual shifted by one step (the tail padded with the clipped unconstrained sequence
-and zero duals), carried in SB3's recurrent ``state`` (:class:`MPCState`); without it (a
-``state`` of None, a new episode, a step that does not follow the stored one) it is the clipped
-unconstrained sequence and zero duals. Solving env by env keeps every env's action independent
-of the rest of the batch (up to OSQP's adaptive ρ, which the solver carries from one solve to
-the next: within the tolerances). One block-diagonal OSQP problem per step over the batch was
-measured slower (its setup per step, and its iterations run to the slowest env).
-
-**Failure.** The box is never empty, so the QP is always feasible; OSQP may still stop without
-converging (``max_iter``). Any status other than *solved* or *solved inaccurate* (or a
-non-finite solution) falls back to the clipped unconstrained action, which is LQG's
-:math:`\\operatorname{clip}(-K_k \\hat x_k)`, and counts it in :attr:`MPCAgent.n_fallbacks`.
-
-References
-----------
-F. Borrelli, A. Bemporad, M. Morari, *Predictive Control for Linear and Hybrid Systems*
-(2017), ch. 8 (batch approach, condensing) and ch. 12. B. Stellato et al., "OSQP: an
-operator splitting solver for quadratic programs", *Math. Prog. Comp.* 12 (2020).
+At step k :class:`MPCAgent` minimizes the env's cost over the next H_k = min(H, T − k) steps
+plus lqg's Riccati tail, on the nominal model with the box −1 ≤ a ≤ 1, from x̂_k, and applies
+a_k (lqg's −K_k x̂_k where no constraint binds). The problem (:mod:`dg_env.agents.mpc_qp`), its
+solving and fallback: ``docs/agents.md``, "mpc: the constrained optimum on the estimate".
 """
 
 from __future__ import annotations
@@ -106,8 +61,7 @@ class MPCAgent(Agent):
         Its nominal model gives Φ_k, Γ_k; its reward Q, R; its limits B_k; its T the end.
     config : MPCConfig, optional
         Horizon and OSQP settings; default: ``configs/agents/mpc.yaml``
-        (:func:`load_mpc_config`). Keys: ``horizon_steps`` (H), ``eps_abs``, ``eps_rel``,
-        ``max_iter``, ``polish``.
+        (:func:`load_mpc_config`, an MPCConfigError if that file is bad).
 
     Attributes
     ----------
@@ -116,9 +70,7 @@ class MPCAgent(Agent):
         exact shortcut), those solved by OSQP, and those where OSQP failed and the clipped
         unconstrained (LQG) action was used.
 
-    Examples
-    --------
-    >>> from dg_env.scenarios.loader import load_scenario
+    >>> from dg_env.scenarios import load_scenario
     >>> agent = MPCAgent(load_scenario("nominal"), MPCConfig(horizon_steps=10))
     >>> obs = np.zeros((2, 25))
     >>> obs[:, 1] = [1.0, 100.0]  # γ̂ = 1 and 100 arcmin at k = 0
@@ -169,7 +121,9 @@ class MPCAgent(Agent):
         return self.step(obs, None, None)[0]
 
     def step(self, obs: Array, state: Any, episode_start: Starts) -> tuple[Array, MPCState]:
-        """First actions (N, 3) and the solutions to warm-start the next step from."""
+        """First actions (N, 3) and the solutions to warm-start the next step from; a ValueError
+        if the elapsed fraction gives no step of this scenario
+        (:func:`~dg_env.agents.lqg.elapsed_steps`)."""
         n_env = len(obs)
         width = ACTION_DIM * self.config.horizon_steps
         k_all = np.minimum(elapsed_steps(obs, self.n_steps), self.n_steps - 1)

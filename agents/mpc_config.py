@@ -1,17 +1,5 @@
-"""The ``mpc`` agent's configuration: ``configs/agents/mpc.yaml``, read strictly.
-
-Configuration (``configs/agents/mpc.yaml``, read strictly by :func:`load_mpc_config`):
-
-================  ==========================================================================
-key               meaning
-================  ==========================================================================
-horizon_steps     H, the steps predicted (truncated at T); int ≥ 1
-eps_abs           OSQP's absolute tolerance; float ≥ 0
-eps_rel           OSQP's relative tolerance; float ≥ 0 (not both zero)
-max_iter          OSQP's iteration limit; int ≥ 1 (past it: the fallback)
-polish            OSQP's solution polishing (its ``polishing``); bool
-================  ==========================================================================
-"""
+"""The ``mpc`` agent's configuration: ``configs/agents/mpc.yaml``, read strictly by
+:func:`load_mpc_config` into an :class:`MPCConfig` (its fields are the file's keys)."""
 
 from __future__ import annotations
 
@@ -32,18 +20,25 @@ class MPCConfigError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class MPCConfig:
-    """The MPC agent's horizon and OSQP settings (``configs/agents/mpc.yaml``)."""
+    """The MPC agent's horizon and OSQP settings (``configs/agents/mpc.yaml``).
+
+    Raises
+    ------
+    MPCConfigError
+        For a value out of its range (below).
+    """
 
     horizon_steps: int = 30
-    """H: steps predicted from step k, truncated at the episode's end T."""
+    """H ≥ 1: steps predicted from step k, truncated at the episode's end T."""
     eps_abs: float = 1e-7
-    """OSQP absolute tolerance."""
+    """OSQP absolute tolerance, ≥ 0 (not both it and ``eps_rel`` zero)."""
     eps_rel: float = 1e-7
-    """OSQP relative tolerance."""
+    """OSQP relative tolerance, ≥ 0."""
     max_iter: int = 10000
-    """OSQP iteration limit; a solve that reaches it falls back."""
+    """OSQP iteration limit, ≥ 1; a solve that reaches it falls back."""
     polish: bool = True
-    """OSQP solution polishing (an active-set refinement of the ADMM solution)."""
+    """OSQP solution polishing (its ``polishing``: an active-set refinement of the ADMM
+    solution)."""
 
     def __post_init__(self) -> None:
         if self.horizon_steps < 1:

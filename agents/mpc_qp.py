@@ -1,52 +1,9 @@
 """The ``mpc`` agent's quadratic program: the horizon condensed onto the actions, per step.
 
-Notes
------
-**Condensing.** With the decision vector :math:`\\mathbf a = (a_k, \\dots, a_{k+H_k-1})`
-(3H_k entries) the predicted states are :math:`x_{k+i} = S^x_i \\hat x_k + S^u_i \\mathbf a`,
-
-.. math::
-
-    S^x_1 = \\Phi_k, \\quad S^x_{i+1} = \\Phi_{k+i} S^x_i, \\qquad
-    S^u_1 = [B_k\\ 0 \\cdots 0], \\quad S^u_{i+1} = \\Phi_{k+i} S^u_i + E_i B_{k+i},
-
-with :math:`E_i` placing a 9 × 3 block in block column i. The cost is then
-:math:`\\mathbf a^T \\mathcal H \\mathbf a + 2 \\mathbf a^T \\mathcal F \\hat x_k + \\hat x_k^T
-\\mathcal C \\hat x_k` with
-
-.. math::
-
-    \\mathcal H = I_{H_k} \\otimes R + \\sum_{i=1}^{H_k} S^{uT}_i W_i S^u_i, \\quad
-    \\mathcal F = \\sum_{i=1}^{H_k} S^{uT}_i W_i S^x_i, \\quad
-    \\mathcal C = \\sum_{i=1}^{H_k} S^{xT}_i W_i S^x_i,
-
-:math:`W_i = Q` for :math:`i < H_k` and :math:`W_{H_k} = P_{k+H_k}`. OSQP gets
-:math:`\\tfrac12 \\mathbf a^T P \\mathbf a + q^T \\mathbf a` with :math:`P = \\mathcal H`,
-:math:`q = \\mathcal F \\hat x_k` (the cost halved: the same minimizer), and the box
-:math:`-1 \\le I \\mathbf a \\le 1`.
-
-**The exact shortcut.** The unconstrained minimizer is
-:math:`\\mathbf a^\\star = -\\mathcal H^{-1} \\mathcal F \\hat x_k = \\mathcal G_k \\hat x_k`,
-with the minimum cost :math:`\\hat x_k^T (\\mathcal C - \\mathcal F^T \\mathcal H^{-1}
-\\mathcal F) \\hat x_k = \\hat x_k^T (P_k - Q) \\hat x_k`, and by dynamic programming
-:math:`\\mathcal G_k` is the Riccati closed loop run forward:
-
-.. math::
-
-    \\mathcal G_k = \\begin{bmatrix} -K_k \\Psi_0 \\\\ \\vdots \\\\
-        -K_{k+H_k-1} \\Psi_{H_k-1} \\end{bmatrix}, \\qquad
-    \\Psi_0 = I, \\quad \\Psi_{i+1} = (\\Phi_{k+i} - B_{k+i} K_{k+i}) \\Psi_i.
-
-The problem is convex, so where every entry of :math:`\\mathbf a^\\star` lies in [−1, 1] it is
-the constrained solution too; only the envs whose unconstrained sequence leaves the box are
-given to OSQP. (On ``nominal`` that is 0.1 % of the steps, all at steps 1 and 2, where the
-first updates move the estimate most.)
-
-References
-----------
-F. Borrelli, A. Bemporad, M. Morari, *Predictive Control for Linear and Hybrid Systems*
-(2017), ch. 8 (batch approach, condensing) and ch. 12. B. Stellato et al., "OSQP: an
-operator splitting solver for quadratic programs", *Math. Prog. Comp.* 12 (2020).
+For the decision vector a = (a_k, …, a_{k+H_k−1}) (3 H_k,) the cost is
+aᵀHa + 2aᵀFx̂_k + x̂_kᵀCx̂_k (:class:`CondensedQP`), and its unconstrained minimizer is
+a* = 𝒢_k x̂_k, the Riccati closed loop run forward (:func:`unconstrained_sequence_gain`).
+Derivation: ``docs/agents.md``, "The condensed QP and its exact shortcut".
 """
 
 from __future__ import annotations
@@ -64,7 +21,7 @@ from dg_env.task.cost import cost_matrices
 
 
 class Prediction(NamedTuple):
-    """The stacked prediction x_{k+i} = S^x_i x̂_k + S^u_i a, i = 1 … H_k (module Notes)."""
+    """The stacked prediction x_{k+i} = S^x_i x̂_k + S^u_i a, i = 1 … H_k."""
 
     Sx: Array
     """(H_k, 9, 9)"""
@@ -73,11 +30,8 @@ class Prediction(NamedTuple):
 
 
 def prediction_matrices(Phi: Array, B: Array) -> Prediction:
-    """S^x, S^u of the horizon whose steps' Φ (H_k, 9, 9) and B (H_k, 9, 3) are given.
-
-    Examples
-    --------
-    A scalar x_{j+1} = 2 x_j + a_j over two steps: x_2 = 4 x_0 + 2 a_0 + a_1.
+    """S^x, S^u of the horizon whose steps' Φ (H_k, 9, 9) and B (H_k, 9, 3) are given. A scalar
+    x_{j+1} = 2 x_j + a_j over two steps: x_2 = 4 x_0 + 2 a_0 + a_1.
 
     >>> pred = prediction_matrices(np.full((2, 1, 1), 2.0), np.ones((2, 1, 1)))
     >>> pred.Sx[:, 0, 0].tolist(), pred.Su[1, 0].tolist()
@@ -108,8 +62,9 @@ class CondensedQP(NamedTuple):
 
 
 def condensed_qp(Phi: Array, B: Array, Q: Array, R: Array, P_terminal: Array) -> CondensedQP:
-    """The condensed cost of the horizon (module Notes): state weight Q on x_{k+1} …
-    x_{k+H_k−1}, P_terminal on x_{k+H_k}, R on every action.
+    """The condensed cost of the horizon: state weight W_i = Q on x_{k+1} … x_{k+H_k−1},
+    W_{H_k} = P_terminal on x_{k+H_k}, R on every action, so that H = I ⊗ R + Σ S^uᵀ_i W_i S^u_i,
+    F = Σ S^uᵀ_i W_i S^x_i, C = Σ S^xᵀ_i W_i S^x_i (:func:`prediction_matrices`).
 
     Parameters
     ----------
@@ -134,7 +89,8 @@ def condensed_qp(Phi: Array, B: Array, Q: Array, R: Array, P_terminal: Array) ->
 
 
 def unconstrained_sequence_gain(Phi: Array, B: Array, K: Array) -> Array:
-    """𝒢 (3 H_k, 9): the unconstrained minimizer a* = 𝒢 x̂_k, the Riccati closed loop run forward.
+    """𝒢 (3 H_k, 9): the unconstrained minimizer a* = 𝒢 x̂_k, the Riccati closed loop run forward
+    (block i is −K_{k+i} Ψ_i, Ψ_0 = I, Ψ_{i+1} = (Φ_{k+i} − B_{k+i} K_{k+i}) Ψ_i).
 
     Parameters
     ----------
@@ -152,15 +108,9 @@ def unconstrained_sequence_gain(Phi: Array, B: Array, K: Array) -> Array:
 
 
 class MPCProblem:
-    """A scenario's condensed problems for every step k, built on first use and kept.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        Its nominal model sequence, reward, limits and Riccati solution.
-    horizon_steps : int
-        H (truncated at T).
-    """
+    """A scenario's condensed problems for every step k, from its nominal model sequence, reward,
+    limits and Riccati solution, with horizon H = ``horizon_steps`` (truncated at T); built on
+    first use and kept."""
 
     def __init__(self, scenario: Scenario, horizon_steps: int) -> None:
         model = model_sequence(scenario)

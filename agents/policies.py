@@ -1,61 +1,20 @@
 """Policy classes a hyperparameter file may name beside SB3's (``policy: GainScheduledPolicy``).
 
-- ``GainScheduledPolicy`` (:class:`GainScheduledPolicy`): an actor-critic whose action is
-  linear in the filter's estimate, with gains that a network sets from everything else the
-  observation holds (gain scheduling):
+:class:`GainScheduledPolicy` is an actor-critic whose mean action is linear in the filter's
+estimate, with gains a network sets from the rest of the observation (gain scheduling):
 
-  .. math::
+    μ(o) = K(c) ȳ,  ȳ = b tanh(y / b),  y = x̂ ⊘ s,
+    K(c) = K_lo + (K_hi − K_lo) ⊙ σ(MLP_π(c) + z_0) ∈ ℝ^{3×9},
 
-      \\mu(o) = K(c) \\bar y, \\qquad
-      \\bar y = b \\tanh(y / b), \\qquad y = \\hat x \\oslash s, \\qquad
-      K(c) = K_{lo} + (K_{hi} - K_{lo}) \\odot \\sigma\\left(\\mathrm{MLP}_\\pi(c) + z_0\\right)
-      \\in \\mathbb{R}^{3 \\times 9},
+with c the observation's entries from 9 on (velocities scaled by
+:data:`CONTEXT_VELOCITY_SCALE`), s = :data:`ESTIMATE_UNITS`, b = :data:`ESTIMATE_BOUND`, and z_0
+the offset that makes a network output of 0 the paper's gains K_0 (:func:`base_gains`). Only
+the gains of :func:`learned_gains` are set, each in its box; the others stay K_0's. The critic
+is an MLP of (y clipped to ±:data:`ESTIMATE_CLIP`, c). The observation must not be normalized
+(``normalize: {norm_obs: false, ...}``). Why this class, its boxes and its bound:
+``docs/agents.md``, "The gain-scheduled policy (GainScheduledPolicy)".
 
-  with c the observation's context (entries 9 on: the σ's, the motion, the GNSS flag, k/T and,
-  in v1, the limits) and s the estimate's units of one action (:data:`ESTIMATE_UNITS`: an angle
-  of 1 deg, whose dead-beat correction in 1 s is the default limit of 1 deg/s; a drift of
-  1 deg/s; a velocity of 0.1 m/s; an accelerometer error of 0.1 m/s²) and K_0 the paper's fixed
-  gains in these units (:func:`base_gains`), so that the first policy, whose network output
-  z ≈ 0, is the paper's law. The paper's law keeps the velocity loop stable (k3 = −0.1/s on
-  δV̂_N), which the reward sees only through the tilt over many steps.
-
-  The network sets only the gains of a correction on its own error and drifts, each in a box,
-  K = K_lo + (K_hi − K_lo) σ(z + z_0), z the network's output and z_0 the offset that makes
-  z = 0 the paper's gains (:func:`learned_gains`):
-
-  - a correction's gain on its own error (the tilt torquer's on β̂, the azimuth torquer's on
-    γ̂, the integrator's on δV̂_N if learned) in (−1.9, 0): the one-step loop of that error,
-    (1 + K) per second, neither grows nor flips sign beyond 0.9 (K = −1 is dead-beat);
-  - a torquer's gains on its own axis' drifts (ω̂_x for the tilt, ω̂_z for the azimuth) in
-    (−2, 2): −1 cancels the drift.
-
-  Every other gain is the paper's, 0: the channels couple only through the Earth rate
-  (ω_η γ in β̇, ω_η β in γ̇, ω_η ≤ 7.3·10⁻⁵/s) and δV_N/R, so over one-second steps a cross
-  gain can only put one channel's estimate into another's correction; the LQG law of every
-  bundled scenario has none (its gains are −1, or −0.5 to −1 under limits, on the own errors
-  and drifts, 0 elsewhere, the integrator's 0), and lies inside. Learned cross gains (in
-  ±0.2) cost seed 0 −9.2 against fixed-gain on `torquer-limited`: a β̂ → tilt gain of −0.09 on
-  γ̂ cancelled the tilt correction while the limited azimuth torquer left γ̂ at 2–3 deg for two
-  minutes. Without the boxes (every gain learned and unbounded) two of four training seeds had
-  runaway episodes (returns of −2 400 to −42 000 against fixed-gain where the heading is barely
-  observable and in `urban`): there the tilt torquer's gain on β̂ had turned positive (+0.15 to
-  +0.23), and the tilt grew until the episode ended. ȳ is y bounded softly at b = 3
-  (:data:`ESTIMATE_BOUND`), linear to 1 % up to |y| ≈ 0.5: without it a velocity error of tens
-  of m/s (y in the hundreds) turned a cross gain of 0.02 into a saturated tilt correction in the
-  wrong direction, and tilt and velocity errors grew together. The integrator's gain on δV̂_N is
-  the paper's unless ``learn_integrator`` is true: learned as a whole row (before the boxes),
-  its δV̂_N gain drifted to +0.21 (the paper's −0.1) where the Z torquer was limited, and the
-  velocity error grew to 18 m/s; the reward sees the velocity loop only through the tilt, long
-  after γ = 0.6's horizon. The LQG law is of this
-  class (u = −G_k x̂, its gains set by the scenario and the step), and so is the paper's. Where
-  the estimate is 0 the action is exactly 0, whatever the context: a policy of this class never
-  torques on nothing, and its error in a correction is relative to the correction. The critic
-  is an MLP of (y clipped to ±10, c). The observation must not be normalized
-  (``normalize: {norm_obs: false, ...}``): the network scales its inputs itself, c's
-  velocities by 1/10 (:data:`CONTEXT_VELOCITY_SCALE`), and VecNormalize's centring would put
-  an offset into the law.
-
-The safe model loader (:mod:`dg_env.agents.model_files`) knows these classes by name.
+The safe model loader (:mod:`dg_env.agents.sb3_zip`) knows these classes by name.
 """
 
 from __future__ import annotations
@@ -119,9 +78,9 @@ def base_gains() -> np.ndarray:
 def learned_gains(
     learn_integrator: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(rows, cols, K_lo, K_hi) of the gains the network sets (module docstring): each
-    torquer's on its own error and drifts, and the integrator's on δV̂_N if ``learn_integrator``;
-    the paper's gains are inside their boxes.
+    """(rows, cols, K_lo, K_hi) of the gains the network sets, each (n,): each torquer's on its
+    own error (box :data:`OWN_ERROR_GAIN`) and drifts (:data:`DRIFT_GAIN`), and the integrator's
+    on δV̂_N if ``learn_integrator``; the paper's gains are inside their boxes.
 
     >>> rows, cols, low, high = learned_gains()
     >>> paper = base_gains()[rows, cols]
@@ -232,7 +191,14 @@ class GainScheduledPolicy(ActorCriticPolicy):
     """SB3's actor-critic with the mean action μ = K(c) ȳ (see the module's docstring); its
     ``net_arch`` ``{pi: [...], vf: [...]}`` are the hidden widths of the gains' network and of
     the critic, ``learn_integrator`` whether the integrator row is learned (default: no,
-    the paper's), its Gaussian exploration SB3's (``log_std_init``)."""
+    the paper's), its Gaussian exploration SB3's (``log_std_init``).
+
+    Raises
+    ------
+    ValueError
+        If the observation space is not flat with more than 9 entries, or the action space
+        is not (3,).
+    """
 
     def __init__(
         self,

@@ -1,13 +1,8 @@
-"""A policy trained with RLlib (``train/rllib_ppo.py``), on the agents' ``predict`` protocol.
-
-RLlib's new API stack saves the policy as an RLModule inside the algorithm's checkpoint
-(``<checkpoint>/learner_group/learner/rl_module/default_policy``); :class:`RLlibAgent` loads it
-(Ray and torch are imported then, not before) and acts deterministically: the mean of the
-diagonal Gaussian its ``forward_inference`` parameterizes (the first half of
-``action_dist_inputs``, the second being log σ), clipped to [−1, 1] by :meth:`predict` as
-RLlib clips an action to the space before stepping. RLlib trains here on the raw observation
-(no normalizing connector), so the module alone is the policy.
-"""
+"""A policy trained with RLlib (``train/rllib_ppo.py``) as an agent: the RLModule of an
+algorithm checkpoint (Ray and torch imported only then), acting with the mean of its diagonal
+Gaussian (the first half of ``action_dist_inputs``; RLlib trains here on the raw observation,
+so the module alone is the policy), clipped to [−1, 1] by :meth:`RLlibAgent.predict` as RLlib
+clips an action to the space."""
 
 from __future__ import annotations
 
@@ -24,13 +19,8 @@ MODULE_PATH = ("learner_group", "learner", "rl_module", "default_policy")
 
 
 def module_folder(path: str | Path) -> Path:
-    """The RLModule folder of ``path``: an algorithm checkpoint, or the module folder itself.
-
-    Raises
-    ------
-    FileNotFoundError
-        If neither holds a saved module (naming both places looked at).
-    """
+    """The RLModule folder of ``path``: an algorithm checkpoint, or the module folder itself; a
+    FileNotFoundError naming both places if neither holds a saved module."""
     path = Path(path)
     for folder in (path / Path(*MODULE_PATH), path):
         if (folder / "module_state.pkl").is_file() or (folder / "module_state.pt").is_file():
@@ -51,6 +41,13 @@ class RLlibAgent(Agent):
     path : str or Path
         The algorithm checkpoint (``algo.save(path)``) or its RLModule folder. RLlib's
         checkpoints are pickled: load only ones you trust.
+
+    Raises
+    ------
+    FileNotFoundError
+        If neither holds a saved module (:func:`module_folder`).
+    ValueError
+        If the module does not observe 25 (v0) or 28 (v1) entries.
     """
 
     name = "rllib"

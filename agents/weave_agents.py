@@ -1,17 +1,9 @@
-"""Agents of the weave env (:mod:`dg_env.envs.weave`): three corrections and a heading rate.
-
-A reference is a correction agent of the three-action suite (``lqg``, ``fixed-gain``, …, on
-the observation's first 28 entries) with a steering law for the fourth action:
-
-- :class:`NoWeave`: follow the route (rate 0);
-- :class:`PeriodicWeave`: track δψ*(t) = A sin(2π t / P) off the route;
-- :class:`SigmaWeave`: the periodic weave while the filter's σ_γ exceeds a threshold, then
-  steer back onto the route (an information-driven heuristic).
-
-A steering law tracks its target heading offset δψ* with the rate that reaches it at the
-step's end, (δψ*(t_{k+1}) − δψ_k)/h, clipped to the limit. :class:`WeavePolicy` is a trained
-four-action SB3 policy. All are on SB3's ``predict`` protocol.
-"""
+"""Agents of the weave env (:mod:`dg_env.envs.weave`), on SB3's ``predict``: three corrections
+and a heading rate. :class:`WeaveAgent` pairs a correction agent (on v1's 28 entries) with a
+:class:`Steering` law (:class:`NoWeave`, :class:`PeriodicWeave`, :class:`SigmaWeave`), which
+commands the rate (δψ*(t_{k+1}) − δψ_k)/h to its target offset δψ*, clipped to the limit;
+:class:`WeavePolicy` is a trained four-action SB3 policy. ``docs/agents.md``, "Agents of the
+weave env"."""
 
 from __future__ import annotations
 
@@ -21,12 +13,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dg_env.agents.base import Agent
+from dg_env.agents.base import Agent, Array
 from dg_env.params import Scenario
 from dg_env.sim.weave_route import CROSS_TRACK_OBS_SCALE
 from dg_env.task.spaces import ACTION_DIM, OBS_DIM_V1, OBS_ELAPSED, OBS_LOG_SIGMA, OBS_MOTION
 
-Array = NDArray[np.float64]
 WEAVE_OBS_DIM = OBS_DIM_V1 + 3
 HEADING_OFFSET = OBS_DIM_V1
 """Observation index of δψ [rad]."""
@@ -39,7 +30,8 @@ RETURN_TIME_S = 20.0
 
 
 def weave_batch(observation: ArrayLike) -> tuple[Array, tuple[int, ...]]:
-    """Weave observations as a float64 (N, 31) batch, and the leading shape to restore."""
+    """Weave observations as a float64 (N, 31) batch, and the leading shape to restore; a
+    ValueError unless finite and (31,) or (N, 31)."""
     obs = np.asarray(observation, dtype=np.float64)
     if obs.ndim not in (1, 2) or obs.shape[-1] != WEAVE_OBS_DIM:
         raise ValueError(
@@ -52,7 +44,8 @@ def weave_batch(observation: ArrayLike) -> tuple[Array, tuple[int, ...]]:
 
 
 class Steering:
-    """A law for the fourth action; :meth:`target` is its heading offset δψ* at t_{k+1}."""
+    """A law for the fourth action; :meth:`target` is its heading offset δψ* at t_{k+1}. A
+    ValueError for a scenario with no weave section."""
 
     name = "no-weave"
 
@@ -84,7 +77,7 @@ class NoWeave(Steering):
 
 
 class PeriodicWeave(Steering):
-    """δψ*(t) = A sin(2π t / P)."""
+    """δψ*(t) = A sin(2π t / P); a ValueError unless A ≥ 0 [rad] and P > 0 [s]."""
 
     name = "periodic-weave"
 
@@ -165,17 +158,14 @@ class WeaveAgent(WeavePredictor):
 
 class WeavePolicy(WeavePredictor):
     """A trained four-action SB3 policy (``model.zip`` with ``vecnormalize.json`` beside it),
-    deterministic, loaded without unpickling (:func:`dg_env.agents.sb3_agent.load_model`)."""
+    deterministic, loaded without unpickling; raises as :func:`dg_env.agents.sb3_model.load_model`
+    and :meth:`~dg_env.agents.vecnormalize_stats.ObsNormalizer.load` do."""
 
     def __init__(self, path: str | Path) -> None:
         import torch
 
-        from dg_env.agents.sb3_agent import (
-            ObsNormalizer,
-            load_model,
-            resolve_model_path,
-            stats_files,
-        )
+        from dg_env.agents.sb3_model import load_model, resolve_model_path
+        from dg_env.agents.vecnormalize_stats import ObsNormalizer, stats_files
         from dg_env.envs.weave import weave_action_space, weave_observation_space
 
         torch.set_num_threads(1)

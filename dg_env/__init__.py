@@ -1,15 +1,17 @@
 """dg-env: a Gymnasium benchmark for learned correction control of a GNSS-corrected
 directional gyroscope (the model: ``docs/model.md``).
 
-``import dg_env`` registers ``DirectionalGyro-v0`` (scenario ``paper`` unless ``scenario=`` says
-otherwise) and one id per bundled scenario, ``dg_env/<Name>-v0`` (:data:`SCENARIO_IDS`), each
-with a native vector entry point. An episode ends at its scenario's length:
+``import dg_env`` registers ``DirectionalGyro-v1``, the recommended id (scenario ``paper`` unless
+``scenario=`` says otherwise), and one id per bundled scenario, ``dg_env/<Name>-v1``
+(:data:`SCENARIO_IDS_V1`), each with a native vector entry point; v0 (:data:`ENV_ID`,
+:data:`SCENARIO_IDS`) stays registered unchanged, and Gymnasium notes that v1 exists each time a
+v0 id is made (the env's Version History). An episode ends at its scenario's length:
 
 >>> import gymnasium as gym
 >>> import dg_env
->>> env = gym.make("dg_env/Nominal-v0")
->>> env.unwrapped.scenario.name, env.unwrapped.scenario.n_steps
-('nominal', 300)
+>>> env = gym.make("dg_env/Nominal-v1")
+>>> env.unwrapped.scenario.name, env.unwrapped.scenario.n_steps, env.observation_space.shape
+('nominal', 300, (28,))
 """
 
 from __future__ import annotations
@@ -22,12 +24,15 @@ from gymnasium.envs.registration import register, registry
 
 from dg_env.analysis.score import score
 from dg_env.params import Scenario
-from dg_env.scenarios.loader import ScenarioError, bundled_scenarios, load_scenario, weave_scenarios
+from dg_env.scenarios import ScenarioError, bundled_scenarios, load_scenario, weave_scenarios
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 ENV_ID = "DirectionalGyro-v0"
 ENV_ID_V1 = "DirectionalGyro-v1"
-"""v1: the observation ends with the correction limits (28 entries; the env's Version History)."""
+"""v1, the recommended id: the observation ends with the correction limits (28 entries; the env's
+Version History)."""
+RECOMMENDED_ENV_ID = ENV_ID_V1
+"""The id the README, the examples and :func:`make` use (the latest version)."""
 ENV_ID_WEAVE = "DirectionalGyroWeave-v0"
 """The weave env: a fourth action, the heading rate off the route (:mod:`dg_env.envs.weave`)."""
 NAMESPACE = "dg_env"
@@ -85,9 +90,9 @@ for _name in WEAVE_SCENARIO_IDS:
 
 
 def make(scenario: str | Path | Scenario = "paper", **kwargs: Any) -> gym.Env:
-    """``gym.make(ENV_ID, scenario=scenario, **kwargs)``; the episode ends at the scenario's own
-    length (the env truncates itself)."""
-    return gym.make(ENV_ID, scenario=scenario, **kwargs)
+    """``gym.make(RECOMMENDED_ENV_ID, scenario=scenario, **kwargs)``: the latest version, v1;
+    the episode ends at the scenario's own length (the env truncates itself)."""
+    return gym.make(RECOMMENDED_ENV_ID, scenario=scenario, **kwargs)
 
 
 __all__ = [
@@ -95,6 +100,7 @@ __all__ = [
     "ENV_ID_V1",
     "ENV_ID_WEAVE",
     "NAMESPACE",
+    "RECOMMENDED_ENV_ID",
     "SCENARIO_IDS",
     "SCENARIO_IDS_V1",
     "V0_NOTICE",

@@ -1,25 +1,18 @@
 """Dataclass → argparse for the flat scripts under eval/ and train/ (CleanRL's ``tyro`` style).
 
 Each field of an ``Args`` dataclass becomes ``--field-name`` with its type, its default, and the
-one-line docstring written under it as the help text::
+one-line docstring written under it as the help text; a number may carry inclusive bounds,
+checked at parse time (every entry of a tuple) with an error naming the flag::
 
     @dataclass
     class Args:
-        runs: int = 200
+        runs: int = field(default=1000, metadata={"lo": 2, "hi": 100_000})
         \"\"\"number of Monte Carlo runs\"\"\"
 
     args = parse_args(Args)
 
-Supported field types: ``int``, ``float``, ``str``, ``pathlib.Path``, ``bool`` (as
-``--flag/--no-flag``) and ``tuple[float, ...]``/``tuple[int, ...]`` (several values).
-
-A number may carry inclusive bounds, checked at parse time with an error naming the flag
-(every entry of a tuple is checked)::
-
-    runs: int = field(default=1000, metadata={"lo": 2, "hi": 100_000})
-    \"\"\"number of Monte Carlo runs\"\"\"
-
-Non-finite floats (``nan``, ``inf``) are refused for every float field.
+Field types: ``int``, ``float`` (never ``nan`` or ``inf``), ``str``, ``pathlib.Path``, ``bool``
+(``--flag/--no-flag``) and ``tuple[int | float | str, ...]`` (several values).
 """
 
 from __future__ import annotations
@@ -133,11 +126,9 @@ TIME_FIELD = "{time}"
 
 
 def output_folder(path: Path, argument: str = "--out-dir") -> Path:
-    """The output folder ``path`` with ``{time}`` filled in, created and checked writable.
-
-    Scripts default to ``runs/<script>/{time}`` so that nothing they write lands in tracked
-    files; this runs before any work, so an unwritable folder fails at once, naming
-    ``argument``.
+    """The output folder ``path`` with ``{time}`` filled in, created and checked writable before
+    any work (``SystemExit`` naming ``argument`` if it is not). Scripts default to
+    ``runs/<script>/{time}``, outside the tracked files.
 
     Examples
     --------
@@ -168,8 +159,7 @@ def given_path(path: Path) -> Path | None:
 
 
 def require(condition: bool, argument: str, message: str) -> None:
-    """Exit with ``<argument>: <message>`` unless ``condition`` (a command-line check, made
-    before any work).
+    """Exit with ``<argument>: <message>`` unless ``condition`` (a command-line check).
 
     >>> require(True, "--seed", "must be >= 0")
     >>> require(False, "--seed", "must be >= 0, got -1")
@@ -182,9 +172,9 @@ def require(condition: bool, argument: str, message: str) -> None:
 
 
 def scenario_arguments(text: str, argument: str = "--scenarios") -> list[Scenario]:
-    """The scenarios named in a comma-separated argument (an empty one: every bundled
-    scenario), loaded; a scenario that does not load exits naming ``argument``."""
-    from dg_env.scenarios.loader import bundled_scenarios
+    """The scenarios of a comma-separated argument (empty: every bundled one), loaded; one that
+    does not load exits naming ``argument``."""
+    from dg_env.scenarios import bundled_scenarios
 
     names = [n.strip() for n in text.split(",") if n.strip()] or sorted(bundled_scenarios())
     return [scenario_argument(n, argument) for n in names]
@@ -193,7 +183,7 @@ def scenario_arguments(text: str, argument: str = "--scenarios") -> list[Scenari
 def scenario_argument(text: str, argument: str = "--scenario") -> Scenario:
     """The scenario named by an argument (a bundled name or a YAML path), loaded; one that does
     not load exits naming ``argument``."""
-    from dg_env.scenarios.loader import ScenarioError, load_scenario
+    from dg_env.scenarios import ScenarioError, load_scenario
 
     try:
         return load_scenario(text)
@@ -211,8 +201,8 @@ def require_memory(n_bytes: float, argument: str, what: str) -> None:
 
 
 def python_command(script: str | Path, *args: str) -> str:
-    """The shell command that runs ``script`` with this interpreter (the ``.venv``'s, not a bare
-    ``python``), paths relative to the current directory where they are inside it.
+    """The shell command that runs ``script`` with this interpreter (not a bare ``python``),
+    paths relative to the current directory where they are inside it.
 
     >>> python_command("eval/evaluate.py", "--agents", "lqg").split()[1:]
     ['eval/evaluate.py', '--agents', 'lqg']
@@ -242,9 +232,8 @@ def parse_args(cls: type[T], argv: Sequence[str] | None = None) -> T:
 
 
 def check_bounds(args: Any) -> None:
-    """Exit naming the flag of the first field of the ``Args`` instance ``args`` outside its
-    metadata's bounds (or a non-finite float): what :func:`parse_args` checks, for arguments
-    built in code."""
+    """Exit naming the flag of the first field of ``args`` (an ``Args`` built in code) outside its
+    metadata's bounds or a non-finite float, as :func:`parse_args` does."""
     for fld in dataclasses.fields(args):
         _check_field(fld, getattr(args, fld.name))
 

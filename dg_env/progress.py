@@ -1,18 +1,10 @@
 """Progress display, the one definition of it: training, evaluation and the ``eval/`` scripts
 all report through :class:`Progress`.
 
-On a terminal (the stream is a TTY) it is a tqdm bar that never runs past its total; anywhere
-else (``| tee``, nohup, CI logs) it is one plain status line every
-:data:`DEFAULT_INTERVAL_S` seconds (``DG_ENV_PROGRESS_INTERVAL`` sets another, 0 for a line at
-every update) and a final line when it is closed:
-
-.. code-block:: text
-
-    train: 1024/2048 steps (50%), 420 steps/s, elapsed 0:02, ETA 0:02 | eval@1024: ...
-    train: done 2048/2048 steps in 0:05 (410 steps/s) | eval@2048: ...
-
-A status line is written from :meth:`Progress.update`, so it comes with the work's own updates
-(no thread). ``enabled=False`` shows nothing at all.
+On a TTY, a tqdm bar that never runs past its total; elsewhere (``| tee``, nohup, CI logs) a
+status line every :data:`DEFAULT_INTERVAL_S` seconds (:data:`INTERVAL_ENV` sets another, 0 a
+line at every update), written from :meth:`Progress.update` (no thread), and a final line at
+:meth:`Progress.close`:
 
 >>> import io
 >>> out, now = io.StringIO(), [0.0]
@@ -92,8 +84,7 @@ def format_rate(rate: float, unit: str) -> str:
 
 
 def _is_tty(stream: TextIO) -> bool:
-    """A terminal that can show a bar: a TTY, not one of zero columns (a pseudo-terminal
-    nobody sized, where tqdm draws nothing)."""
+    """A TTY that is not zero columns wide (a pseudo-terminal nobody sized: tqdm draws nothing)."""
     try:
         if not stream.isatty():
             return False
@@ -111,24 +102,19 @@ class Progress:
     Parameters
     ----------
     total : int
-        The units of work that will run, counted from 0 (``initial`` included). Updates past it
-        are clamped: the count ends at ``total``.
-    desc : str
-        What is measured (``train``, ``evaluate``); the start of every line.
-    unit : str
-        The unit counted (``step``, ``scenario``).
+        Units of work counted from 0 (``initial`` included); the count is clamped to it.
+    desc, unit : str
+        What is measured (``train``), the start of every line; the unit counted (``step``).
     initial : int
-        Units done before this session: the count starts there, the rate and ETA count only
-        the units done since.
+        Units done before this session: the count starts there, the rate and ETA count since.
     enabled : bool
-        False: show nothing (every method is then a no-op).
+        False: show nothing (every method is a no-op).
     stream : TextIO or None
         Where to write; None: ``sys.stderr`` (as it is when the object is made).
     interval_s : float or None
-        Seconds between status lines when ``stream`` is not a TTY; None:
-        :func:`interval_from_env`.
+        Seconds between status lines off a TTY; None: :func:`interval_from_env`.
     clock : callable
-        Seconds, monotonic (injectable for tests); the status lines' elapsed, rate and ETA.
+        Monotonic seconds (injectable for tests), for elapsed, rate and ETA.
     tty : bool or None
         Force the bar (True) or the status lines (False); None: ``stream.isatty()``.
     """
@@ -174,8 +160,7 @@ class Progress:
         self.update_to(self.n + n)
 
     def update_to(self, done: int) -> None:
-        """``done`` units done in all (clamped to ``[initial, total]``); a status line if one
-        is due."""
+        """``done`` units done in all (clamped to ``[initial, total]``); a status line if due."""
         if self.closed:
             return
         done = min(max(int(done), self.initial), self.total)
@@ -191,8 +176,7 @@ class Progress:
             self._write(self.status_line(now))
 
     def set_extra(self, text: str | None) -> None:
-        """A field shown after the counts (the current item, the latest evaluation); None:
-        none."""
+        """A field shown after the counts (the current item, the latest evaluation); None: none."""
         if self.closed or text == self.extra:
             return
         self.extra = text
@@ -218,8 +202,7 @@ class Progress:
         return line + (f" | {self.extra}" if self.extra else "")
 
     def final_line(self, now: float) -> str:
-        """``desc: done n/total units in … (rate) | extra``; ``stopped at`` if short of the
-        total."""
+        """``desc: done n/total units in … (rate) | extra`` (``stopped at`` short of the total)."""
         what = "done" if self.n >= self.total else "stopped at"
         line = (
             f"{self.desc}: {what} {self.n}/{self.total} {self.unit}s in "
@@ -262,8 +245,8 @@ def track(
     enabled: bool = True,
     stream: TextIO | None = None,
 ) -> Iterator[T]:
-    """Yield ``items``, one unit of :class:`Progress` after each; ``total`` defaults to
-    ``len(items)``. The display is closed when the loop ends (or is left)."""
+    """Yield ``items``, one unit of :class:`Progress` after each, closed when the loop ends or is
+    left; ``total`` defaults to ``len(items)`` (``TypeError`` for items without one)."""
     if total is None:
         if not isinstance(items, Sized):
             raise TypeError("track: give total= for items without a len()")

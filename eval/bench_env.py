@@ -40,6 +40,9 @@ targets met or not and the machine (CPU, cores, numpy and its BLAS, date), to ``
 ``tools/regenerate_docs.py``) under a one-line header naming the settings; what the
 figures mean is written by hand in ``docs/performance_notes.md``.
 
+The timed runs and the tables are :mod:`dg_env.analysis.env_benchmark`'s, the reference loop
+and its check :mod:`dg_env.analysis.reference_loop`'s.
+
 Usage: ``python eval/bench_env.py`` (``--help`` for all options).
 """
 
@@ -53,37 +56,37 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from filterpy.kalman import KalmanFilter
-from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 import dg_env
 from dg_env import ENV_ID
+from dg_env.analysis.env_benchmark import (
+    RANDOMIZED_PREFIX,
+    WEAVE_PREFIX,
+    WIDE_PREFIX,
+    Figure,
+    best_rate,
+    native_vector_run,
+    render_single_run,
+    render_vector_run,
+    single_env_run,
+    sync_vector_run,
+    table,
+    targets,
+)
+from dg_env.analysis.reference_loop import check_reference, reference_run
 from dg_env.analysis.rollout import rollout_bytes
 from dg_env.cli import given_path, output_folder, parse_args, require_memory, scenario_argument
-from dg_env.envs.vector import DirectionalGyroVectorEnv
-from dg_env.envs.weave import WEAVE_ACTION_DIM, WeaveVectorEnv
+from dg_env.envs.weave import WEAVE_ACTION_DIM
 from dg_env.files.package_data import TRAIN_CONFIG_DIR
-from dg_env.filter import filterpy_oracle as filterpy_reference
-from dg_env.physics import truth
-from dg_env.scenarios.loader import load_scenario
-from dg_env.sim.plan import CompiledScenario, compile_scenario
-from dg_env.task.cost import diverged, reward_terms
-from dg_env.task.spaces import ESTIMATE_BOUND, OBS_STATE_SCALE, action_to_control
+from dg_env.scenarios import load_scenario
+from dg_env.sim.plan import compile_scenario
+from dg_env.sim.state import CompiledScenario
 
-Array = NDArray[np.float64]
-RANDOMIZED_PREFIX = "native vector env, scenario randomized"
-"""Name of the run on ``randomized``: per-env matrices drawn and discretized at every reset."""
-WIDE_PREFIX = "native vector env, scenario randomized-wide (v1)"
-"""Name of the run on the generalist's training distribution: legs, outages and limits drawn
-per episode, the matrices rewritten every step."""
-WEAVE_PREFIX = "native weave env, scenario weave-randomized"
-"""Name of the run of the weave env (a fourth action, the heading rate, moving every env off
-its route: the per-step matrices written online)."""
 RANDOMIZED_ACTION_SCALE = 0.05
 """Its actions are this small, so its episodes run to the time-out (as eval/bench_randomized.py)."""
 
@@ -133,178 +136,6 @@ class Args:
     a subprocess pool), embedded as its own section ("": none)"""
 
 
-class Figure(NamedTuple):
-    """One measured configuration."""
-
-    name: str
-    steps_per_s: float
-    env_steps: int
-    """env-steps per timed run"""
-
-
-def best_rate(run: Callable[[], int], repeats: int) -> tuple[float, int]:
-    """Best env-steps/s of ``repeats`` timed calls of ``run`` (which returns its env-steps)."""
-    run()  # warm-up: caches, allocation, first-touch of the noise buffers
-    best = 0.0
-    n = 0
-    for _ in range(repeats):
-        start = time.perf_counter()
-        n = run()
-        elapsed = time.perf_counter() - start
-        best = max(best, n / elapsed)
-    return best, n
-
-
-# ------------------------------------------------------------------ the envs under test
-
-
-def single_env_run(
-    scenario: str, seed: int, actions: NDArray[np.float32], unwrapped: bool = False
-) -> Callable[[], int]:
-    """Steps the gym.make env (or the env under its wrappers) through ``actions`` (steps, 3),
-    resetting when an episode ends."""
-    made = gym.make(ENV_ID, scenario=scenario)
-    env = made.unwrapped if unwrapped else made
-
-    def run() -> int:
-        env.reset(seed=seed)
-        for a in actions:
-            _, _, terminated, truncated, _ = env.step(a)
-            if terminated or truncated:
-                env.reset()
-        return len(actions)
-
-    return run
-
-
-def sync_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> Callable[[], int]:
-    """Steps a SyncVectorEnv of single envs through ``actions`` (steps, N, 3)."""
-    n_envs = actions.shape[1]
-    envs = gym.vector.SyncVectorEnv(
-        [lambda: gym.make(ENV_ID, scenario=scenario) for _ in range(n_envs)]
-    )
-
-    def run() -> int:
-        envs.reset(seed=seed)
-        for a in actions:
-            envs.step(a)
-        return actions.shape[0] * n_envs
-
-    return run
-
-
-def native_vector_run(
-    scenario: str, seed: int, actions: NDArray[np.float32], observe_limits: bool = False
-) -> Callable[[], int]:
-    """Steps the native vector env through ``actions`` (steps, N, 3), its reset included; the
-    weave env (:class:`dg_env.envs.weave.WeaveVectorEnv`) for actions (steps, N, 4)."""
-    venv: DirectionalGyroVectorEnv
-    if actions.shape[2] == WEAVE_ACTION_DIM:
-        venv = WeaveVectorEnv(num_envs=actions.shape[1], scenario=scenario)
-    else:
-        venv = DirectionalGyroVectorEnv(
-            num_envs=actions.shape[1], scenario=scenario, observe_limits=observe_limits
-        )
-
-    def run() -> int:
-        venv.reset(seed=seed)
-        for a in actions:
-            venv.step(a)
-        return actions.shape[0] * actions.shape[1]
-
-    return run
-
-
-# ------------------------------------------------------------------ the filterpy reference
-
-
-class ReferenceEnv:
-    """One env stepped the textbook way: truth with Φ, Γ, L, H; a filterpy KalmanFilter.
-
-    Draws its episodes exactly as the env does, on a generator seeded like
-    ``env.reset(seed=...)``: the initial state (:func:`dg_env.physics.truth.draw_initial`), then the
-    noise in blocks of ``compiled.noise_block`` steps as the episode reaches them
-    (:func:`dg_env.physics.truth.draw_noise`), so it is comparable step for step.
-    """
-
-    def __init__(self, compiled: CompiledScenario, seed: int) -> None:
-        self.compiled = compiled
-        self.rng = seeding.np_random(seed)[0]
-        self.noise = np.empty((compiled.noise_block, truth.NOISE_PER_STEP))
-        self.reset()
-
-    def reset(self) -> None:
-        compiled, m = self.compiled, self.compiled.model
-        self.x = truth.draw_initial(self.rng, compiled.law)
-        truth.draw_noise(self.rng, self.noise)
-        self.k = 0
-        self.kf: KalmanFilter = filterpy_reference.make_filterpy(
-            compiled.law.x0_filter, compiled.law.P0, m.Phi[0], m.Gamma[0], m.Qd[0], m.H[0], m.R
-        )
-
-    def step(self, action: Array) -> tuple[Array, float, bool]:
-        """Observation estimates (9,), reward and episode end for a raw action (3,)."""
-        compiled, m, k = self.compiled, self.compiled.model, self.k
-        a = np.clip(action, -1.0, 1.0)
-        u = action_to_control(a, compiled.u_max)
-        if k > 0 and k % compiled.noise_block == 0:
-            truth.draw_noise(self.rng, self.noise)
-        z, e = self.noise[k % compiled.noise_block, :9], self.noise[k % compiled.noise_block, 9:]
-        # x⁺ = Φ x + Γ u + L z;  y = H x⁺ + σ_y ∘ e
-        self.x = m.Phi[k] @ self.x + m.Gamma[k] @ u + m.L[k] @ z
-        y = m.H[k] @ self.x + m.R_sqrt * e
-        self.kf.F, self.kf.B, self.kf.Q, self.kf.H = m.Phi[k], m.Gamma[k], m.Qd[k], m.H[k]
-        filterpy_reference.filterpy_step(self.kf, u, y)
-        self.k += 1
-        est = np.clip(self.kf.x[:, 0] * OBS_STATE_SCALE, -ESTIMATE_BOUND, ESTIMATE_BOUND)
-        reward = float(reward_terms(compiled.cost, self.x[None], a[None]).reward[0])
-        done = (
-            bool(diverged(compiled.divergence_limit, self.x[None])[0]) or self.k >= compiled.n_steps
-        )
-        if done:
-            self.reset()
-        return est, reward, done
-
-
-def reference_run(compiled: CompiledScenario, seed: int, actions: Array) -> Callable[[], int]:
-    """Steps ``N`` reference envs through ``actions`` (steps, N, 3), env by env per step."""
-    n_envs = actions.shape[1]
-
-    def run() -> int:
-        envs = [ReferenceEnv(compiled, seed + i) for i in range(n_envs)]
-        for a in actions:
-            for i, env in enumerate(envs):
-                env.step(a[i])
-        return actions.shape[0] * n_envs
-
-    return run
-
-
-def check_reference(
-    compiled: CompiledScenario, scenario: str, seed: int, actions: NDArray[np.float32]
-) -> float:
-    """Largest relative difference between the reference and the native env's estimates and
-    rewards over ``actions`` (steps, N, 3), both seeded seed + i; raises if they disagree."""
-    n_envs = actions.shape[1]
-    refs = [ReferenceEnv(compiled, seed + i) for i in range(n_envs)]
-    venv = DirectionalGyroVectorEnv(num_envs=n_envs, scenario=scenario)
-    venv.reset(seed=seed)
-    worst = 0.0
-    for a in actions:
-        obs, reward, terminated, truncated, info = venv.step(a)
-        if "final_obs" in info:  # an episode ended: compare its last obs, not the new first
-            done = terminated | truncated
-            obs = np.where(done[:, None], info["final_obs"], obs)
-        for i, ref in enumerate(refs):
-            est, r, _ = ref.step(a[i].astype(np.float64))
-            scale_est = np.abs(obs[i, :9]).max() + 1e-6
-            worst = max(worst, float(np.abs(est - obs[i, :9]).max() / scale_est))
-            worst = max(worst, abs(r - reward[i]) / (abs(reward[i]) + 1e-12))
-    if worst > 1e-4:
-        raise RuntimeError(f"the filterpy reference disagrees with the env: rel. diff {worst:.2e}")
-    return worst
-
-
 # ------------------------------------------------------------------ report
 
 
@@ -330,46 +161,6 @@ def machine() -> dict[str, str]:
         "load average (1, 5, 15 min) at the end": ", ".join(f"{v:.2f}" for v in os.getloadavg()),
         "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
     }
-
-
-def table(figures: list[Figure], reference: float) -> str:
-    """Markdown table of the figures with their ratio to the reference."""
-    lines = [
-        "| configuration | env-steps/s | × reference | env-steps per timed run |",
-        "|---|---:|---:|---:|",
-    ]
-    for f in figures:
-        lines.append(
-            f"| {f.name} | {f.steps_per_s:,.0f} | {f.steps_per_s / reference:,.1f} "
-            f"| {f.env_steps:,} |"
-        )
-    return "\n".join(lines)
-
-
-def targets(figures: dict[str, Figure]) -> list[str]:
-    """The issue's targets, met or not, against each measured figure they apply to."""
-    goals = (
-        ("single env, gym.make", "single env ≥ 20 000 steps/s", 20_000),
-        ("native vector env, N = 4096", "native vector env at N = 4096 ≥ 1 500 000", 1_500_000),
-        (f"{RANDOMIZED_PREFIX}, N = 4096", "randomized scenario at N = 4096 ≥ 300 000", 300_000),
-        (
-            f"{WIDE_PREFIX}, N = 4096",
-            "training distribution (legs and outages drawn) at N = 4096 ≥ 300 000",
-            300_000,
-        ),
-        (
-            f"{WEAVE_PREFIX}, N = 4096",
-            "weave env (every env weaving) at N = 4096 ≥ 300 000",
-            300_000,
-        ),
-    )
-    out = []
-    for prefix, goal, threshold in goals:
-        for name, fig in figures.items():
-            if name.startswith(prefix):
-                verdict = "met" if fig.steps_per_s >= threshold else "NOT met"
-                out.append(f"- {goal}: {fig.steps_per_s:,.0f} ({name}) — {verdict}")
-    return out
 
 
 def training_throughput(args: Args) -> list[str]:
@@ -423,57 +214,15 @@ def training_throughput(args: Args) -> list[str]:
     return rows
 
 
-def render_single_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> Callable[[], int]:
-    """A fresh ``gym.make`` env with ``render_mode="rgb_array"``: a step and a frame for each of
-    ``actions`` (frames, 3), reset when an episode ends; returns the frames drawn."""
-
-    def run() -> int:
-        env = gym.make(ENV_ID, scenario=scenario, render_mode="rgb_array")
-        env.reset(seed=seed)
-        for a in actions:
-            _, _, terminated, truncated, _ = env.step(a)
-            env.render()
-            if terminated or truncated:
-                env.reset()
-        env.close()
-        return len(actions)
-
-    return run
-
-
-def render_vector_run(scenario: str, seed: int, actions: NDArray[np.float32]) -> Callable[[], int]:
-    """A fresh native vector env (``gym.make_vec``, ``render_mode="rgb_array"``): a step and N
-    frames for each of ``actions`` (steps, N, 3); returns the frames drawn."""
-    n_envs = actions.shape[1]
-
-    def run() -> int:
-        envs = gym.make_vec(
-            ENV_ID,
-            num_envs=n_envs,
-            vectorization_mode="vector_entry_point",
-            scenario=scenario,
-            render_mode="rgb_array",
-        )
-        envs.reset(seed=seed)
-        for a in actions:
-            envs.step(a)
-            frames: tuple[Any, ...] | None = envs.render()
-            assert frames is not None and len(frames) == n_envs
-        envs.close()
-        return actions.shape[0] * n_envs
-
-    return run
-
-
 def rendering(args: Args, draw: Callable[..., NDArray[np.float32]]) -> list[str]:
     """Table of rgb_array frames/s, single env and native vector env, best of --repeats."""
     steps = max(1, args.render_frames // args.render_envs)
     runs = {
         "single env, gym.make": render_single_run(
-            args.scenario, args.seed, draw(args.render_frames, 3)
+            ENV_ID, args.scenario, args.seed, draw(args.render_frames, 3)
         ),
         f"native vector env, N = {args.render_envs} (each env's frame counted)": (
-            render_vector_run(args.scenario, args.seed, draw(steps, args.render_envs, 3))
+            render_vector_run(ENV_ID, args.scenario, args.seed, draw(steps, args.render_envs, 3))
         ),
     }
     rows = [
@@ -505,15 +254,17 @@ def env_runs(
         ),
         (
             "single env, gym.make",
-            single_env_run(args.scenario, args.seed, draw(args.single_steps, 3)),
+            single_env_run(ENV_ID, args.scenario, args.seed, draw(args.single_steps, 3)),
         ),
         (
             "single env, unwrapped (no TimeLimit/OrderEnforcing/checker)",
-            single_env_run(args.scenario, args.seed, draw(args.single_steps, 3), unwrapped=True),
+            single_env_run(
+                ENV_ID, args.scenario, args.seed, draw(args.single_steps, 3), unwrapped=True
+            ),
         ),
         (
             f"SyncVectorEnv of {args.sync_envs} gym.make envs",
-            sync_vector_run(args.scenario, args.seed, draw(horizon, args.sync_envs, 3)),
+            sync_vector_run(ENV_ID, args.scenario, args.seed, draw(horizon, args.sync_envs, 3)),
         ),
     ]
 

@@ -21,7 +21,6 @@ Usage: ``python eval/bench_grid.py --algos ppo --seeds 0,1,2`` (``--help`` for a
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 import sys
@@ -35,6 +34,7 @@ from typing import Any
 from dg_env.cli import output_folder, parse_args, require
 from dg_env.distributed import require_ray
 from dg_env.distributed.grid import load_script
+from dg_env.files.generated import write_json
 from dg_env.training.run_folder import is_finished, read_run_json
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -180,7 +180,7 @@ def main(args: Args) -> None:
         "runs": n,
         "training_wall_s": per_run,
     }
-    out.with_suffix(".json").write_text(json.dumps(record, indent=1) + "\n")
+    write_json(out.with_suffix(".json"), record)
     print(f"wrote {out}")
 
 

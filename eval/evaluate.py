@@ -20,13 +20,14 @@ Usage::
         --scenarios paper,paper-heading-1deg --seed 1000
 
 Writes ``<out-dir>/evaluation.md`` (default ``runs/evaluate/<time>/``) (the tables, under a line
-naming the command), ``evaluation.json`` (schema in the README) and ``evaluation.png``. How to read
-the tables is written by hand in ``docs/results_notes.md``.
+naming the command), ``evaluation.json`` (schema in the README; a generated file,
+:mod:`dg_env.files.generated`: its RMS curves thinned, 68 points of a 300-step episode) and
+``evaluation.png`` (drawn from every step). How to read the tables is written by hand in
+``docs/results_notes.md``.
 """
 
 from __future__ import annotations
 
-import json
 import shlex
 import sys
 import time
@@ -40,6 +41,7 @@ from dg_env.analysis.plots import plot_rms_curves
 from dg_env.analysis.report import markdown_table
 from dg_env.analysis.rollout import rollout_bytes
 from dg_env.cli import output_folder, parse_args, require, require_memory, scenario_arguments
+from dg_env.files.generated import thin_curves, write_json
 from dg_env.params import Scenario
 
 
@@ -135,7 +137,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     results["wall_s"] = time.perf_counter() - t0
     md = markdown_table(results, command=shlex.join(["python", "eval/evaluate.py", *argv]))
     (out_dir / "evaluation.md").write_text(md + "\n")
-    (out_dir / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
+    write_json(out_dir / "evaluation.json", thin_curves(results))
     plot_rms_curves(results, out_dir / "evaluation.png")
     print(md)
     print(f"wrote {out_dir}/evaluation.{{md,json,png}} in {results['wall_s']:.1f} s")

@@ -39,6 +39,7 @@ from dg_env.analysis.rollout import WeaveRollout, rollout_weave
 from dg_env.analysis.statistics import NORMAL_Z, mean_ci, paired_difference
 from dg_env.cli import output_folder, parse_args, python_command, require, scenario_argument
 from dg_env.envs.weave import WEAVE_ACTION_DIM
+from dg_env.files.generated import write_json
 from dg_env.files.package_data import TRAIN_CONFIG_DIR, TRAINED_AGENT_DIR
 from dg_env.params import DEG, Scenario
 from dg_env.progress import Progress
@@ -298,7 +299,7 @@ def main(args: Args) -> None:
             title=f"{name}: the filter's σ_γ, mean over the test episodes",
         )
     command = python_command(__file__, *sys.argv[1:])
-    (out / "weave.json").write_text(json.dumps(results, indent=1) + "\n")
+    write_json(out / "weave.json", results)
     (out / "weave.md").write_text(page(results, args, command))
     print(page(results, args, command))
     if args.ship:

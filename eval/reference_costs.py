@@ -25,7 +25,6 @@ Usage: ``python eval/reference_costs.py`` (about a minute per scenario with ``mp
 
 from __future__ import annotations
 
-import json
 import shlex
 import sys
 import time
@@ -37,16 +36,12 @@ import numpy as np
 
 from dg_env.agents import make_agent
 from dg_env.analysis import moments
-from dg_env.analysis.evaluation import (
-    episode_metrics,
-    expected_cost,
-    scenario_fingerprint,
-    scenario_precision,
-    with_controls,
-)
+from dg_env.analysis.evaluation import scenario_fingerprint, scenario_precision, with_controls
+from dg_env.analysis.metrics import episode_metrics
 from dg_env.analysis.rollout import rollout, rollout_bytes
 from dg_env.analysis.score import SCHEMA
 from dg_env.analysis.statistics import NORMAL_Z, paired_difference
+from dg_env.analysis.summary import expected_cost
 from dg_env.cli import (
     given_path,
     output_folder,
@@ -55,6 +50,7 @@ from dg_env.cli import (
     require_memory,
     scenario_arguments,
 )
+from dg_env.files.generated import write_json
 from dg_env.params import Scenario
 from dg_env.progress import track
 
@@ -222,7 +218,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "scenarios": rows,
     }
     json_path = given_path(args.table) or out_dir / "reference_costs.json"
-    json_path.write_text(json.dumps(table, indent=1) + "\n")
+    write_json(json_path, table)
     print(f"wrote {json_path}")
     md = markdown(table, shlex.join(["python", "eval/reference_costs.py", *argv]))
     (out_dir / "reference_costs.md").write_text(md + "\n")

@@ -7,7 +7,7 @@ each latitude, the scenario's vehicle is set to it, the ``fixed-gain`` agent (th
 :func:`dg_env.analysis.rollout.rollout`, and two metrics are taken per episode: the RMS of the true
 γ
 over the last 50 s (:func:`last_window_rms`, plotted) and the paper's metric, |mean γ| over
-the same window (:func:`dg_env.analysis.evaluation.paper_metric`); each is averaged over episodes
+the same window (:func:`dg_env.analysis.metrics.paper_metric`); each is averaged over episodes
 with
 a 95 % normal interval (:func:`dg_env.analysis.statistics.mean_ci`), beside the filter's own σ_γ at
 the
@@ -25,7 +25,6 @@ Usage: ``python eval/sweep.py --episodes 64 --seed 0`` (``--help`` for all optio
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,14 +33,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dg_env.agents import AGENT_NAMES, make_agent
-from dg_env.analysis.evaluation import last_window_steps, paper_metric
+from dg_env.analysis.metrics import last_window_steps, paper_metric
 from dg_env.analysis.plots import plot_sigma_gamma, plot_sweeps
 from dg_env.analysis.rollout import rollout
 from dg_env.analysis.statistics import mean_ci
 from dg_env.cli import output_folder, parse_args, require, scenario_argument
+from dg_env.files.generated import write_json
 from dg_env.params import DEG, MAX_LATITUDE_DEG, Scenario
 from dg_env.physics.model import StateIndex
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.sim.plan import compile_scenario
 
 FINE_OFFSETS_DEG = (-4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0)
@@ -141,7 +141,7 @@ def main(args: Args) -> dict[str, Any]:
     results["sigma_gamma_arcmin"] = curves
     plot_sweeps(results, out_dir / "sweep.png")
     plot_sigma_gamma(curves, base.episode.dt_s, out_dir / "urban_sigma_gamma.png")
-    (out_dir / "sweep.json").write_text(json.dumps(results, indent=1))
+    write_json(out_dir / "sweep.json", results)
     for key in ("heading", "latitude"):
         worst = max(results[key], key=lambda r: r["gamma_rms_arcmin"])
         best = min(results[key], key=lambda r: r["gamma_rms_arcmin"])

@@ -18,7 +18,8 @@ import yaml
 from stable_baselines3 import PPO
 
 import dg_env
-from dg_env.agents.sb3_agent import POLICY_FILE, SB3Agent, policy_file_text, read_policy_file
+from dg_env.agents.policy_file import POLICY_FILE, policy_file_text, read_policy_file
+from dg_env.agents.sb3_agent import SB3Agent
 from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
 from dg_env.scenarios import load_scenario
 from dg_env.task.spaces import REFERENCE_LIMITS, limits_from_observation

@@ -34,8 +34,8 @@ import yaml
 from stable_baselines3 import PPO, SAC, TD3
 
 from dg_env.agents import make_agent
-from dg_env.agents.model_files import read_vecnormalize_json
 from dg_env.agents.policies import POLICIES
+from dg_env.agents.vecnormalize_stats import read_vecnormalize_json
 from dg_env.analysis.rollout import rollout
 from dg_env.scenarios import load_scenario
 from dg_env.training import (

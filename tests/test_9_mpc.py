@@ -27,7 +27,7 @@ from dg_env.agents.mpc import (
     mpc_problem,
     prediction_matrices,
 )
-from dg_env.analysis.evaluation import episode_metrics
+from dg_env.analysis.metrics import episode_metrics
 from dg_env.analysis.rollout import rollout
 from dg_env.analysis.statistics import paired_difference
 from dg_env.params import Scenario

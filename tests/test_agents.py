@@ -26,7 +26,7 @@ from dg_env.agents.lqg import (
     lqg_solution,
     riccati_recursion,
 )
-from dg_env.analysis.evaluation import episode_metrics
+from dg_env.analysis.metrics import episode_metrics
 from dg_env.analysis.rollout import Rollout, rollout
 from dg_env.analysis.statistics import paired_difference
 from dg_env.params import ARCMIN, DEG_PER_H
@@ -374,7 +374,7 @@ def test_sb3_agent_loads_model_and_vecnormalize(tmp_path: Path) -> None:
     model = _tiny_ppo(venv)
     model.learn(64)
     model.save(tmp_path / "model.zip")
-    from dg_env.agents.model_files import vecnormalize_json
+    from dg_env.agents.vecnormalize_stats import vecnormalize_json
 
     (tmp_path / "vecnormalize.json").write_text(vecnormalize_json(venv))
 

@@ -48,7 +48,7 @@ def test_apply_sets_dotted_keys_and_the_normalizing_gamma() -> None:
 
 def test_every_search_space_writes_a_loadable_file(tmp_path: Path) -> None:
     # the extreme values of every searched key, written over the bundled base file, load
-    from dg_env.agents.sb3_agent import KNOWN_ALGORITHMS
+    from dg_env.agents.sb3_model import KNOWN_ALGORITHMS
 
     for algo, space in SEARCH_SPACES.items():
         for end in (0, -1):

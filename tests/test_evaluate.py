@@ -32,9 +32,11 @@ from dg_env.agents import AGENT_NAMES, make_agent
 from dg_env.agents.fixed_gain import FixedGainAgent
 from dg_env.agents.lqg import lower_bound
 from dg_env.analysis import moments
-from dg_env.analysis.evaluation import episode_metrics, evaluate, paper_metric, summarize
+from dg_env.analysis.evaluation import evaluate
+from dg_env.analysis.metrics import episode_metrics, paper_metric
 from dg_env.analysis.rollout import ClosedLoopRun, Rollout, closed_loop, rollout
 from dg_env.analysis.statistics import bootstrap, control_variate_mean, mean_ci, paired_difference
+from dg_env.analysis.summary import summarize
 from dg_env.params import ARCMIN
 from dg_env.physics.model import StateIndex
 from dg_env.scenarios import bundled_scenarios, load_scenario

@@ -38,15 +38,16 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dg_env.agents import make_agent
-from dg_env.agents.model_files import (
-    UnsafeModelFileError,
-    load_sb3,
+from dg_env.agents.model_files import UnsafeModelFileError
+from dg_env.agents.sb3_agent import SB3Agent
+from dg_env.agents.sb3_zip import load_sb3
+from dg_env.agents.serialized_entries import serialized_keys
+from dg_env.agents.vecnormalize_stats import (
+    ObsNormalizer,
     read_vecnormalize_json,
-    serialized_keys,
     vecnormalize_from_state,
     vecnormalize_json,
 )
-from dg_env.agents.sb3_agent import ObsNormalizer, SB3Agent
 from dg_env.envs.single import action_space, observation_space
 from dg_env.scenarios import load_scenario
 from dg_env.training import TrainingError, make_vec_env

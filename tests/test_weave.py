@@ -183,7 +183,7 @@ def test_a_trained_weave_policy_loads_without_pickles_and_ships(tmp_path: Path) 
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from dg_env.agents.model_files import vecnormalize_json
+    from dg_env.agents.vecnormalize_stats import vecnormalize_json
     from dg_env.agents.weave_agents import WeavePolicy
     from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
     from dg_env.training.export import export_weave_agent

@@ -10,6 +10,13 @@ Usage::
     python tools/regenerate_docs.py                  # list the steps and the files each rewrites
     python tools/regenerate_docs.py --run            # run them all (about 2 hours here)
     python tools/regenerate_docs.py --run --only evaluation,sweeps
+    python tools/regenerate_docs.py --reformat       # rewrite the files in today's format only
+
+``--reformat`` runs nothing: it reads each generated JSON file the steps rewrite and writes it
+again with the generated-file writer (:mod:`dg_env.files.generated`: compact, series rounded,
+an evaluation's curves thinned), and normalizes the shipped model zips' metadata (their
+members' bytes kept), so a change of format needs no regeneration; on files already in the
+format it changes nothing.
 
 The hand-written pages that interpret these numbers (``docs/results_notes.md``,
 ``docs/performance_notes.md``, ``docs/paper/README.md``, ``docs/optimum.md``) are not generated:
@@ -18,6 +25,7 @@ read them again after a regeneration.
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import subprocess
@@ -28,7 +36,9 @@ from pathlib import Path
 from typing import NamedTuple
 
 from dg_env.cli import parse_args
-from dg_env.scenarios.loader import bundled_scenarios
+from dg_env.files.atomic import atomic_write_text
+from dg_env.files.generated import dumps_generated, normalize_zip_file, thin_curves
+from dg_env.scenarios import bundled_scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
 EVAL_SCENARIOS = ",".join(bundled_scenarios())
@@ -161,6 +171,9 @@ class Args:
     """run the steps (without it: only list them and the files they rewrite)"""
     only: str = ""
     """comma-separated step names (default: all)"""
+    reformat: bool = False
+    """only rewrite the steps' generated JSON files and model zips in today's format, from
+    their own content (nothing run)"""
 
 
 def selected(only: str) -> list[Step]:
@@ -174,8 +187,48 @@ def selected(only: str) -> list[Step]:
     return [s for s in STEPS if not names or s.name in names]
 
 
+AGENT_OWN_FILES = ("vecnormalize.json", "policy.json")
+"""A shipped agent's files that the agents' code writes in its own format (not generated files):
+``--reformat`` leaves them as they are."""
+
+
+def reformatted(path: Path) -> str:
+    """The text of the JSON file ``path`` in the generated-file format, from its own content
+    (an evaluation's curves thinned, as the scripts write them)."""
+    doc = json.loads(path.read_text())
+    scenarios = doc.get("scenarios") if isinstance(doc, dict) else None
+    if isinstance(scenarios, dict) and all(isinstance(sc, dict) for sc in scenarios.values()):
+        doc = thin_curves(doc)
+    return dumps_generated(doc)
+
+
+def reformat(steps: list[Step]) -> list[str]:
+    """Rewrite the generated JSON files and model zips that ``steps`` rewrite in today's format
+    (:func:`reformatted`, :func:`~dg_env.files.generated.normalize_zip_file`); returns the
+    files that changed."""
+    changed = []
+    for rel in (f for step in steps for f in step.rewrites):
+        path = ROOT / rel
+        if path.name in AGENT_OWN_FILES or path.suffix not in (".json", ".zip"):
+            continue
+        if not path.is_file():
+            print(f"note: {rel} does not exist: not reformatted")
+        elif path.suffix == ".zip":
+            changed += [rel] if normalize_zip_file(path) else []
+        elif (text := reformatted(path)) != path.read_text():
+            atomic_write_text(path, text)
+            changed.append(rel)
+    return changed
+
+
 def main(args: Args) -> None:
     steps = selected(args.only)
+    if args.reformat:
+        changed = reformat(steps)
+        for rel in changed:
+            print(f"reformatted {rel}")
+        print(f"{len(changed)} files reformatted (nothing run)")
+        return
     for step in steps:
         print(f"{step.name} (~{step.minutes:g} min): python {shlex.join(step.command)}")
         print(f"    rewrites {', '.join(step.rewrites)}")

@@ -18,7 +18,6 @@ and ``evaluation.md``. Local Ray on this machine's cores, or ``--address`` for a
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 
 from dg_env.cli import output_folder, parse_args, scenario_argument, scenario_arguments
 from dg_env.distributed import require_ray
+from dg_env.files.generated import write_json
 
 RESULTS_SEED = 4_000_000
 """First seed of the held-out evaluation (the training runners draw from RLlib's seeds)."""
@@ -112,7 +112,7 @@ def main(args: Args) -> None:
     algo.save(str(checkpoint.resolve()))
     algo.stop()
     ray.shutdown()
-    (out_dir / "progress.json").write_text(json.dumps(progress, indent=1) + "\n")
+    write_json(out_dir / "progress.json", progress)
     name = "rllib-ppo"
     policy = f"rllib:{checkpoint}"
 
@@ -122,7 +122,7 @@ def main(args: Args) -> None:
         return made
 
     results = evaluate(factory, [name], scenarios, args.eval_episodes, RESULTS_SEED)
-    (out_dir / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
+    write_json(out_dir / "evaluation.json", results)
     (out_dir / "evaluation.md").write_text(markdown_table(results))
     print("\n".join(summary_lines(results, name)))
     print(f"saved {checkpoint} (evaluate with: eval/evaluate.py --agents {policy},fixed-gain,lqg)")

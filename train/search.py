@@ -21,10 +21,10 @@ training log and run folder).
 from __future__ import annotations
 
 import datetime
-import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, NamedTuple
 
 from dg_env.cli import (
     given_path,
@@ -35,7 +35,9 @@ from dg_env.cli import (
     scenario_argument,
 )
 from dg_env.distributed import require_ray
+from dg_env.files.generated import write_json
 from dg_env.files.package_data import TRAIN_CONFIG_DIR
+from dg_env.params import Scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 ALGOS = ("ppo", "sac", "td3")
@@ -84,7 +86,21 @@ class Args:
     train with it by name ("": only in --out-dir)"""
 
 
-def main(args: Args) -> None:
+class Plan(NamedTuple):
+    """The checked arguments of a search, resolved."""
+
+    scenario: Scenario
+    base_file: Path
+    """the base hyperparameter file (absolute)"""
+    grace: int
+    """env steps before ASHA may stop a trial"""
+    eval_freq: int
+    """env steps between reported evaluations"""
+    save_as: Path | None
+
+
+def check_arguments(args: Args) -> Plan:
+    """The search's plan; exits naming the argument if one is wrong (before anything runs)."""
     require(args.algo in ALGOS, "--algo", f"must be one of {', '.join(ALGOS)}, got {args.algo!r}")
     scenario = scenario_argument(args.scenario)
     base = given_path(args.hyperparameters)
@@ -99,34 +115,17 @@ def main(args: Args) -> None:
             save_as.suffix in (".yaml", ".yml"), "--save-as", f"must end in .yaml, got {save_as}"
         )
         require(save_as.parent.is_dir(), "--save-as", f"folder {save_as.parent} does not exist")
-    out_dir = output_folder(args.out_dir)
-    require_ray("the hyperparameter search")
-    from ray import tune
-    from ray.tune.schedulers import ASHAScheduler
-    from ray.tune.search.optuna import OptunaSearch
-    from stable_baselines3.common.base_class import BaseAlgorithm
+    return Plan(scenario, base_file, grace, eval_freq, save_as)
 
-    from dg_env.agents.sb3_agent import KNOWN_ALGORITHMS
-    from dg_env.distributed import init_ray
-    from dg_env.distributed.tune_search import (
-        METRIC,
-        SEARCH_SPACES,
-        search_trial,
-        tune_space,
-        write_searched,
-    )
+
+def trial_setup(args: Args, plan: Plan, out_dir: Path) -> dict[str, Any]:
+    """What every trial runs (:func:`dg_env.distributed.tune_search.search_trial`'s setup):
+    ``train/<algo>.py`` with the search's budget and evaluations, on the base file's values."""
     from dg_env.files.yaml_mapping import read_yaml_mapping
-    from dg_env.training import TrainingError, load_hyperparameters
 
-    algo_class: type[BaseAlgorithm] = KNOWN_ALGORITHMS[args.algo.upper()]
-    try:
-        load_hyperparameters(base_file, algo_class)  # a bad base file fails before any trial
-    except TrainingError as exc:
-        raise SystemExit(f"--hyperparameters: {exc}") from None
-    init_ray(args.address, args.cpus_per_trial)
     argv = ["--scenario", args.scenario, "--env-version", str(args.env_version)]
     argv += ["--seed", str(args.seed), "--total-timesteps", str(args.budget)]
-    argv += ["--n-envs", str(args.n_envs), "--eval-freq", str(eval_freq)]
+    argv += ["--n-envs", str(args.n_envs), "--eval-freq", str(plan.eval_freq)]
     argv += [
         "--eval-episodes",
         str(args.eval_episodes),
@@ -135,8 +134,8 @@ def main(args: Args) -> None:
     ]
     argv += ["--final-scenarios", args.scenario, "--threads", str(args.cpus_per_trial)]
     argv += ["--checkpoint-freq", str(args.budget)]
-    setup = {
-        "base": read_yaml_mapping(base_file, ValueError, "hyperparameter"),
+    return {
+        "base": read_yaml_mapping(plan.base_file, ValueError, "hyperparameter"),
         "algo": args.algo,
         "script": str(ROOT / "train" / f"{args.algo}.py"),
         "argv": argv,
@@ -144,8 +143,20 @@ def main(args: Args) -> None:
         "budget": args.budget,
         "out": str(out_dir.resolve() / "trials"),
     }
+
+
+def run_trials(
+    args: Args, plan: Plan, setup: dict[str, Any], out_dir: Path
+) -> list[dict[str, Any]]:
+    """Run the search on Ray Tune (Optuna's TPE, ASHA); each trial's values and results."""
+    from ray import tune
+    from ray.tune.schedulers import ASHAScheduler
+    from ray.tune.search.optuna import OptunaSearch
+
+    from dg_env.distributed.tune_search import METRIC, SEARCH_SPACES, search_trial, tune_space
+
     scheduler = ASHAScheduler(
-        time_attr="timesteps", max_t=args.budget, grace_period=grace, reduction_factor=2
+        time_attr="timesteps", max_t=args.budget, grace_period=plan.grace, reduction_factor=2
     )
     searcher = OptunaSearch(seed=args.seed)
     tuner = tune.Tuner(
@@ -179,23 +190,26 @@ def main(args: Args) -> None:
                 "error": None if r.error is None else str(r.error),
             }
         )
+    return trials
+
+
+def provenance(
+    args: Args, plan: Plan, trials: list[dict[str, Any]], best: dict[str, Any]
+) -> list[str]:
+    """The searched file's comment lines: the command, the search, the best trial's figures."""
+    from dg_env.distributed.tune_search import METRIC, SEARCH_SPACES
+
     full = [t for t in trials if t["final_minus_fixed_gain"] is not None]
-    if not full:
-        raise SystemExit(
-            f"no trial reached the budget of {args.budget} env steps; see {out_dir / 'tune'}"
-        )
-    best = max(full, key=lambda t: t[METRIC])
-    out = out_dir / f"{args.algo}-{scenario.name}.yaml"
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    provenance = [
+    return [
         f"{args.algo.upper()} hyperparameters searched by train/search.py on {stamp}:",
         f"  {python_command(__file__, *sys.argv[1:])}",
-        f"base file {base_file.name}; searched keys: {', '.join(SEARCH_SPACES[args.algo])}",
+        f"base file {plan.base_file.name}; searched keys: {', '.join(SEARCH_SPACES[args.algo])}",
         f"{len(trials)} trials (Optuna TPE, seed {args.seed}) of {args.budget} env steps each on "
-        f"{scenario.name!r}; ASHA (grace {grace}, reduction factor 2) stopped "
+        f"{plan.scenario.name!r}; ASHA (grace {plan.grace}, reduction factor 2) stopped "
         f"{sum(t['stopped_early'] for t in trials)}, {len(full)} reached the budget",
         f"metric: {METRIC} (paired return - fixed-gain) on {args.eval_episodes} held-out "
-        f"episodes, every {eval_freq} env steps; best trial's last point "
+        f"episodes, every {plan.eval_freq} env steps; best trial's last point "
         f"{best[METRIC]:+.1f}",
         f"its final evaluation on {args.final_episodes} episodes the search never saw: "
         f"{best['final_minus_fixed_gain']:+.1f} vs fixed-gain, gap to lqg "
@@ -203,19 +217,46 @@ def main(args: Args) -> None:
         "n_timesteps is the base file's, not the search budget"
         + (f"; n_envs is the search's (--n-envs {args.n_envs})" if args.n_envs else ""),
     ]
+
+
+def main(args: Args) -> None:
+    plan = check_arguments(args)
+    out_dir = output_folder(args.out_dir)
+    require_ray("the hyperparameter search")
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    from dg_env.agents.sb3_model import KNOWN_ALGORITHMS
+    from dg_env.distributed import init_ray
+    from dg_env.distributed.tune_search import METRIC, write_searched
+    from dg_env.training import TrainingError, load_hyperparameters
+
+    algo_class: type[BaseAlgorithm] = KNOWN_ALGORITHMS[args.algo.upper()]
+    try:
+        load_hyperparameters(plan.base_file, algo_class)  # a bad base file fails before any trial
+    except TrainingError as exc:
+        raise SystemExit(f"--hyperparameters: {exc}") from None
+    init_ray(args.address, args.cpus_per_trial)
+    trials = run_trials(args, plan, trial_setup(args, plan, out_dir), out_dir)
+    full = [t for t in trials if t["final_minus_fixed_gain"] is not None]
+    if not full:
+        raise SystemExit(
+            f"no trial reached the budget of {args.budget} env steps; see {out_dir / 'tune'}"
+        )
+    best = max(full, key=lambda t: t[METRIC])
+    out = out_dir / f"{args.algo}-{plan.scenario.name}.yaml"
     searched = {**best["values"], **({"n_envs": args.n_envs} if args.n_envs else {})}
-    write_searched(out, base_file, searched, provenance)
+    write_searched(out, plan.base_file, searched, provenance(args, plan, trials, best))
     try:
         load_hyperparameters(out, algo_class)
     except TrainingError as exc:  # the search space must only produce loadable values
         raise SystemExit(f"the searched file does not load: {exc}") from None
-    (out_dir / "search.json").write_text(
-        json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "trials": trials}, indent=1)
-        + "\n"
+    write_json(
+        out_dir / "search.json",
+        {"args": {k: str(v) for k, v in vars(args).items()}, "trials": trials},
     )
-    if save_as is not None:
-        save_as.write_text(out.read_text())
-        print(f"wrote {save_as}")
+    if plan.save_as is not None:
+        plan.save_as.write_text(out.read_text())
+        print(f"wrote {plan.save_as}")
     print(
         f"best of {len(trials)} trials: {METRIC} {best[METRIC]:+.1f} (final, held out: "
         f"{best['final_minus_fixed_gain']:+.1f}); wrote {out}"

@@ -3,7 +3,7 @@
 # filter does not model, plus spikes of 3 m/s on 2 % of the samples (multipath). The filter
 # gates its updates: an update whose NIS exceeds the χ² 99.9 % quantile (13.8 for y1 and y2)
 # is rejected, counted in info["n_rejected"]. Each env then carries its own P (the per-env
-# covariance path of dg_env/filter/update.py). tests/test_6b_gnss_faults.py measures the gate
+# covariance path of dg_env/sim/filter_step.py). tests/test_6b_gnss_faults.py measures the gate
 # and the inconsistency the Gauss-Markov error leaves.
 extends: highway
 description: >-

@@ -1,19 +1,11 @@
-"""The exact expected cost of a linear feedback law, by propagating the closed loop's moments.
+"""The exact expected cost of an unclipped linear law a_k = −G_k x̂_k, from the closed loop's
+moments (:func:`expected_cost`: no sampling, no linearization), and the same law simulated
+episode by episode on the env's seeds (:func:`per_episode_costs`: a control variate).
 
-A law :math:`a_k = -G_k \\hat x_k` on the filter's estimate (no clipping) closes a linear loop
-around the truth and the Kalman filter, driven by Gaussian noise and known offsets: the joint
-vector :math:`z_k = [x_k;\\ \\hat x_k]` (18,) has a Gaussian law whose mean and covariance
-follow exactly, step by step, and the expected quadratic cost of every step follows from
-them (:func:`expected_cost`). :func:`per_episode_costs` simulates the same law on the env's
-own simulator and seeds, episode by episode: with the exact mean of :func:`expected_cost`,
-a control variate for evaluations that share those seeds.
+The LQG gains are ``dg_env.agents.lqg.lqg_solution(scenario).K`` (action units); the paper's
+SI gains ``dg_env.agents.fixed_gain.PAPER_GAINS_PER_S`` convert with :func:`law_gains_from_si`.
 
-Where the law and the scenario are linear, nothing here is approximate: no sampling, no
-linearization. The reference laws live in :mod:`agents` (this package does not import it):
-the LQG gains are ``dg_env.agents.lqg.lqg_solution(scenario).K``, already in action units, and the
-paper's law :math:`u = [k_1 \\hat\\beta,\\ k_2 \\hat\\gamma,\\ k_3 \\widehat{\\delta V}_N]`
-(``dg_env.agents.fixed_gain.PAPER_GAINS_PER_S``) is linear in x̂ with SI gains that
-:func:`law_gains_from_si` turns into action units.
+Derivation: ``docs/optimum.md``, "The exact cost of a linear law".
 """
 
 from __future__ import annotations
@@ -52,11 +44,8 @@ class ExpectedCost(NamedTuple):
 
 
 def linearity_error(scenario: Scenario) -> str | None:
-    """Why the scenario's closed loop under a linear law is not linear, or None if it is.
-
-    An innovation gate makes the update depend on the data; GNSS faults add spikes (a mixture,
-    not Gaussian); a randomized scenario draws its model per episode (a mixture of loops).
-    """
+    """Why the scenario's closed loop under a linear law is not linear (an innovation gate, GNSS
+    faults, randomization), or None if it is."""
     reasons = [
         why
         for bad, why in (
@@ -75,14 +64,9 @@ def linearity_error(scenario: Scenario) -> str | None:
 
 
 def law_gains_from_si(G_si: ArrayLike, u_max: ArrayLike) -> Array:
-    """Gains in action units, G = diag(u_max)⁻¹ G_si, for a law u = −G_si x̂ [SI].
-
-    Parameters
-    ----------
-    G_si : ndarray, shape (..., 3, 9)
-        u = −G_si x̂ with u in [rad/s, rad/s, m/s²] and x̂ in SI.
-    u_max : ndarray, shape (3,)
-        The correction limits (``compile_scenario(s).u_max``): action ±1 ↦ ±u_max.
+    """Gains in action units, G = diag(u_max)⁻¹ G_si (..., 3, 9), for a law u = −G_si x̂ with u
+    in [rad/s, rad/s, m/s²], x̂ in SI, and ``u_max`` (3,) the correction limits
+    (``compile_scenario(s).u_max``).
 
     Examples
     --------
@@ -124,7 +108,8 @@ class _ClosedLoop(NamedTuple):
 
 
 def _closed_loop(scenario: Scenario, G: Array) -> _ClosedLoop:
-    # the closed loop's matrices, for every step at once (module Notes of expected_cost)
+    # the closed loop's matrices, for every step at once (docs/optimum.md, "The exact cost of
+    # a linear law")
     compiled = compile_scenario(scenario)
     T, n = scenario.n_steps, N_STATES
     filt, truth = compiled.model, truth_model(scenario)
@@ -157,17 +142,16 @@ def _closed_loop(scenario: Scenario, G: Array) -> _ClosedLoop:
 
 
 def expected_cost(scenario: Scenario, gains: ArrayLike) -> ExpectedCost:
-    r"""The exact E[Σ cost] of the unclipped linear law a_k = −G_k x̂_k on a linear scenario.
+    r"""The exact E[Σ cost] of the unclipped law a_k = −G_k x̂_k over all T steps (no divergence
+    termination) on a linear scenario; time-varying trajectories, GNSS outages and a mismatched
+    truth are exact.
 
     Parameters
     ----------
     scenario : Scenario
-        Any scenario without an innovation gate, GNSS faults or randomization; time-varying
-        trajectories, GNSS outages and a mismatched truth are exact.
+        Without an innovation gate, GNSS faults or randomization.
     gains : ndarray, shape (T, 3, 9) or (3, 9)
-        G_k in action units per SI state (a (3, 9) gain is held at every step). The LQG
-        law's are ``dg_env.agents.lqg.lqg_solution(scenario).K``; SI gains convert with
-        :func:`law_gains_from_si`.
+        G_k in action units per SI state (a (3, 9) gain is held at every step).
 
     Returns
     -------
@@ -177,64 +161,14 @@ def expected_cost(scenario: Scenario, gains: ArrayLike) -> ExpectedCost:
     Raises
     ------
     ValueError
-        If the scenario is not linear (:func:`linearity_error`): an innovation gate
-        (``filter.gate_probability``), GNSS faults or randomization; or the gains have the
-        wrong shape.
+        If the scenario is not linear (:func:`linearity_error`), or the gains are not finite
+        or have the wrong shape.
 
-    Notes
-    -----
-    Step k holds :math:`u_k = \operatorname{diag}(u_{\max})\, a_k = -G^u_k \hat x_k` over the
-    step. The truth (matrices of :func:`dg_env.physics.mismatch.truth_model`, subscript t) and the
-    filter (the scenario's own model, gains :math:`K_k` of ``compiled.cov.K``, a zero column
-    in a GNSS outage) are
-
-    .. math::
-
-        x_{k+1} = \Phi_t x_k + \Gamma_t u_k + w_k + d^x_k, \qquad
-        y_{k+1} = H_t (x_{k+1} - d^x_k) + v_{k+1} + d^y_k,
-
-        \hat x_{k+1} = (I - K_k H)(\Phi - \Gamma G^u_k)\, \hat x_k + K_k y_{k+1},
-
-    with :math:`w_k \sim N(0, Q_{d,t})`, :math:`v \sim N(0, R_t)` and the known offsets
-    :math:`[d^x_k;\ d^y_k]` = ``compiled.truth_offset`` (zero without a mismatch). So
-    :math:`z_{k+1} = A_k z_k + c_k + \epsilon_k` with
-
-    .. math::
-
-        A_k = \begin{bmatrix} \Phi_t & -\Gamma_t G^u_k \\
-              K_k H_t \Phi_t & (I - K_k H)(\Phi - \Gamma G^u_k) - K_k H_t \Gamma_t G^u_k
-              \end{bmatrix}, \quad
-        c_k = \begin{bmatrix} d^x_k \\ K_k d^y_k \end{bmatrix},
-
-        \operatorname{Cov} \epsilon_k = W_k = M_k Q_{d,t} M_k^T
-            + \begin{bmatrix} 0 \\ K_k \end{bmatrix} R_t
-              \begin{bmatrix} 0 & K_k^T \end{bmatrix}, \quad
-        M_k = \begin{bmatrix} I \\ K_k H_t \end{bmatrix},
-
-    from :math:`m_0 = [\mu_0;\ \hat x_0]`, :math:`\Sigma_0 = \operatorname{blkdiag}
-    (\operatorname{diag}\sigma_0^2, 0)` (``compiled.law``). The moments follow exactly,
-
-    .. math::
-
-        m_{k+1} = A_k m_k + c_k, \qquad \Sigma_{k+1} = A_k \Sigma_k A_k^T + W_k,
-
-    and with :math:`E[z z^T] = \Sigma + m m^T` the expected cost of step k is
-
-    .. math::
-
-        E\,[x_{k+1}^T Q x_{k+1}] + E\,[a_k^T R a_k]
-        = \operatorname{tr}(Q\, E[x_{k+1} x_{k+1}^T])
-          + \operatorname{tr}(G_k^T R G_k\, E[\hat x_k \hat x_k^T]),
-
-    Q, R of :func:`dg_env.task.cost.cost_matrices`. The env ends an episode early when |β| or |γ|
-    passes the divergence limit; that is ignored here: the value is the cost of the whole T
-    steps, which is the env's expected cost for any law that never diverges (a sane law on
-    these scenarios, whose limit is tens of σ away). The actions are not clipped either:
-    where the env's clipping binds, the env's law is no longer this linear one.
+    Derivation: ``docs/optimum.md``, "The exact cost of a linear law".
 
     Examples
     --------
-    >>> from dg_env.scenarios.loader import load_scenario
+    >>> from dg_env.scenarios import load_scenario
     >>> zero = expected_cost(load_scenario("nominal"), np.zeros((3, 9)))
     >>> zero.state_cost.shape, bool(zero.action_cost.any())
     ((300,), False)
@@ -277,44 +211,27 @@ def expected_cost(scenario: Scenario, gains: ArrayLike) -> ExpectedCost:
 
 
 def episode_generators(seed: int, episodes: int) -> list[np.random.Generator]:
-    """The generators of a vector env's sub-envs 0 … episodes − 1 after ``reset(seed=seed)``.
-
-    Sub-env i gets ``gymnasium.utils.seeding.np_random(seed + i)``
-    (:class:`dg_env.envs.vector.DirectionalGyroVectorEnv`); the same call here, so the streams
-    are the same.
-    """
+    """The generators of a vector env's sub-envs 0 … episodes − 1 after ``reset(seed=seed)``:
+    ``gymnasium.utils.seeding.np_random(seed + i)``, as
+    :class:`dg_env.envs.vector.DirectionalGyroVectorEnv` makes them."""
     return [seeding.np_random(int(seed) + i)[0] for i in range(episodes)]
 
 
 def per_episode_costs(
     scenario: Scenario, gains: ArrayLike, episodes: int, seed: int
 ) -> NDArray[np.float64]:
-    """The cost Σ_k cost_k of each of ``episodes`` episodes of the unclipped law a_k = −G_k x̂_k.
+    """(episodes,) the env's cost Σ_k cost_k of each episode of the unclipped law a_k = −G_k x̂_k
+    (``gains`` as for :func:`expected_cost`), divergence termination ignored.
 
-    Simulated by the env's own batched step (:func:`dg_env.sim.step.step_batch`) with the
-    vector env's seeding (:func:`episode_generators`): episode i draws from
-    ``gymnasium.utils.seeding.np_random(seed + i)``, the generator that
-    :class:`dg_env.envs.vector.DirectionalGyroVectorEnv` gives sub-env i on
-    ``reset(seed=seed)``, so episode i has the initial state and noise of that sub-env's first
-    episode (common random numbers with any agent evaluated on those seeds). The cost is the
-    env's (:func:`dg_env.task.cost.reward_terms` of the unclipped action); the divergence
-    termination is ignored, as in :func:`expected_cost`, whose total is the mean of these on
-    a linear scenario. Any scenario runs (a gate, faults, randomization included); there the
-    mean has no closed form.
+    Run by :func:`dg_env.sim.step.step_batch`; episode i draws from
+    :func:`episode_generators` ``(seed, episodes)[i]``, so it has the initial state and noise of
+    the vector env's sub-env i after ``reset(seed=seed)`` (common random numbers). On a linear
+    scenario the mean is :func:`expected_cost`'s total; any scenario runs.
 
-    Parameters
-    ----------
-    scenario : Scenario
-    gains : ndarray, shape (T, 3, 9) or (3, 9)
-        As for :func:`expected_cost`.
-    episodes : int
-        Number of episodes, ≥ 1.
-    seed : int
-        Episode i uses seed + i.
-
-    Returns
-    -------
-    ndarray, shape (episodes,)
+    Raises
+    ------
+    ValueError
+        If ``episodes`` < 1, or the gains are not finite or have the wrong shape.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")

@@ -1,63 +1,16 @@
 """Observability of the gyro model: the paper's rank test, its exact value, and a Gramian.
 
-Three views of the same question, from the paper's to the one that matters for a finite run:
-
-1. The paper's test: the floating-point rank of :math:`M = [H; HA; \\dots; HA^{8}]`
-   (``numpy.linalg.matrix_rank``). It reports 6 of 9 for the paper's scenario.
-2. The exact rank of the same M, by Gaussian elimination in rational arithmetic
-   (:class:`fractions.Fraction`) on the exact values of the float entries. It is 7 when the
-   three Gauss-Markov dampings differ (the symbolic value) but 6 when they are equal,
-   as in the bundled scenarios (μ1 = μ2 = μ3 = 0.01 1/s): equal dampings add a third
-   unobservable direction v3 (below). The null space of M is the unobservable subspace; the
-   analytic directions span it.
-3. For a time-varying model (a turn: V_E changes), the observability Gramian of the discrete
-   system over a window, in coordinates scaled by the prior σ of each state, and its weak
-   directions: those the window's data informs less than the prior does.
+1. The paper's test: the floating-point rank of M = [H; HA; …; HA⁸]
+   (``numpy.linalg.matrix_rank``), 6 of 9 for the paper's scenario.
+2. The exact rank of the same M in rational arithmetic (:class:`fractions.Fraction`) on the
+   float entries' exact values: 7 when the three Gauss-Markov dampings differ, 6 when they are
+   equal (the bundled scenarios); the analytic directions v1, v2 (and v3) span ker M.
+3. For a finite window and a time-varying model (a turn), the observability Gramian in
+   prior-scaled coordinates, and its weak directions (less informed by the data than by the
+   prior).
 
 Run ``python -m dg_env.analysis.observability --scenario paper`` (``--help`` for the options).
-
-Notes
------
-Continuous rank test (time-invariant A, H; n = 9):
-
-.. math::
-
-    M = \\begin{bmatrix} H \\\\ H A \\\\ \\vdots \\\\ H A^{n-1} \\end{bmatrix}, \\qquad
-    \\ker M = \\text{unobservable subspace}.
-
-Analytic unobservable directions (``docs/model.md``, "Observability"), with
-:math:`\\omega' = \\omega_\\eta + V_E / R`, and a third one when the Gauss-Markov dampings
-are equal (:math:`\\mu_1 = \\mu_2 = \\mu_3 = \\mu`, the bundled scenarios' choice):
-
-.. math::
-
-    v_1 = (\\gamma, \\delta V_N, \\omega_x^s) = (1/\\omega',\\ V_E/\\omega',\\ 1), \\qquad
-    v_2 = (\\beta, \\omega_z^s, \\delta a^s) = (-1/g,\\ \\omega_\\eta/g,\\ 1),
-
-    v_3 = (\\beta, \\omega_x^r, \\omega_z^r, \\delta a^r)
-        = (-1/g,\\ \\mu/g,\\ \\omega_\\eta/g,\\ 1),
-
-zero elsewhere; :math:`A v_{1,2} = 0`, :math:`A v_3 = -\\mu v_3`, and :math:`H v_i = 0`.
-So the exact rank is 7 for distinct dampings (the symbolic value) and 6 for equal ones.
-
-Discrete observability Gramian over K steps, measurement :math:`y_k = H_k x_k + v_k` at
-:math:`t_k = k h`, :math:`\\Phi(k, 0) = \\Phi_{k-1} \\cdots \\Phi_0`:
-
-.. math::
-
-    W = \\sum_{k=1}^{K} \\Phi(k,0)^T H_k^T R^{-1} H_k \\Phi(k,0), \\qquad
-    W_s = D W D,\\quad D = \\operatorname{diag}(\\sigma_{0}) .
-
-:math:`W_s` is the Fisher information about the scaled initial state :math:`D^{-1} x_0`
-(process noise ignored); the prior contributes the identity, so an eigen-direction with
-eigenvalue :math:`\\lambda < 1` is *weak*: the data reduce its σ by less than a factor √2.
-:math:`W_s = O_s^T O_s` with :math:`O_s` the stacked :math:`R^{-1/2} H_k \\Phi(k,0) D`; its
-singular values are taken from :math:`O_s` (more accurate than an eigen-solve of W_s).
-
-References
-----------
-``docs/model.md``, "Results the paper reports" (2) and "Observability". R. E. Kalman,
-"Mathematical description of linear dynamical systems", 1963.
+Derivation: ``docs/model.md``, "Observability" and "The prior's floor and the Gramian".
 """
 
 from __future__ import annotations
@@ -71,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env.analysis.rational import ExactMatrix, exact_matmul, exact_rank, to_exact
+from dg_env.numerics.rational import ExactMatrix, exact_matmul, exact_rank, to_exact
 from dg_env.params import Scenario
 from dg_env.physics.discretize import model_sequence
 from dg_env.physics.model import (
@@ -83,7 +36,7 @@ from dg_env.physics.model import (
     heading_coupling_rate,
 )
 from dg_env.physics.truth import initial_law
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 
 Array = NDArray[np.float64]
 
@@ -120,16 +73,9 @@ def exact_observability_matrix(A: Array, H: Array) -> ExactMatrix:
 
 
 def analytic_directions(A: Array, H: Array) -> ExactMatrix:
-    """The analytic unobservable directions, exactly, from the entries of A and H.
-
-    v1 and v2 exist for any parameters (``docs/model.md``, "Observability"). When the three
-    Gauss-Markov dampings are equal (μ1 = μ2 = μ3 = μ, as in the bundled scenarios) a third
-    direction exists, an eigenvector of A for −μ inside ker H: the random parts balanced like v2,
-
-    v3 = (β, ω_x^r, ω_z^r, δa^r) = (−1/g, μ/g, ω_η/g, 1).
-
-    ω_η = A[γ, β], 1/R = −A[β, δV_N], V_E = −H[1, γ], g = H[0, β]; ω' = ω_η + V_E / R.
-    """
+    """The analytic unobservable directions v1, v2, and v3 when μ1 = μ2 = μ3 (``docs/model.md``,
+    "Observability"), exactly, from the entries of A and H: ω_η = A[γ, β], 1/R = −A[β, δV_N],
+    V_E = −H[1, γ], g = H[0, β]."""
     q = to_exact(A)
     h = to_exact(H)
     omega_eta = q[StateIndex.GAMMA][StateIndex.BETA]
@@ -199,32 +145,9 @@ def rank_report(A: Array, H: Array) -> RankReport:
 
 
 def prior_floor(P0: Array, null_basis: Array) -> Array:
-    """Covariance left when the observable part of x0 is known exactly: the prior's floor.
-
-    Parameters
-    ----------
-    P0 : (n, n) prior covariance, SPD
-    null_basis : (d, n) rows spanning the unobservable subspace
-
-    Returns
-    -------
-    P_floor : (n, n)
-
-    Notes
-    -----
-    With :math:`x_0 \\sim N(0, P_0)` and :math:`M x_0` known without error (infinite data, no
-    process noise), what remains is the conditional covariance along :math:`\\ker M =
-    \\operatorname{span} V`:
-
-    .. math::
-
-        P_\\text{floor} = V (V^T P_0^{-1} V)^{-1} V^T = L\\, Q Q^T L^T,
-
-    with :math:`P_0 = L L^T` (Cholesky) and :math:`Q` an orthonormal basis of :math:`L^{-1} V`:
-    the second form needs no inverse of the badly scaled :math:`V^T P_0^{-1} V`. For the
-    heading, v1 alone matters and :math:`1/\\sigma_{\\gamma,\\text{floor}}^2 =
-    1/\\sigma_{\\gamma 0}^2 + V_E^2/\\sigma_{V0}^2 + \\omega'^2/\\sigma_{x0}^2`.
-    """
+    """P_floor (n, n) = V (Vᵀ P0⁻¹ V)⁻¹ Vᵀ: the covariance left when the observable part of x0 is
+    known exactly, for the prior ``P0`` (n, n, SPD) and ``null_basis`` V (d, n) of the
+    unobservable subspace. Derivation: ``docs/model.md``, "The prior's floor and the Gramian"."""
     chol = np.linalg.cholesky(P0)
     # V_s = L⁻¹ V (solve, not inv), then Q = orth(V_s)
     V_s = np.linalg.solve(chol, np.asarray(null_basis, dtype=float).T)
@@ -254,12 +177,12 @@ class GramianReport(NamedTuple):
 
 
 def gramian_report(scenario: Scenario, window_s: float | None = None) -> GramianReport:
-    """Observability Gramian of ``scenario`` over ``window_s`` (default: its episode).
+    """Observability Gramian of ``scenario`` over ``window_s`` [s] (default: its episode).
 
     Raises
     ------
     ValueError
-        If ``window_s`` is not positive.
+        If ``window_s`` is not positive, or a state has a zero prior σ (no scaling).
     """
     if window_s is not None:
         if not window_s > 0:

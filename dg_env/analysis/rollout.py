@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.params import Scenario
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.sim.memory import state_bytes_per_env
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.step import reset_batch, step_batch
@@ -63,7 +63,7 @@ def rollout_bytes(scenario: Scenario, episodes: int, agents: int = 1) -> int:
 
     Examples
     --------
-    >>> from dg_env.scenarios.loader import load_scenario
+    >>> from dg_env.scenarios import load_scenario
     >>> 1e3 < rollout_bytes(load_scenario("paper"), 1) < 1e6
     True
     """

@@ -32,7 +32,7 @@ import numpy as np
 
 from dg_env.files.package_data import DATA_DIR
 from dg_env.params import Scenario
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 
 REFERENCE_COSTS = DATA_DIR / "reference_costs.json"
 """The committed table of reference costs (``python eval/reference_costs.py`` writes it)."""

@@ -1,10 +1,6 @@
-"""The statistics of paired Monte Carlo comparisons: bootstrap intervals, paired differences,
-normal-theory intervals and the optimality gap.
-
-Statistics follow Agarwal et al. (2021), *Deep RL at the edge of the statistical precipice*:
-percentile-bootstrap 95% confidence intervals over episodes, resampling the episode index
-jointly for paired samples so that paired comparisons stay paired. :func:`mean_ci` is the
-normal-theory interval of the paper reproduction.
+"""The statistics of paired Monte Carlo comparisons: bootstrap intervals (Agarwal et al., 2021,
+*Deep RL at the edge of the statistical precipice*), paired differences, normal-theory
+intervals, the optimality gap and control variates.
 """
 
 from __future__ import annotations
@@ -30,11 +26,9 @@ class PairedDifference(NamedTuple):
 
 
 def paired_difference(a: Array, b: Array) -> PairedDifference:
-    """Mean of d = a − b over episodes and its standard error s_d / √E (ddof 1).
-
-    The normal-theory companion of the bootstrap intervals: mean / se is the paired t
-    statistic (``scipy.stats.ttest_rel``).
-    """
+    """Mean of d = a − b over episodes and its standard error s_d / √E (ddof 1); mean / se is the
+    paired t statistic (``scipy.stats.ttest_rel``). ``ValueError`` unless a and b are 1-D, of
+    one length ≥ 2."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.ndim != 1 or a.shape != b.shape or len(a) < 2:
         raise ValueError(
@@ -63,10 +57,8 @@ class MeanInterval(NamedTuple):
 
 
 def mean_ci(values: ArrayLike) -> MeanInterval:
-    """Mean of ``values`` (N,) and its 95 % normal interval, mean ± 1.96 s/√N.
-
-    The normal-theory interval of the reproduction and the sweeps (for paired samples pass the
-    differences a − b); the evaluation tables use :func:`bootstrap` instead.
+    """Mean of ``values`` (N,) and its 95 % normal interval, mean ± 1.96 s/√N (for paired samples
+    pass the differences a − b).
 
     Examples
     --------
@@ -99,11 +91,8 @@ def bootstrap(
     rng: np.random.Generator,
     n_boot: int = 2000,
 ) -> Estimate:
-    """Percentile bootstrap of ``statistic`` over episodes (paired: one index for all samples).
-
-    ``statistic`` maps arrays of shape (B, E, …) to (B,), resampling the episode axis jointly
-    for every sample so paired comparisons stay paired.
-    """
+    """95 % percentile bootstrap of ``statistic``, which maps arrays (B, E, …) to (B,), over the
+    episode axis E, resampled jointly for every sample so paired comparisons stay paired."""
     n_episodes = samples[0].shape[0]
     value = float(statistic(*(s[None] for s in samples))[0])
     idx = rng.integers(0, n_episodes, size=(n_boot, n_episodes))
@@ -114,9 +103,8 @@ def bootstrap(
 
 
 def optimality_gap(ret: Array, ret_opt: Array) -> Array:
-    """(J − J_opt) / |J_opt| with J = −E[return], the mean over the last axis (episodes).
-
-    Works on (E,) samples (a number) and on bootstrap stacks (B, E) (one gap per resample).
+    """(J − J_opt) / |J_opt| with J = −E[return] over the last axis (episodes): a number for (E,)
+    samples, one gap per resample for bootstrap stacks (B, E).
 
     Examples
     --------
@@ -154,23 +142,10 @@ class ControlVariateEstimate(NamedTuple):
 def control_variate_mean(
     y: ArrayLike, controls: ArrayLike, control_means: ArrayLike
 ) -> ControlVariateEstimate:
-    r"""E[y] from paired samples y (E,) and controls c (E, m) whose exact means μ (m,) are known.
-
-    Notes
-    -----
-    The regression estimator (Glasserman, *Monte Carlo Methods in Financial Engineering*,
-    §4.1):
-
-    .. math::
-
-        \hat\mu_y = \bar y - \hat\beta^T (\bar c - \mu), \qquad
-        \hat\beta = \arg\min_\beta \sum_i \left((y_i - \bar y) - (c_i - \bar c)^T\beta\right)^2,
-
-    with standard error :math:`s_e/\sqrt{E}`, :math:`s_e^2` the residual variance on
-    E − m − 1 degrees of freedom. With m = 0 controls it is the plain mean and its standard
-    error. Its variance is that of y times 1 − R², R² of the regression: a control that moves
-    with y (the same episode's cost under a linear law, on common random numbers) removes most
-    of the Monte Carlo error.
+    """E[y] from paired samples y (E,) and controls c (E, m) whose exact means μ (m,) are known:
+    the regression estimator μ̂ = ȳ − β̂ᵀ (c̄ − μ) and its standard error (the plain mean for
+    m = 0). ``ValueError`` for fewer than m + 2 samples. Derivation: ``docs/optimum.md``, "The
+    control-variate estimator".
 
     Examples
     --------

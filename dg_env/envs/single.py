@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from dg_env.envs.transition import check_action, check_flag, check_options, env_info, transition
 from dg_env.params import Scenario
 from dg_env.physics.model import StateIndex
-from dg_env.scenarios.loader import bundled_scenarios, load_scenario, resolve_scenario_path
+from dg_env.scenarios import bundled_scenarios, load_scenario, resolve_scenario_path
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.state import BatchState
 from dg_env.sim.step import observe, reset_batch
@@ -24,8 +24,7 @@ from dg_env.task.spaces import ACTION_DIM, OBS_HIGH, OBS_HIGH_V1, OBS_LOW, OBS_L
 
 
 def observation_space(limits: bool = False) -> spaces.Box:
-    """Box (25,) float32 with finite bounds (v0), or (28,) with the correction limits (v1): see
-    the table in :class:`DirectionalGyroEnv`."""
+    """Box (25,) float32 with finite bounds (v0), or (28,) with the limits (v1)."""
     low, high = (OBS_LOW_V1, OBS_HIGH_V1) if limits else (OBS_LOW, OBS_HIGH)
     return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
 
@@ -40,117 +39,88 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Description
 
-    A directional gyro's spin axis is kept level by an accelerometer and an integrator;
-    comparing the integrated velocity with a GNSS receiver's north velocity makes the heading
-    error γ observable through the east velocity. A 9-state Kalman filter estimates the tilt β,
-    γ, the velocity error δV_N and the gyro and accelerometer errors (the paper's
-    model, ``docs/model.md``). Each step the agent sets the correction rates of the torquers
-    and the integrator correction; the truth then propagates one step h (exact
-    discretization), the accelerometer and the GNSS give measurements, and the filter predicts
-    with the applied correction and updates. The agent sees the filter, never the truth.
+    A 9-state Kalman filter estimates the tilt β, the heading error γ, the velocity error δV_N
+    and the gyro and accelerometer errors. Each step the agent sets the torquers' correction
+    rates and the integrator correction; the truth propagates one step h, the accelerometer and
+    the GNSS measure, and the filter predicts and updates. The agent sees the filter, never the
+    truth. Model: ``docs/model.md``.
 
     ## Action Space
 
     ``Box(-1, 1, (3,), float32)``; values outside are clipped (and counted in ``info``), NaN or
     inf raise ``ValueError``. Mapped by :func:`dg_env.task.spaces.action_to_control`:
 
-    | index | quantity                          | unit  | scaling                       |
-    |-------|-----------------------------------|-------|-------------------------------|
-    | 0     | X correction rate ω_x^k (on β̇)    | rad/s | a · ``control_limits.omega_x``|
-    | 1     | Z correction rate ω_z^k (on γ̇)    | rad/s | a · ``control_limits.omega_z``|
-    | 2     | integrator correction (on δV̇_N)  | m/s²  | a · ``control_limits.accel``  |
+    | index | quantity                                           | scaling                      |
+    |-------|----------------------------------------------------|------------------------------|
+    | 0–2   | filter estimate of β, γ; δV_N                      | arcmin; m/s                  |
+    | 3–8   | estimate of ω_x^s, ω_x^r, ω_z^s, ω_z^r; δa^s, δa^r | deg/h; mg                    |
+    | 9–17  | filter σ of the same states                        | log10(σ in the units of 0–8) |
+    | 18–19 | north and east velocity V_N, V_E                   | m/s ÷ 10                     |
+    | 20    | latitude φ                                         | rad                          |
+    | 21–22 | sin ψ, cos ψ of the heading                        | —                            |
+    | 23    | GNSS available                                     | 1 or 0                       |
+    | 24    | elapsed fraction of the episode                    | k / T                        |
+    | 25–27 | v1 only: limits ω_x,max, ω_z,max, a_max            | log10(limit ÷ default)       |
 
-    ## Observation Space
-
-    ``Box((25,), float32)`` with the finite bounds of
-    :data:`dg_env.task.spaces.OBS_LOW`/``OBS_HIGH``
-    (estimates clipped to ±1e4):
-
-    | index | quantity                                  | scaling                             |
-    |-------|-------------------------------------------|-------------------------------------|
-    | 0–1   | filter estimate of β, γ                   | arcmin                              |
-    | 2     | filter estimate of δV_N                   | m/s                                 |
-    | 3–6   | filter estimate of ω_x^s, ω_x^r, ω_z^s, ω_z^r | deg/h                           |
-    | 7–8   | filter estimate of δa^s, δa^r             | mg                                  |
-    | 9–17  | filter σ of the same states               | log10(σ in the units of 0–8)        |
-    | 18    | north velocity V_N                        | m/s ÷ 10                            |
-    | 19    | east velocity V_E                         | m/s ÷ 10                            |
-    | 20    | latitude φ                                | rad                                 |
-    | 21–22 | sin ψ, cos ψ of the heading               | —                                   |
-    | 23    | GNSS available                            | 1 or 0                              |
-    | 24    | elapsed fraction of the episode           | k / T                               |
-    | 25–27 | v1 only: limits ω_x,max, ω_z,max, a_max    | log10(limit ÷ default)              |
-
-    ``DirectionalGyro-v1`` (``observe_limits=True``) is ``Box((28,), float32)``: v0's 25
-    entries, bit for bit, then the episode's correction limits, which a randomized scenario
-    may draw per episode (``randomize.control_limit_scale``); the defaults are 1 deg/s, 1 deg/s
-    and 0.1 m/s².
+    ``DirectionalGyro-v1`` (``observe_limits=True``): ``Box((28,), float32)``, v0's 25 entries
+    bit for bit, then the episode's limits (drawn per episode by
+    ``randomize.control_limit_scale``; defaults 1 deg/s, 1 deg/s, 0.1 m/s²).
 
     ## Rewards
 
     r = −[(γ/γ_ref)² + w_β (β/β_ref)² + w_u ‖a‖²] on the true γ, β after the step and the
-    clipped action a, with γ_ref = β_ref = 10 arcmin, w_β = 1, w_u = 0.01 by default (the
-    scenario's ``reward`` section). It is the quadratic cost the ``lqg`` agent minimizes.
+    clipped action a; γ_ref = β_ref = 10 arcmin, w_β = 1, w_u = 0.01 by default (``reward``).
 
     ## Starting State
 
-    β, γ, δV_N ~ N(0, σ²) (σ = 1 arcmin, 1 deg, 0.03 m/s by default); systematic drifts and the
-    accelerometer bias are fixed at the scenario's values (``paper``) or drawn from the filter's
-    prior (``nominal``); the Gauss-Markov errors start from their stationary law. The filter
-    starts at x̂ = 0 with its prior P0.
+    β, γ, δV_N ~ N(0, σ²) (σ = 1 arcmin, 1 deg, 0.03 m/s by default); systematic errors fixed
+    (``paper``) or drawn from the filter's prior (``nominal``); Gauss-Markov errors from their
+    stationary law. The filter starts at x̂ = 0 with its prior P0.
 
     ## Episode End
 
-    Truncated after the scenario's ``duration_s / dt_s`` steps (300 by default): the env
-    truncates itself (the registrations add no ``TimeLimit``, so ``gym.make`` and
-    ``gym.make_vec`` keep each scenario's length; a ``max_episode_steps=`` given to them ends
-    episodes earlier). Terminated when the true |γ| or |β| exceeds
-    ``episode.divergence_limit_deg`` (10 deg). A step after either end raises: call ``reset``.
+    Truncated by the env itself after ``duration_s / dt_s`` steps (300 by default; the
+    registrations add no ``TimeLimit``, a ``max_episode_steps=`` ends episodes earlier).
+    Terminated when the true |γ| or |β| exceeds ``episode.divergence_limit_deg`` (10 deg). A
+    step after either end raises ``RuntimeError``, as does one before ``reset``.
 
     ## Arguments
 
-    - ``scenario``: a bundled name (``paper``, ``nominal``, ``paper-heading-1deg``, …), a
-      path to a YAML file, or a :class:`dg_env.params.Scenario`.
-    - ``render_mode``: ``None``, ``"rgb_array"`` (a figure of the episode so far) or ``"ansi"``.
+    - ``scenario``: a bundled name (``paper``, ``nominal``, …), a YAML path, or a
+      :class:`dg_env.params.Scenario`.
+    - ``render_mode``: ``None``, ``"rgb_array"`` (a figure of the episode so far) or ``"ansi"``
+      (any other raises ``ValueError``).
     - ``observe_limits``: append the correction limits to the observation (the v1 ids set it).
 
-    ``info`` holds the true errors (``true_state`` in SI, ``gamma_arcmin``, ``beta_arcmin``,
-    ``dv_n_mps``), the filter's σ, ``nis`` and ``innovation``, the applied ``control``, the
-    clipped-entry counts (``n_clipped`` this step, ``n_clipped_total`` this episode) and each
-    reward term (``cost_heading``, ``cost_tilt``, ``cost_action``). Scenarios with an
-    innovation gate add ``n_rejected`` (updates rejected this episode) and ``rejected`` (this
-    step), with GNSS outliers ``gnss_outlier`` (the truth's y2 had a spike), and randomized
-    scenarios ``randomized`` (the episode's 11 drawn values,
-    :data:`dg_env.sim.randomize.VALUE_NAMES`:
-    latitude [rad], heading [rad], speed [m/s], drift and noise scale, the three limit
-    factors, the outage's start and end [s], whether the filter knows the levels).
+    ``info``: the true errors (``true_state`` [SI], ``gamma_arcmin``, ``beta_arcmin``,
+    ``dv_n_mps``), the filter's σ, ``nis``, ``innovation``, the applied ``control``,
+    ``n_clipped`` (this step), ``n_clipped_total`` (this episode), ``cost_heading``,
+    ``cost_tilt``, ``cost_action``; with a gate ``n_rejected`` (this episode) and ``rejected``
+    (this step), with GNSS outliers ``gnss_outlier``, randomized ``randomized`` (the 11 drawn
+    values, :data:`dg_env.sim.randomize.VALUE_NAMES`).
 
     ## Version History
 
-    - v0: initial release (the paper's model, exact discretization, Kalman filter). Later
-      scenario sections (trajectories, GNSS outages and faults, an innovation gate, model
-      mismatch, domain randomization) left the bundled scenarios' trajectories bit-identical.
-      Later still, without changing any trajectory: one registered id per bundled scenario
-      (``dg_env/<Name>-v0``); the registrations carry no ``TimeLimit`` (``spec.max_episode_steps``
-      is None: the env truncates itself at its scenario's length, so scenarios of other lengths
-      keep theirs); a step after termination raises as after truncation; ``reset`` refuses
-      options; non-numeric actions are refused.
-    - v1: the observation ends with the three correction limits (28 entries; the first 25 are
-      v0's, bit for bit), for scenarios that draw the limits per episode; dynamics, actions,
-      rewards and episode ends are v0's. Registered beside v0 (``DirectionalGyro-v1``,
-      ``dg_env/<Name>-v1``); v0 stays, so Gymnasium's "out of date" notice on making a v0 id
-      only says that v1 exists. Introduced together with the wide randomization
-      (``randomized-wide``: per-episode limits, GNSS outages, procedural legs), which changes
-      no bundled scenario's trajectory under either version.
+    - v0: the paper's model, exact discretization, Kalman filter. Since then, with every
+      bundled trajectory bit-identical: new scenario sections (trajectories, GNSS outages and
+      faults, a gate, mismatch, randomization); one id per bundled scenario
+      (``dg_env/<Name>-v0``); no ``TimeLimit`` (``spec.max_episode_steps`` is None); a step
+      after termination raises; ``reset`` refuses options; non-numeric actions are refused.
+    - v1: the observation ends with the three correction limits (28 entries, the first 25 v0's
+      bit for bit); otherwise v0. Registered beside v0 (``DirectionalGyro-v1``,
+      ``dg_env/<Name>-v1``), with the wide randomization (``randomized-wide``). The recommended
+      id since the package's layer layout (0.2): the README, the examples and ``dg_env.make``
+      use v1; v0 stays registered and unchanged, and making it prints Gymnasium's notice that
+      v1 exists.
 
     ## Example
 
     >>> import gymnasium as gym
     >>> import dg_env
-    >>> env = gym.make("DirectionalGyro-v0", scenario="paper")
+    >>> env = gym.make("DirectionalGyro-v1", scenario="paper")
     >>> obs, info = env.reset(seed=0)
     >>> obs.shape, obs.dtype
-    ((25,), dtype('float32'))
+    ((28,), dtype('float32'))
     >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     >>> isinstance(reward, float), terminated, truncated
     (True, False, False)

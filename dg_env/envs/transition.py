@@ -16,8 +16,7 @@ from numpy.typing import NDArray
 
 from dg_env.params import ARCMIN
 from dg_env.physics.model import StateIndex
-from dg_env.sim.plan import CompiledScenario
-from dg_env.sim.state import BatchState, StepResult
+from dg_env.sim.state import BatchState, CompiledScenario, StepResult
 from dg_env.sim.step import filter_sigma, observe, step_batch
 from dg_env.task.cost import RewardTerms
 from dg_env.task.observation import tilt_heading_sigma_arcmin

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from dg_env.envs.single import action_space, observation_space
 from dg_env.envs.transition import batch_info, check_action, check_flag, check_options, transition
 from dg_env.params import DEG_PER_H, Scenario
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.sim.memory import check_memory, state_bytes_per_env
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.state import BatchState
@@ -53,10 +53,10 @@ class DirectionalGyroVectorEnv(VectorEnv):
     --------
     >>> import gymnasium as gym
     >>> import dg_env
-    >>> envs = gym.make_vec("DirectionalGyro-v0", num_envs=4)
+    >>> envs = gym.make_vec("DirectionalGyro-v1", num_envs=4)
     >>> obs, info = envs.reset(seed=0)
     >>> obs.shape
-    (4, 25)
+    (4, 28)
     """
 
     metadata = {

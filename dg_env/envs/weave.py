@@ -1,12 +1,10 @@
 """``DirectionalGyroWeave-v0``: the correction env with a fourth action, a heading rate off the
 route (active sensing, :mod:`dg_env.sim.weave_route`).
 
-The adapters wrap the three-action envs: each step splits the action, lets
-:func:`dg_env.sim.weave_route.steer` write the step's model where the vehicle is off its route,
-runs the
-three-action step, and adds the route's cost and the weave's observation entries. With the
-fourth action at zero, the first 28 observation entries, the reward and the true states are
-``DirectionalGyro-v1``'s bit for bit.
+Each step splits the action, lets :func:`dg_env.sim.weave_route.steer` write the step's model
+off the route, runs the three-action step and adds the route's cost and observation entries.
+With the fourth action at zero, the first 28 observation entries, the reward and the true
+states are ``DirectionalGyro-v1``'s bit for bit.
 """
 
 from __future__ import annotations
@@ -68,8 +66,8 @@ class WeaveEnv(DirectionalGyroEnv):
     ## Description
 
     :class:`dg_env.envs.single.DirectionalGyroEnv` (v1: limits observed) on a scenario with a
-    ``weave`` section; the vehicle may turn off its route to create the east velocity that
-    makes the heading error observable (:mod:`dg_env.sim.weave_route`).
+    ``weave`` section: the vehicle may turn off its route to create the east velocity that
+    makes the heading error observable.
 
     ## Action Space
 
@@ -88,7 +86,7 @@ class WeaveEnv(DirectionalGyroEnv):
 
     ## Starting State
 
-    v1's; every episode starts on its route (δψ = e = 0).
+    v1's, on the route (δψ = e = 0).
 
     ## Episode End
 
@@ -96,14 +94,13 @@ class WeaveEnv(DirectionalGyroEnv):
 
     ## Arguments
 
-    ``scenario``: a scenario with a ``weave`` section (``weave-heading-1deg``,
-    ``weave-heading-179deg``, ``weave-randomized``, or a file); ``render_mode`` as v1's.
+    ``scenario``: one with a ``weave`` section (``weave-heading-1deg``, ``weave-heading-179deg``,
+    ``weave-randomized``, or a file; another raises ``ValueError``); ``render_mode`` as v1's.
 
     ## Version History
 
-    - v0: initial release: the fourth action (heading rate within the scenario's limit, no
-      slew limit), the cross-track cost, the weave's three observation entries; with the
-      fourth action at zero, ``DirectionalGyro-v1``'s trajectories bit for bit.
+    - v0: the fourth action (no slew limit), the cross-track cost, the three observation
+      entries; with the fourth action at zero, ``DirectionalGyro-v1``'s trajectories.
     """
 
     def __init__(

@@ -1,21 +1,16 @@
 """Reading the project's YAML files (scenarios, hyperparameters, agent settings): one mapping.
 
-Every such file is data only, read by a ``yaml.SafeLoader`` subclass; what each key means is
-checked by its own strict loader. Before a key is looked at:
-
-- the file is at most :data:`MAX_YAML_BYTES` (checked before parsing) and UTF-8;
-- a key given twice in one mapping, nesting deeper than :data:`MAX_YAML_DEPTH` and more than
-  :data:`MAX_YAML_NODES` nodes are errors (:class:`SettingsLoader`: hyperparameters and agent
-  settings, whose scalars keep PyYAML's YAML 1.1 reading);
-- with ``strict=True`` (scenarios, :class:`StrictLoader`) scalars follow the YAML 1.2 core
-  schema, decimal numbers only (``010`` is 10, not 8; ``1:30``, ``0x10``, ``0o10``,
-  ``yes``/``on`` and dates stay strings, and the scenario loader refuses them as numbers;
-  ``1e-5`` is a float), only the core tags (str, int, float, bool, null, seq, map) are
-  constructed, and an alias (``*name``) is an error: a scenario has no use for one, and a chain
-  of them expands exponentially (a billion laughs).
-
-Each error names the file, and the line where there is one; it quotes at most 80 characters of
-the parser's own problem, never the file's lines.
+Every such file is data only, read by a ``yaml.SafeLoader`` subclass before its own strict
+loader checks the keys' meaning. The file is at most :data:`MAX_YAML_BYTES` and UTF-8; a key
+given twice in one mapping, nesting deeper than :data:`MAX_YAML_DEPTH` and more than
+:data:`MAX_YAML_NODES` nodes are errors (:class:`SettingsLoader`, YAML 1.1 scalars as PyYAML
+reads them: hyperparameters, agent settings). With ``strict=True`` (:class:`StrictLoader`:
+scenarios) scalars follow the YAML 1.2 core schema with decimal numbers only (``010`` is 10;
+``1:30``, ``0x10``, ``0o10``, ``yes``/``on`` and dates stay strings; ``1e-5`` is a float), only
+the core tags (str, int, float, bool, null, seq, map) are constructed, and an alias (``*name``)
+is an error (a chain of them expands exponentially: a billion laughs). Each error names the
+file, and the line where there is one, and quotes at most 80 characters of the parser's
+problem, never the file's lines.
 """
 
 from __future__ import annotations
@@ -58,8 +53,7 @@ _TAG = "tag:yaml.org,2002:"
 
 @dataclass
 class YamlBudget:
-    """Bytes and nodes still allowed to the files of one load (an ``extends`` chain); each file
-    has at most :data:`MAX_YAML_BYTES` and :data:`MAX_YAML_NODES` of them."""
+    """Bytes and nodes still allowed to the files of one load (an ``extends`` chain)."""
 
     bytes_left: int = MAX_LOAD_BYTES
     nodes_left: int = MAX_LOAD_NODES
@@ -201,8 +195,8 @@ for _name, _constructor in _CONSTRUCTORS.items():
 
 
 def short_repr(value: Any, limit: int = 80) -> str:
-    """``repr(value)`` cut to ``limit`` characters, without building the repr of a large
-    container (a list or mapping is described by its type and length).
+    """``repr(value)`` cut to ``limit`` characters; a container is described by its type and
+    length, a huge integer by its digit count.
 
     Examples
     --------
@@ -247,15 +241,14 @@ def read_yaml_mapping(
     quote: bool = True,
     strict: bool = False,
 ) -> dict[str, Any]:
-    """The mapping in the YAML file ``path`` ({} for an empty file).
+    """The mapping of ``what`` (e.g. "hyperparameters") in the YAML file ``path`` ({} if empty),
+    read with :class:`StrictLoader` if ``strict`` else :class:`SettingsLoader`; ``budget``,
+    shared by the files of one load, is decremented.
 
     Raises ``error`` naming the file for a missing, unreadable, oversized or non-UTF-8 file,
-    malformed YAML (line and column, and unless ``quote`` is False the parser's problem, cut
-    to 80 characters), a duplicate key, an alias, too deep a nesting, too many nodes, or a top
-    level that is not a mapping (of ``what``, e.g. "hyperparameters"). A file may have
-    :data:`MAX_YAML_BYTES` and :data:`MAX_YAML_NODES`; ``budget``, shared by the files of one
-    load and decremented, bounds their total. ``strict``: read with :class:`StrictLoader`
-    (YAML 1.2 core scalars, no aliases), else :class:`SettingsLoader`.
+    malformed YAML (line and column, and unless ``quote`` is False the parser's problem, cut to
+    80 characters), a duplicate key, an alias, too deep a nesting, too many nodes, or a top
+    level that is not a mapping.
 
     Examples
     --------

@@ -1,8 +1,6 @@
-"""The filter's covariance recursion over a whole episode, computed once per scenario.
-
-P⁻ = Φ P Φᵀ + Q_d and the Joseph update (:mod:`dg_env.filter.kalman`) do not depend on the data, so
-every env of a scenario without a gate or randomization shares one sequence of P_k, K_k and
-S_k⁻¹ (:func:`covariance_sequence`), and a step gathers just the gain and S⁻¹ it needs.
+"""The filter's covariance recursion over a whole episode, computed once per scenario: P⁻ =
+Φ P Φᵀ + Q_d and the Joseph update (:mod:`dg_env.filter.kalman`) do not depend on the data, so
+every env of a scenario without a gate or randomization shares one sequence of P_k, K_k, S_k⁻¹.
 """
 
 from __future__ import annotations
@@ -43,21 +41,12 @@ def covariance_sequence(
     time_invariant: bool = False,
     available: Array | None = None,
 ) -> CovarianceSequence:
-    """Run P⁻ = Φ P Φᵀ + Q_d and the Joseph update over T steps.
+    """Run P⁻ = Φ P Φᵀ + Q_d and the Joseph update over T steps from P0 (n, n), with Phi, Qd
+    (T, n, n), H (T, m, n), R (m, m); ``time_invariant``: step 0's matrices for every step.
 
-    Parameters
-    ----------
-    P0 : (n, n)
-    Phi, Qd : (T, n, n)
-    H : (T, m, n)
-    R : (m, m)
-    time_invariant : bool
-        If True, step 0's matrices are used for every step (faster, same result).
-    available : (T, m) bool, optional
-        Which measurements step k's update has (all, if None). A step missing some updates
-        with the rows it has; its K has zero columns for the others, and its S⁻¹ zero rows
-        and columns, so the NIS νᵀ S⁻¹ ν counts only the measurements taken (χ² with that
-        many degrees of freedom); the S entries of a missing measurement hold its R.
+    ``available`` (T, m) bool, optional (all, if None): the measurements of step k's update. A
+    step missing some updates with the rows it has: K has zero columns and S⁻¹ zero rows and
+    columns for the others (the NIS counts only the measurements taken), S holds their R.
     """
     T, n = Phi.shape[0], Phi.shape[-1]
     m = H.shape[-2]

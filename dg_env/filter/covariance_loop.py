@@ -59,7 +59,8 @@ def covariance_step(  # pragma: no cover - compiled (its Python body is not what
     K: Array,
     S_inv: Array,
 ) -> None:
-    """One predict and Joseph update of each env's own covariance, in place (module Notes).
+    """One predict and Joseph update of each env's own covariance, in place
+    (``docs/model.md``, "The per-env covariance loop").
 
     Parameters
     ----------

@@ -1,37 +1,13 @@
-"""Discrete Kalman filter with a known control input, batched numpy (filterpy: the reference).
+"""Discrete Kalman filter with a known control input, batched numpy: predict, Joseph-form
+update, innovation gate, NIS.
 
 All functions broadcast over leading axes: ``x`` (..., n), ``P`` (..., n, n); a single
 covariance (n, n) may serve a batch of states (N, n), since the covariance recursion does not
-depend on the data.
+depend on the data. :mod:`dg_env.filter.filterpy_oracle` builds filterpy's ``KalmanFilter`` on
+the same model, the tests' oracle (not imported here: filterpy takes about a second to import).
 
-Notes
------
-Predict with the applied control :math:`u_k` (zero-order hold over the step):
-
-.. math::
-
-    \\hat x^-_{k+1} = \\Phi \\hat x_k + \\Gamma u_k, \\qquad
-    P^-_{k+1} = \\Phi P_k \\Phi^T + Q_d .
-
-Update with :math:`y_{k+1} = H x_{k+1} + v`, :math:`v \\sim N(0, R)`:
-
-.. math::
-
-    S = H P^- H^T + R, \\quad K = P^- H^T S^{-1}, \\quad
-    \\hat x = \\hat x^- + K (y - H \\hat x^-),
-
-    P = (I - K H) P^- (I - K H)^T + K R K^T \\quad \\text{(Joseph form)} .
-
-The normalized innovation squared is :math:`\\nu^T S^{-1} \\nu`, χ²(2) when the filter is right.
-
-:mod:`dg_env.filter.filterpy_oracle` sets up filterpy's ``KalmanFilter`` with the same model, the
-oracle the tests compare this module with (it is not imported here: filterpy takes about a
-second to import).
-
-References
-----------
-``docs/model.md``, "Kalman filter" (the paper estimates X with a discrete KF).
-R. E. Kalman, 1960; Bucy & Joseph, 1968 (the Joseph form).
+Derivation: ``docs/model.md``, "Kalman filter" and "The step as matrix products" (Kalman, 1960;
+Bucy & Joseph, 1968, for the Joseph form).
 """
 
 from __future__ import annotations
@@ -130,26 +106,13 @@ class GainTwoMeasurements(NamedTuple):
 
 
 def gain_two_measurements(P_prior: Array, H: Array, R: Array) -> GainTwoMeasurements:
-    r""":func:`gain` for m = 2 measurements, with S⁻¹ in closed form (no LAPACK call).
-
-    For many filters with their own P (a randomized batch) the batched ``solve`` of 2×2
-    systems costs more than the rest of the update; the adjugate formula is exact algebra
-    and S is SPD (R > 0), so its determinant is positive.
-
-    Notes
-    -----
-    .. math::
-
-        S^{-1} = \frac{1}{S_{00}S_{11} - S_{01}^2}
-        \begin{bmatrix} S_{11} & -S_{01} \\ -S_{01} & S_{00} \end{bmatrix}, \qquad
-        K = P^- H^T S^{-1},
-
-    and the Joseph form :math:`P = (I - KH) P^- (I - KH)^T + K R K^T`, symmetrized.
-    """
+    """:func:`gain` for m = 2 measurements with S⁻¹ by the adjugate, no LAPACK call (faster for a
+    batch of filters with their own P; ``docs/model.md``, "The step as matrix products")."""
     PHt = P_prior @ _t(H)
     # S = H P⁻ Hᵀ + R, symmetrized
     S = symmetrize(H @ PHt + R)
     a, b, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
+    # S⁻¹ = [S₁₁ −S₀₁; −S₀₁ S₀₀] / (S₀₀ S₁₁ − S₀₁²), det > 0 since S is SPD (R > 0)
     det = a * d - b * b
     S_inv = np.empty_like(S)
     S_inv[..., 0, 0] = d / det
@@ -164,11 +127,8 @@ def gain_two_measurements(P_prior: Array, H: Array, R: Array) -> GainTwoMeasurem
 
 
 def correct_state(x_prior: Array, nu: Array, K: Array) -> Array:
-    """x̂ = x̂⁻ + K ν, for K shared (n, p) or per row (N, n, p).
-
-    The same arithmetic, row by row, as :func:`correct_state_rows` (to which it hands K as
-    :func:`gain_rows`), so a shared gain and gains gathered per env give the same bits.
-    """
+    """x̂ = x̂⁻ + K ν, for K shared (n, p) or per row (N, n, p): :func:`correct_state_rows` on
+    :func:`gain_rows` (K), so a shared gain and gains gathered per env give the same bits."""
     return correct_state_rows(x_prior, nu, gain_rows(K))
 
 
@@ -178,14 +138,11 @@ def gain_rows(K: Array) -> Array:
 
 
 def correct_state_rows(x_prior: Array, nu: Array, K_rows: Array) -> Array:
-    """x̂ = x̂⁻ + K ν, with K as :func:`gain_rows`: shared (p·n,) or per row (N, p·n).
-
-    Summed column by column with elementwise products on whole rows: each row's arithmetic
-    is the same whether K is shared or gathered per env. ν_j is repeated n times first,
-    because numpy broadcasts along a short last axis several times slower than it multiplies
-    equal shapes.
-    """
+    """x̂ = x̂⁻ + K ν, with K as :func:`gain_rows`: shared (p·n,) or per row (N, p·n); each row's
+    arithmetic is the same whether K is shared or gathered per env."""
     n = x_prior.shape[-1]
+    # ν_j repeated n times: numpy broadcasts along a short last axis several times slower
+    # than it multiplies equal shapes
     # [K_0 ν_0 | K_1 ν_1 | …], then x̂ = (x̂⁻ + K_0 ν_0) + K_1 ν_1 + …
     terms = K_rows * nu.repeat(n, axis=-1)
     out = x_prior + terms[..., :n]
@@ -232,35 +189,22 @@ def gated_update(
     taken: Array,
     threshold: Array,
 ) -> GatedUpdate:
-    r"""Joseph-form update of a batch of filters, each with its own P, behind an innovation gate.
+    """Joseph-form update of a batch of filters, each with its own P, behind an innovation gate:
+    where NIS = νᵀ S⁻¹ ν > threshold the whole update (y1 and y2) is rejected and (x̂⁻, P⁻)
+    kept, else (x̂⁻ + K ν, P_Joseph).
 
     Parameters
     ----------
-    x_prior : (..., n)
-    P_prior : (..., n, n)
+    x_prior, P_prior : (..., n), (..., n, n)
         Each filter's prior; P depends on the data once updates can be rejected.
     nu : (..., m)
         Innovations ν = y − H x̂⁻ (0 for a measurement not taken).
-    H : (..., m, n)
-    R : (m, m)
+    H, R : (..., m, n), (m, m)
     taken : (..., m)
-        1.0 for a measurement taken, 0.0 for one missing (a GNSS outage).
+        1.0 for a measurement taken, 0.0 for one missing (a GNSS outage): the update with the
+        rows taken (:func:`masked_measurements`).
     threshold : (...,)
         Reject the update where NIS > threshold (``inf``: never).
-
-    Notes
-    -----
-    A missing measurement's row of H is zeroed and its R entry set to 1, so S is
-    block-diagonal with 1 there, K's column for it is 0 and its S⁻¹ entry does not enter the
-    NIS (ν is 0 there): the update with the rows taken, as :func:`covariance_sequence` does.
-
-    .. math::
-
-        \text{NIS} = \nu^T S^{-1} \nu, \qquad
-        (\hat x, P) = \begin{cases} (\hat x^- + K\nu,\ P_{\text{Joseph}}) &
-        \text{NIS} \le \text{threshold} \\ (\hat x^-,\ P^-) & \text{otherwise.} \end{cases}
-
-    The whole update (y1 and y2) is rejected: the gate tests the joint NIS.
     """
     H_taken, R_taken = masked_measurements(H, R, taken)
     g = gain(P_prior, H_taken, R_taken)
@@ -273,9 +217,8 @@ def gated_update(
 
 
 def masked_measurements(H: Array, R: Array, taken: Array) -> tuple[Array, Array]:
-    """H with the rows of the measurements not taken zeroed, and R with 1 on their diagonal
-    (``taken`` (..., m) of 1.0 and 0.0): S is then block-diagonal with 1 there, K's column for
-    them is 0, and with ν = 0 there they leave the NIS alone (:func:`gated_update`)."""
+    """H with the rows of the measurements not taken (``taken`` (..., m) 0.0) zeroed and R with
+    1 on their diagonal: their K column is 0 and, with ν = 0 there, they leave the NIS alone."""
     H_taken = H * taken[..., :, None]
     R_taken = R * (taken[..., :, None] * taken[..., None, :]) + _diag(1.0 - taken)
     return H_taken, R_taken
@@ -287,22 +230,10 @@ def _diag(v: Array) -> Array:
 
 
 def innovation_matrix(Phi: Array, Gamma: Array, H: Array) -> Array:
-    r"""The (…, n + p, n + m + p) matrix mapping [x̂_k; u_k; y_{k+1}] to [x̂⁻_{k+1}; ν_{k+1}].
-
-    The data part of a predict and the innovation, as one linear map; it holds no gain, so a
-    time-invariant model has one such matrix for the whole episode and every env.
-
-    Notes
-    -----
-    .. math::
-
-        \begin{bmatrix} \hat x^-_{k+1} \\ \nu_{k+1} \end{bmatrix} =
-        \begin{bmatrix} \Phi & \Gamma & 0 \\ -H\Phi & -H\Gamma & I \end{bmatrix}
-        \begin{bmatrix} \hat x_k \\ u_k \\ y_{k+1} \end{bmatrix},
-
-    since :math:`\hat x^- = \Phi\hat x + \Gamma u` and :math:`\nu = y - H\hat x^-`; then
-    :math:`\hat x_{k+1} = \hat x^-_{k+1} + K_k \nu_{k+1}` (:func:`correct_state`).
-    """
+    """The (…, n + p, n + m + p) matrix [Φ Γ 0; −HΦ −HΓ I] mapping [x̂_k; u_k; y_{k+1}] to
+    [x̂⁻_{k+1}; ν_{k+1}]: the predict and innovation, with no gain in it (one matrix for a
+    time-invariant episode and every env). Derivation: ``docs/model.md``, "The step as matrix
+    products"."""
     n, m = Gamma.shape[-2:]
     p = H.shape[-2]
     batch = np.broadcast_shapes(Phi.shape[:-2], Gamma.shape[:-2], H.shape[:-2])
@@ -334,13 +265,11 @@ def innovation_step(x: Array, u: Array, y: Array, innov: Array) -> Innovation:
 
 
 def nis(nu: Array, S_inv: Array) -> Array:
-    """Normalized innovation squared νᵀ S⁻¹ ν, S⁻¹ (symmetric) shared (m, m) or per row (N, m, m).
-
-    For m = 2 it is written out, s₀₀ν₀² + 2 s₀₁ν₀ν₁ + s₁₁ν₁² (:func:`nis_packed`):
-    elementwise, so each row's arithmetic does not depend on the batch, and faster than a
-    reduction over a 2-long axis.
-    """
+    """Normalized innovation squared νᵀ S⁻¹ ν, S⁻¹ (symmetric) shared (m, m) or per row (N, m, m);
+    for m = 2 written out elementwise (:func:`nis_packed`), so each row's arithmetic does not
+    depend on the batch."""
     if nu.shape[-1] == 2:
+        # s₀₀ν₀² + 2 s₀₁ν₀ν₁ + s₁₁ν₁²: also faster than a reduction over a 2-long axis
         return nis_packed(nu, nis_weights(S_inv))
     # NIS = νᵀ (S⁻¹ ν); two-operand einsums keep rows independent of the batch size
     return np.einsum("...i,...i->...", nu, matvec(S_inv, nu))
@@ -352,10 +281,8 @@ def nis_weights(S_inv: Array) -> Array:
 
 
 def nis_packed(nu: Array, w: Array) -> Array:
-    """:func:`nis` for 2 measurements from :func:`nis_weights` w, shared (3,) or per row (N, 3).
-
-    The same arithmetic as :func:`nis`, (s₀₀ν₀ + 2s₀₁ν₁)ν₀ + s₁₁ν₁², with 2s₀₁ precomputed
-    (exactly: a doubling), and so the same bits.
-    """
+    """:func:`nis` for 2 measurements from :func:`nis_weights` w, shared (3,) or per row (N, 3),
+    with the same bits (2s₀₁ precomputed is exact: a doubling)."""
+    # (s₀₀ν₀ + 2s₀₁ν₁)ν₀ + s₁₁ν₁²
     a, b = nu[..., 0], nu[..., 1]
     return (w[..., 0] * a + w[..., 1] * b) * a + w[..., 2] * (b * b)

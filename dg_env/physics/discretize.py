@@ -1,29 +1,8 @@
-"""Exact zero-order-hold discretization of the gyro model (Van Loan), and its cache.
+"""Exact zero-order-hold discretization of the gyro model (Van Loan, 1978), and its cache:
+Φ = e^{Ah}, Γ = ∫₀ʰ e^{As} ds B, Q_d = ∫₀ʰ e^{As} G Gᵀ e^{Aᵀs} ds. A time-varying model (a turn)
+is discretized per step with A at the step's midpoint and H at its end.
 
-Notes
------
-For :math:`\\dot x = A x + B u + G w` with :math:`u` held over a step :math:`h` and :math:`w`
-white of unit intensity:
-
-.. math::
-
-    \\Phi = e^{A h}, \\qquad
-    \\Gamma = \\int_0^h e^{A s}\\,ds\\; B, \\qquad
-    Q_d = \\int_0^h e^{A s} G G^T e^{A^T s}\\,ds .
-
-Van Loan (1978): with :math:`M = \\begin{bmatrix} -A & G G^T \\\\ 0 & A^T \\end{bmatrix} h`,
-:math:`e^{M} = \\begin{bmatrix} \\cdot & \\Phi^{-1} Q_d \\\\ 0 & \\Phi^T \\end{bmatrix}`, so
-:math:`\\Phi = (e^M)_{22}^T` and :math:`Q_d = \\Phi\\,(e^M)_{12}`. For a Gauss-Markov state
-alone this gives :math:`e^{-\\mu h}` and :math:`\\sigma^2 (1 - e^{-2\\mu h})`, so the
-stationary variance σ² is kept exactly. Γ comes from the augmented exponential
-:math:`\\exp\\left(\\begin{bmatrix} A & B \\\\ 0 & 0 \\end{bmatrix} h\\right)`, top right block.
-
-A time-varying A (a turn) is discretized per step at the step's midpoint time, and H at the
-measurement time (end of the step).
-
-References
-----------
-C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE TAC 23(3), 1978.
+Derivation: ``docs/model.md``, "Exact discretization".
 """
 
 from __future__ import annotations
@@ -54,14 +33,8 @@ class Discretized(NamedTuple):
 def van_loan(
     A: NDArray[np.float64], B: NDArray[np.float64], G: NDArray[np.float64], h: float
 ) -> Discretized:
-    """Exact discretization of (A, B, G) over step ``h`` (batched over A's leading axes).
-
-    Parameters
-    ----------
-    A : ndarray, shape (..., n, n)
-    B : ndarray, shape (n, m)
-    G : ndarray, shape (n, k); the white noise has unit intensity
-    h : float, step [s], > 0
+    """Exact discretization of A (..., n, n), B (n, m) and G (n, k) (unit-intensity white noise)
+    over the step ``h`` [s], batched over A's leading axes; ``ValueError`` unless h > 0.
 
     Examples
     --------
@@ -96,23 +69,17 @@ def van_loan(
 
 
 def noise_factor(Qd: NDArray[np.float64]) -> NDArray[np.float64]:
-    """L with L Lᵀ = Q_d, from the symmetric eigen-decomposition (Q_d may be near-singular).
-
-    Process noise is then w = L z with z standard normal, which keeps one standard normal
-    per state per step whatever the matrices are.
-    """
+    """L with L Lᵀ = Q_d, from the symmetric eigen-decomposition (Q_d may be near-singular): the
+    process noise is w = L z, one standard normal per state per step whatever the matrices."""
     vals, vecs = np.linalg.eigh(Qd)
     # L = V diag(sqrt(max(λ, 0))): eigenvalues of order −1e-30 are rounding, clipped
     return vecs * np.sqrt(np.clip(vals, 0.0, None))[..., None, :]
 
 
 class ModelSequence(NamedTuple):
-    """The discrete model of a scenario for every step of its episode (read-only arrays).
-
-    Step k propagates from t_k = k h to t_{k+1}; its measurement is taken at t_{k+1}. When the
-    scenario is time-invariant, the arrays are broadcast views of one step's matrices and
-    ``time_invariant`` is True, so callers may use index 0.
-    """
+    """The discrete model of a scenario for every step of its episode (read-only arrays): step k
+    propagates from t_k = k h to t_{k+1}, where its measurement is taken. A time-invariant
+    scenario's arrays are broadcast views of one step's matrices (callers may use index 0)."""
 
     Phi: NDArray[np.float64]
     """(T, 9, 9)"""

@@ -1,50 +1,24 @@
-"""The paper's continuous 9-state error model of the GNSS-corrected directional gyro.
+"""The paper's continuous 9-state error model of the GNSS-corrected directional gyro:
+Ẋ = A X + B u + G w, Y = H X + V. Every function broadcasts over leading axes of its arrays.
+The state, in SI and in this order everywhere in the package:
 
-State vector (SI units), in this order everywhere in the package:
+=====  ====================  ======  ==================================================
+index  name                  unit    meaning
+=====  ====================  ======  ==================================================
+0      beta                  rad     tilt β of the spin axis out of the horizontal
+1      gamma                 rad     azimuth (heading) error γ of the spin axis
+2      dv_n                  m/s     north-velocity error δV_N of the integrator
+3, 4   omega_x_s, omega_x_r  rad/s   systematic, random (Gauss-Markov) gyro drift about X
+5, 6   omega_z_s, omega_z_r  rad/s   systematic, random (Gauss-Markov) gyro drift about Z
+7, 8   da_s, da_r            m/s²    systematic, random (Gauss-Markov) accelerometer error
+=====  ====================  ======  ==================================================
 
-=====  ===========  ======  ==================================================
-index  name         unit    meaning
-=====  ===========  ======  ==================================================
-0      beta         rad     tilt β of the spin axis out of the horizontal
-1      gamma        rad     azimuth (heading) error γ of the spin axis
-2      dV_N         m/s     north-velocity error δV_N of the integrator
-3      omega_x_s    rad/s   systematic gyro drift about X, ω_x^s
-4      omega_x_r    rad/s   random (Gauss-Markov) gyro drift about X, ω_x^r
-5      omega_z_s    rad/s   systematic gyro drift about Z, ω_z^s
-6      omega_z_r    rad/s   random (Gauss-Markov) gyro drift about Z, ω_z^r
-7      da_s         m/s²    systematic accelerometer error δa^s
-8      da_r         m/s²    random (Gauss-Markov) accelerometer error δa^r
-=====  ===========  ======  ==================================================
+Control u (3,): the correction rates ω_x^k, ω_z^k [rad/s] on β̇, γ̇ and the integrator
+correction [m/s²] on δV̇_N. Measurements y (2,): y1 = g β + δa^s + δa^r [m/s²]
+(accelerometer), y2 = δV_N − V_E γ − δV^GNSS [m/s] (integrated minus GNSS north velocity).
 
-Control u (3,): the correction rates ω_x^k, ω_z^k [rad/s] added to β̇ and γ̇, and the
-integrator correction [m/s²] added to δV̇_N; the paper's law is u = [k1 β̂, k2 γ̂, k3 δV̂_N].
-Measurements y (2,): y1 = g β + δa^s + δa^r [m/s²] (accelerometer), y2 = δV_N − V_E γ − δV^GNSS
-[m/s] (integrated velocity minus GNSS north velocity).
-
-Every function broadcasts over leading axes of its array arguments.
-
-Notes
------
-The paper's eq. (2) in vector form:
-
-.. math::
-
-    \\dot X = A X + B u + G w, \\qquad Y = H X + V
-
-with :math:`\\omega_\\eta = U\\cos\\varphi + V_E/R` and, nonzero entries only,
-:math:`A_{\\beta\\gamma} = -\\omega_\\eta`, :math:`A_{\\beta,\\delta V} = -1/R`,
-:math:`A_{\\beta,\\omega_x^s} = A_{\\beta,\\omega_x^r} = 1`,
-:math:`A_{\\gamma\\beta} = \\omega_\\eta`,
-:math:`A_{\\gamma,\\omega_z^s} = A_{\\gamma,\\omega_z^r} = 1`,
-:math:`A_{\\delta V,\\beta} = g`, :math:`A_{\\delta V,\\delta a^s} = A_{\\delta V,\\delta a^r} = 1`,
-:math:`A_{ii} = -\\mu_i` for the three Gauss-Markov states, and
-:math:`G_{ii} = \\sqrt{2\\sigma_i^2\\mu_i}` for unit-intensity white noises :math:`w`.
-:math:`H = [[g,0,0,0,0,0,0,1,1],[0,-V_E,1,0,0,0,0,0,0]]`.
-
-References
-----------
-``docs/model.md``, "Continuous-time equations", "Vector-matrix form", "Measurements", and
-"Frames and trihedron rates".
+Derivation: ``docs/model.md``, "Frames and trihedron rates", "Continuous-time equations",
+"Measurements" and "Vector-matrix form".
 """
 
 from __future__ import annotations
@@ -117,12 +91,8 @@ class TrihedronRates(NamedTuple):
 def trihedron_rates(
     latitude_rad: ArrayLike, v_north_mps: ArrayLike, v_east_mps: ArrayLike
 ) -> TrihedronRates:
-    """Angular rates of the accompanying trihedron from latitude and velocity.
-
-    Parameters
-    ----------
-    latitude_rad, v_north_mps, v_east_mps : array_like, broadcastable
-        Latitude φ [rad] and north/east velocity [m/s].
+    """Angular rates of the accompanying trihedron from latitude φ [rad] and north and east
+    velocity [m/s] (broadcastable).
 
     Examples
     --------
@@ -177,18 +147,9 @@ def system_matrix(
     v_east_mps: ArrayLike,
     mu_per_s: ArrayLike,
 ) -> NDArray[np.float64]:
-    """The paper's A (9×9) for latitude φ, east velocity V_E and damping μ1..μ3.
-
-    Parameters
-    ----------
-    latitude_rad, v_east_mps : array_like, broadcastable, shape (...)
-    mu_per_s : array_like, shape (3,)
-        Damping of the Gauss-Markov drifts X, Z and the accelerometer error [1/s].
-
-    Returns
-    -------
-    A : ndarray, shape (..., 9, 9)
-    """
+    """The paper's A (..., 9, 9) for latitude φ [rad] and east velocity V_E [m/s] (broadcastable,
+    (...)) and the dampings μ (3,) [1/s] of the Gauss-Markov X drift, Z drift and accelerometer
+    error."""
     rates = trihedron_rates(latitude_rad, 0.0, v_east_mps)
     omega_eta = rates.omega_eta
     mu = np.asarray(mu_per_s, dtype=float)
@@ -213,10 +174,8 @@ def system_matrix(
 
 
 def control_matrix() -> NDArray[np.float64]:
-    """B (9×3): u = [ω_x^k, ω_z^k, integrator correction] enters β̇, γ̇, δV̇_N directly.
-
-    The paper's B (9×4) acting on [β̂, γ̂, δV̂_N, ω̂_z^s] is this B times a gain matrix.
-    """
+    """B (9×3): u = [ω_x^k, ω_z^k, integrator correction] enters β̇, γ̇, δV̇_N directly (the
+    paper's 9×4 B on [β̂, γ̂, δV̂_N, ω̂_z^s] is this B times a gain matrix)."""
     B = np.zeros((N_STATES, N_CONTROLS))
     B[StateIndex.BETA, 0] = 1.0
     B[StateIndex.GAMMA, 1] = 1.0

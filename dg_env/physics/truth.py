@@ -1,26 +1,12 @@
-"""Truth simulation: initial error draws, propagation with process noise, and measurements.
+"""Truth simulation: initial error draws, propagation with process noise, and measurements,
+x_{k+1} = Φ x_k + Γ u_k + L z_k (L Lᵀ = Q_d), y_{k+1} = H_{k+1} x_{k+1} + diag(σ_y) e_{k+1}.
 
-Randomness comes only from explicit ``numpy.random.Generator`` arguments. Each episode draws
-its initial state (9 standard normals), then its standard normals (11 a step: 9 process, 2
-measurement) in a few blocks of steps, one generator call each, as it reaches them
-(:mod:`dg_env.sim.step`); so a batch of envs with per-env generators stays fast and each env's
+Randomness comes only from explicit ``numpy.random.Generator`` arguments: each episode draws its
+initial state (9 standard normals), then its standard normals (11 a step: 9 process, 2
+measurement) in a few blocks of steps, one call each (:mod:`dg_env.sim.step`), so each env's
 stream is independent of the batch it runs in.
 
-Notes
------
-.. math::
-
-    x_{k+1} = \\Phi x_k + \\Gamma u_k + L z_k, \\quad L L^T = Q_d, \\qquad
-    y_{k+1} = H_{k+1} x_{k+1} + \\operatorname{diag}(\\sigma_{y1}, \\sigma_{y2})\\, e_{k+1}
-
-with :math:`z_k, e_k` standard normal. Initial state: β, γ, δV_N ~ N(0, σ²) from the
-scenario's initial errors; a systematic state is its fixed value, or ~ N(0, value²) when the
-scenario draws it from the prior; a Gauss-Markov state ~ N(0, σ_i²), its stationary law.
-
-References
-----------
-``docs/model.md``, "Initial state and prior", "Truth simulation" and "Parameters of the paper
-scenario" (the values the paper leaves out).
+Derivation: ``docs/model.md``, "Initial state and prior" and "Truth simulation".
 """
 
 from __future__ import annotations
@@ -30,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from dg_env.numerics.row_products import matvec
 from dg_env.params import Scenario
 from dg_env.physics.model import (
     N_MEASUREMENTS,
@@ -38,7 +25,6 @@ from dg_env.physics.model import (
     SYSTEMATIC_STATES,
     StateIndex,
 )
-from dg_env.sim.row_products import matvec
 
 Array = NDArray[np.float64]
 NOISE_PER_STEP = N_STATES + N_MEASUREMENTS
@@ -59,10 +45,8 @@ class InitialLaw(NamedTuple):
 
 
 def initial_law(scenario: Scenario) -> InitialLaw:
-    """The truth's initial distribution and the filter's prior for a scenario.
-
-    P0 = diag(σβ², σγ², σV², s_x², σ1², s_z², σ2², s_a², σ3²), with s the systematic values.
-    """
+    """The truth's initial distribution and the filter's prior for a scenario:
+    P0 = diag(σβ², σγ², σV², s_x², σ1², s_z², σ2², s_a², σ3²), with s the systematic values."""
     ini = scenario.initial
     prior_std = np.zeros(N_STATES)
     prior_std[StateIndex.BETA] = ini.tilt_rad
@@ -99,28 +83,15 @@ def initial_state(mean: Array, std: Array, z: Array) -> Array:
 
 
 def draw_noise(rng: np.random.Generator, noise_out: Array) -> None:
-    """Fill ``noise_out`` (steps, 11) with the next standard normals of ``rng``, in one call.
-
-    A Generator's normals form one stream however the calls split it, so drawing an episode
-    block by block gives the same numbers as drawing it whole.
-    """
+    """Fill ``noise_out`` (steps, 11) with the next standard normals of ``rng``, in one call (an
+    episode drawn block by block gets the numbers it would get drawn whole)."""
     rng.standard_normal(out=noise_out)
 
 
 def step_matrix(Phi: Array, Gamma: Array, L: Array, H: Array, R_sqrt: Array) -> Array:
-    r"""The (…, 11, 23) matrix that maps [x_k; u_k; z_k; e_{k+1}] to [x_{k+1}; y_{k+1}].
-
-    Notes
-    -----
-    .. math::
-
-        \begin{bmatrix} x_{k+1} \\ y_{k+1} \end{bmatrix} =
-        \begin{bmatrix} \Phi & \Gamma & L & 0 \\
-                         H\Phi & H\Gamma & H L & \operatorname{diag}\sigma_y \end{bmatrix}
-        \begin{bmatrix} x_k \\ u_k \\ z_k \\ e_{k+1} \end{bmatrix}
-
-    one product per step instead of four (the truth propagation and its measurement).
-    """
+    """The (…, 11, 23) matrix [Φ Γ L 0; HΦ HΓ HL diag σ_y] that maps [x_k; u_k; z_k; e_{k+1}] to
+    [x_{k+1}; y_{k+1}]: one product per step instead of four (``docs/model.md``, "The step as
+    matrix products")."""
     n, m = Gamma.shape[-2:]
     p = H.shape[-2]
     batch = np.broadcast_shapes(Phi.shape[:-2], Gamma.shape[:-2], L.shape[:-2], H.shape[:-2])
@@ -145,12 +116,9 @@ class Measured(NamedTuple):
 
 
 def propagate_and_measure(x: Array, u: Array, noise: Array, step_map: Array) -> Measured:
-    """x_{k+1} (N, 9) and y_{k+1} (N, 2) from x_k, u_k and the step's 11 standard normals.
-
-    ``step_map`` is :func:`step_matrix` of the step, shared or per row;
-    :func:`dg_env.sim.row_products.matvec` keeps each row's arithmetic independent of the batch,
-    so N envs equal N single envs.
-    """
+    """x_{k+1} (N, 9) and y_{k+1} (N, 2) from x_k, u_k and the step's 11 standard normals, with
+    ``step_map`` the step's :func:`step_matrix`, shared or per row; each row's arithmetic does not
+    depend on the batch (:func:`dg_env.numerics.row_products.matvec`)."""
     # [x⁺; y] = M [x; u; z; e]
     out = matvec(step_map, np.concatenate([x, u, noise], axis=-1))
     return Measured(out[..., :N_STATES], out[..., N_STATES:])

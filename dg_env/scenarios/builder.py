@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from typing import Any, get_args, get_origin
 
 from dg_env.files.yaml_mapping import short_repr
-from dg_env.scenarios.errors import ScenarioError
+from dg_env.scenarios.scenario_error import ScenarioError
 
 DECIMAL_NUMBER = re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$")
 

@@ -9,7 +9,7 @@ from typing import Any
 from dg_env.files.package_data import SCENARIO_DIR, WEAVE_SCENARIO_DIR
 from dg_env.files.yaml_mapping import short_repr
 from dg_env.scenarios.builder import describe_value
-from dg_env.scenarios.errors import ScenarioError
+from dg_env.scenarios.scenario_error import ScenarioError
 
 MAX_PATH_CHARS = 1024
 """Longest ``extends:`` or ``csv:`` value."""

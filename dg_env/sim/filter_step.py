@@ -1,20 +1,15 @@
-"""The filter's update of a step, x̂ = x̂⁻ + K ν, on each of its covariance paths.
+"""The filter's update of a step, x̂ = x̂⁻ + K ν, on each of its covariance paths (one chosen
+per scenario by :func:`dg_env.sim.plan.compile_scenario`):
 
-One function per path, chosen once per scenario by :func:`dg_env.sim.plan.compile_scenario`:
-
-- :func:`shared`: the covariance recursion does not depend on the data, so it is computed once
-  per scenario (:func:`dg_env.filter.covariance.covariance_sequence`) and every env at step k uses
-  its
-  K_k and S_k⁻¹; envs out of step gather only those.
-- :func:`per_env`: a randomized scenario, where each env has its own matrices and steps its
-  own P online (the predict of :func:`dg_env.filter.kalman.predict_covariance`, then the Joseph
-  update of :func:`dg_env.filter.kalman.gain_two_measurements`, on the rows taken where a GNSS
-  outage
-  leaves y2 out: :func:`dg_env.filter.kalman.masked_measurements`), all envs in one compiled loop
-  (:func:`dg_env.filter.covariance_loop.covariance_step`).
-- :func:`gated`: an innovation gate (``filter.gate_probability``): a rejected update makes P
-  depend on the data, so each env carries its own P and steps it with
-  :func:`dg_env.filter.kalman.gated_update` (Joseph form).
+- :func:`shared`: P does not depend on the data, so every env at step k uses the scenario's K_k
+  and S_k⁻¹ (:func:`dg_env.filter.covariance.covariance_sequence`); envs out of step gather
+  only those.
+- :func:`per_env`: a randomized scenario; each env steps its own P online (the predict of
+  :func:`dg_env.filter.kalman.predict_covariance` and the Joseph update of
+  :func:`dg_env.filter.kalman.gain_two_measurements` on the rows taken,
+  :func:`dg_env.filter.kalman.masked_measurements`), all envs in one compiled loop.
+- :func:`gated`: an innovation gate (``filter.gate_probability``) makes P depend on the data;
+  each env steps its own P with :func:`dg_env.filter.kalman.gated_update`.
 
 Each writes the new per-env covariance (and the gate's counters) into ``state`` in place.
 """
@@ -36,12 +31,8 @@ def measurements_taken(
     compiled: CompiledScenario, state: BatchState, k: int | NDArray[np.int64]
 ) -> Array | None:
     """Which measurements step k's update takes: (2,) or (N, 2) of 1.0 (taken) and 0.0 (a GNSS
-    outage leaves y2 out), or None when every update takes both.
-
-    The scenario's fixed schedule (``compiled.nu_mask``), and in a randomized scenario with
-    ``outage_probability`` each env's own drawn outage at t_{k+1}
-    (:func:`dg_env.sim.randomize.gnss_available`).
-    """
+    outage leaves y2 out: the scenario's schedule, and each env's drawn outage at t_{k+1}), or
+    None when every update takes both."""
     mask = None if compiled.nu_mask is None else take_rows(compiled.nu_mask, k)
     if state.episode is None or compiled.scenario.randomize.outage_probability == 0.0:
         return mask
@@ -74,13 +65,9 @@ def per_env(
     k: int | NDArray[np.int64],
     taken: Array | None,
 ) -> FilterUpdate:
-    """Each env's own matrices and P (a randomized scenario; it forbids a gate): the predict
-    and Joseph update of every env's P in one compiled loop
-    (:func:`dg_env.filter.covariance_loop.covariance_step`,
-    the formulas of :func:`dg_env.filter.kalman.predict_covariance` and
-    :func:`dg_env.filter.kalman.gain_two_measurements`, with the rows taken where a GNSS outage
-    leaves
-    y2 out as :func:`dg_env.filter.kalman.masked_measurements`)."""
+    """Each env's own matrices and P (a randomized scenario; it forbids a gate), predicted and
+    Joseph-updated on the rows taken in one compiled loop
+    (:func:`dg_env.filter.covariance_loop.covariance_step`)."""
     em, P = state.episode, state.P
     assert em is not None and P is not None
     N = len(P)

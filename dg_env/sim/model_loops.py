@@ -1,10 +1,10 @@
-"""Compiled per-env loops (numba) of the batches whose envs each have their own matrices: each
-env's step model interpolated and refreshed (procedural routes, the weave) and the truth and
-filter propagated with it (randomized scenarios).
+"""Compiled per-env loops (numba) for batches whose envs each have their own matrices: the step
+model interpolated and refreshed (procedural routes, the weave), and truth and filter propagated
+with it (randomized scenarios).
 
-One pass of a loop per env keeps its small matrices in cache and skips what the model's
-structure makes zero; every env goes through the same arithmetic whatever N is, so N envs equal
-N single envs bit for bit. No ``fastmath``; compiled on first use and cached beside this file.
+One pass per env keeps its small matrices in cache and skips what the model's structure makes
+zero; every env goes through the same arithmetic whatever N is, so N envs equal N single envs
+bit for bit. No ``fastmath``; compiled on first use and cached beside this file.
 """
 
 from __future__ import annotations
@@ -16,8 +16,6 @@ from numpy.typing import NDArray
 from dg_env.physics.model import N_CONTROLS, N_STATES, StateIndex
 
 Array = NDArray[np.float64]
-# the states the measurement rows combine (H = [[g, 0, …, 1, 1], [0, −V_E, 1, 0, …]]), and the
-# offsets of Φ, Γ, Q_d^gyro, Q_d^acc in a flattened step model (dg_env.sim.procedural)
 # the states the measurement rows combine (H = [[g, 0, …, 1, 1], [0, −V_E, 1, 0, …]]), and the
 # offsets of Φ, Γ, Q_d^gyro, Q_d^acc in a flattened step model (dg_env.sim.procedural)
 _BETA, _GAMMA, _DV_N = int(StateIndex.BETA), int(StateIndex.GAMMA), int(StateIndex.DV_N)
@@ -62,9 +60,8 @@ def step_model(  # pragma: no cover - compiled
     x: Array, coefficients: Array, varying: NDArray[np.int64], out: Array
 ) -> None:
     """The flattened step models (n, 270) at ``x`` = ω_η / ω_max (n,) into ``out``
-    (:meth:`dg_env.sim.procedural.MovingModel.at`): each entry in ``varying`` is
-    Σ_k c_k T_k(x), the others their constant term c_0 (what the full sum gives, its other
-    terms being 0 · T_k)."""
+    (:meth:`dg_env.sim.procedural.MovingModel.at`): Σ_k c_k T_k(x) for the entries in
+    ``varying``, c_0 (what the full sum gives) for the others."""
     T = np.empty(coefficients.shape[0])
     compact = np.ascontiguousarray(coefficients[:, varying])
     acc = np.empty(varying.shape[0])
@@ -99,9 +96,8 @@ def _cholesky(  # pragma: no cover - compiled
 def noise_factors(  # pragma: no cover - compiled
     Qd: Array, states: NDArray[np.int64], out: Array
 ) -> None:
-    """``out`` (n, 9, 9): the Cholesky factor of each Q_d (n, 9, 9) on ``states``, zero
-    elsewhere (:func:`dg_env.sim.procedural.noise_factor_rows`; :func:`refresh_step` uses the
-    same factorization)."""
+    """``out`` (n, 9, 9): the Cholesky factor of each Q_d (n, 9, 9) on ``states``, zero elsewhere
+    (the factorization :func:`refresh_step` uses)."""
     m = states.shape[0]
     L = np.empty((m, m))
     for e in range(Qd.shape[0]):
@@ -126,30 +122,22 @@ def refresh_step(  # pragma: no cover - compiled
     Qd: Array,
     H: Array,
 ) -> None:
-    """Write each env's step model and step maps in place (:func:`dg_env.sim.randomize.refresh_step`
-    says what goes where; this is its loop).
+    """Write each env's step model and step map in place: the loop of
+    :func:`dg_env.sim.randomize.refresh_step`.
 
     Parameters
     ----------
-    x : (N,)
-        ω_η / ω_max of each env's step, in [−1, 1] (the interpolant's variable).
-    v_east : (N,)
-        V_E at the step's end (H) [m/s].
-    drift : (N,)
-        s_d: the truth's gyro part of Q_d is scaled by s_d².
-    knows : (N,)
-        True where the filter uses the drawn levels (its Q_d the truth's), else the nominal.
-    coefficients : (DEGREE + 1, 270)
-        The Chebyshev coefficients of [Φ | Γ | Q_d^gyro | Q_d^acc]
-        (:class:`dg_env.sim.procedural.MovingModel`).
-    varying : (m,)
-        The entries that vary with ω_η (:func:`step_model`).
+    x, v_east, drift, knows : (N,)
+        ω_η / ω_max in [−1, 1] (the interpolant's variable); V_E at the step's end [m/s]; s_d
+        (the truth's gyro Q_d scales by s_d²); True where the filter uses the drawn levels.
+    coefficients, varying : (DEGREE + 1, 270), (m,)
+        The :class:`dg_env.sim.procedural.MovingModel`'s coefficients of
+        [Φ | Γ | Q_d^gyro | Q_d^acc] and the entries that vary with ω_η.
     noise_states : (6,)
-        The states on which the truth's noise factor is the Cholesky factor of Q_d
-        (:data:`dg_env.sim.procedural.NOISE_STATES`).
+        Where the truth's noise factor is the Cholesky factor of Q_d.
     truth_map, Qd, H
-        The buffers of :class:`dg_env.sim.randomize.EpisodeModels`, overwritten (the σ_y block of
-        the truth map is left as it is; Φ is the truth map's first block).
+        The :class:`dg_env.sim.randomize.EpisodeModels` buffers, overwritten (but the truth
+        map's σ_y block).
     """
     N = x.shape[0]
     n = N_STATES
@@ -211,25 +199,11 @@ def propagate(  # pragma: no cover - compiled
     x_prior: Array,
     nu: Array,
 ) -> None:
-    """The data part of a step with each env's own step map (:func:`dg_env.sim.propagate.per_env`).
-
-    With M = :func:`dg_env.physics.truth.step_matrix` (N, 11, 23) of each env: [x⁺; y] = M [x; u;
-    z; e]
-    (the truth), then x̂⁻ = [Φ | Γ] [x̂; u] and ν = y − H [Φ | Γ] [x̂; u] (the filter), where
-    [Φ | Γ] and H [Φ | Γ] are M's first 12 columns, of its state and measurement rows: the
-    filter's innovation map (:func:`dg_env.filter.kalman.innovation_matrix`) is read from M, not
-    stored beside it.
-
-    Parameters
-    ----------
-    truth_map : (N, 11, 23)
-    x, x_hat : (N, 9)
-    u : (N, 3)
-    noise : (N, 11)
-        The step's standard normals [z; e].
-    x_next, y, x_prior, nu : (N, 9), (N, 2), (N, 9), (N, 2)
-        Outputs.
-    """
+    """The data part of a step with each env's own step map M = ``truth_map`` (N, 11, 23):
+    [x⁺; y] = M [x; u; z; e], then x̂⁻ and ν = y − H x̂⁻ from M's first 12 columns
+    (``docs/model.md``, "The step as matrix products"); ``x``, ``x_hat`` (N, 9), ``u`` (N, 3),
+    ``noise`` (N, 11) [z; e] in, ``x_next``, ``y``, ``x_prior``, ``nu`` (N, 9), (N, 2), (N, 9),
+    (N, 2) out."""
     n = N_STATES
     nu_ = N_CONTROLS
     p = truth_map.shape[1] - n

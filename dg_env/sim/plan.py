@@ -1,13 +1,10 @@
 """A scenario compiled for the batched step: everything its episodes share, computed once.
 
-:func:`compile_scenario` turns a :class:`dg_env.params.Scenario` into the arrays the step
-reads (the model sequence, the truth's initial law, the filter's covariance recursion, the
-static observation columns, the cost's weights, the fault constants) and picks, once, the
-step's paths: how truth and filter propagate (:mod:`dg_env.sim.propagate`) and how the filter
-updates (:mod:`dg_env.sim.filter_step`). The step then runs no ``if`` on the kind of scenario.
-
-Every array is read-only, and the result is cached per scenario (scenarios are frozen and
-hashable), so every env of one scenario shares it.
+:func:`compile_scenario` turns a :class:`dg_env.params.Scenario` into the arrays the step reads
+(model sequence, initial law, covariance recursion, static observation columns, cost weights,
+fault constants) and picks the step's paths once (:mod:`dg_env.sim.propagate`,
+:mod:`dg_env.sim.filter_step`), so the step runs no ``if`` on the kind of scenario. Every array
+is read-only and the result is cached per scenario, shared by all its envs.
 """
 
 from __future__ import annotations
@@ -40,26 +37,11 @@ episode that ends early (a divergence) has not drawn noise for the steps it neve
 
 
 def closed_loop_matrix(truth_map: Array, innovation_map: Array) -> Array:
-    r"""The (22, 32) matrix of a whole step, truth and filter: [x; u; z; e; x̂] ↦ [x⁺; y; x̂⁻; ν].
-
-    From the truth's :func:`dg_env.physics.truth.step_matrix` T (rows [x⁺; y] on [x; u; z; e]) and
-    the filter's :func:`dg_env.filter.kalman.innovation_matrix` F = [F_x̂ | F_u | F_y] (rows [x̂⁻; ν]
-    on [x̂; u; y]).
-
-    Notes
-    -----
-    The filter's input y is itself T_y [x; u; z; e], so both are one linear map:
-
-    .. math::
-
-        \begin{bmatrix} x_{k+1} \\ y_{k+1} \\ \hat x^-_{k+1} \\ \nu_{k+1} \end{bmatrix} =
-        \begin{bmatrix} T & 0 \\ F_y T_y + [\,0 \;|\; F_u \;|\; 0\,] & F_{\hat x} \end{bmatrix}
-        \begin{bmatrix} x_k \\ u_k \\ z_k \\ e_{k+1} \\ \hat x_k \end{bmatrix}
-
-    (F_y is 0 on the x̂⁻ rows and I on the ν rows, so those products are exact). One product
-    a step instead of two; what the truth adds beyond it (mismatch input, GNSS faults) moves
-    y and ν alike.
-    """
+    """The (22, 32) matrix [T 0; F_y T_y + [0 | F_u | 0] F_x̂] of a whole step, truth and filter,
+    [x; u; z; e; x̂] ↦ [x⁺; y; x̂⁻; ν], from the truth's step map T
+    (:func:`dg_env.physics.truth.step_matrix`, its y rows T_y) and the filter's innovation map
+    F = [F_x̂ | F_u | F_y] (:func:`dg_env.filter.kalman.innovation_matrix`). Derivation:
+    ``docs/model.md``, "The step as matrix products"."""
     n_xy, n_in = truth_map.shape
     n, m = N_STATES, N_CONTROLS
     C = np.zeros((n_xy + innovation_map.shape[0], n_in + n))

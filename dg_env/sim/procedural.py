@@ -1,8 +1,8 @@
 """Procedurally generated trajectories of randomized episodes, and their exact per-step model.
 
-A randomized scenario with ``randomize.trajectory.legs`` set draws, per episode and after its
-values (:func:`dg_env.sim.randomize.draw_values`), one more ``rng.random(1 + 4 L)`` call (L the
-most legs it may draw), whichever legs it uses:
+A randomized scenario with ``randomize.trajectory.legs`` draws, per episode and after its
+values (:func:`dg_env.sim.randomize.draw_values`), one ``rng.random(1 + 4 L)`` call (L the most
+legs it may draw), whichever legs it uses:
 
 - the number of legs n: u₀ maps uniformly onto the whole numbers of ``legs`` [lo, hi];
 - leg j, from (u_kind, u_dur, u_a, u_b): its length d = d_lo + u_dur (d_hi − d_lo); its kind a
@@ -12,27 +12,10 @@ most legs it may draw), whichever legs it uses:
   speed × [½, 3⁄2] without one), a stop's V* = 0; the speed then ramps at
   a = clip((V* − V)/d, ±a_max), so it stays in [0, max V*].
 
-Legs fly one after the other from the drawn latitude, heading and speed; after the last, the
-vehicle goes straight on. Heading, speed and latitude follow in closed form
-(:func:`dg_env.physics.kinematics.north_distance` for φ̇ = V_N / R), as for a scenario's fixed legs.
-
-Notes
------
-The model then changes every step, per env. Of A only ω_η = U cos φ + V_E / R varies (the
-β–γ coupling), and H through V_E; the step's discretization follows the fixed legs' rule
-(:mod:`dg_env.physics.discretize`: A at the step's midpoint, H at its end). Φ, Γ and the gyro and
-accelerometer parts of Q_d are analytic in ω_η, and over a step of h seconds
-|ω_η h| ≤ (U + V_max / R) h ≲ 7e-3 even at h = 60 s, so a Chebyshev interpolant of degree 8
-over [−ω_max, ω_max], fitted once per scenario on the exact Van Loan matrices, reproduces them
-to rounding (:class:`MovingModel` checks this when it is built). Each step then evaluates,
-per env, the entries that vary with ω_η (about 100 of the 270) instead of a matrix
-exponential; the truth's noise factor is the Cholesky factor of its Q_d on the states that
-have noise (β, γ, δV_N and the three Gauss-Markov states). Both run in one compiled loop over
-the envs (:func:`dg_env.sim.model_loops.refresh_step`).
-
-References
-----------
-``docs/model.md``, "Vector-matrix form"; :mod:`dg_env.physics.discretize` (Van Loan).
+Legs fly one after the other from the drawn latitude, heading and speed, then the vehicle goes
+straight on; heading, speed and latitude follow in closed form, as for fixed legs. Each step's
+Φ, Γ and Q_d come from a Chebyshev interpolant in ω_η (:class:`MovingModel`). Derivation:
+``docs/model.md``, "Exact discretization".
 """
 
 from __future__ import annotations
@@ -141,10 +124,9 @@ class Route(NamedTuple):
 
 def route_kinematics(scenario: Scenario, values: Array, legs: Array) -> Route:
     """Heading, speed and latitude of n episodes with drawn ``values`` (n, 11) and ``legs``
-    (n, L, 3), in closed form on the half-step grid: each leg starts from where the last one
-    ended (a stop ends at 0 exactly, the ramp's end speed), the legs of length 0 are skipped,
-    and after the last the vehicle goes straight on; φ follows ∫ V cos ψ dτ / R
-    (:func:`dg_env.physics.kinematics.north_distance`). One compiled loop over the episodes
+    (n, L, 3), in closed form on the half-step grid: each leg starts where the last ended (a stop
+    at 0 exactly), legs of length 0 are skipped, φ follows ∫ V cos ψ dτ / R
+    (:func:`dg_env.physics.kinematics.north_distance`); one compiled loop
     (:func:`dg_env.sim.route_loops.route`)."""
     grid = (len(values), 2 * scenario.n_steps + 1)
     out = Route(np.empty(grid), np.empty(grid), np.empty(grid))
@@ -161,8 +143,7 @@ def omega_eta(latitude: Array, v_east: Array) -> Array:
 
 
 def episode_motion(scenario: Scenario, route: Route) -> Motion:
-    """The model's motion of n episodes on the steps' grid, from their
-    :func:`route_kinematics`."""
+    """The model's motion of n episodes on the steps' grid, from :func:`route_kinematics`."""
     vel = velocity_components(route.speed, route.heading)
     omega = omega_eta(route.latitude, vel.east_mps)
     nodes = slice(0, None, 2)
@@ -193,7 +174,8 @@ class StepModel(NamedTuple):
 
 
 class MovingModel(NamedTuple):
-    """The Chebyshev interpolant in ω_η of a scenario's step model (module Notes)."""
+    """The Chebyshev interpolant in ω_η of a scenario's step model (``docs/model.md``, "Exact
+    discretization")."""
 
     omega_max: float
     """The interpolant covers ω_η in [−omega_max, omega_max] [rad/s]."""
@@ -269,9 +251,8 @@ def moving_model(scenario: Scenario) -> MovingModel:
 
 def noise_factor_rows(Qd: Array) -> Array:
     """L (n, 9, 9) with L Lᵀ = Q_d for n PSD matrices: their Cholesky factor on
-    :data:`NOISE_STATES` (zero elsewhere), the factorization of
-    :func:`dg_env.sim.model_loops.refresh_step`; a pivot that rounds to ≤ 0 (a state with no noise)
-    gives a zero column."""
+    :data:`NOISE_STATES` (zero elsewhere; a pivot that rounds to ≤ 0 gives a zero column), as in
+    :func:`dg_env.sim.model_loops.refresh_step`."""
     out = np.empty_like(Qd)
     model_loops.noise_factors(np.ascontiguousarray(Qd, dtype=float), NOISE_STATE_INDEX, out)
     return out

@@ -3,18 +3,11 @@
 1. truth: x_{k+1} = Φ x_k + Γ u_k + L z_k;   y_{k+1} = H x_{k+1} + σ_y e_{k+1}
 2. filter: x̂⁻ = Φ x̂_k + Γ u_k;   ν = y_{k+1} − H x̂⁻
 
-Each is one matrix product on the stacked vectors (:func:`dg_env.physics.truth.step_matrix`,
-:func:`dg_env.filter.kalman.innovation_matrix`). Three paths, one chosen per scenario by
-:func:`dg_env.sim.plan.compile_scenario`:
-
-- :func:`fused`: a time-invariant scenario, where truth and filter are one linear map for every
-  env and step (:func:`dg_env.sim.plan.closed_loop_matrix`), through the blocked BLAS product
-  (:func:`dg_env.numerics.row_products.block_matvec`);
-- :func:`per_step`: matrices that change with the step (a trajectory), gathered per env;
-- :func:`per_env`: each env's own matrices (a randomized scenario).
-
-What the truth adds beyond the linear map (a mismatch input, GNSS faults) enters as ``dy`` on
-y, and ν moves with it (ν = y − H x̂⁻ is linear in y).
+Three paths, one chosen per scenario by :func:`dg_env.sim.plan.compile_scenario`: :func:`fused`
+(time-invariant: one closed-loop product, blocked BLAS), :func:`per_step` (matrices that change
+with the step, gathered per env) and :func:`per_env` (a randomized scenario's own matrices).
+A mismatch input or GNSS faults enter as ``dy`` on y, and ν moves with it. Derivation:
+``docs/model.md``, "The step as matrix products".
 """
 
 from __future__ import annotations
@@ -91,7 +84,7 @@ def per_env(
     compiled: CompiledScenario, state: BatchState, u: Array, at: StepIndex, dy: Array | None
 ) -> Propagation:
     """Each env's own step map (a randomized scenario), truth and filter in one compiled loop
-    (:func:`dg_env.sim.model_loops.propagate`, which reads the filter's map from the truth's)."""
+    (:func:`dg_env.sim.model_loops.propagate`)."""
     em = state.episode
     assert em is not None
     N = len(u)

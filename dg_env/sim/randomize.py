@@ -1,45 +1,26 @@
 """Per-episode domain randomization (a scenario's ``randomize`` section): draws and matrices.
 
-Each episode of a randomized scenario draws its latitude φ, heading ψ, speed V, drift scale
-s_d and noise scale s_n from the env's own generator (one ``uniform`` call over the ranges
-that are set, before the initial state: a scenario without the section draws nothing more),
-and discretizes its own straight-run model. A scenario with any of the further options
-(``stop_probability``, ``heading_axis_probability``, ``control_limit_scale``,
-``outage_probability``, ``mismatch_probability``) then draws 11 more uniforms w₀…w₁₀ in one
-``random`` call, whichever of them are set, and from them:
+Each episode draws its latitude φ, heading ψ, speed V, drift scale s_d and noise scale s_n in
+one ``uniform`` call over the ranges that are set, before its initial state (a scenario without
+the section draws nothing more). With any of ``stop_probability``,
+``heading_axis_probability``, ``control_limit_scale``, ``outage_probability`` or
+``mismatch_probability`` it then draws w₀…w₁₀ in one ``random(11)`` call, whichever are set:
 
 - a stop: V = 0 if w₀ < p_stop;
 - a heading near an axis: if w₁ < p_axis, ψ = (0 if w₂ < ½ else π) + (2w₃ − 1)·width;
-- the correction limits: u_max,j × exp(ln a + w₄₊ⱼ (ln b − ln a)) for j = X, Z, integrator,
-  a log-uniform factor on [a, b] = ``control_limit_scale``;
+- the limits: u_max,j × exp(ln a + w₄₊ⱼ (ln b − ln a)), j = X, Z, integrator, [a, b] =
+  ``control_limit_scale``;
 - a GNSS outage if w₇ < p_out: length d = d_lo + w₈ (d_hi − d_lo), start w₉·max(0, T h − d);
-  no y2 for t in [start, start + d), and the GNSS flag of the observation is 0 there;
-- a mismatch: if w₁₀ < p_mismatch the filter keeps the nominal drift and noise levels (as
-  with ``filter_knows_levels: false``) while the truth has the drawn ones.
+  no y2 and a GNSS flag of 0 for t in [start, start + d);
+- a mismatch if w₁₀ < p_mismatch: the filter keeps the nominal drift and noise levels (as with
+  ``filter_knows_levels: false``) while the truth has the drawn ones.
 
-With ``randomize.trajectory`` the episode then draws its legs (one more call,
-:func:`dg_env.sim.procedural.draw_legs`), and its matrices are rewritten every step
-(:func:`refresh_step`). Everything here broadcasts over a leading axis of n episodes, so the
-vector env builds the matrices of all the envs it resets at once (batched
-``scipy.linalg.expm``).
-
-Notes
------
-Q_d is linear in G Gᵀ, which is diagonal, so with the gyro part scaled by s_d²
-
-.. math::
-
-    Q_d = s_d^2\\,Q_d^{\\text{gyro}} + Q_d^{\\text{acc}}, \\qquad
-    \\sigma_y = s_n\\,\\sigma_{y,\\text{nominal}},
-
-with :math:`Q_d^{\\text{gyro}}`, :math:`Q_d^{\\text{acc}}` the Van Loan integrals of the nominal
-gyro and accelerometer noise columns of G. The truth's systematic gyro values and their prior
-σ scale by s_d too. The filter always uses the drawn φ, ψ, V; it uses the drawn s_d, s_n when
-``filter_knows_levels`` is true, and s_d = s_n = 1 otherwise (then it is inconsistent).
-
-References
-----------
-``docs/model.md``, "Vector-matrix form"; :mod:`dg_env.physics.discretize` (Van Loan).
+The gyro drifts scale by s_d (the truth's systematic values and Q_d = s_d² Q_d^gyro + Q_d^acc)
+and σ_y by s_n; the filter uses the drawn φ, ψ, V, and s_d (its prior σ and Q_d) and s_n only
+where it knows the levels. With ``randomize.trajectory`` the legs follow
+(:func:`dg_env.sim.procedural.draw_legs`) and the matrices are rewritten every step
+(:func:`refresh_step`). Everything broadcasts over n episodes (batched ``scipy.linalg.expm``).
+See ``docs/scenarios.md``, "Domain randomization".
 """
 
 from __future__ import annotations
@@ -140,7 +121,7 @@ def draw_values(rng: np.random.Generator, scenario: Scenario) -> Array:
 
 
 def gnss_available(values: Array, t_s: NDArray[np.floating] | float) -> NDArray[np.bool_]:
-    """(n,) True where episode values (n, 11) have the GNSS at times ``t_s`` ((n,) or scalar):
+    """(n,) True where episodes ``values`` (n, 11) have the GNSS at ``t_s`` [s] ((n,) or scalar):
     outside the drawn outage [start, end)."""
     start, end = values[:, 8], values[:, 9]
     return ~((t_s >= start) & (t_s < end))
@@ -152,11 +133,8 @@ class EpisodeModels(NamedTuple):
     values: Array
     """(n, 11) the drawn values (:data:`VALUE_NAMES`)."""
     truth_map: Array
-    """(n, 11, 23) :func:`dg_env.physics.truth.step_matrix` of the truth. Truth and filter share Φ,
-    Γ
-    and H (only their noise levels may differ), so its first 12 columns are also the filter's
-    :func:`dg_env.filter.kalman.innovation_matrix` ([Φ | Γ] and H [Φ | Γ];
-    :func:`dg_env.sim.model_loops.propagate`)."""
+    """(n, 11, 23) :func:`dg_env.physics.truth.step_matrix` of the truth; its first 12 columns are
+    also the filter's innovation map (``docs/model.md``, "The step as matrix products")."""
     Qd: Array
     """(n, 9, 9) the filter's process noise."""
     H: Array
@@ -229,9 +207,8 @@ def episode_models(
     moving: procedural.MovingModel | None = None,
 ) -> EpisodeModels:
     """Discretize the straight runs of n episodes with drawn ``values`` (n, 11); with ``legs``
-    (n, L, 3) of a procedural trajectory and its interpolant ``moving``, also their motion on
-    the steps' grid, and the matrices of each episode's first step from the interpolant
-    (:func:`refresh_step`, which rewrites them step by step)."""
+    (n, L, 3) and the interpolant ``moving``, their motion on the steps' grid and their first
+    step's matrices (:func:`refresh_step`)."""
     from dg_env.physics.truth import initial_law
 
     lat, psi, speed, drift, noise = (values[:, j] for j in range(5))
@@ -332,20 +309,12 @@ def refresh_step(
     em: EpisodeModels,
     k: Any,
 ) -> None:
-    """Rewrite the per-env matrices of ``em`` in place for each env's step ``k`` (an int or
-    (n,)) of a procedural trajectory: Φ, Γ, Q_d from the interpolant at ω_η (the filter's
-    Q_d with its own levels), the truth's noise factor, H at V_E(t_{k+1}), and the step maps
-    (:func:`dg_env.physics.truth.step_matrix`, :func:`dg_env.filter.kalman.innovation_matrix`,
-    written
-    block by block into the buffers: their σ_y and identity blocks do not change).
-
-    One compiled loop over the envs (:func:`dg_env.sim.model_loops.refresh_step`): of the 270
-    entries
-    of [Φ | Γ | Q_d^gyro | Q_d^acc] it evaluates only the ones that vary with ω_η, and the
-    truth's noise factor is the Cholesky factor of its Q_d = s_d² Q_d^gyro + Q_d^acc on
-    :data:`dg_env.sim.procedural.NOISE_STATES`. The truth and
-    filter then step as on a straight run (:func:`dg_env.sim.propagate.per_env`).
-    """
+    """Rewrite the per-env matrices of ``em`` in place for each env's step ``k`` (an int or (n,))
+    of a procedural trajectory: Φ, Γ, Q_d from the interpolant at ω_η (the filter's Q_d with its
+    own levels), the truth's noise factor (Cholesky on
+    :data:`dg_env.sim.procedural.NOISE_STATES`), H at V_E(t_{k+1}) and the step map; one
+    compiled loop (:func:`dg_env.sim.model_loops.refresh_step`). Derivation: ``docs/model.md``,
+    "Exact discretization"."""
     rows = np.arange(len(em.values))
     model_loops.refresh_step(
         em.omega_mid[rows, k] / model.omega_max,

@@ -1,8 +1,7 @@
-"""The types of the batched step (types only): a scenario compiled into its plan, the per-env
-state of a batch of N episodes, and what each of the step's paths produces.
-
-Fields a scenario does not need are None: per-env covariances only with a gate or
-randomization, fault buffers only with GNSS faults, the scratch rows only on the fused path.
+"""The types of the batched step: a scenario compiled into its plan, the per-env state of a
+batch of N episodes, and what each of the step's paths produces. Fields a scenario does not
+need are None (per-env covariances without a gate or randomization, fault buffers without GNSS
+faults, the scratch rows off the fused path).
 """
 
 from __future__ import annotations

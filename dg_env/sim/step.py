@@ -1,18 +1,15 @@
 """The batched step shared by the single env, the vector env and evaluation: reset, step, observe.
 
-A batch of N episodes of one compiled scenario (:mod:`dg_env.sim.plan`) advances together.
-The single env is the batch of one: no dynamics are written twice. State goes in and comes
-out (:class:`dg_env.sim.state.BatchState`, updated in place so that a step allocates
-little); the pieces are small pure functions: the propagation of truth and filter
-(:mod:`dg_env.sim.propagate`), the truth's faults (:mod:`dg_env.physics.gnss_faults`), the filter's
-update (:mod:`dg_env.sim.filter_step`), the observation (:mod:`dg_env.task.observation`) and the
-cost (:mod:`dg_env.task.cost`).
+N episodes of one compiled scenario (:mod:`dg_env.sim.plan`) advance together, the single env
+being the batch of one; state is updated in place (:class:`dg_env.sim.state.BatchState`). The
+pieces: propagation (:mod:`dg_env.sim.propagate`), the truth's faults
+(:mod:`dg_env.physics.gnss_faults`), the filter's update (:mod:`dg_env.sim.filter_step`), the
+observation (:mod:`dg_env.task.observation`) and the cost (:mod:`dg_env.task.cost`).
 
-Every product keeps each row's arithmetic independent of N and of the row's place in the batch
-(:mod:`dg_env.numerics.row_products`), which is what makes N envs equal N single envs bit for bit.
-When all envs are at the same step (the usual case) they share that step's matrices; envs that
-fall out of step (an episode ended early and restarted) gather just the gain and S⁻¹ of their
-own step. Each env draws its noise in a few blocks per episode, one generator call each.
+Each row's arithmetic is independent of N and of the row's place in the batch
+(:mod:`dg_env.numerics.row_products`), so N envs equal N single envs bit for bit. Envs at the
+same step share its matrices; envs out of step (an episode ended early and restarted) gather
+only their step's gain and S⁻¹. Each env draws its noise in a few blocks per episode.
 """
 
 from __future__ import annotations
@@ -88,12 +85,8 @@ def reset_batch(
     which: NDArray[np.bool_] | None = None,
 ) -> BatchState:
     """Start new episodes: all N (``state`` None: new buffers) or the envs where ``which`` is
-    True.
-
-    Each env draws from its own generator: in a randomized scenario its episode's values
-    first (one uniform call), then its initial state, then its episode's first block of noise;
-    with GNSS faults, a child stream spawned from it (:mod:`dg_env.physics.gnss_faults`).
-    """
+    True. Each env draws from its own generator: a randomized episode's values (and legs) first,
+    then its initial state, then its first block of noise; GNSS faults from a child stream."""
     if state is None:
         state = new_batch_state(compiled, rngs)
     else:
@@ -176,10 +169,8 @@ def _draw_blocks(state: BatchState, envs: Sequence[int] | NDArray[np.int64]) -> 
 def step_batch(
     compiled: CompiledScenario, state: BatchState, u: Array
 ) -> tuple[BatchState, StepResult]:
-    """Advance every env one step under corrections ``u`` (N, 3) [SI]; updates ``state`` in place.
-
-    The caller must not step an env whose k has reached T (its episode is over).
-    """
+    """Advance every env one step under corrections ``u`` (N, 3) [SI], updating ``state`` in
+    place; the caller must not step an env whose k has reached T (its episode is over)."""
     at = _step_index(compiled, state)
     if compiled.moving is not None:
         # a procedural trajectory: each env's matrices of its step
@@ -216,13 +207,8 @@ def observe(
     rows: NDArray[np.int64] | None = None,
     limits: bool = False,
 ) -> NDArray[np.float32]:
-    """Observations (N, 25) float32 at each env's step
-    (:func:`dg_env.task.observation.observation`);
-    with ``limits``, the v1 observations (N, 28) that end with the correction limits
-    (:func:`dg_env.task.spaces.limit_columns`).
-
-    With ``rows``, only those envs' observations.
-    """
+    """Observations (N, 25) float32 at each env's step, or with ``limits`` the v1 observations
+    (N, 28) that end with the correction limits; with ``rows``, only those envs'."""
     k = state.k if rows is None else state.k[rows]
     x_hat = state.x_hat if rows is None else state.x_hat[rows]
     # one env: index its row (cheaper than a gather of one)

@@ -1,34 +1,17 @@
 """Observation and action layouts: the one place that maps physical units to what a policy sees.
 
-Observation (float32, 25 entries)
----------------------------------
-=======  =========================================  ==========================================
-index    quantity                                   scaling
-=======  =========================================  ==========================================
-0–8      filter estimate x̂ of the 9 states          β̂, γ̂ [arcmin]; δV̂_N [m/s];
-                                                    ω̂ drifts [deg/h]; δâ [mg];
-                                                    clipped to ±1e4
-9–17     filter σ of the same states                log10 of σ in the units of 0–8
-18       north velocity V_N                         [m/s] / 10
-19       east velocity V_E                          [m/s] / 10
-20       latitude φ                                 [rad]
-21, 22   sin ψ, cos ψ of the heading                —
-23       GNSS available                             1.0 or 0.0
-24       elapsed fraction of the episode            k / T
-=======  =========================================  ==========================================
+Observation (float32, 25 entries): 0–8 the filter estimate x̂ (β̂, γ̂ [arcmin], δV̂_N [m/s], the
+drifts [deg/h], δâ [mg]; clipped to ±1e4), 9–17 log10 of the filter's σ in the same units,
+18–19 V_N, V_E [m/s] ÷ 10, 20 latitude φ [rad], 21–22 sin ψ, cos ψ of the heading, 23 GNSS
+available (1.0 or 0.0), 24 the elapsed fraction k/T. ``DirectionalGyro-v1`` appends 25–27:
+log10 of each correction limit ÷ its default (1 deg/s, 1 deg/s, 0.1 m/s²), 0 at the defaults.
 
-``DirectionalGyro-v1`` appends the correction limits (float32, 28 entries in all):
+Action (float32, 3 entries in [−1, 1]): u = (a_x ω_x,max, a_z ω_z,max, a_v a_max), the
+correction rates ω_x^k, ω_z^k [rad/s] and the integrator correction [m/s²], with the limits of
+the scenario's ``control_limits`` (:func:`action_to_control`).
 
-=======  =========================================  ==========================================
-25–27    limits ω_x,max, ω_z,max, a_max             log10 of each ÷ its default (1 deg/s,
-                                                    1 deg/s, 0.1 m/s²): 0 at the defaults
-=======  =========================================  ==========================================
-
-Action (float32, 3 entries, each in [−1, 1])
---------------------------------------------
-a = (a_x, a_z, a_v) ↦ u = (a_x ω_x,max, a_z ω_z,max, a_v a_max): the correction rates ω_x^k,
-ω_z^k [rad/s] and the integrator correction [m/s²], with the limits of the scenario's
-``control_limits`` section (:func:`action_to_control`).
+Tables: :class:`dg_env.envs.single.DirectionalGyroEnv`; ``docs/model.md``, "Observation and
+action".
 """
 
 from __future__ import annotations
@@ -96,9 +79,9 @@ def limits_from_observation(obs: ArrayLike) -> NDArray[np.float64]:
 def action_for_limits(
     action: ArrayLike, limits: NDArray[np.float64], obs: ArrayLike
 ) -> NDArray[np.float64]:
-    """The actions (N, 3), unclipped, that give under each v1 observation's own limits (N, 28)
-    the corrections ``action`` gives under ``limits`` (3,) [SI]: a · u_max ÷ u_max,row (to the
-    float32 rounding of the observed limits).
+    """The unclipped actions (N, 3) that give, under each v1 observation's limits (N, 28), the
+    corrections ``action`` gives under ``limits`` (3,) [SI]: a · u_max ÷ u_max,row (to the float32
+    rounding of the observed limits).
 
     Examples
     --------
@@ -119,17 +102,9 @@ ACTION_DECADES = 3.0
 
 def map_action(action: ArrayLike, mapping: str) -> NDArray[np.float64]:
     """The action (..., 3) for a policy's output ``action`` under ``mapping``
-    (:data:`ACTION_MAPPINGS`). ``logarithmic``:
-
-    .. math::
-
-        g(a) = \\operatorname{sign}(a)\\,\\frac{10^{k|a|} - 1}{10^{k} - 1}, \\qquad k = 3,
-
-    odd and increasing with g(0) = 0 and g(±1) = ±1: each third of |a| is one decade of
-    correction (g(1/3) ≈ 0.009, g(2/3) ≈ 0.099), and the slope at 0, k ln 10 ÷ (10^k − 1) ≈
-    0.0069, is 145 times finer than the linear mapping's. A policy then resolves a correction of
-    1/1000 of the limit as well as one of the limit itself: a limit 60 times below the default
-    (``torquer-limited``'s 1 deg/min) is |a| ≤ 0.42, not |a| ≤ 0.017.
+    (:data:`ACTION_MAPPINGS`): ``logarithmic`` is g(a) = sign(a) (10^{k|a|} − 1) / (10^k − 1),
+    k = 3, one decade of correction per third of |a| (``docs/model.md``, "Observation and
+    action"); another mapping raises ``ValueError``.
 
     Examples
     --------

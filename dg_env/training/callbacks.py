@@ -21,12 +21,12 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
 from dg_env.agents.sb3_agent import SB3Agent
-from dg_env.analysis.evaluation import OPTIMUM, REFERENCE
 from dg_env.analysis.rollout import rollout
 from dg_env.analysis.statistics import optimality_gap, paired_difference
+from dg_env.analysis.summary import OPTIMUM, REFERENCE
+from dg_env.files.generated import write_json
 from dg_env.params import Scenario
 from dg_env.progress import Progress
-from dg_env.training.files import atomic_write_text
 from dg_env.training.vec_envs import EVAL_SEED
 
 
@@ -78,7 +78,7 @@ class PairedEvalCallback(BaseCallback):
     on_point : callable, optional
         Called with each new point (a hyperparameter search reports it to Ray Tune).
     action_limits : str
-        The units of the policy's actions (:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`).
+        The units of the policy's actions (:data:`dg_env.agents.policy_file.ACTION_LIMITS`).
     action_mapping : str
         How the policy's output becomes its action (:data:`dg_env.task.spaces.ACTION_MAPPINGS`).
     """
@@ -163,7 +163,7 @@ class PairedEvalCallback(BaseCallback):
             "seed": EVAL_SEED,
             "points": self.curve,
         }
-        atomic_write_text(self.out, json.dumps(curve, indent=1) + "\n")
+        write_json(self.out, curve)
         if self.on_point is not None:
             self.on_point(point)
         return point

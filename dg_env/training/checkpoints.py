@@ -25,16 +25,13 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_normalize
 
-from dg_env.agents.model_files import (
-    OPT_IN,
-    UnsafeModelFileError,
-    load_sb3,
-    pickle_refusal,
+from dg_env.agents.model_files import OPT_IN, UnsafeModelFileError, pickle_refusal
+from dg_env.agents.sb3_zip import load_sb3, read_zip
+from dg_env.agents.vecnormalize_stats import (
     read_vecnormalize_json,
-    read_zip,
+    stats_files,
     vecnormalize_from_state,
 )
-from dg_env.agents.sb3_agent import stats_files
 from dg_env.training.args import TrainArgs
 from dg_env.training.callbacks import ProgressCallback
 from dg_env.training.errors import TrainingError

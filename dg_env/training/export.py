@@ -6,19 +6,29 @@ size), its ``vecnormalize.json`` and ``policy.json`` (what its actions mean), an
 ``agent.json``: the command, seed, budget and wall time
 that trained it, and the headline figures of its final paired evaluation, read from the run's
 own files.
+
+Exporting the same model again writes the same bytes: ``agent.json`` is a generated file
+(:func:`dg_env.files.generated.write_json`), and ``model.zip`` is normalized
+(:func:`model_zip`: fixed member order and dates, the memory addresses SB3 writes into the
+readable copy of its ``data`` entry zeroed).
 """
 
 from __future__ import annotations
 
+import io
 import json
+import re
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from dg_env.agents.sb3_agent import POLICY_FILE, VECNORMALIZE_FILE, SB3Agent, policy_file_text
+from dg_env.agents.policy_file import POLICY_FILE, policy_file_text
+from dg_env.agents.sb3_agent import SB3Agent
+from dg_env.agents.vecnormalize_stats import VECNORMALIZE_FILE
+from dg_env.files.generated import normalized_zip, write_json
 from dg_env.files.package_data import PACKAGE_DIR
 from dg_env.training.errors import TrainingError
-from dg_env.training.files import atomic_write_many, atomic_write_text, model_writer
+from dg_env.training.files import Writer, atomic_write_many
 from dg_env.training.run_folder import MODEL_FILE, read_run_json
 
 AGENT_FILE = "agent.json"
@@ -53,8 +63,26 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
         "versions": meta.get("versions", {}),
         "final_evaluation": _summary(json.loads(evaluation.read_text())),
     }
-    atomic_write_text(folder / AGENT_FILE, json.dumps(info, indent=1) + "\n")
+    write_json(folder / AGENT_FILE, info)
     return folder
+
+
+_ADDRESS = re.compile(rb" at 0x[0-9a-f]+>")
+"""A memory address in a repr (``<function ActorCriticPolicy.__init__ at 0x7f59…>``)."""
+
+
+def _without_addresses(name: str, content: bytes) -> bytes:
+    # SB3's ``data`` entry keeps, beside each pickled object, the reprs of its attributes:
+    # their addresses change from one process to the next (nothing reads them but as names)
+    return _ADDRESS.sub(b" at 0x0>", content) if name == "data" else content
+
+
+def model_zip(model: Any) -> bytes:
+    """``model``'s SB3 zip, byte-stable (:func:`~dg_env.files.generated.normalized_zip`, its
+    ``data`` entry's addresses zeroed): the same model gives the same bytes."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    return normalized_zip(buffer.getvalue(), _without_addresses)
 
 
 def _write_policy(
@@ -65,8 +93,9 @@ def _write_policy(
     model.policy.optimizer.state = defaultdict(dict)
     folder.mkdir(parents=True, exist_ok=True)
     stats_text = stats.read_bytes()
-    files = [
-        (folder / MODEL_FILE, model_writer(model)),
+    zipped = model_zip(model)
+    files: list[tuple[Path, Writer]] = [
+        (folder / MODEL_FILE, lambda f: f.write(zipped)),
         (folder / VECNORMALIZE_FILE, lambda f: f.write(stats_text)),
     ]
     if actions is not None:  # action_limits, action_mapping
@@ -131,5 +160,5 @@ def export_weave_agent(run_dir: Path, folder: Path, command: str) -> Path:
     meta = json.loads(record.read_text())
     info = {"name": folder.name, "run": run_dir.name, **meta, "command": command}
     info["args"] = {k: _portable(v) for k, v in meta.get("args", {}).items()}
-    atomic_write_text(folder / AGENT_FILE, json.dumps(info, indent=1) + "\n")
+    write_json(folder / AGENT_FILE, info)
     return folder

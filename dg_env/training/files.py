@@ -3,9 +3,9 @@ and the run folder's lock.
 
 Every file a run writes (models, statistics, ``learning_curve.json``, ``evaluation.json``,
 ``run.json``) is written to a temporary file in the same folder, fsynced, and renamed over the
-target (``os.replace``, atomic on POSIX): a reader sees the old file or the new one, never a
-part. A process killed mid-write leaves only its temporary (``.<name>.tmp-<pid>-<hex>``),
-which :func:`remove_temporaries` clears on the next ``--resume``.
+target (``os.replace``, atomic on POSIX; :mod:`dg_env.files.atomic`): a reader sees the old
+file or the new one, never a part. A process killed mid-write leaves only its temporary
+(``.<name>.tmp-<pid>-<hex>``), which :func:`remove_temporaries` clears on the next ``--resume``.
 
 One process at a time trains in a run folder: it holds ``fcntl.flock`` on ``<run>/.lock``
 (non-blocking; the kernel releases it when the process ends, however it ends), with its pid
@@ -17,74 +17,39 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
-import secrets
 import socket
 import time
-from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import IO
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
-from dg_env.agents.model_files import vecnormalize_json
+from dg_env.agents.vecnormalize_stats import vecnormalize_json
+from dg_env.files.atomic import (
+    TEMP_MARK,
+    Writer,
+    atomic_write_bytes,
+    atomic_write_many,
+    atomic_write_text,
+)
 from dg_env.training.errors import TrainingError
+
+__all__ = [
+    "LOCK_FILE",
+    "TEMP_MARK",
+    "RunLock",
+    "Writer",
+    "atomic_write_bytes",
+    "atomic_write_many",
+    "atomic_write_text",
+    "model_writer",
+    "remove_temporaries",
+    "save_pair",
+    "statistics_writer",
+]
 
 LOCK_FILE = ".lock"
 """The run folder's lock file (holds the holder's pid and host)."""
-TEMP_MARK = ".tmp-"
-"""What names a temporary file: ``.<name>.tmp-<pid>-<hex>``."""
-
-Writer = Callable[[IO[bytes]], object]
-"""Writes a file's content to an open binary file."""
-
-
-def _fsync_dir(folder: Path) -> None:
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _write_temp(path: Path, write: Writer) -> Path:
-    tmp = path.with_name(f".{path.name}{TEMP_MARK}{os.getpid()}-{secrets.token_hex(4)}")
-    try:
-        with tmp.open("xb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return tmp
-
-
-def atomic_write_many(files: Sequence[tuple[Path, Writer]]) -> None:
-    """Write each ``(path, writer)`` to a temporary file first, then rename them over their
-    targets in order (a pair such as model and statistics changes within microseconds; in a
-    checkpoint, the last file's presence marks the pair complete)."""
-    temps: list[tuple[Path, Path]] = []
-    try:
-        for path, write in files:
-            temps.append((_write_temp(path, write), path))
-        for tmp, path in temps:
-            os.replace(tmp, path)
-    finally:
-        for tmp, _ in temps:
-            tmp.unlink(missing_ok=True)  # those not renamed (an error or an interrupt)
-    for folder in {path.parent for path, _ in files}:
-        _fsync_dir(folder)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """``path`` holds ``data`` (written atomically)."""
-    atomic_write_many([(path, lambda f: f.write(data))])
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """``path`` holds ``text``, UTF-8 (written atomically)."""
-    atomic_write_bytes(path, text.encode())
 
 
 def model_writer(model: BaseAlgorithm) -> Writer:
@@ -94,7 +59,7 @@ def model_writer(model: BaseAlgorithm) -> Writer:
 
 def statistics_writer(vecnorm: VecNormalize) -> Writer:
     """Writes ``vecnorm``'s statistics JSON
-    (:func:`~dg_env.agents.model_files.vecnormalize_json`)."""
+    (:func:`~dg_env.agents.vecnormalize_stats.vecnormalize_json`)."""
     text = vecnormalize_json(vecnorm).encode()
     return lambda f: f.write(text)
 

@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from dg_env.agents.features import FEATURES_EXTRACTORS
 from dg_env.agents.policies import POLICIES, GainScheduledPolicy
-from dg_env.agents.sb3_agent import ACTION_LIMITS, check_action_limits, check_action_mapping
+from dg_env.agents.policy_file import ACTION_LIMITS, check_action_limits, check_action_mapping
 from dg_env.files.yaml_mapping import read_yaml_mapping
 from dg_env.task.spaces import ACTION_DIM, ACTION_MAPPINGS
 from dg_env.training.errors import TrainingError
@@ -33,7 +33,7 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise
 ``NormalActionNoise``, for the off-policy algorithms)."""
 OWN_KEYS = ("action_limits", "action_mapping", "freeze_normalization_after")
 """This project's keys, beside rl-zoo3's: ``action_limits``, the units of the policy's action
-(:data:`dg_env.agents.sb3_agent.ACTION_LIMITS`); ``action_mapping``, how its output becomes
+(:data:`dg_env.agents.policy_file.ACTION_LIMITS`); ``action_mapping``, how its output becomes
 the action (:func:`dg_env.task.spaces.map_action`; absent: ``linear``);
 ``freeze_normalization_after``, the env steps
 after which VecNormalize's statistics stop updating

@@ -22,7 +22,7 @@ from stable_baselines3.common.logger import configure as configure_logger
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
-from dg_env.agents.sb3_agent import VECNORMALIZE_FILE, VECNORMALIZE_PICKLE
+from dg_env.agents.vecnormalize_stats import VECNORMALIZE_FILE, VECNORMALIZE_PICKLE
 from dg_env.analysis.evaluation import evaluate
 from dg_env.analysis.report import markdown_table
 from dg_env.cli import (
@@ -32,8 +32,9 @@ from dg_env.cli import (
     scenario_argument,
     scenario_arguments,
 )
+from dg_env.files.generated import write_json
 from dg_env.params import Scenario
-from dg_env.scenarios.loader import load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.training.args import TrainArgs
 from dg_env.training.callbacks import (
     FreezeNormalization,
@@ -78,7 +79,7 @@ def final_evaluation(run: Path, algo: str, scenarios: list[str], episodes: int) 
         progress=True,
     )
     results["model"] = str(run / MODEL_FILE)
-    atomic_write_text(run / "evaluation.json", json.dumps(results, indent=1) + "\n")
+    write_json(run / "evaluation.json", results)
     md = markdown_table(results)
     atomic_write_text(run / "evaluation.md", md + "\n")
     return results
@@ -209,7 +210,7 @@ def _truncate_learning_curve(path: Path, steps: int) -> None:
     kept = [p for p in points if p["timesteps"] <= steps]
     if len(kept) < len(points):
         print(f"note: dropped {len(points) - len(kept)} point(s) after {steps} steps from {path}")
-        atomic_write_text(path, json.dumps({**curve, "points": kept}, indent=1) + "\n")
+        write_json(path, {**curve, "points": kept})
 
 
 def _start_or_resume(algo_name: str, algo: type[BaseAlgorithm], args: TrainArgs) -> Session:

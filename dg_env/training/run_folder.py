@@ -17,7 +17,7 @@ import numpy as np
 import torch
 import yaml
 
-from dg_env.agents.sb3_agent import POLICY_FILE, policy_file_text
+from dg_env.agents.policy_file import POLICY_FILE, policy_file_text
 from dg_env.params import Scenario
 from dg_env.training.args import TrainArgs
 from dg_env.training.errors import TrainingError

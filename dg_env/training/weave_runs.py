@@ -20,7 +20,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from dg_env.agents import make_agent
-from dg_env.agents.model_files import vecnormalize_json
+from dg_env.agents.vecnormalize_stats import vecnormalize_json
 from dg_env.agents.weave_agents import NoWeave, WeaveAgent, WeavePolicy
 from dg_env.analysis.rollout import rollout_weave
 from dg_env.analysis.statistics import paired_difference
