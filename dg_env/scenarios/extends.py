@@ -8,8 +8,8 @@ from typing import Any
 
 from dg_env.files.yaml_mapping import YamlBudget, read_yaml_mapping, short_repr
 from dg_env.params import Scenario
-from dg_env.scenarios.scenario_error import ScenarioError
 from dg_env.scenarios.paths import bundled_scenarios, is_file, path_value, resolved
+from dg_env.scenarios.scenario_error import ScenarioError
 
 MAX_EXTENDS_DEPTH = 32
 """Most bases in an ``extends`` chain (the bundled scenarios use 2)."""

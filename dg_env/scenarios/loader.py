@@ -43,9 +43,9 @@ from dg_env.params import DEG, MAX_LATITUDE_DEG, Episode, Scenario, Vehicle
 from dg_env.params import limits as lim
 from dg_env.physics.kinematics import kinematics
 from dg_env.scenarios.builder import build_section, describe_value, field_bounds, string_keys
-from dg_env.scenarios.scenario_error import ScenarioError
 from dg_env.scenarios.extends import MAX_EXTENDS_DEPTH, raw_with_bases
 from dg_env.scenarios.paths import bundled_scenarios, resolve_scenario_path
+from dg_env.scenarios.scenario_error import ScenarioError
 from dg_env.scenarios.trajectory_csv import MAX_CSV_BYTES, read_trajectory_csv
 
 MAX_NAME_CHARS = 100

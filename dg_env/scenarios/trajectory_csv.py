@@ -13,8 +13,8 @@ import numpy as np
 from dg_env.params import DEG, MAX_LATITUDE_DEG
 from dg_env.params import limits as lim
 from dg_env.scenarios.builder import DECIMAL_NUMBER
-from dg_env.scenarios.scenario_error import ScenarioError
 from dg_env.scenarios.paths import is_file
+from dg_env.scenarios.scenario_error import ScenarioError
 
 MAX_CSV_BYTES = 2**20
 """Largest trajectory CSV [bytes], checked before it is parsed."""
