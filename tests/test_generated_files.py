@@ -19,6 +19,7 @@ import subprocess
 import sys
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -84,7 +85,10 @@ def test_a_curve_keeps_its_transient_then_every_fifth_step() -> None:
 
 def test_an_evaluation_is_thinned_scenario_by_scenario_and_left_unchanged() -> None:
     curve = {"t_s": [float(k) for k in range(1, 301)], "rms": [1.0] * 300}
-    results = {"seed": 1, "scenarios": {"a": {"episodes": 5, "curves": {"lqg": curve}}, "b": {}}}
+    results: dict[str, Any] = {
+        "seed": 1,
+        "scenarios": {"a": {"episodes": 5, "curves": {"lqg": curve}}, "b": {}},
+    }
     thin = thin_curves(results)
     assert len(thin["scenarios"]["a"]["curves"]["lqg"]["t_s"]) == 68
     assert thin["scenarios"]["b"] == {} and thin["seed"] == 1

@@ -30,6 +30,13 @@ FOLDERS = ("dg_env", "agents", "train", "eval", "tools")
 """The folders walked, from the repository root."""
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 80
+EXCEPTIONS = {
+    ("dg_env/filter/covariance_loop.py", "covariance_step"): (
+        "a numba kernel whose unrolled loop is the job: split into four compiled helpers it "
+        "gave the same bits but ran 1.37x slower (docs/model.md, 'The per-env covariance loop')"
+    ),
+}
+"""(file, function) allowed past the function limit, with why; printed, never counted."""
 
 
 @dataclass
@@ -118,7 +125,7 @@ def check_file(path: Path, root: Path = ROOT) -> list[Finding]:
     if n_lines > MAX_MODULE_LINES:
         out.append(Finding(rel, 1, "module", module, n_lines, MAX_MODULE_LINES))
     for name, line, size in function_sizes(ast.parse(text, filename=str(path))):
-        if size > MAX_FUNCTION_LINES:
+        if size > MAX_FUNCTION_LINES and (rel, name) not in EXCEPTIONS:
             out.append(Finding(rel, line, "function", name, size, MAX_FUNCTION_LINES))
     return out
 
@@ -137,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         for finding in findings:
             print(finding)
+        for (path, name), why in EXCEPTIONS.items():
+            print(f"{path}: function {name} allowed past {MAX_FUNCTION_LINES} lines: {why}")
     return 1 if findings else 0
 
 
