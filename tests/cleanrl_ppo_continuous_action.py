@@ -1,6 +1,6 @@
 # Vendored from CleanRL, https://github.com/vwxyzjn/cleanrl, file cleanrl/ppo_continuous_action.py
 # at commit fe8d8a03c41a7ef5b523e2e354bd01c363e786bb (2026-04-20), for
-# tests/test_5_other_codebases.py (docs/other_codebases.md, "CleanRL"). Not part of dg_env.
+# tests/packaging/test_other_codebases.py (docs/other_codebases.md, "CleanRL"). Not part of dg_env.
 #
 # Edited for Gymnasium 1.x (upstream pins gymnasium 0.29.1); the three edits are marked
 # "dg-env edit N" below, nothing else is changed:

@@ -1,4 +1,5 @@
-"""Shared fixtures: bundled scenarios, their cores, scenario files written in tmp_path."""
+"""Shared fixtures: bundled scenarios, their cores, scenario files written in tmp_path; the
+Hypothesis profiles."""
 
 from __future__ import annotations
 
@@ -10,11 +11,27 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from dg_env.params import Scenario
 from dg_env.scenarios import load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.state import CompiledScenario
+
+# The property tests (tests/scenarios/test_scenario_properties.py) draw max_examples examples:
+# 300 by default ("full"), 30 in the fast tier (tools/test.sh --fast passes
+# --hypothesis-profile=fast, which the Hypothesis plugin loads after this file).
+settings.register_profile("full", max_examples=300)
+settings.register_profile("fast", max_examples=30)
+settings.load_profile("full")
+
+
+@pytest.hookimpl(trylast=True)  # after pytest's own reordering by fixture
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests marked ``slow`` first, the others after them, each in their order (a stable
+    sort): pytest-xdist hands out the tests in this order, so the long ones start early and the
+    quick ones fill in the end of a run on every worker."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 @pytest.fixture(scope="session")

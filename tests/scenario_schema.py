@@ -1,7 +1,8 @@
 """The scenario schema as the tests see it: every YAML key, from the params' own metadata.
 
-Shared by ``tests/test_fuzz_scenarios.py`` and ``tests/test_scenario_properties.py`` so both
-follow the schema (a new field gets fuzzed and drawn without editing them).
+Shared by ``tests/scenarios/test_fuzz_scenarios.py`` and
+``tests/scenarios/test_scenario_properties.py`` so both follow the schema (a new field gets
+fuzzed and drawn without editing them).
 """
 
 from __future__ import annotations

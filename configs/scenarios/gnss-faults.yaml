@@ -3,7 +3,7 @@
 # filter does not model, plus spikes of 3 m/s on 2 % of the samples (multipath). The filter
 # gates its updates: an update whose NIS exceeds the χ² 99.9 % quantile (13.8 for y1 and y2)
 # is rejected, counted in info["n_rejected"]. Each env then carries its own P (the per-env
-# covariance path of dg_env/sim/filter_step.py). tests/test_6b_gnss_faults.py measures the gate
+# covariance path of dg_env/sim/filter_step.py). tests/sim/test_gnss_faults.py measures the gate
 # and the inconsistency the Gauss-Markov error leaves.
 extends: highway
 description: >-
@@ -16,4 +16,4 @@ gnss:
   outlier_mps: 3.0
 filter:
   gate_probability: 0.999
-  gate_max_consecutive: 5       # a hard gate locks out (tests/test_6b_gnss_faults.py)
+  gate_max_consecutive: 5       # a hard gate locks out (tests/sim/test_gnss_faults.py)

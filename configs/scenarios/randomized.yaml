@@ -2,7 +2,7 @@
 # drift scale and noise scale uniformly from these ranges, from the env's own generator.
 # Straight constant-speed runs; every systematic error drawn from the filter's prior (as in
 # `nominal`), and the filter knows the drawn values, so its model is exactly right (NEES/NIS
-# in their bands: tests/test_6c_randomized.py). Each env has its own matrices and its own P.
+# in their bands: tests/sim/test_randomization.py). Each env has its own matrices and its own P.
 extends: nominal
 description: >-
   Domain randomization: latitude 0-75 deg, heading 0-360 deg, speed 5-40 m/s, gyro drifts

@@ -4,7 +4,7 @@ update, for the batches whose envs each have their own matrices (randomized scen
 Its formulas are those of :func:`dg_env.filter.kalman.predict_covariance` and
 :func:`dg_env.filter.kalman.gain_two_measurements` evaluated block by block (the derivation:
 ``docs/model.md``, "The per-env covariance loop"); the two agree to rounding
-(``tests/test_6c_randomized.py``). No ``fastmath``: the IEEE operations are the ones written,
+(``tests/sim/test_randomization.py``). No ``fastmath``: the IEEE operations are the ones written,
 in the order written, so N envs equal N single envs bit for bit. Compiled on first use and
 cached beside this file (``cache=True``).
 """

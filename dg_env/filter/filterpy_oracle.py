@@ -1,7 +1,8 @@
 """filterpy's ``KalmanFilter`` set up with the env's model: the oracle of
 :mod:`dg_env.filter.kalman`.
 
-The tests run both on seeded sequences and compare them (``tests/test_2_oracles.py``), and
+The tests run both on seeded sequences and compare them (``tests/filter/test_filterpy_oracle.py``),
+and
 ``eval/bench_env.py`` times a loop of these filters against the batched env.
 """
 

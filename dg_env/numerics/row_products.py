@@ -15,7 +15,8 @@ N is and wherever the row sits in the batch. Two routes give that:
   it), and ``np.matmul`` of the stacked (N / ROW_BLOCK, ROW_BLOCK, p) array runs one dgemm
   of the same fixed shape per block, too small for BLAS to thread. Every row then goes
   through the same kernel at a position the kernel treats like any other, whatever its
-  neighbours: the same bits at any N (``tests/test_1_closed_forms.py`` checks rows at random
+  neighbours: the same bits at any N (``tests/sim/test_step_linear_algebra.py`` checks rows at
+  random
   positions among random neighbours, and the env tests compare N envs with N single envs).
   About 8× faster than ``einsum`` at N = 4096, and faster for a single row too.
 

@@ -4,7 +4,7 @@ Every numeric field of :mod:`dg_env.params` carries a range in its metadata (its
 unit); the figures shared by several fields, and the limits on a whole episode, are here.
 Each is chosen so that every scenario inside all of them has finite observations inside the
 observation Box and finite rewards for every action in the action Box
-(``tests/test_scenario_properties.py`` checks it over the ranges):
+(``tests/scenarios/test_scenario_properties.py`` checks it over the ranges):
 
 - speeds ≤ 300 m/s: |V| / 10 m/s must stay inside the Box's ±100; 300 m/s covers the
   ``aircraft`` scenario's 250 m/s;

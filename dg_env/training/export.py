@@ -25,10 +25,10 @@ from typing import Any
 from dg_env.agents.policy_file import POLICY_FILE, policy_file_text
 from dg_env.agents.sb3_agent import SB3Agent
 from dg_env.agents.vecnormalize_stats import VECNORMALIZE_FILE
+from dg_env.files.atomic import Writer, atomic_write_many
 from dg_env.files.generated import normalized_zip, write_json
 from dg_env.files.package_data import PACKAGE_DIR
 from dg_env.training.errors import TrainingError
-from dg_env.training.files import Writer, atomic_write_many
 from dg_env.training.run_folder import MODEL_FILE, read_run_json
 
 AGENT_FILE = "agent.json"

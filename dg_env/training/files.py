@@ -28,20 +28,13 @@ from dg_env.agents.vecnormalize_stats import vecnormalize_json
 from dg_env.files.atomic import (
     TEMP_MARK,
     Writer,
-    atomic_write_bytes,
     atomic_write_many,
-    atomic_write_text,
 )
 from dg_env.training.errors import TrainingError
 
 __all__ = [
     "LOCK_FILE",
-    "TEMP_MARK",
     "RunLock",
-    "Writer",
-    "atomic_write_bytes",
-    "atomic_write_many",
-    "atomic_write_text",
     "model_writer",
     "remove_temporaries",
     "save_pair",

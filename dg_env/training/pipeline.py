@@ -32,6 +32,7 @@ from dg_env.cli import (
     scenario_argument,
     scenario_arguments,
 )
+from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import write_json
 from dg_env.params import Scenario
 from dg_env.scenarios import load_scenario
@@ -50,7 +51,7 @@ from dg_env.training.checkpoints import (
     restore_args,
 )
 from dg_env.training.errors import TrainingError
-from dg_env.training.files import RunLock, atomic_write_text, remove_temporaries, save_pair
+from dg_env.training.files import RunLock, remove_temporaries, save_pair
 from dg_env.training.hyperparameters import Hyperparameters, load_hyperparameters
 from dg_env.training.run_folder import (
     MODEL_FILE,

@@ -18,10 +18,10 @@ import torch
 import yaml
 
 from dg_env.agents.policy_file import POLICY_FILE, policy_file_text
+from dg_env.files.atomic import atomic_write_text
 from dg_env.params import Scenario
 from dg_env.training.args import TrainArgs
 from dg_env.training.errors import TrainingError
-from dg_env.training.files import atomic_write_text
 from dg_env.training.hyperparameters import Hyperparameters
 from dg_env.training.vec_envs import EVAL_SEED, FINAL_EVAL_SEED, TRAIN_SEED_STRIDE
 
