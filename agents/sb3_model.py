@@ -45,13 +45,18 @@ KNOWN_ALGORITHMS = _known_algorithms()
 
 def resolve_model_path(path: str | Path) -> Path:
     """The model file: ``path`` itself, or ``path`` + ``.zip`` as SB3 saves it; a
-    FileNotFoundError naming both."""
+    FileNotFoundError naming both, or saying that ``path`` is a folder (and naming the
+    ``model.zip`` inside it, if there is one)."""
     p = Path(path)
     if p.is_file():
         return p
     zipped = p.with_name(p.name + ".zip")
     if zipped.is_file():
         return zipped
+    if p.is_dir():
+        inside = p / "model.zip"
+        hint = f"; give the model file inside it: {inside}" if inside.is_file() else ""
+        raise FileNotFoundError(f"SB3 model {p} is a folder, not a model file{hint}")
     raise FileNotFoundError(f"SB3 model {p} not found (nor {zipped})")
 
 

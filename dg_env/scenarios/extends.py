@@ -8,7 +8,13 @@ from typing import Any
 
 from dg_env.files.yaml_mapping import YamlBudget, read_yaml_mapping, short_repr
 from dg_env.params import Scenario
-from dg_env.scenarios.paths import bundled_scenarios, is_file, path_value, resolved
+from dg_env.scenarios.paths import (
+    bundled_scenarios,
+    is_file,
+    path_value,
+    resolved,
+    weave_scenarios,
+)
 from dg_env.scenarios.scenario_error import ScenarioError
 
 MAX_EXTENDS_DEPTH = 32
@@ -81,12 +87,13 @@ def _base_path(path: Path, base_ref: Any) -> Path:
             if candidate.suffix.lower() not in (".yaml", ".yml"):
                 raise ScenarioError(f"{path}: extends {short_repr(ref, 60)}: not a .yaml file")
             return candidate
-    bundled = bundled_scenarios()
+    # every name load_scenario takes: the bundled suite and the weave scenarios
+    bundled = bundled_scenarios() | weave_scenarios()
     if ref in bundled:
         return bundled[ref]
     raise ScenarioError(
         f"{path}: extends {short_repr(ref, 60)}: neither a file beside it nor a bundled "
-        "scenario (dg_env.bundled_scenarios())"
+        "scenario (dg_env.bundled_scenarios(), dg_env.scenarios.weave_scenarios())"
     )
 
 

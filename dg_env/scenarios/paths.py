@@ -46,7 +46,7 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     path = Path(text)
     if path.suffix in (".yaml", ".yml") or _exists(path):
         if not is_file(path):
-            raise ScenarioError(f"scenario file {path} does not exist")
+            raise ScenarioError(f"scenario file {path} {why_not_a_file(path)}")
         return path
     raise ScenarioError(
         f"unknown scenario {short_repr(text, 60)}; bundled scenarios: "
@@ -60,6 +60,17 @@ def is_file(path: Path) -> bool:
         return path.is_file()
     except (OSError, ValueError, RuntimeError):
         return False
+
+
+def why_not_a_file(path: Path) -> str:
+    """Why ``path``, which :func:`is_file` refused, is not a file to read: ``"is a folder, not a
+    file"`` or ``"does not exist"``."""
+    try:
+        if path.is_dir():
+            return "is a folder, not a file"
+    except (OSError, ValueError, RuntimeError):
+        pass
+    return "does not exist"
 
 
 def _exists(path: Path) -> bool:

@@ -13,7 +13,7 @@ import numpy as np
 from dg_env.params import DEG, MAX_LATITUDE_DEG
 from dg_env.params import limits as lim
 from dg_env.scenarios.builder import DECIMAL_NUMBER
-from dg_env.scenarios.paths import is_file
+from dg_env.scenarios.paths import is_file, why_not_a_file
 from dg_env.scenarios.scenario_error import ScenarioError
 
 MAX_CSV_BYTES = 2**20
@@ -31,7 +31,7 @@ CSV_COLUMNS = ("time_s", "heading_deg", "speed_mps", "latitude_deg")
 def _csv_rows(path: Path, where: str) -> list[tuple[int, list[str]]]:
     # (line, cells) of the non-comment rows; the file's content is never quoted
     if not is_file(path):
-        raise ScenarioError(f"{where}.csv: trajectory file {path} does not exist")
+        raise ScenarioError(f"{where}.csv: trajectory file {path} {why_not_a_file(path)}")
     if path.suffix.lower() != ".csv":
         raise ScenarioError(f"{where}.csv: {path} is not a .csv file")
     try:
@@ -42,7 +42,8 @@ def _csv_rows(path: Path, where: str) -> list[tuple[int, list[str]]]:
     if len(raw) > MAX_CSV_BYTES:
         raise ScenarioError(f"{path}: larger than {MAX_CSV_BYTES} bytes")
     try:
-        text = raw.decode("utf-8")
+        # utf-8-sig: a leading byte-order mark (spreadsheets write one) is not part of the header
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     reader = csv.reader(io.StringIO(text, newline=""))

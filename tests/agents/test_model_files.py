@@ -549,3 +549,14 @@ def test_dg_env_features_extractor_loads_without_pickles(tmp_path: Path) -> None
     assert np.array_equal(agent.predict(obs)[0], agent.predict(changed)[0])
     changed[1] = 5.0  # γ̂ is
     assert not np.array_equal(agent.predict(obs)[0], agent.predict(changed)[0])
+
+
+def test_a_folder_given_as_the_model_says_so_and_names_its_model_zip(tmp_path: Path) -> None:
+    from dg_env.agents.sb3_model import resolve_model_path
+
+    (tmp_path / "run").mkdir()
+    with pytest.raises(FileNotFoundError, match=r"is a folder, not a model file$"):
+        resolve_model_path(tmp_path / "run")
+    (tmp_path / "run" / "model.zip").write_bytes(b"")
+    with pytest.raises(FileNotFoundError, match=r"give the model file inside it: .*model\.zip"):
+        resolve_model_path(tmp_path / "run")

@@ -147,3 +147,40 @@ def test_datasheet_units_are_converted_once() -> None:
     sc = load_scenario("paper")
     assert sc.instrument.gyro_x.systematic == pytest.approx(0.2 * DEG_PER_H, rel=1e-15)
     assert sc.vehicle.latitude_rad == pytest.approx(60 * DEG, rel=1e-15)
+
+
+# ------------------------------------------------------------ messages that say what is wrong
+
+
+def test_a_trajectory_csv_with_a_byte_order_mark_loads_as_without(
+    write_yaml: Callable[[str, str], Path], tmp_path: Path
+) -> None:
+    table = "time_s,heading_deg,speed_mps,latitude_deg\n0,45,20,60\n300,45,20,60\n"
+    (tmp_path / "plain.csv").write_text(table, encoding="utf-8")
+    (tmp_path / "bom.csv").write_text(table, encoding="utf-8-sig")
+    assert (tmp_path / "bom.csv").read_bytes().startswith(b"\xef\xbb\xbf")
+    plain, bom = (
+        load_scenario(write_yaml(f"extends: paper\ntrajectory:\n  csv: {name}\n", f"{name}.yaml"))
+        for name in ("plain.csv", "bom.csv")
+    )
+    assert bom.trajectory.table == plain.trajectory.table
+
+
+def test_a_folder_named_as_a_file_is_called_a_folder(
+    write_yaml: Callable[[str, str], Path], tmp_path: Path
+) -> None:
+    (tmp_path / "legs.csv").mkdir()
+    path = write_yaml("extends: paper\ntrajectory:\n  csv: legs.csv\n", "folder.yaml")
+    with pytest.raises(ScenarioError, match="is a folder, not a file"):
+        load_scenario(path)
+    (tmp_path / "scenario.yaml").mkdir()
+    with pytest.raises(ScenarioError, match="is a folder, not a file"):
+        load_scenario(tmp_path / "scenario.yaml")
+
+
+def test_extends_takes_every_name_load_scenario_takes(
+    write_yaml: Callable[[str, str], Path],
+) -> None:
+    sc = load_scenario(write_yaml("extends: weave-heading-1deg\nname: mine\n", "mine.yaml"))
+    base = load_scenario("weave-heading-1deg")
+    assert sc.name == "mine" and sc.weave == base.weave and sc.vehicle == base.vehicle
