@@ -28,7 +28,17 @@ Array = NDArray[np.float64]
 def check_action(action: Any, shape: tuple[int, ...]) -> Array:
     """The action as a float64 (N, width) array (width = ``shape[-1]``); raises ValueError unless
     it has ``shape`` and is finite (the single env's actions are (3,), a vector env's (N, 3);
-    the weave env's have a fourth entry)."""
+    the weave env's have a fourth entry). A masked array is refused if any entry is masked
+    (``np.asarray`` would use the value under the mask), else taken as its data."""
+    if isinstance(action, np.ma.MaskedArray):
+        masked = np.ma.getmaskarray(action)
+        if masked.any():
+            where = [tuple(int(i) for i in idx) for idx in np.argwhere(masked)]
+            raise ValueError(
+                f"action has masked entries at index {where[:8]}; pass a plain array "
+                "(e.g. np.ma.filled(action, 0.0))"
+            )
+        action = np.ma.getdata(action)
     try:
         raw = np.asarray(action)
     except ValueError as exc:  # a ragged nested list

@@ -460,3 +460,18 @@ def test_axis_limits_are_on_the_ladder_and_hold_the_values() -> None:
     assert render.axis_limits(np.array([1700.0])) == (-200.0, 2000.0)  # a tenth at least
     lo, hi = render.axis_limits(np.array([-0.0123, 0.004]), np.array([np.nan]))
     assert (lo, hi) == (-0.015, 0.005)
+
+
+def test_a_masked_action_is_refused_and_an_unmasked_one_is_its_data() -> None:
+    env = gym.make(dg_env.ENV_ID_V1, scenario="paper")
+    env.reset(seed=0)
+    masked = np.ma.masked_array(np.zeros(3, np.float32), mask=[False, True, False])
+    with pytest.raises(ValueError, match=r"masked entries at index \[\(1,\)\]"):
+        env.step(masked)
+    plain = gym.make(dg_env.ENV_ID_V1, scenario="paper")
+    plain.reset(seed=0)
+    env.reset(seed=0)
+    action = np.array([0.3, -0.2, 0.1], np.float32)
+    a = env.step(np.ma.masked_array(action, mask=False))
+    b = plain.step(action)
+    assert np.array_equal(a[0], b[0]) and a[1] == b[1]
