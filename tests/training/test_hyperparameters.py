@@ -17,6 +17,7 @@ import pytest
 import torch
 import yaml
 from stable_baselines3 import PPO, SAC, TD3
+from train_configs import GENERALIST_MLP_YAML, GENERALIST_YAML, PPO_YAML, SAC_YAML, TD3_YAML
 
 from dg_env.agents.policies import POLICIES
 from dg_env.scenarios import load_scenario
@@ -31,12 +32,6 @@ from dg_env.training import (
 
 ROOT = Path(__file__).resolve().parents[2]
 torch.set_num_threads(1)
-
-PPO_YAML = ROOT / "configs/train/ppo.yaml"
-SAC_YAML = ROOT / "configs/train/sac.yaml"
-TD3_YAML = ROOT / "configs/train/td3.yaml"
-GENERALIST_YAML = ROOT / "configs/train/ppo-generalist.yaml"
-GENERALIST_MLP_YAML = ROOT / "configs/train/ppo-generalist-mlp.yaml"
 
 
 def write(path: Path, data: dict[str, Any]) -> Path:

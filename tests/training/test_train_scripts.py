@@ -34,6 +34,7 @@ import stable_baselines3
 import torch
 import yaml
 from stable_baselines3 import PPO, SAC, TD3
+from train_configs import GENERALIST_MLP_YAML, GENERALIST_YAML, PPO_YAML, SAC_YAML, TD3_YAML
 
 from dg_env.agents import make_agent
 from dg_env.agents.vecnormalize_stats import read_vecnormalize_json
@@ -49,11 +50,6 @@ from dg_env.training.files import RunLock
 ROOT = Path(__file__).resolve().parents[2]
 torch.set_num_threads(1)
 
-PPO_YAML = ROOT / "configs/train/ppo.yaml"
-SAC_YAML = ROOT / "configs/train/sac.yaml"
-TD3_YAML = ROOT / "configs/train/td3.yaml"
-GENERALIST_YAML = ROOT / "configs/train/ppo-generalist.yaml"
-GENERALIST_MLP_YAML = ROOT / "configs/train/ppo-generalist-mlp.yaml"
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
 TINY = [
     "--n-envs",
