@@ -14,10 +14,10 @@ from typing import NamedTuple
 import numpy as np
 
 from dg_env.agents.base import Array
-from dg_env.agents.lqg import RiccatiSolution, action_input_matrix, lqg_solution
 from dg_env.params import Scenario
 from dg_env.physics.discretize import model_sequence
 from dg_env.task.cost import cost_matrices
+from dg_env.task.riccati import RiccatiSolution, action_input_matrix, lqg_solution
 
 
 class Prediction(NamedTuple):

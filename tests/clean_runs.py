@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 from pathlib import Path
+
+import warm_python
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,15 +34,7 @@ def run_cleanly(script: str, args: list[str], cwd: Path) -> subprocess.Completed
     ``cwd/runs`` (nothing at all for the scripts that only print)."""
     before = git_status()
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
-    done = subprocess.run(
-        [sys.executable, str(ROOT / script), *args],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    done = warm_python.run([str(ROOT / script), *args], cwd=cwd, env=env, timeout=300)
     assert done.returncode == 0, f"{script}:\n{done.stdout[-2000:]}\n{done.stderr[-4000:]}"
     assert git_status() == before, f"{script} changed the repository's files"
     written = [p for p in cwd.rglob("*") if p.is_file()]

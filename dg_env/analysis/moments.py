@@ -2,7 +2,7 @@
 moments (:func:`expected_cost`: no sampling, no linearization), and the same law simulated
 episode by episode on the env's seeds (:func:`per_episode_costs`: a control variate).
 
-The LQG gains are ``dg_env.agents.lqg.lqg_solution(scenario).K`` (action units); the paper's
+The LQG gains are ``dg_env.task.riccati.lqg_solution(scenario).K`` (action units); the paper's
 SI gains ``dg_env.agents.fixed_gain.PAPER_GAINS_PER_S`` convert with :func:`law_gains_from_si`.
 
 Derivation: ``docs/optimum.md``, "The exact cost of a linear law".

@@ -18,14 +18,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.optimize
+import warm_python
 
 from dg_env.agents import AGENT_NAMES, FixedGainAgent, LQGAgent, ZeroAgent, make_agent
-from dg_env.agents.lqg import (
-    action_input_matrix,
-    expected_lqg_cost,
-    lqg_solution,
-    riccati_recursion,
-)
+from dg_env.agents.lqg import expected_lqg_cost
 from dg_env.analysis.metrics import episode_metrics
 from dg_env.analysis.rollout import Rollout, rollout
 from dg_env.analysis.statistics import paired_difference
@@ -37,6 +33,7 @@ from dg_env.scenarios import load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.step import observe, reset_batch, step_batch
 from dg_env.task.cost import cost_matrices, reward_terms
+from dg_env.task.riccati import action_input_matrix, lqg_solution, riccati_recursion
 from dg_env.task.spaces import OBS_DIM, OBS_ELAPSED, OBS_STATE_SCALE, control_limits_vector
 
 NOMINAL = load_scenario("nominal")
@@ -432,14 +429,11 @@ def test_sb3_agent_names_a_missing_corrupt_or_mismatched_model(tmp_path: Path) -
 def test_evaluate_script_writes_its_documented_outputs(tmp_path: Path) -> None:
     """``eval/evaluate.py`` on a tiny budget writes the Markdown, JSON (README layout), PNG."""
     import json
-    import subprocess
-    import sys
 
     root = Path(__file__).resolve().parents[2]
     agents = ["fixed-gain", "zero"]  # lqg is added as the optimum's reference
-    subprocess.run(
+    done = warm_python.run(
         [
-            sys.executable,
             str(root / "eval" / "evaluate.py"),
             "--agents",
             ",".join(agents),
@@ -453,12 +447,11 @@ def test_evaluate_script_writes_its_documented_outputs(tmp_path: Path) -> None:
             str(tmp_path),
             "--no-progress",
         ],
-        capture_output=True,
-        text=True,
-        check=True,
         cwd=root,
         env={**os.environ, "MPLBACKEND": "Agg"},
+        timeout=300,
     )
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
     for suffix in ("md", "json", "png"):
         assert (tmp_path / f"evaluation.{suffix}").stat().st_size > 0
     doc = json.loads((tmp_path / "evaluation.json").read_text())

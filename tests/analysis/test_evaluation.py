@@ -14,7 +14,6 @@ import dataclasses
 import json
 import os
 import runpy
-import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+import warm_python
 from scipy import stats
 
 import dg_env
@@ -316,11 +316,9 @@ def run_cli(
 @pytest.mark.slow
 def test_cli_error_is_a_message_without_traceback(tmp_path: Path) -> None:
     # the one subprocess run: what a user sees on the terminal
-    res = subprocess.run(
-        [sys.executable, "eval/evaluate.py", *_cli_argv(tmp_path, "fixed-gain,pid", "nominal")],
+    res = warm_python.run(
+        ["eval/evaluate.py", *_cli_argv(tmp_path, "fixed-gain,pid", "nominal")],
         cwd=ROOT,
-        capture_output=True,
-        text=True,
         env={**os.environ, "MPLBACKEND": "Agg"},
         timeout=300,
     )

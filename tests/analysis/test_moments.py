@@ -15,13 +15,7 @@ import pytest
 from scipy import stats
 
 from dg_env.agents.fixed_gain import FixedGainAgent
-from dg_env.agents.lqg import (
-    action_input_matrix,
-    expected_lqg_cost,
-    lower_bound,
-    lqg_solution,
-    unclipped_lqg_cost,
-)
+from dg_env.agents.lqg import expected_lqg_cost, lower_bound, unclipped_lqg_cost
 from dg_env.analysis.moments import (
     episode_generators,
     expected_cost,
@@ -36,6 +30,7 @@ from dg_env.scenarios import load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.step import reset_batch, step_batch
 from dg_env.task.cost import cost_matrices
+from dg_env.task.riccati import action_input_matrix, lqg_solution
 
 NOMINAL = load_scenario("nominal")
 FOUR_SE = 4.0

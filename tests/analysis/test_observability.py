@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import os
 from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import pytest
+import warm_python
 from conftest import prior_scale
 
 from dg_env.analysis.observability import (
@@ -208,10 +208,8 @@ def test_main_reports_a_window_for_a_turn(
 
 @pytest.mark.slow
 def test_module_help_lists_its_options() -> None:
-    res = subprocess.run(
-        [sys.executable, "-m", "dg_env.analysis.observability", "--help"],
-        capture_output=True,
-        text=True,
-        check=True,
+    res = warm_python.run(
+        ["-m", "dg_env.analysis.observability", "--help"], cwd=".", env=dict(os.environ), timeout=60
     )
+    assert res.returncode == 0, res.stderr
     assert "--window-s" in res.stdout and "--scenario" in res.stdout

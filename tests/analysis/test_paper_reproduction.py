@@ -6,12 +6,12 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+import warm_python
 
 from dg_env import cli as _cli
 from dg_env.agents.fixed_gain import FixedGainAgent
@@ -114,11 +114,9 @@ def test_cli_parses_dataclass_fields_with_docstrings_as_help() -> None:
 
 
 def _reproduce(*argv: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "eval/reproduce_paper.py", *argv],
+    return warm_python.run(
+        ["eval/reproduce_paper.py", *argv],
         cwd=ROOT,
-        capture_output=True,
-        text=True,
         env={**os.environ, "MPLBACKEND": "Agg"},
         timeout=300,
     )
@@ -164,11 +162,6 @@ def test_reproduce_script_rejects_a_bad_paper_values_file(tmp_path: Path) -> Non
 
 @pytest.mark.slow
 def test_reproduce_script_help() -> None:
-    res = subprocess.run(
-        [sys.executable, "eval/reproduce_paper.py", "--help"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
+    res = _reproduce("--help")
+    assert res.returncode == 0, res.stderr
     assert "--runs" in res.stdout and "Monte Carlo runs per scenario" in res.stdout

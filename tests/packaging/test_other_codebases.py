@@ -23,6 +23,7 @@ import gymnasium as gym
 import gymnasium.wrappers.vector as vw
 import numpy as np
 import pytest
+import warm_python
 import yaml
 from gymnasium.vector import AutoresetMode
 
@@ -87,9 +88,12 @@ def run(args: list[str], cwd: Path, timeout: float = 120) -> subprocess.Complete
         "OPENBLAS_NUM_THREADS": "1",
         "MKL_NUM_THREADS": "1",
     }
-    done = subprocess.run(
-        args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout, check=False
-    )
+    if args[0] == sys.executable:  # a script or -m module: a warm start (tests/warm_python.py)
+        done = warm_python.run(args[1:], cwd=cwd, env=env, timeout=timeout)
+    else:
+        done = subprocess.run(
+            args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout, check=False
+        )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     return done
 

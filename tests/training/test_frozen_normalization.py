@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+import warm_python
 import yaml
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.vec_env import VecNormalize
@@ -75,24 +74,22 @@ def test_train_sac_keeps_them_frozen_when_resumed(tmp_path: Path) -> None:
     hyper = tmp_path / "sac.yaml"
     hyper.write_text(yaml.safe_dump(raw))
     env = {**os.environ, "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1"}
-    argv = [sys.executable, "train/sac.py", "--hyperparameters", str(hyper), "--n-envs", "2"]
+    argv = ["train/sac.py", "--hyperparameters", str(hyper), "--n-envs", "2"]
     argv += ["--eval-freq", "100000", "--eval-episodes", "2", "--final-episodes", "2"]
     argv += ["--final-scenarios", "nominal", "--checkpoint-freq", "100"]
     runs = tmp_path / "runs"
-    first = subprocess.run(
-        [*argv, "--total-timesteps", "400", "--runs-dir", str(runs)],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    first = warm_python.run(
+        [*argv, "--total-timesteps", "400", "--runs-dir", str(runs)], cwd=ROOT, env=env, timeout=300
+    )
     assert first.returncode == 0, first.stderr[-3000:]
     assert "normalization statistics frozen at 200 steps" in first.stdout
     (run,) = runs.iterdir()
     frozen = EPS_COUNT + 2 * (1 + 200 // 2)  # the reset, then 2 observations a step
     stats = run / "vecnormalize.json"
     assert json.loads(stats.read_text())["obs_rms"]["count"] == pytest.approx(frozen)
-    second = subprocess.run(
-        [*argv[:2], "--resume", str(run), "--total-timesteps", "800"],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    second = warm_python.run(
+        [argv[0], "--resume", str(run), "--total-timesteps", "800"], cwd=ROOT, env=env, timeout=300
+    )
     assert second.returncode == 0, second.stderr[-3000:]
     assert json.loads((run / "run.json").read_text())["training"]["timesteps"] >= 800
     # the resumed session's first reset and steps left them as they were

@@ -11,12 +11,11 @@ from __future__ import annotations
 import io
 import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
+import warm_python
 from stable_baselines3 import PPO, SAC
 
 from dg_env.progress import INTERVAL_ENV, Progress, interval_from_env, track
@@ -216,14 +215,8 @@ def test_a_tiny_training_run_without_a_terminal_prints_status_lines(tmp_path: Pa
     argv += ["--eval-freq", "512", "--eval-episodes", "4", "--checkpoint-freq", "100000"]
     argv += ["--final-episodes", "4", "--final-scenarios", "nominal"]
     argv += ["--runs-dir", str(tmp_path / "runs")]
-    proc = subprocess.run(
-        [sys.executable, *argv],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,  # a pipe: not a TTY
-        text=True,
-        timeout=180,  # only stops a hung script
-    )
+    # output to files: not a TTY (a warm start: tests/warm_python.py)
+    proc = warm_python.run(argv, cwd=ROOT, env=env, timeout=180)  # the timeout: a hung script
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     err = proc.stderr.splitlines()
     status = [m for m in map(STATUS.match, err) if m]

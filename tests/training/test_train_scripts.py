@@ -32,6 +32,7 @@ import numpy as np
 import pytest
 import stable_baselines3
 import torch
+import warm_python
 import yaml
 from stable_baselines3 import PPO, SAC, TD3
 from train_configs import GENERALIST_MLP_YAML, GENERALIST_YAML, PPO_YAML, SAC_YAML, TD3_YAML
@@ -48,6 +49,7 @@ from dg_env.training import (
 from dg_env.training.files import RunLock
 
 ROOT = Path(__file__).resolve().parents[2]
+Process = warm_python.WarmProcess | subprocess.Popen[bytes]
 torch.set_num_threads(1)
 
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
@@ -78,15 +80,9 @@ RUN_FILES = (
 
 
 def script(*argv: str, timeout: float = 180) -> subprocess.CompletedProcess[str]:
-    """Run ``python argv…`` in the repository root, capturing its output."""
-    return subprocess.run(
-        [sys.executable, *argv],
-        cwd=ROOT,
-        env=ENV,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+    """Run ``python argv…`` in the repository root, capturing its output (a warm start:
+    ``tests/warm_python.py``)."""
+    return warm_python.run(list(argv), cwd=ROOT, env=ENV, timeout=timeout)
 
 
 def only_run(runs_dir: Path) -> Path:
@@ -381,23 +377,20 @@ def interrupted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     argv = ["train/ppo.py", "--total-timesteps", "200000", "--n-envs", "8"]
     argv += ["--checkpoint-freq", "2048", "--eval-freq", "100000"]
     argv += ["--eval-episodes", "4", "--final-episodes", "4", "--runs-dir", str(runs)]
-    with log.open("w") as out:
-        proc = subprocess.Popen(
-            [sys.executable, *argv], cwd=ROOT, env=ENV, stdout=out, stderr=subprocess.STDOUT
-        )
-        try:
-            # the statistics are written after the model zip: the checkpoint is complete
-            deadline = time.monotonic() + 240  # only stops a hung script; nothing timed
-            while not list(runs.glob("*/checkpoints/model_vecnormalize_*_steps.json")):
-                assert proc.poll() is None, log.read_text()[-3000:]
-                assert time.monotonic() < deadline, "no checkpoint: " + log.read_text()[-3000:]
-                time.sleep(0.2)
-            proc.send_signal(signal.SIGINT)
-            returncode = proc.wait(timeout=120)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+    proc = start(argv, log)
+    try:
+        # the statistics are written after the model zip: the checkpoint is complete
+        deadline = time.monotonic() + 240  # only stops a hung script; nothing timed
+        while not list(runs.glob("*/checkpoints/model_vecnormalize_*_steps.json")):
+            assert proc.poll() is None, log.read_text()[-3000:]
+            assert time.monotonic() < deadline, "no checkpoint: " + log.read_text()[-3000:]
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        returncode = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     return {"run": only_run(runs), "returncode": returncode, "output": log.read_text()}
 
 
@@ -487,15 +480,12 @@ N_KILLS = 10
 """SIGKILLs of one run, at seeded random points."""
 
 
-def start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
-    """``python argv…`` in the repository root, its output to ``log``."""
-    with log.open("w") as out:
-        return subprocess.Popen(
-            [sys.executable, *argv], cwd=ROOT, env=ENV, stdout=out, stderr=subprocess.STDOUT
-        )
+def start(argv: list[str], log: Path) -> Process:
+    """``python argv…`` in the repository root, its output to ``log`` (a warm start)."""
+    return warm_python.popen(argv, cwd=ROOT, env=ENV, stdout=log)
 
 
-def wait_for(found: Callable[[], Any], proc: subprocess.Popen[bytes], log: Path) -> Any:
+def wait_for(found: Callable[[], Any], proc: Process, log: Path) -> Any:
     """Poll ``found()`` until it is truthy (the process must stay alive meanwhile)."""
     deadline = time.monotonic() + 240  # only stops a hung script; nothing timed
     while not (value := found()):
