@@ -69,6 +69,12 @@ STEPS = (
         1.5,
     ),
     Step(
+        "dual-bound",
+        ("eval/dual_bound.py", "--out-dir", "docs"),
+        ("docs/dual_bound.md", "docs/dual_bound.json"),
+        0.6,
+    ),
+    Step(
         "evaluation",
         (
             "eval/evaluate.py",
