@@ -39,8 +39,8 @@ class Args:
 
     scenarios: str = ""
     """comma-separated scenarios (default: every bundled one whose filter is exact)"""
-    episodes: int = field(default=1000, metadata={"lo": 10})
-    """episodes per scenario"""
+    episodes: int = field(default=1000, metadata={"lo": 10, "hi": 20_000})
+    """episodes per scenario (each holds its paths in memory: about 65 kB)"""
     seed: int = field(default=7_000_000, metadata={"lo": 0})
     """seed of episode 0 (the reference table's)"""
     out_dir: Path = Path("runs/dual-bound/{time}")
