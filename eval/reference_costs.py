@@ -10,8 +10,10 @@ Per scenario, the expected episode cost J = −E[return] of
 the
   loop is linear;
 - the proven lower bound where the filter's model is exact (the exact cost of unconstrained
-  LQG: no admissible policy beats it), the best reference (the better of ``lqg`` and ``mpc``,
-  with their paired difference), and the top of the normalized score (the bound where proven,
+  LQG: no policy beats it), and there the dual bound (:mod:`dg_env.analysis.dual_bound`,
+  which knows the action box, with its interval and its paired gap to ``lqg``), the best
+  reference (the better of ``lqg`` and ``mpc``, with their paired difference), and the top of
+  the normalized score with how it was obtained (the dual bound where the filter is exact,
   else the best reference).
 
 Writes ``--out-dir``/reference_costs.md and reference_costs.json (default
@@ -30,12 +32,13 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from dg_env.agents import make_agent
 from dg_env.analysis import moments
+from dg_env.analysis.dual_bound import dual_bound
 from dg_env.analysis.evaluation import scenario_fingerprint, scenario_precision, with_controls
 from dg_env.analysis.metrics import episode_metrics
 from dg_env.analysis.rollout import rollout, rollout_bytes
@@ -56,6 +59,11 @@ from dg_env.progress import track
 
 AGENTS = ("zero", "fixed-gain", "lqg", "mpc")
 """The agents whose costs the table holds."""
+DUAL_METHOD = (
+    "information relaxation: a_0 non-anticipative, LQG-value penalty, control variates "
+    "(dg_env.analysis.dual_bound)"
+)
+"""How the dual bound is obtained (docs/optimum.md, "The dual bound")."""
 MAX_RANGE_HALF_WIDTH = 0.1
 """A scenario is scored only where J_fixed − J_top is known to this relative 95 % half-width
 (where the references hardly differ, a score would be noise)."""
@@ -122,14 +130,32 @@ def scenario_row(sc: Scenario, episodes: int, seed: int) -> dict[str, Any]:
         if refs.lower_bound is None
         else {"cost": refs.lower_bound, "method": "exact: unclipped LQG, filter exact"}
     )
-    if refs.lower_bound is not None:
-        row["top"] = {"what": "lower bound", "cost": refs.lower_bound}
+    row["dual_bound"] = row["lqg_minus_dual_bound"] = None
+    if sc.filter_is_exact:
+        # the bound that knows the box: the tightest valid lower bound, so the score's top
+        db = dual_bound(sc, episodes, seed, show_progress=False)
+        bound, gap = db.bound(), db.gap()
+        row["dual_bound"] = {**_interval_of(bound.mean, bound.se), "method": DUAL_METHOD}
+        row["lqg_minus_dual_bound"] = {
+            **_interval_of(gap.mean, gap.se, key="value"),
+            "method": "paired on the same episodes, control variates",
+        }
+        row["top"] = {"what": "dual bound", "cost": bound.mean, "method": DUAL_METHOD}
+        # J_fixed − L: each with its own control variates, their errors added in quadrature
+        fixed = expected_cost(costs["fixed-gain"], precision)
+        span = Estimate(fixed.mean - bound.mean, float(np.hypot(fixed.se, bound.se)))
+    elif refs.lower_bound is not None:
+        row["top"] = {
+            "what": "lower bound",
+            "cost": refs.lower_bound,
+            "method": "exact: unclipped LQG, filter exact",
+        }
         # J_fixed − J_bound: the bound is exact
-        span = expected_cost(costs["fixed-gain"] - refs.lower_bound, precision)
+        span = Estimate(*expected_cost(costs["fixed-gain"] - refs.lower_bound, precision)[:2])
     else:
-        row["top"] = {"what": best, "cost": row[best]["cost"]}
+        row["top"] = {"what": best, "cost": row[best]["cost"], "method": "best reference"}
         # J_fixed − J_best, paired over the same episodes
-        span = expected_cost(costs["fixed-gain"] - costs[best], precision)
+        span = Estimate(*expected_cost(costs["fixed-gain"] - costs[best], precision)[:2])
     half = NORMAL_Z * span.se
     rel = half / abs(span.mean) if span.mean != 0 else np.inf
     row["score_range"] = {
@@ -145,12 +171,30 @@ def scenario_row(sc: Scenario, episodes: int, seed: int) -> dict[str, Any]:
     return row
 
 
+class Estimate(NamedTuple):
+    """A mean and its standard error."""
+
+    mean: float
+    se: float
+
+
+def _interval_of(mean: float, se: float, key: str = "cost") -> dict[str, float]:
+    return {key: mean, "ci_low": mean - NORMAL_Z * se, "ci_high": mean + NORMAL_Z * se}
+
+
 def _cell(entry: dict[str, Any] | None) -> str:
     if entry is None:
         return "—"
     if "ci_low" in entry:
         return f"{entry['cost']:.2f} [{entry['ci_low']:.2f}, {entry['ci_high']:.2f}]"
     return f"{entry['cost']:.2f} (exact)"
+
+
+def _gap_cell(row: dict[str, Any]) -> str:
+    d = row["lqg_minus_dual_bound"]
+    if d is None:
+        return "—"
+    return f"{d['value']:+.2g} [{d['ci_low']:+.2g}, {d['ci_high']:+.2g}]"
 
 
 def markdown(table: dict[str, Any], command: str) -> str:
@@ -165,9 +209,9 @@ def markdown(table: dict[str, Any], command: str) -> str:
         "exact where the loop is linear: its action never clips).",
         "",
         "| scenario | zero | fixed-gain | fixed-gain unclipped | lqg (clipped) | lqg unclipped "
-        "| mpc | mpc − lqg (paired) | lower bound | best reference | score 100 at | "
-        "J_fixed − J_top (paired) | scored |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| mpc | mpc − lqg (paired) | lower bound | dual bound | lqg − dual bound (paired) "
+        "| best reference | score 100 at | J_fixed − J_top (paired) | scored |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in table["scenarios"].items():
         d = r["mpc_minus_lqg"]
@@ -176,7 +220,8 @@ def markdown(table: dict[str, Any], command: str) -> str:
             f"{_cell(r.get('fixed_gain_unclipped'))} | {_cell(r['lqg'])} | "
             f"{_cell(r.get('lqg_unclipped'))} | {_cell(r['mpc'])} | "
             f"{d['value']:+.2g} [{d['ci_low']:+.2g}, {d['ci_high']:+.2g}] | "
-            f"{_cell(r['lower_bound'])} | {r['best_reference']} | "
+            f"{_cell(r['lower_bound'])} | {_cell(r['dual_bound'])} | {_gap_cell(r)} | "
+            f"{r['best_reference']} | "
             f"{r['top']['what']} ({r['top']['cost']:.2f}) | "
             f"{r['score_range']['value']:.3g} [{r['score_range']['ci_low']:.3g}, "
             f"{r['score_range']['ci_high']:.3g}] | {'yes' if r['scored'] else 'no'} |"

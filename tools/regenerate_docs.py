@@ -72,7 +72,7 @@ STEPS = (
         "dual-bound",
         ("eval/dual_bound.py", "--out-dir", "docs"),
         ("docs/dual_bound.md", "docs/dual_bound.json"),
-        0.6,
+        4.0,
     ),
     Step(
         "evaluation",

@@ -141,11 +141,12 @@ class RelaxedProblem:
             "nti,ij,ntj->n", a, self.R, a
         )
 
-    def _box_qp(self, g: Array, first: Array | None, max_iter: int = 200) -> Array | None:
+    def _box_qp(self, g: Array, first: Array | None, max_iter: int = 400) -> Array | None:
         # min aᵀHa + 2gᵀa, |a| ≤ box (a_0 = first where given), by the primal-dual active-set
         # method (Hintermüller, Ito & Kunisch 2003): fix the active entries at their bounds, solve
         # for the rest through H⁻¹ (a = a_u − H⁻¹_{:A} λ, (H⁻¹)_{AA} λ = (a_u − b)_A), move
-        # entries by primal and dual feasibility; None if the sets do not settle
+        # entries by primal and dual feasibility (after max_iter / 4 steps one entry at a time,
+        # which breaks the rare cycles); None if the sets do not settle
         bound = np.tile(self.box, self.T)
         fixed = np.zeros(bound.size, dtype=bool)
         target = np.zeros(bound.size)
@@ -153,7 +154,7 @@ class RelaxedProblem:
             fixed[: self.m], target[: self.m] = True, first
         a_u = -self.H_inv @ g
         upper, lower = (a_u > bound) & ~fixed, (a_u < -bound) & ~fixed
-        for _ in range(max_iter):
+        for step in range(max_iter):
             active = np.flatnonzero(upper | lower | fixed)
             if active.size == 0:
                 a, lam = a_u, np.zeros(0)
@@ -171,6 +172,17 @@ class RelaxedProblem:
             new_lower = ((a < -bound - 1e-12) | (lower & (mu < 0))) & ~fixed
             if np.array_equal(new_upper, upper) and np.array_equal(new_lower, lower):
                 return np.where(fixed, target, np.clip(a, -bound, bound))
+            if step >= max_iter // 4:
+                # the sets cycle (H is no M-matrix): move only the worst violation at a time
+                violation = np.maximum(np.abs(a) - bound, 0.0) * ~(upper | lower | fixed)
+                violation += np.abs(mu) * ((upper & (mu <= 0)) | (lower & (mu >= 0)))
+                worst = int(np.argmax(violation))
+                new_upper, new_lower = upper.copy(), lower.copy()
+                new_upper[worst], new_lower[worst] = bool(new_upper[worst] ^ upper[worst]), False
+                if upper[worst] or lower[worst]:  # leaves its bound
+                    new_upper[worst] = new_lower[worst] = False
+                else:  # joins the bound it passes
+                    new_upper[worst], new_lower[worst] = a[worst] > 0, a[worst] < 0
             upper, lower = new_upper, new_lower
         return None
 

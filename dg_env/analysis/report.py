@@ -65,7 +65,9 @@ def _scenario_lines(sc: dict[str, Any]) -> list[str]:
     out = [f"{sc['episodes']} episodes."]
     if bound is not None:
         out.append(f"Proven lower bound J ≥ {bound:.2f} (exact, unclipped LQG, filter exact).")
-    if top is not None and top["what"] != "lower bound":
+    if top is not None and top["what"] == "dual bound":
+        out.append(f"Score 100 at the dual bound J ≥ {top['cost']:.2f} (the action box included).")
+    elif top is not None and top["what"] != "lower bound":
         out.append(f"Best reference: `{top['what']}`, J = {top['cost']:.2f}.")
     if sc.get("control_variates"):
         out.append(f"Control variates: the unclipped laws of {', '.join(sc['control_variates'])}.")

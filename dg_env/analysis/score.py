@@ -8,10 +8,11 @@ One number per scenario that other codebases can quote, as D4RL's normalized sco
     \\qquad J = -\\text{mean return},
 
 with :math:`J_{\\text{fixed}}` the expected cost of the paper's fixed-gain agent and
-:math:`J_{\\text{top}}` the proven lower bound where the filter's model is exact (the exact cost
-of unconstrained LQG, which no admissible policy beats), elsewhere the best reference (the
-better of ``lqg`` and ``mpc``). A negative score is worse than the paper; 100 is the optimum
-where it is proven (a policy that respects the action box gets close to it, not above). The
+:math:`J_{\\text{top}}` the dual bound where the filter's model is exact (the information
+relaxation of ``dg_env.analysis.dual_bound``, which knows the action box: no admissible policy
+beats it, and on ``nominal`` the clipped ``lqg`` law meets it), elsewhere the best reference
+(the better of ``lqg`` and ``mpc``). A negative score is worse than the paper; 100 is the
+optimum where it is proven. The
 unit J_fixed − J_top is measured paired; a scenario whose references are not resolved apart
 (its 95 % half-width above 10 % of it: ``torquer-limited``, where every law saturates) has no
 score, and :func:`score` says so rather than return noise.
@@ -36,7 +37,8 @@ from dg_env.scenarios import load_scenario
 
 REFERENCE_COSTS = DATA_DIR / "reference_costs.json"
 """The committed table of reference costs (``python eval/reference_costs.py`` writes it)."""
-SCHEMA = "dg-env/reference-costs/v2"
+SCHEMA = "dg-env/reference-costs/v3"
+"""The table's version: v3 adds the dual bound, the score's top where the filter is exact."""
 
 
 class ScoreReference(NamedTuple):
@@ -47,7 +49,7 @@ class ScoreReference(NamedTuple):
     top_cost: float
     """J of the proven bound or the best reference (score 100)."""
     top: str
-    """What the top is: ``lower bound`` or the best reference's name."""
+    """What the top is: ``dual bound`` or the best reference's name."""
     span: float
     """J_fixed − J_top, measured paired (the score's unit: 100 points)."""
 
@@ -70,7 +72,10 @@ def _read_table(path: Path, mtime_ns: int) -> dict[str, Any]:
             "`python eval/reference_costs.py`"
         ) from exc
     if table.get("schema") != SCHEMA:
-        raise ValueError(f"reference costs {path}: schema {table.get('schema')!r}, not {SCHEMA}")
+        raise ValueError(
+            f"reference costs {path}: table version {table.get('schema')!r} is not the one this "
+            f"dg_env reads ({SCHEMA}); regenerate it with `python eval/reference_costs.py`"
+        )
     scenarios: dict[str, Any] = table["scenarios"]
     return scenarios
 

@@ -85,6 +85,10 @@ def paired_estimate(cost: Array, base: Array, precision: Precision) -> ControlVa
     return expected_cost(cost - base, precision)
 
 
+BOUNDS = ("lower bound", "dual bound")
+"""The tops that are bounds, not a reference agent: no paired gap to them."""
+
+
 def _relative(est: ControlVariateEstimate, to: float) -> dict[str, float]:
     # (J − to) / to with J's normal 95 % interval (``to`` exact or a constant)
     return _ratio(est._replace(mean=est.mean - to), to)
@@ -100,7 +104,7 @@ def _reference_rows(
     row: dict[str, Any] = {"expected_cost": est.as_dict()}
     if precision.lower_bound is not None:
         row["gap_to_bound"] = _relative(est, precision.lower_bound)
-    if precision.top is not None and precision.top[0] != "lower bound":
+    if precision.top is not None and precision.top[0] not in BOUNDS:
         best, j_best = precision.top
         if best in costs:
             # (J − J_best) / J_best, paired: the difference over the same episodes

@@ -2,16 +2,20 @@
 conditions (exact), then the three sanity checks of the construction: without the box the bound
 is the exact unconstrained optimum on every episode, without the penalty it falls far below, and
 on a scalar problem whose constrained optimum dynamic programming gives, bound ≤ J* ≤ clipped LQ
-(statistical); last, the bracket it gives on ``nominal``.
+(statistical); last, the bracket it gives on ``nominal`` and the reference table's use of it.
 
 Derivation: ``docs/optimum.md``, "The dual bound".
 """
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+import dg_env
 from dg_env.agents.lqg import unclipped_lqg_cost
 from dg_env.analysis.dual_bound import (
     clipped_law_paths,
@@ -19,7 +23,9 @@ from dg_env.analysis.dual_bound import (
     first_action_bound,
     scenario_problem,
 )
+from dg_env.analysis.lookahead import compare_lookahead, lookahead_actions
 from dg_env.analysis.relaxed_qp import RelaxedProblem
+from dg_env.analysis.score import REFERENCE_COSTS, reference_costs, score_reference
 from dg_env.scenarios import load_scenario
 from dg_env.task.riccati import lqg_solution, riccati_recursion
 
@@ -174,3 +180,53 @@ def test_on_nominal_a_non_anticipative_first_action_closes_the_bracket() -> None
     # the plain relaxation (a_0 with foresight) leaves about 1 % open
     assert plain.gap().mean > 0.005 * ref.mean
     assert (plain.reference - plain.relaxed).min() > -1e-6  # the law's path is feasible
+
+
+# --------------------------------------------------------------------------- the reference table
+
+
+def test_the_score_tops_at_the_dual_bound_where_the_filter_is_exact() -> None:
+    table = reference_costs()
+    for name, row in table.items():
+        exact = load_scenario(name).filter_is_exact
+        assert (row["top"]["what"] == "dual bound") == exact, name
+        if exact:
+            # a lower bound: never above the clipped law beyond its paired interval, and
+            # above the unconstrained bound that ignores the box
+            assert row["lqg_minus_dual_bound"]["ci_high"] >= 0.0, name
+            assert row["dual_bound"]["cost"] > row["lower_bound"]["cost"], name
+            assert "information relaxation" in row["top"]["method"]
+    ref = score_reference("nominal")
+    assert ref.top == "dual bound" and ref.top_cost == pytest.approx(
+        table["nominal"]["dual_bound"]["cost"], rel=1e-3
+    )
+
+
+def test_a_table_of_another_version_is_refused_naming_it(tmp_path: Path) -> None:
+    doc = json.loads(REFERENCE_COSTS.read_text())
+    doc["schema"] = "dg-env/reference-costs/v2"
+    path = tmp_path / "reference_costs.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"table version 'dg-env/reference-costs/v2' is not"):
+        dg_env.score("nominal", -250.0, path=path)
+
+
+# --------------------------------------------------------------------------- the lookahead policy
+
+
+def test_the_lookahead_without_candidates_is_the_clipped_law_on_the_same_episodes() -> None:
+    # no shift to try: every decision is the clipped action, and the pairing (the innovations
+    # shared by both policies' episodes, checked inside) gives a difference of exactly zero
+    out = compare_lookahead(NOMINAL, 20, SEED, steps=3, offsets=())
+    assert out.changed == 0.0 and out.difference.mean == 0.0 and out.difference.se == 0.0
+
+
+def test_the_lookahead_scores_candidates_by_the_same_samples() -> None:
+    x_hat = np.zeros((4, 9))
+    x_hat[:, 1] = [0.05, -0.05, 0.0, 0.001]  # γ̂ far out: the heading torquer saturates
+    a, moved = lookahead_actions(NOMINAL, x_hat, 1, np.random.default_rng(0), samples=256)
+    lqg = np.clip(-x_hat @ lqg_solution(NOMINAL).K[1].T, -1, 1)
+    assert a.shape == (4, 3) and np.all(np.abs(a) <= 1.0)
+    # where the clipped action is far inside the box, no shift of it is better
+    np.testing.assert_array_equal(a[2:], lqg[2:])
+    assert not moved[2:].any()

@@ -18,7 +18,7 @@ SCRIPTS: dict[str, list[str]] = {
     "train/sac.py": [*TINY_TRAIN, "--checkpoint-freq", "1024"],
     "train/td3.py": [*TINY_TRAIN, "--checkpoint-freq", "1024"],
     "eval/evaluate.py": ["--agents", "fixed-gain,zero", "--scenarios", "paper", "--episodes", "5"],
-    "eval/dual_bound.py": ["--episodes", "10"],
+    "eval/dual_bound.py": ["--episodes", "10", "--scenarios", "nominal,nominal-urban"],
     "eval/reference_costs.py": ["--scenarios", "paper", "--episodes", "10", "--max-episodes", "10"],
     "eval/reproduce_paper.py": ["--runs", "8"],
     "eval/sweep.py": ["--episodes", "2", "--heading-step-deg", "180", "--latitudes-deg", "0", "60"],
