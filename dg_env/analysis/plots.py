@@ -128,9 +128,14 @@ def plot_rms_curves(results: dict[str, Any], path: Path) -> Path:
     ``results`` is the output of :func:`dg_env.analysis.evaluation.evaluate`.
     """
     scenarios = results["scenarios"]
-    fig = Figure(figsize=(5.5 * len(scenarios), 4))
-    axes = fig.subplots(1, len(scenarios), squeeze=False, sharey=False)
-    for ax, (name, sc) in zip(axes[0], scenarios.items(), strict=True):
+    # at most five panels a row: a wide single row makes the file large and the panels small
+    ncols = min(5, len(scenarios))
+    nrows = -(-len(scenarios) // ncols)
+    fig = Figure(figsize=(5.5 * ncols, 4 * nrows))
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharey=False)
+    for ax in axes.flat[len(scenarios) :]:
+        ax.set_visible(False)
+    for ax, (name, sc) in zip(axes.flat, scenarios.items(), strict=False):
         for i, (agent, c) in enumerate(sc["curves"].items()):
             ax.plot(c["t_s"], c["rms"], color=f"C{i}", label=agent)
             ax.fill_between(c["t_s"], c["lo"], c["hi"], color=f"C{i}", alpha=0.2)
@@ -140,7 +145,9 @@ def plot_rms_curves(results: dict[str, Any], path: Path) -> Path:
         ax.set_ylabel("RMS true heading error γ [arcmin]")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
-    return save_figure(fig, path, f"{results['episodes']} paired episodes, 95% bootstrap bands")
+    return save_figure(
+        fig, path, f"{results['episodes']} paired episodes, 95% bootstrap bands", dpi=72
+    )
 
 
 def plot_learning_curves(curves: dict[str, dict[str, Any]], path: Path) -> Path:

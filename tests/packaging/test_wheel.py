@@ -39,7 +39,7 @@ from dg_env.scenarios import bundled_scenarios, load_scenario
 from dg_env.analysis.evaluation import evaluate
 from dg_env.envs.sb3 import DirectionalGyroSB3VecEnv
 names = sorted(bundled_scenarios())
-assert len(names) == 14, names
+assert len(names) == 19, names
 for name in names:
     for env in (gym.make(dg_env.SCENARIO_IDS[name]), gym.make(dg_env.ENV_ID, scenario=name)):
         obs, _ = env.reset(seed=0)
