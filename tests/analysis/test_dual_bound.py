@@ -107,6 +107,7 @@ def test_without_the_box_the_bound_is_the_unconstrained_optimum_on_every_episode
     np.testing.assert_allclose(db.reference, exact, rtol=1e-8)  # the unclipped law, J̃ − π
 
 
+@pytest.mark.slow
 def test_without_the_penalty_the_bound_falls_far_below() -> None:
     # sanity (b): foresight is worth a lot; the penalty is what takes it away
     kw = {"first_step": "relaxed", "show_progress": False}
@@ -158,6 +159,7 @@ def test_on_a_scalar_problem_bound_below_the_dp_optimum_below_clipped_lq() -> No
 # --------------------------------------------------------------------------- nominal
 
 
+@pytest.mark.slow
 def test_the_penalty_has_zero_mean_under_the_clipped_law() -> None:
     paths = clipped_law_paths(NOMINAL, lqg_solution(NOMINAL).K, 400, SEED)
     problem, error_cost = scenario_problem(NOMINAL)
@@ -214,6 +216,7 @@ def test_a_table_of_another_version_is_refused_naming_it(tmp_path: Path) -> None
 # --------------------------------------------------------------------------- the lookahead policy
 
 
+@pytest.mark.slow
 def test_the_lookahead_without_candidates_is_the_clipped_law_on_the_same_episodes() -> None:
     # no shift to try: every decision is the clipped action, and the pairing (the innovations
     # shared by both policies' episodes, checked inside) gives a difference of exactly zero
