@@ -14,7 +14,7 @@ import pytest
 from hypothesis import settings
 
 from dg_env.params import Scenario
-from dg_env.scenarios import load_scenario
+from dg_env.scenarios import ScenarioError, load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.state import CompiledScenario
 
@@ -59,6 +59,20 @@ def write_yaml(tmp_path: Path) -> Callable[[str, str], Path]:
         return path
 
     return write
+
+
+@pytest.fixture
+def loader_error(write_yaml: Callable[[str, str], Path]) -> Callable[[str, str], None]:
+    """Check that ``extends: paper`` plus ``body`` fails to load with a ScenarioError that
+    matches ``message`` and names the file."""
+
+    def check(body: str, message: str) -> None:
+        path = write_yaml("extends: paper\n" + body, "scenario.yaml")
+        with pytest.raises(ScenarioError, match=message) as err:
+            load_scenario(path)
+        assert str(path) in str(err.value)
+
+    return check
 
 
 @pytest.fixture

@@ -437,12 +437,9 @@ def test_urban_turns_bring_sigma_gamma_below_the_straight_paper_run() -> None:
     ],
 )
 def test_new_section_loader_errors_name_key_and_file(
-    write_yaml: WriteYaml, body: str, message: str
+    loader_error: Callable[[str, str], None], body: str, message: str
 ) -> None:
-    path = write_yaml("extends: paper\n" + body)
-    with pytest.raises(ScenarioError, match=message) as err:
-        load_scenario(path)
-    assert str(path) in str(err.value)
+    loader_error(body, message)
 
 
 @pytest.mark.parametrize(

@@ -27,7 +27,7 @@ from scipy import stats
 from dg_env import ENV_ID
 from dg_env.params import Scenario
 from dg_env.physics.model import StateIndex
-from dg_env.scenarios import ScenarioError, load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.state import CompiledScenario
 from dg_env.sim.step import reset_batch, step_batch
@@ -417,12 +417,9 @@ def test_vector_env_counts_rejections_per_env() -> None:
     ],
 )
 def test_fault_and_gate_loader_errors_name_key_and_file(
-    write_yaml: WriteYaml, body: str, message: str
+    loader_error: Callable[[str, str], None], body: str, message: str
 ) -> None:
-    path = write_yaml("extends: paper\n" + body)
-    with pytest.raises(ScenarioError, match=message) as err:
-        load_scenario(path)
-    assert str(path) in str(err.value)
+    loader_error(body, message)
 
 
 def test_bundled_gnss_faults_is_not_exact() -> None:

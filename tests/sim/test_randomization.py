@@ -26,7 +26,7 @@ from dg_env import ENV_ID
 from dg_env.params import DEG, Scenario, Vehicle
 from dg_env.physics.discretize import model_sequence
 from dg_env.physics.truth import initial_law
-from dg_env.scenarios import ScenarioError, load_scenario
+from dg_env.scenarios import load_scenario
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.randomize import EpisodeModels, draw_values, episode_models
 from dg_env.sim.step import reset_batch, step_batch
@@ -209,12 +209,9 @@ def test_filter_that_does_not_know_the_levels_is_inconsistent(write_yaml: WriteY
     ],
 )
 def test_randomize_loader_errors_name_key_and_file(
-    write_yaml: WriteYaml, body: str, message: str
+    loader_error: Callable[[str, str], None], body: str, message: str
 ) -> None:
-    path = write_yaml("extends: paper\n" + body)
-    with pytest.raises(ScenarioError, match=message) as err:
-        load_scenario(path)
-    assert str(path) in str(err.value)
+    loader_error(body, message)
 
 
 def test_ranges_convert_to_si() -> None:
