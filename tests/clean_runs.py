@@ -24,7 +24,12 @@ def git_status() -> str:
     return done.stdout
 
 
-PRINT_ONLY = {"tools/regenerate_docs.py", "tools/check_size.py", "eval/bench_randomized.py"}
+PRINT_ONLY = {
+    "tools/regenerate_docs.py",
+    "tools/check_size.py",
+    "tools/compile_kernels.py",
+    "eval/bench_randomized.py",
+}
 """Scripts that only print: they write no file at all."""
 
 

@@ -33,5 +33,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK=1
 .venv/bin/python -m pip install --quiet -e ".[$EXTRAS]" 2>&1 | grep -v "^WARNING: Location" || true
 .venv/bin/python -c "$CHECK" \
   || { echo "setup failed: dg_env or a dependency does not import" >&2; exit 1; }
+# the numba kernels compiled into their cache once, rather than in every first process
+OPENBLAS_NUM_THREADS=1 .venv/bin/python tools/compile_kernels.py
 echo "$WANT" > "$STAMP"
 echo "setup: .venv ready ($(.venv/bin/python -c 'import torch; print("torch", torch.__version__)'); extras $EXTRAS)"

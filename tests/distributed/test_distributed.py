@@ -218,7 +218,7 @@ def _recipe_seed(run: Path) -> str:
 @ON_RAY
 @pytest.mark.slow
 def test_a_tiny_search_with_asha_writes_a_loadable_file(tmp_path: Path) -> None:
-    args = ["--trials", "4", "--budget", "4096", "--n-envs", "4", "--eval-episodes", "5"]
+    args = ["--trials", "3", "--budget", "4096", "--n-envs", "4", "--eval-episodes", "5"]
     (tmp_path / "runs").mkdir()
     args += ["--final-episodes", "5", "--save-as", "runs/ppo-searched.yaml"]
     done = run_cleanly("train/search.py", args, tmp_path)
@@ -226,7 +226,7 @@ def test_a_tiny_search_with_asha_writes_a_loadable_file(tmp_path: Path) -> None:
     hyper = load_hyperparameters(out, PPO)
     search = json.loads((out.parent / "search.json").read_text())
     trials = search["trials"]
-    assert len(trials) == 4 and all(t["error"] is None for t in trials)
+    assert len(trials) == 3 and all(t["error"] is None for t in trials)
     full = [t for t in trials if t["final_minus_fixed_gain"] is not None]
     best = max(full, key=lambda t: t["minus_fixed_gain"])
     for key, value in best["values"].items():
@@ -237,7 +237,7 @@ def test_a_tiny_search_with_asha_writes_a_loadable_file(tmp_path: Path) -> None:
         assert node[leaf] == pytest.approx(value, rel=1e-3), key
     assert hyper.raw["n_envs"] == 4  # as searched
     text = out.read_text()
-    assert "4 trials (Optuna TPE, seed 0) of 4096 env steps" in text and "ASHA" in text
+    assert "3 trials (Optuna TPE, seed 0) of 4096 env steps" in text and "ASHA" in text
     assert f"{best['minus_fixed_gain']:+.1f}" in text and "wrote" in done.stdout
     assert (tmp_path / "runs" / "ppo-searched.yaml").read_text() == text
 

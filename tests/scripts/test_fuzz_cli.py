@@ -109,6 +109,7 @@ CASES: list[tuple[str, str, str]] = [
     ("tools/regenerate_docs.py", "--only nope", "--only"),
     ("tools/check_size.py", "--json=x", "--json"),
     ("tools/check_size.py", "--colour", "--colour"),
+    ("tools/compile_kernels.py", "--scenario nominal", "--scenario"),
     ("train/ppo_weave.py", "--seed -1", "--seed"),
     ("train/ppo_weave.py", "--episodes 1", "--episodes"),
     ("train/ppo_weave.py", "--scenario paper", "--scenario"),

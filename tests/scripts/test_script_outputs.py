@@ -39,6 +39,7 @@ SCRIPTS: dict[str, list[str]] = {
     ],
     "tools/regenerate_docs.py": [],
     "tools/check_size.py": [],
+    "tools/compile_kernels.py": [],
 }
 """Each script with tiny sizes; none is given an output argument."""
 
