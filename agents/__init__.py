@@ -22,6 +22,7 @@ from dg_env.agents.registry import (
     SB3_PREFIX,
     TRAINED_AGENTS,
     agent_factory,
+    is_agent_name,
     make_agent,
 )
 
@@ -37,5 +38,6 @@ __all__ = [
     "MPCAgent",
     "ZeroAgent",
     "agent_factory",
+    "is_agent_name",
     "make_agent",
 ]

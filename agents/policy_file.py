@@ -11,6 +11,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from dg_env.files.strict_json import read_json_object
 from dg_env.task.spaces import ACTION_MAPPINGS
 
 POLICY_FILE = "policy.json"
@@ -57,15 +58,8 @@ def read_policy_file(path: Path) -> tuple[str, str]:
     ``path``; a ValueError naming it unless it is a JSON object with ``action_limits`` (one of
     :data:`ACTION_LIMITS`), optionally ``action_mapping`` (one of
     :data:`dg_env.task.spaces.ACTION_MAPPINGS`), and no other key."""
-    try:
-        content = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: not a readable policy file ({exc})") from exc
-    if (
-        not isinstance(content, dict)
-        or "action_limits" not in content
-        or not set(content) <= set(POLICY_KEYS)
-    ):
+    content = read_json_object(path, "policy file")
+    if "action_limits" not in content or not set(content) <= set(POLICY_KEYS):
         raise ValueError(
             f'{path}: expected {{"action_limits": ...[, "action_mapping": ...]}}, '
             f"got {content!r:.80}"

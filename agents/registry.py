@@ -32,6 +32,18 @@ TRAINED_AGENTS = ("ppo-nominal", "ppo-generalist")
 """The named agents that are shipped trained policies (:data:`TRAINED_AGENT_DIR`)."""
 
 
+def is_agent_name(name: str) -> bool:
+    """Whether ``name`` names an agent :func:`make_agent` builds (a fixed name, or ``sb3:`` or
+    ``rllib:`` and a path), without building it.
+
+    >>> [is_agent_name(n) for n in ("lqg", "sb3:runs/x/model.zip", "rllib:ckpt", "sb3", "x")]
+    [True, True, True, False, False]
+    """
+    if name in AGENT_NAMES and not name.endswith(":PATH"):
+        return True
+    return any(name.startswith(p) and len(name) > len(p) for p in (SB3_PREFIX, RLLIB_PREFIX))
+
+
 def make_agent(name: str, scenario: str | Path | Scenario) -> Agent:
     """The agent called ``name`` for ``scenario`` (a Scenario, bundled name or YAML path).
 
@@ -62,12 +74,13 @@ def make_agent(name: str, scenario: str | Path | Scenario) -> Agent:
 
         agent = SB3Agent(TRAINED_AGENT_DIR / name / "model.zip")
         agent.name = name
+        agent.warn_outside_domain(sc)
         return agent
     if name.startswith(RLLIB_PREFIX):
         path = name[len(RLLIB_PREFIX) :]
         if not path:
             raise ValueError(f"agent {name!r}: give the checkpoint's path after 'rllib:'")
-        from dg_env.agents.rllib_agent import RLlibAgent  # needs Ray: the sweep extra
+        from dg_env.agents.rllib_agent import RLlibAgent  # no Ray: the readable copy of the policy
 
         return RLlibAgent(path)
     if name.startswith(SB3_PREFIX):
@@ -76,7 +89,9 @@ def make_agent(name: str, scenario: str | Path | Scenario) -> Agent:
             raise ValueError(f"agent {name!r}: give the model's path after 'sb3:'")
         from dg_env.agents.sb3_agent import SB3Agent  # torch is imported only when needed
 
-        return SB3Agent(path)
+        model = SB3Agent(path)
+        model.warn_outside_domain(sc)
+        return model
     raise ValueError(f"unknown agent {name!r}; valid agents: {', '.join(AGENT_NAMES)}")
 
 
@@ -87,15 +102,21 @@ class AgentFactory(Protocol):
 
 
 def agent_factory(allow_pickle: bool) -> AgentFactory:
-    """``make_agent``, with ``sb3:PATH`` models loaded with ``allow_pickle`` (the factory of
-    ``eval/evaluate.py --allow-pickle``)."""
+    """``make_agent``, with ``sb3:PATH`` models and ``rllib:PATH`` checkpoints loaded with
+    ``allow_pickle`` (the factory of ``eval/evaluate.py --allow-pickle``)."""
 
     def factory(name: str, scenario: str | Path | Scenario) -> Agent:
+        if allow_pickle and name.startswith(RLLIB_PREFIX) and len(name) > len(RLLIB_PREFIX):
+            from dg_env.agents.rllib_agent import RLlibAgent
+
+            return RLlibAgent(name[len(RLLIB_PREFIX) :], allow_pickle=True)
         path = name[len(SB3_PREFIX) :] if name.startswith(SB3_PREFIX) else ""
         if allow_pickle and path:
             from dg_env.agents.sb3_agent import SB3Agent
 
-            return SB3Agent(path, allow_pickle=True)
+            agent = SB3Agent(path, allow_pickle=True)
+            agent.warn_outside_domain(load_scenario(scenario))
+            return agent
         return make_agent(name, scenario)
 
     return factory

@@ -8,9 +8,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
+from dg_env.agents.agent_file import AgentRecord, domain_warning, read_agent_file
 from dg_env.agents.base import Agent, Array, Starts
 from dg_env.agents.model_files import UnsafeModelFileError, pickle_refusal
 from dg_env.agents.policy_file import (
@@ -21,7 +23,27 @@ from dg_env.agents.policy_file import (
 )
 from dg_env.agents.sb3_model import check_spaces, load_model, observation_dim, resolve_model_path
 from dg_env.agents.vecnormalize_stats import ObsNormalizer, stats_files
+from dg_env.params import Scenario
 from dg_env.task.spaces import ACTION_MAPPINGS, OBS_DIM_V1, REFERENCE_LIMITS, map_action
+
+RUN_HYPERPARAMETERS = "hyperparameters.yaml"
+"""The resolved hyperparameters a training run writes in its folder (``normalize`` among them)."""
+
+
+def _run_normalized(model: Path) -> bool:
+    # whether the training run whose folder holds the model (or its checkpoints/ folder)
+    # normalized the observations; False where no run says so
+    for folder in (model.parent, model.parent.parent):
+        path = folder / RUN_HYPERPARAMETERS
+        if path.is_file():
+            try:
+                normalize = yaml.safe_load(path.read_text()).get("normalize", False)
+            except (OSError, yaml.YAMLError, AttributeError):
+                return False
+            if isinstance(normalize, dict):
+                return bool(normalize.get("norm_obs", True))
+            return bool(normalize)
+    return False
 
 
 class SB3Agent(Agent):
@@ -46,11 +68,16 @@ class SB3Agent(Agent):
         a zip entry only unpickling could rebuild (naming the file and the opt-in).
     ValueError
         If the file is not a loadable SB3 model, its spaces do not fit the env's, the
-        statistics or policy file is unreadable, or ``reference`` actions are asked of a v0 model.
+        statistics or policy file is unreadable, or ``reference`` actions are asked of a v0 model;
+        if a file its ``agent.json`` lists is missing or changed, or a metadata file beside it is
+        not listed (:func:`~dg_env.agents.agent_file.agent_document`); if the statistics are
+        missing where its run normalized the observations.
     """
 
     path: Path | None
     """The model zip (None for a model in memory, see :meth:`from_model`)."""
+    record: AgentRecord | None
+    """What its ``agent.json`` says of it (None: no record beside it)."""
     action_limits: str = "episode"
     """The units of the policy's actions (:data:`~dg_env.agents.policy_file.ACTION_LIMITS`),
     from ``policy.json``."""
@@ -63,7 +90,15 @@ class SB3Agent(Agent):
 
         torch.set_num_threads(1)
         self.path = resolve_model_path(path)
+        # its exported files checked first: a missing or swapped one is an error naming it
+        self.record = read_agent_file(self.path)
         stats_json, stats_pickle = stats_files(self.path)
+        if not (stats_json.is_file() or stats_pickle.is_file()) and _run_normalized(self.path):
+            raise ValueError(
+                f"{stats_json}: missing; the run that trained {self.path} normalized its "
+                "observations (hyperparameters.yaml: normalize), so the model needs these "
+                "statistics: copy them beside it"
+            )
         if not stats_json.is_file() and stats_pickle.is_file() and not allow_pickle:
             # refused before the model is read: nothing of this folder is run
             raise UnsafeModelFileError(pickle_refusal(f"{stats_pickle} (VecNormalize statistics)"))
@@ -80,6 +115,12 @@ class SB3Agent(Agent):
         policy_file = self.path.with_name(POLICY_FILE)
         if policy_file.is_file():
             self._set_actions(*read_policy_file(policy_file), str(policy_file))
+
+    def warn_outside_domain(self, scenario: Scenario) -> None:
+        """Warn once if ``scenario`` is outside the scenarios this agent's ``agent.json`` says it
+        was trained and validated on (nothing for a model without one)."""
+        if self.record is not None:
+            domain_warning(self.name, self.record, scenario)
 
     def _set_actions(self, action_limits: str, action_mapping: str, where: str) -> None:
         # reference units: the base class rescales each action to the row's observed limits
@@ -107,7 +148,7 @@ class SB3Agent(Agent):
         current statistics of ``vecnorm`` (None: not normalized), its actions in ``action_limits``
         after ``action_mapping``; a ValueError naming ``name`` as :class:`SB3Agent` raises one."""
         agent = cls.__new__(cls)
-        agent.path = None
+        agent.path, agent.record = None, None
         agent.model, agent.algorithm = model, type(model).__name__
         check_spaces(Path(name), model)
         agent.observation_dim = observation_dim(model)

@@ -19,6 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from dg_env.agents.base import Array
 from dg_env.agents.model_files import UnsafeModelFileError, is_number, pickle_refusal
+from dg_env.files.strict_json import read_json_object
 from dg_env.task.spaces import OBS_DIM
 
 STATS_FORMAT = "dg-env/vecnormalize/v1"
@@ -77,10 +78,25 @@ def vecnormalize_json(vecnorm: VecNormalize) -> str:
     return json.dumps(vecnormalize_state(vecnorm), indent=1) + "\n"
 
 
+STATS_KEYS: tuple[str, ...] = ("format", "obs_rms", "ret_rms", "clip_obs", "clip_reward")
+STATS_KEYS += ("gamma", "epsilon", "norm_obs", "norm_reward")
+"""The keys of a statistics file, each required, no other."""
+
+
+def _numbers(value: Any) -> bool:
+    # a number, or a (nested) list of numbers; never a boolean or a string
+    if isinstance(value, list):
+        return all(_numbers(v) for v in value)
+    return is_number(value)
+
+
 def _check_rms(doc: dict[str, Any], key: str, shape: tuple[int, ...] | None, where: str) -> None:
     rms = doc.get(key)
-    if not isinstance(rms, dict) or not {"mean", "var", "count"} <= set(rms):
-        raise ValueError(f"{where}: {key} must hold mean, var and count")
+    if not isinstance(rms, dict) or set(rms) != {"mean", "var", "count"}:
+        raise ValueError(f"{where}: {key} must hold mean, var and count, and nothing else")
+    for part in ("mean", "var"):
+        if not _numbers(rms[part]):
+            raise ValueError(f"{where}: {key}.{part} must be numbers, got {rms[part]!r:.60}")
     mean, var = np.asarray(rms["mean"], dtype=float), np.asarray(rms["var"], dtype=float)
     if mean.shape != var.shape or (shape is not None and mean.shape != shape):
         raise ValueError(
@@ -96,21 +112,33 @@ def _check_rms(doc: dict[str, Any], key: str, shape: tuple[int, ...] | None, whe
 def read_vecnormalize_json(path: Path, obs_shape: tuple[int, ...] | None = None) -> dict[str, Any]:
     """A statistics file, checked (``obs_shape``: the shape ``obs_rms`` must have); a ValueError
     naming the file and what is wrong (unreadable, truncated, a missing or bad field)."""
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not a readable statistics file ({exc})") from exc
-    if not isinstance(doc, dict) or doc.get("format") != STATS_FORMAT:
+    doc = read_json_object(path, "statistics file")
+    if doc.get("format") != STATS_FORMAT:
         raise ValueError(f"{path}: not a statistics file (format must be {STATS_FORMAT!r})")
+    unknown = sorted(set(doc) - set(STATS_KEYS))
+    if unknown:
+        raise ValueError(f"{path}: unknown keys {unknown}; a statistics file holds {STATS_KEYS}")
     _check_rms(doc, "obs_rms", obs_shape, str(path))
     _check_rms(doc, "ret_rms", (), str(path))
-    for key in ("clip_obs", "clip_reward", "gamma", "epsilon"):
+    # the clips must let something through, γ is a discount, ε >= 0
+    bounds = {"clip_obs": (0, False), "clip_reward": (0, False), "epsilon": (0, True)}
+    for key, (low, closed) in bounds.items():
         value = doc.get(key)
-        if not is_number(value) or not math.isfinite(value) or value < 0:
-            raise ValueError(f"{path}: {key} must be a finite number >= 0, got {value!r}")
+        if (
+            not is_number(value)
+            or not math.isfinite(value)
+            or not (value >= low if closed else value > low)
+        ):
+            sign = ">=" if closed else ">"
+            raise ValueError(f"{path}: {key} must be a finite number {sign} {low}, got {value!r}")
+    if not is_number(doc.get("gamma")) or not 0 <= doc["gamma"] <= 1:
+        raise ValueError(f"{path}: gamma must be a number in [0, 1], got {doc.get('gamma')!r}")
     for key in ("norm_obs", "norm_reward"):
         if not isinstance(doc.get(key), bool):
             raise ValueError(f"{path}: {key} must be true or false, got {doc.get(key)!r}")
+    # õ = (o − μ) / √(σ² + ε): a zero denominator is a NaN for o = μ
+    if np.any(np.asarray(doc["obs_rms"]["var"], float) + doc["epsilon"] <= 0):
+        raise ValueError(f"{path}: obs_rms.var + epsilon must be > 0 (it divides)")
     return doc
 
 

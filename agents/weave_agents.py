@@ -164,6 +164,7 @@ class WeavePolicy(WeavePredictor):
     def __init__(self, path: str | Path) -> None:
         import torch
 
+        from dg_env.agents.agent_file import agent_document
         from dg_env.agents.sb3_model import load_model, resolve_model_path
         from dg_env.agents.vecnormalize_stats import ObsNormalizer, stats_files
         from dg_env.envs.weave import weave_action_space, weave_observation_space
@@ -171,6 +172,7 @@ class WeavePolicy(WeavePredictor):
         torch.set_num_threads(1)
         self.path = resolve_model_path(path)
         spaces = (weave_observation_space(), weave_action_space())
+        agent_document(self.path)  # its files as exported, if it was (a ValueError naming one)
         self.model, self.algorithm = load_model(self.path, env_spaces=spaces)
         stats = stats_files(self.path)[0]
         self.normalizer = ObsNormalizer.load(stats, dim=WEAVE_OBS_DIM) if stats.is_file() else None

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dg_env.agents import AGENT_NAMES, make_agent
+from dg_env.agents import AGENT_NAMES, is_agent_name, make_agent
 from dg_env.analysis.evaluation import MAX_EPISODES, evaluate
 from dg_env.analysis.plots import plot_rms_curves
 from dg_env.analysis.report import markdown_table
@@ -50,7 +50,8 @@ class Args:
     """Paired Monte Carlo evaluation of agents on scenarios."""
 
     agents: str = "fixed-gain,fixed-gain-zcomp,lqg,zero"
-    """comma-separated agents: fixed-gain, fixed-gain-zcomp, lqg, zero, sb3:PATH"""
+    """comma-separated agents: fixed-gain, fixed-gain-zcomp, lqg, mpc, zero, ppo-nominal,
+    ppo-generalist, sb3:PATH (a saved SB3 model), rllib:PATH (an RLlib checkpoint)"""
     scenarios: str = "nominal,paper"
     """comma-separated bundled scenario names or YAML paths"""
     episodes: int = field(default=0, metadata={"lo": 0})
@@ -80,9 +81,8 @@ def parse_list(text: str, what: str) -> list[str]:
 
 def check_agents(names: list[str]) -> None:
     """Exit naming the valid agents if a name is unknown."""
-    valid = [n for n in AGENT_NAMES if not n.startswith("sb3:")]
     for n in names:
-        if n not in valid and not n.startswith("sb3:"):
+        if not is_agent_name(n):
             raise SystemExit(
                 f"--agents: unknown agent {n!r}; valid agents: {', '.join(AGENT_NAMES)}"
             )
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         factory = agent_factory(allow_pickle=True)
     try:  # load saved models once up front, so a bad path fails before any rollout
         for n in names:
-            if n.startswith("sb3:"):
+            if n.startswith(("sb3:", "rllib:")):
                 factory(n, scenarios[0])
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"--agents: {exc}") from exc

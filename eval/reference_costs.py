@@ -39,10 +39,10 @@ import numpy as np
 from dg_env.agents import make_agent
 from dg_env.analysis import moments
 from dg_env.analysis.dual_bound import dual_bound
-from dg_env.analysis.evaluation import scenario_fingerprint, scenario_precision, with_controls
+from dg_env.analysis.evaluation import scenario_precision, with_controls
 from dg_env.analysis.metrics import episode_metrics
 from dg_env.analysis.rollout import rollout, rollout_bytes
-from dg_env.analysis.score import SCHEMA
+from dg_env.analysis.score import SCHEMA, row_digest, scenario_fingerprint
 from dg_env.analysis.statistics import NORMAL_Z, paired_difference
 from dg_env.analysis.summary import expected_cost
 from dg_env.cli import (
@@ -53,7 +53,7 @@ from dg_env.cli import (
     require_memory,
     scenario_arguments,
 )
-from dg_env.files.generated import write_json
+from dg_env.files.generated import rounded, write_json
 from dg_env.params import Scenario
 from dg_env.progress import track
 
@@ -163,7 +163,7 @@ def scenario_row(sc: Scenario, episodes: int, seed: int) -> dict[str, Any]:
         "se": span.se,
         "ci_low": span.mean - half,
         "ci_high": span.mean + half,
-        "relative_half_width": rel,
+        "relative_half_width": rel if np.isfinite(rel) else None,  # None: a zero span
         "method": "paired monte carlo" + (", control variates" if linear else ""),
     }
     # a score is defined where its unit, J_fixed − J_top, is resolved to 10 %
@@ -250,11 +250,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for sc in track(scenarios, "reference costs", "scenario"):
         row = scenario_row(sc, args.episodes, args.seed)
         rel = row["score_range"]["relative_half_width"]
+        rel = np.inf if rel is None else rel
         # the half-width falls as 1/√E: aim at 80 % of the limit
         needed = int(np.ceil(args.episodes * (rel / (0.8 * MAX_RANGE_HALF_WIDTH)) ** 2))
         if not row["scored"] and args.episodes < needed <= args.max_episodes:
             row = scenario_row(sc, needed, args.seed)
-        rows[sc.name] = row
+        # the row as the file will hold it (series rounded), with its digest
+        final = rounded(row)
+        rows[sc.name] = {**final, "digest": row_digest(final)}
     table = {
         "schema": SCHEMA,
         "episodes": args.episodes,

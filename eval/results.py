@@ -327,15 +327,16 @@ def main(args: Args) -> None:
     (out_dir / "results.md").write_text(write_page(results))
     print(f"wrote {out_dir / 'results.md'}")
     if args.ship:
-        ship_agents(runs)
+        ship_agents(runs, [sc.name for sc in scenarios])
 
 
 SHIPPED = {"ppo": "ppo-nominal", "ppo-generalist": "ppo-generalist"}
 """Recipe → the named agent its seed-0 policy ships as (``--ship``)."""
 
 
-def ship_agents(runs: dict[str, dict[int, Path]]) -> None:
-    """Export each :data:`SHIPPED` recipe's seed-0 run into ``dg_env/data/agents/<name>/``."""
+def ship_agents(runs: dict[str, dict[int, Path]], validated_on: list[str]) -> None:
+    """Export each :data:`SHIPPED` recipe's seed-0 run into ``dg_env/data/agents/<name>/``, the
+    page's scenarios (``validated_on``) in its domain."""
     from dg_env.files.package_data import TRAINED_AGENT_DIR
     from dg_env.training.export import export_agent
 
@@ -348,7 +349,8 @@ def ship_agents(runs: dict[str, dict[int, Path]]) -> None:
         command = " ".join(
             ["python", f"train/{r.script}.py", "--scenario", r.scenario, *r.args, "--seed", "0"]
         )
-        print(f"shipped {export_agent(run, TRAINED_AGENT_DIR / name, name, command)} from {run}")
+        folder = export_agent(run, TRAINED_AGENT_DIR / name, name, command, validated_on)
+        print(f"shipped {folder} from {run}")
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from dg_env.agents import AGENT_NAMES, make_agent
+from dg_env.agents import AGENT_NAMES, is_agent_name, make_agent
 from dg_env.analysis.metrics import last_window_steps, paper_metric
 from dg_env.analysis.plots import plot_sigma_gamma, plot_sweeps
 from dg_env.analysis.rollout import rollout
@@ -113,7 +113,7 @@ def main(args: Args) -> dict[str, Any]:
     """Run both sweeps and the σ_γ comparison; write the figures and the JSON."""
     base = scenario_argument(args.scenario)
     require(
-        args.agent in AGENT_NAMES or args.agent.startswith("sb3:"),
+        is_agent_name(args.agent),
         "--agent",
         f"unknown agent {args.agent!r}; valid agents: {', '.join(AGENT_NAMES)}",
     )

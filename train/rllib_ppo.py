@@ -73,7 +73,7 @@ def main(args: Args) -> None:
     from dg_env.analysis.evaluation import evaluate
     from dg_env.analysis.report import markdown_table
     from dg_env.distributed import init_ray
-    from dg_env.distributed.rllib import ppo_config
+    from dg_env.distributed.rllib import export_policy_net, ppo_config
     from dg_env.params import Scenario
     from dg_env.training import summary_lines
 
@@ -110,6 +110,8 @@ def main(args: Args) -> None:
         )
     checkpoint = out_dir / "checkpoint"
     algo.save(str(checkpoint.resolve()))
+    # the policy in a form that loads without unpickling the checkpoint
+    export_policy_net(algo.get_module(), checkpoint)
     algo.stop()
     ray.shutdown()
     write_json(out_dir / "progress.json", progress)

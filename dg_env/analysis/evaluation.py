@@ -16,7 +16,6 @@ The paper's metric, |mean γ| over the last 50 s of a run, is defined once here
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable
 from typing import Any
 
@@ -26,7 +25,7 @@ from numpy.typing import NDArray
 from dg_env.analysis.metrics import episode_metrics, rms_curve
 from dg_env.analysis.references import ScenarioReferences, control_costs, scenario_references
 from dg_env.analysis.rollout import Predictor, Rollout, rollout
-from dg_env.analysis.score import reference_costs
+from dg_env.analysis.score import checked_row, reference_costs, scenario_fingerprint
 from dg_env.analysis.statistics import (
     NORMAL_Z,
 )
@@ -62,21 +61,14 @@ TARGET_HALF_WIDTH = 0.01
 a fraction of the top cost: 1 percentage point."""
 
 
-def scenario_fingerprint(scenario: Scenario) -> str:
-    """A digest of the scenario's content (its frozen dataclass repr): a reference-table row is
-    never used for a different scenario that shares its name."""
-    return hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
-
-
 def _table_row(scenario: Scenario) -> dict[str, Any] | None:
-    # the committed reference-cost row of this very scenario, or None
-    try:
-        row = reference_costs().get(scenario.name)
-    except (FileNotFoundError, ValueError):
-        return None
+    # the committed reference-cost row of this very scenario, or None: no row of its name, or
+    # the row of another scenario under its name (an evaluation without a score); a row edited
+    # by hand or broken is an error (dg_env.analysis.score.checked_row)
+    row = reference_costs().get(scenario.name)
     if row is None or row.get("fingerprint") != scenario_fingerprint(scenario):
         return None
-    return dict(row)
+    return dict(checked_row(scenario) or {})
 
 
 def scenario_precision(

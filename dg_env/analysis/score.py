@@ -25,20 +25,24 @@ propagation, or Monte Carlo with its interval).
 from __future__ import annotations
 
 import functools
-import json
+import hashlib
+import math
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from dg_env.files.package_data import DATA_DIR
+from dg_env.files.strict_json import content_digest, read_json_object
 from dg_env.params import Scenario
 from dg_env.scenarios import load_scenario
 
 REFERENCE_COSTS = DATA_DIR / "reference_costs.json"
 """The committed table of reference costs (``python eval/reference_costs.py`` writes it)."""
-SCHEMA = "dg-env/reference-costs/v3"
-"""The table's version: v3 adds the dual bound, the score's top where the filter is exact."""
+SCHEMA = "dg-env/reference-costs/v4"
+"""The table's version: v3 added the dual bound, the score's top where the filter is exact; v4
+a digest of each row (:func:`row_digest`)."""
+REGENERATE = "regenerate it with `python eval/reference_costs.py`"
 
 
 class ScoreReference(NamedTuple):
@@ -54,48 +58,125 @@ class ScoreReference(NamedTuple):
     """J_fixed − J_top, measured paired (the score's unit: 100 points)."""
 
 
+def scenario_fingerprint(scenario: Scenario) -> str:
+    """A digest of the scenario's content (its frozen dataclass repr): a reference-table row is
+    never used for a different scenario that shares its name."""
+    return hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
+
+
+def row_digest(row: dict[str, Any]) -> str:
+    """The SHA-256 of a row's content without its own ``digest`` (the row as the file holds it):
+    ``eval/reference_costs.py`` records it, the reader refuses a row that no longer matches, so
+    a row edited by hand is an error, not a silently different score."""
+    return content_digest({k: v for k, v in row.items() if k != "digest"})
+
+
 def reference_costs(path: Path = REFERENCE_COSTS) -> dict[str, Any]:
-    """The reference-cost table (``docs/reference_costs.json``), checked for its schema."""
-    return _read_table(
-        Path(path).resolve(), Path(path).stat().st_mtime_ns if Path(path).exists() else 0
-    )
+    """The reference-cost table's rows by scenario name (``docs/reference_costs.json``), the
+    file checked for its schema, each row for its digest (a ValueError naming the file and the
+    row otherwise)."""
+    path = Path(path)
+    return _read_table(path.resolve(), path.stat().st_mtime_ns if path.exists() else 0)
 
 
 @functools.lru_cache(maxsize=4)
 def _read_table(path: Path, mtime_ns: int) -> dict[str, Any]:
     # cached per file and modification time, so a regenerated table is read again
     try:
-        table = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise FileNotFoundError(
-            f"reference costs {path}: cannot read it ({exc}); regenerate it with "
-            "`python eval/reference_costs.py`"
-        ) from exc
+        table = read_json_object(path, "reference-cost table")
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"reference costs {exc}; {REGENERATE}") from exc
+    except ValueError as exc:
+        raise ValueError(f"reference costs {exc}; {REGENERATE}") from exc
     if table.get("schema") != SCHEMA:
         raise ValueError(
             f"reference costs {path}: table version {table.get('schema')!r} is not the one this "
-            f"dg_env reads ({SCHEMA}); regenerate it with `python eval/reference_costs.py`"
+            f"dg_env reads ({SCHEMA}); {REGENERATE}"
         )
-    scenarios: dict[str, Any] = table["scenarios"]
+    scenarios = table.get("scenarios")
+    if not isinstance(scenarios, dict):
+        raise ValueError(f"reference costs {path}: 'scenarios' must be an object; {REGENERATE}")
+    for name, row in scenarios.items():
+        if not isinstance(row, dict) or row.get("digest") != row_digest(row):
+            raise ValueError(
+                f"reference costs {path}: scenarios.{name} does not match its digest (the row "
+                f"was edited after eval/reference_costs.py wrote it); {REGENERATE}"
+            )
     return scenarios
+
+
+def _field(row: dict[str, Any], dotted: str, where: str) -> Any:
+    # row["a"]["b"] for "a.b", a ValueError naming the file and the field where it is missing
+    node: Any = row
+    for key in dotted.split("."):
+        if not isinstance(node, dict) or key not in node:
+            raise ValueError(f"{where}.{dotted}: missing; {REGENERATE}")
+        node = node[key]
+    return node
+
+
+def _finite(row: dict[str, Any], dotted: str, where: str) -> float:
+    value = _field(row, dotted, where)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{where}.{dotted}: must be a finite number, got {value!r:.40}")
+    return float(value)
+
+
+def checked_row(scenario: Scenario, path: Path = REFERENCE_COSTS) -> dict[str, Any] | None:
+    """The table's row of this very scenario: None if the table has no row of its name; a
+    ValueError naming the file and the field if the row's fingerprint is not the scenario's
+    (a different scenario under the same name) or a number the score uses is missing, not
+    finite, or a span that is not positive."""
+    row = reference_costs(path).get(scenario.name)
+    if row is None:
+        return None
+    where = f"reference costs {path}: scenarios.{scenario.name}"
+    if row.get("fingerprint") != scenario_fingerprint(scenario):
+        raise ValueError(
+            f"{where}.fingerprint: {row.get('fingerprint')!r} is not the scenario's "
+            f"({scenario_fingerprint(scenario)}): the row was computed for another scenario "
+            f"named {scenario.name!r}; score it with a table of its own ({REGENERATE} "
+            "--scenarios <its file> --table <file>)"
+        )
+    if not isinstance(_field(row, "scored", where), bool):
+        raise ValueError(f"{where}.scored: must be true or false")
+    if not isinstance(_field(row, "top.what", where), str):
+        raise ValueError(f"{where}.top.what: must be a string")
+    fixed, top = _finite(row, "fixed_gain.cost", where), _finite(row, "top.cost", where)
+    low, high = (
+        _finite(row, "score_range.ci_low", where),
+        _finite(row, "score_range.ci_high", where),
+    )
+    span = _finite(row, "score_range.value", where)
+    if row["scored"] and span <= 0:
+        raise ValueError(f"{where}.score_range.value: a scored row's span must be > 0, got {span}")
+    if not low <= span <= high:
+        raise ValueError(f"{where}.score_range: value {span} is outside [ci_low, ci_high]")
+    # the span is J_fixed − J_top, as eval/reference_costs.py measures both ends
+    if abs(fixed - span - top) > 1e-9 * max(1.0, abs(fixed)):
+        raise ValueError(
+            f"{where}: fixed_gain.cost − score_range.value = {fixed - span} is not top.cost "
+            f"({top}): the row's numbers disagree; {REGENERATE}"
+        )
+    return row
 
 
 def score_reference(
     scenario: str | Path | Scenario, path: Path = REFERENCE_COSTS
 ) -> ScoreReference:
-    """J at score 0 and at score 100 for a bundled scenario (by name or Scenario object)."""
-    name = load_scenario(scenario).name
-    table = reference_costs(path)
-    if name not in table:
+    """J at score 0 and at score 100 for a scenario of the table (by name, file or Scenario
+    object), from its checked row (:func:`checked_row`)."""
+    sc = load_scenario(scenario)
+    row = checked_row(sc, path)
+    if row is None:
         raise KeyError(
-            f"no reference costs for scenario {name!r} in {path}; scored scenarios: "
-            f"{', '.join(sorted(table))}"
+            f"no reference costs for scenario {sc.name!r} in {path}; scored scenarios: "
+            f"{', '.join(sorted(reference_costs(path)))}"
         )
-    row = table[name]
     span = row["score_range"]
     if not row["scored"]:
         raise ValueError(
-            f"scenario {name!r} has no normalized score: its references are not resolved "
+            f"scenario {sc.name!r} has no normalized score: its references are not resolved "
             f"apart (J_fixed − J_top = {span['value']:.3g} [{span['ci_low']:.3g}, "
             f"{span['ci_high']:.3g}], paired); compare expected costs there instead"
         )

@@ -15,6 +15,7 @@ step late.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 ENV_NAME = "dg_env"
@@ -89,3 +90,61 @@ def ppo_config(
         )
         .debugging(seed=seed)
     )
+
+
+_ACTIVATION_NAMES = {"Tanh": "tanh", "ReLU": "relu", "SiLU": "silu", "ELU": "elu"}
+"""torch's activation modules → the names of :data:`dg_env.agents.rllib_agent.ACTIVATIONS`."""
+
+
+def export_policy_net(module: Any, folder: Path) -> Path:
+    """Write the actor of a PPO RLModule (its actor encoder, then its ``pi`` head) into
+    ``folder`` as :data:`~dg_env.agents.rllib_agent.POLICY_NET` and its weights, the form
+    :class:`~dg_env.agents.rllib_agent.RLlibAgent` reads without unpickling; returns the
+    description's path. A ValueError for a layer other than a linear one or a supported
+    activation (the network would not be reproduced)."""
+    import io
+
+    import numpy as np
+    from torch import nn
+
+    from dg_env.agents.rllib_agent import POLICY_NET, POLICY_NET_FORMAT, POLICY_WEIGHTS
+    from dg_env.files.atomic import atomic_write_many
+    from dg_env.files.generated import dumps_generated
+    from dg_env.files.strict_json import content_digest
+
+    layers: list[dict[str, Any]] = []
+    arrays: dict[str, Any] = {}
+    actor = getattr(module.encoder, "actor_encoder", None)
+    if actor is None:
+        raise ValueError("the module's encoder has no actor_encoder (vf_share_layers must be off)")
+    for part in (actor, module.pi):
+        for leaf in part.modules():
+            if list(leaf.children()):
+                continue  # a container: its leaves come next
+            if isinstance(leaf, nn.Linear):
+                i = len(arrays) // 2
+                arrays[f"w{i}"] = leaf.weight.detach().cpu().numpy().astype(np.float64)
+                arrays[f"b{i}"] = leaf.bias.detach().cpu().numpy().astype(np.float64)
+                layers.append({"linear": i})
+            elif type(leaf).__name__ in _ACTIVATION_NAMES:
+                layers.append({"activation": _ACTIVATION_NAMES[type(leaf).__name__]})
+            elif not isinstance(leaf, nn.Identity):
+                raise ValueError(f"the policy network has a {type(leaf).__name__} layer")
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    weights = buffer.getvalue()
+    doc = {
+        "format": POLICY_NET_FORMAT,
+        "observation_dim": int(arrays["w0"].shape[1]),
+        "action_dim": int(arrays[f"w{len(arrays) // 2 - 1}"].shape[0] // 2),
+        "layers": layers,
+        "weights": {"file": POLICY_WEIGHTS, "sha256": content_digest(weights)},
+    }
+    text = dumps_generated(doc).encode()
+    atomic_write_many(
+        [
+            (folder / POLICY_WEIGHTS, lambda f: f.write(weights)),
+            (folder / POLICY_NET, lambda f: f.write(text)),
+        ]
+    )
+    return folder / POLICY_NET

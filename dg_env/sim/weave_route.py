@@ -145,5 +145,8 @@ def observation_columns(scenario: Scenario, ws: WeaveState) -> NDArray[np.float3
     offset = (ws.heading_offset + np.pi) % (2.0 * np.pi) - np.pi
     bound = CROSS_TRACK_OBS_BOUND
     e = np.clip(ws.cross_track * CROSS_TRACK_OBS_SCALE, -bound, bound)
-    limit = np.full_like(e, np.log10(scenario.weave.heading_rate_limit_rad / DEG_PER_S))
+    # the loader keeps the limit in [MIN_WEAVE_RATE_DPS, MAX_TURN_RATE_DPS], this inside the
+    # Box's [−2, 2]; the clip only absorbs the rounding of the unit conversion at the floor
+    log_limit = np.log10(scenario.weave.heading_rate_limit_rad / DEG_PER_S)
+    limit = np.full_like(e, np.clip(log_limit, -2.0, 2.0))
     return np.stack([offset, e, limit], axis=1).astype(np.float32)

@@ -19,9 +19,11 @@ import io
 import json
 import re
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from dg_env.agents.agent_file import AGENT_FILE, METADATA_FILES, file_digests
 from dg_env.agents.policy_file import POLICY_FILE, policy_file_text
 from dg_env.agents.sb3_agent import SB3Agent
 from dg_env.agents.vecnormalize_stats import VECNORMALIZE_FILE
@@ -31,13 +33,16 @@ from dg_env.files.package_data import PACKAGE_DIR
 from dg_env.training.errors import TrainingError
 from dg_env.training.run_folder import MODEL_FILE, read_run_json
 
-AGENT_FILE = "agent.json"
 
-
-def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
+def export_agent(
+    run_dir: Path, folder: Path, name: str, command: str, validated_on: Sequence[str] = ()
+) -> Path:
     """Write run ``run_dir``'s policy into ``folder`` as agent ``name``; returns the folder.
 
-    ``command`` is the training command to record (as a user would type it).
+    ``command`` is the training command to record (as a user would type it); ``validated_on``
+    the scenarios evaluated beside the run's own final evaluation (the results page's), which
+    with the training scenario make the agent's ``domain``
+    (:func:`dg_env.agents.agent_file.domain_warning`).
 
     Raises
     ------
@@ -50,8 +55,10 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
         if not p.is_file():
             raise TrainingError(f"{run_dir}: no {p.name}: not a finished run")
     agent = SB3Agent(model_path)  # the safe loader: nothing of the run is unpickled
-    _write_policy(agent.model, stats, folder, (agent.action_limits, agent.action_mapping))
+    files = _write_policy(agent.model, stats, folder, (agent.action_limits, agent.action_mapping))
     meta = read_run_json(run_dir)
+    final = _summary(json.loads(evaluation.read_text()))
+    trained_on = str(meta.get("args", {}).get("scenario", ""))
     info: dict[str, Any] = {
         "name": name,
         "command": command,
@@ -61,7 +68,12 @@ def export_agent(run_dir: Path, folder: Path, name: str, command: str) -> Path:
         "args": {k: _portable(v) for k, v in meta.get("args", {}).items()},
         "training": meta.get("training", {}),
         "versions": meta.get("versions", {}),
-        "final_evaluation": _summary(json.loads(evaluation.read_text())),
+        "final_evaluation": final,
+        "files": file_digests(folder, files),
+        "domain": {
+            "trained_on": [trained_on] if trained_on else [],
+            "validated_on": list(dict.fromkeys([*final["scenarios"], *validated_on])),
+        },
     }
     write_json(folder / AGENT_FILE, info)
     return folder
@@ -87,9 +99,10 @@ def model_zip(model: Any) -> bytes:
 
 def _write_policy(
     model: Any, stats: Path, folder: Path, actions: tuple[str, str] | None = None
-) -> None:
+) -> list[str]:
     # model.zip with the weights only (Adam's moments are what training would resume from),
-    # the statistics file and (for a three-action policy) what its actions mean, atomically
+    # the statistics file and (for a three-action policy) what its actions mean, atomically;
+    # the names written
     model.policy.optimizer.state = defaultdict(dict)
     folder.mkdir(parents=True, exist_ok=True)
     stats_text = stats.read_bytes()
@@ -101,7 +114,11 @@ def _write_policy(
     if actions is not None:  # action_limits, action_mapping
         policy_text = policy_file_text(*actions).encode()
         files.append((folder / POLICY_FILE, lambda f: f.write(policy_text)))
+    for leftover in METADATA_FILES:  # a file of an earlier export that this one does not write
+        if leftover not in {p.name for p, _ in files}:
+            (folder / leftover).unlink(missing_ok=True)
     atomic_write_many(files)
+    return [p.name for p, _ in files]
 
 
 SUMMARY_KEYS = ("return", "return_minus_reference", "gap_to_lqg", "gap_to_best_reference", "score")
@@ -156,9 +173,10 @@ def export_weave_agent(run_dir: Path, folder: Path, command: str) -> Path:
         if not p.is_file():
             raise TrainingError(f"{run_dir}: no {p.name}: not a finished weave run")
     # the safe loader: nothing of the run is unpickled
-    _write_policy(WeavePolicy(model_path).model, stats, folder)
+    files = _write_policy(WeavePolicy(model_path).model, stats, folder)
     meta = json.loads(record.read_text())
     info = {"name": folder.name, "run": run_dir.name, **meta, "command": command}
     info["args"] = {k: _portable(v) for k, v in meta.get("args", {}).items()}
+    info["files"] = file_digests(folder, files)
     write_json(folder / AGENT_FILE, info)
     return folder

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -262,7 +263,9 @@ def test_rllib_two_iterations_on_two_runners_then_a_paired_evaluation(tmp_path: 
     assert np.isfinite([d["value"], d["ci_low"], d["ci_high"]]).all()
     assert "rllib-ppo − fixed-gain" in done.stdout
     # the checkpoint as an agent on the predict protocol: shapes, clipping, determinism
-    from dg_env.agents import make_agent
+    from dg_env.agents import agent_factory, make_agent
+    from dg_env.agents.model_files import UnsafeModelFileError
+    from dg_env.agents.rllib_agent import POLICY_NET, POLICY_WEIGHTS
 
     agent = make_agent(f"rllib:{out / 'checkpoint'}", "nominal")
     obs = np.random.default_rng(0).normal(size=(7, 25)).astype(np.float32)
@@ -270,3 +273,21 @@ def test_rllib_two_iterations_on_two_runners_then_a_paired_evaluation(tmp_path: 
     a2, _ = agent.predict(obs[0])
     assert a1.shape == (7, 3) and a1.dtype == np.float32 and state is None
     assert np.all(np.abs(a1) <= 1) and np.allclose(a1[0], a2, rtol=0, atol=1e-6)
+    assert agent.layers is not None  # the readable copy of the policy: nothing unpickled
+    # RLlib's own module (its pickles, with the opt-in) acts as the readable copy
+    bare = tmp_path / "runs" / "bare"
+    shutil.copytree(out / "checkpoint", bare)
+    (bare / POLICY_NET).unlink()
+    (bare / POLICY_WEIGHTS).unlink()
+    with pytest.raises(UnsafeModelFileError, match=r"allow_pickle=True"):
+        make_agent(f"rllib:{bare}", "nominal")
+    module = agent_factory(allow_pickle=True)(f"rllib:{bare}", "nominal")
+    assert np.allclose(module.predict(obs, deterministic=True)[0], a1, rtol=0, atol=1e-5)
+    # and eval/evaluate.py takes the checkpoint as train/rllib_ppo.py says
+    printed = (out / "checkpoint").relative_to(tmp_path)  # as the run was asked: relative
+    assert f"eval/evaluate.py --agents rllib:{printed},fixed-gain,lqg" in done.stdout
+    args = ["--agents", f"rllib:{out / 'checkpoint'},fixed-gain,lqg", "--scenarios", "nominal"]
+    args += ["--episodes", "5", "--out-dir", "runs/evaluate"]
+    run_cleanly("eval/evaluate.py", args, tmp_path)
+    table = json.loads((tmp_path / "runs" / "evaluate" / "evaluation.json").read_text())
+    assert f"rllib:{out / 'checkpoint'}" in table["scenarios"]["nominal"]["agents"]

@@ -179,6 +179,31 @@ def test_clear_errors(tmp_path: Path) -> None:
         load_scenario(path)
 
 
+@pytest.mark.parametrize("rate_dps", [0.01, 45.0])
+def test_the_rate_limits_bounds_give_observations_inside_the_box(
+    tmp_path: Path, rate_dps: float
+) -> None:
+    # each end of the documented range of heading_rate_limit_dps, over a 300-step episode of
+    # random actions, the corners among them
+    path = tmp_path / "weave.yaml"
+    path.write_text(f"extends: weave-heading-1deg\nweave:\n  heading_rate_limit_dps: {rate_dps}\n")
+    env = WeaveVectorEnv(4, str(path))
+    space = env.single_observation_space
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=0)
+    for k in range(300):
+        assert np.isfinite(obs).all() and all(space.contains(o) for o in obs), (k, obs[:, 28:])
+        action = rng.choice([-1.0, 1.0], size=(4, 4)) if k % 2 else rng.uniform(-1, 1, (4, 4))
+        obs, *_ = env.step(action)
+
+
+def test_a_rate_limit_below_the_documented_range_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "weave.yaml"
+    path.write_text("extends: weave-heading-1deg\nweave:\n  heading_rate_limit_dps: 0.001\n")
+    with pytest.raises(ScenarioError, match=r"heading_rate_limit_dps"):
+        load_scenario(path)
+
+
 def test_a_trained_weave_policy_loads_without_pickles_and_ships(tmp_path: Path) -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize

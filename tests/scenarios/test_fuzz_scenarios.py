@@ -15,11 +15,14 @@ marked ``slow``. Run with ``-s`` for the summary (cases per class, time and memo
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import random
 import select
 import signal
+import subprocess
+import sys
 import tempfile
 import time
 import traceback
@@ -1158,14 +1161,6 @@ def test_there_are_enough_cases_of_every_class(cases: list[Case]) -> None:
 
 
 @pytest.fixture(scope="module")
-def warm_parent() -> None:
-    """The env check once in this process, before the cases fork: each child then inherits the
-    imported modules and compiled kernels instead of loading them again (about 1 s of each case
-    that loads; the load itself and the limits are the same)."""
-    assert _env_check(load_scenario("paper")) == "ok"
-
-
-@pytest.fixture(scope="module")
 def case_dir() -> Iterator[Path]:
     """The folder of this module's cases (one subfolder each), and at its teardown the summary
     of the cases this process ran (printed: run with ``-s``; written as JSON to
@@ -1189,14 +1184,72 @@ peak."""
 PROBLEMS: list[str] = []
 
 
+class CaseServer:
+    """:func:`run_case` in a lean interpreter (this module and ``dg_env``, not the torch, SB3
+    and Ray a pytest worker has imported by then), so that each case forks a process of about
+    200 MB instead of the worker's 1 GB (fork and exit: about 20 ms against 80 ms here). The
+    case, its limits and its checks are the same; the server regenerates the cases from the
+    seed and answers each request (a case's index and repr) with its :class:`Result`; a case
+    that differs there (the few that copy a file of this process, ``/proc/self/environ``) runs
+    here, as before."""
+
+    def __init__(self) -> None:
+        here = Path(__file__).resolve().parent
+        code = f"import sys; sys.path[:0] = {[str(here.parent), str(here)]!r}\n"
+        code += "import test_fuzz_scenarios as m; m.serve()"
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env
+        )
+        assert self.proc.stdout is not None
+        if self.proc.stdout.readline().strip() != b"ready":
+            raise RuntimeError("the fuzz case server did not start")
+
+    def run(self, index: int, case: Case, root: Path) -> Result:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        request = {"index": index, "case": repr(case), "root": str(root)}
+        self.proc.stdin.write((json.dumps(request) + "\n").encode())
+        self.proc.stdin.flush()
+        answer = json.loads(self.proc.stdout.readline())  # the server keeps each case's limits
+        if "error" in answer:  # a case generated from this process's own state (its environ)
+            return run_case(case, root)
+        return Result(**answer)
+
+    def close(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.close()
+        self.proc.wait(timeout=30)
+
+
+def serve() -> None:
+    """The loop of :class:`CaseServer`'s interpreter (stdin: requests; stdout: results)."""
+    assert _env_check(load_scenario("paper")) == "ok"  # the kernels loaded before the forks
+    out = sys.stdout
+    print("ready", file=out, flush=True)
+    for line in sys.stdin:
+        request = json.loads(line)
+        case = CASES[request["index"]]
+        if repr(case) != request["case"]:  # generated from other code than the worker's
+            answer: dict[str, Any] = {"error": f"case {request['index']} is not the worker's"}
+        else:
+            answer = dataclasses.asdict(run_case(case, Path(request["root"])))
+        print(json.dumps(answer), file=out, flush=True)
+
+
+@pytest.fixture(scope="module")
+def case_server() -> Iterator[CaseServer]:
+    server = CaseServer()
+    yield server
+    server.close()
+
+
 @pytest.mark.parametrize(("index", "case"), _params(CASES))
-@pytest.mark.usefixtures("warm_parent")
 def test_the_case_ends_in_a_scenario_error_within_the_limits(
-    index: int, case: Case, case_dir: Path
+    index: int, case: Case, case_dir: Path, case_server: CaseServer
 ) -> None:
     root = case_dir / f"c{index}"
     root.mkdir()
-    result = run_case(case, root)
+    result = case_server.run(index, case, root)
     bad = check(case, result, root)
     s = STATS.setdefault(
         case.cls, {"cases": 0, "raw": 0, "hang": 0, "ok": 0, "max_s": 0.0, "max_mb": 0.0}
