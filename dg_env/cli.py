@@ -25,13 +25,17 @@ import inspect
 import math
 import os
 import shlex
+import signal
 import sys
 import textwrap
+import time
 import typing
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
+from dg_env.files.atomic import atomic_write_text, is_disk_full
+from dg_env.files.folder_lock import FolderInUseError, FolderLock
 from dg_env.params import Scenario
 from dg_env.sim.memory import MemoryBudgetError, check_memory
 
@@ -125,10 +129,23 @@ TIME_FIELD = "{time}"
 """Placeholder of an output path: replaced by the UTC time of the run (``20261216-163000``)."""
 
 
-def output_folder(path: Path, argument: str = "--out-dir") -> Path:
+COMPLETE_MARKER = ".complete"
+"""The file a script writes last into its output folder: the folder is whole where it exists, and
+visibly partial (being written, or interrupted) where it does not."""
+_HELD: list[FolderLock] = []  # the output folders this process holds, until it ends
+
+
+def output_folder(path: Path, argument: str = "--out-dir", own: bool = True) -> Path:
     """The output folder ``path`` with ``{time}`` filled in, created and checked writable before
-    any work (``SystemExit`` naming ``argument`` if it is not). Scripts default to
-    ``runs/<script>/{time}``, outside the tracked files.
+    any work (``SystemExit`` naming ``argument`` if it is not, or if it is empty: ``""`` and
+    ``.`` would write into the current directory). Scripts default to ``runs/<script>/{time}``,
+    outside the tracked files.
+
+    ``own``: the folder is this run's alone (a script's ``--out-dir``): it is locked for the
+    process's life (:class:`~dg_env.files.folder_lock.FolderLock`: a second run into it exits
+    at once, naming the holder), and its :data:`COMPLETE_MARKER` is removed until
+    :func:`mark_complete` writes it again. A folder shared by several runs (``--runs-dir``, a
+    table's folder) is only created and checked.
 
     Examples
     --------
@@ -137,6 +154,11 @@ def output_folder(path: Path, argument: str = "--out-dir") -> Path:
     >>> out.is_dir(), "{time}" in str(out)
     (True, False)
     """
+    if str(path).strip() in ("", "."):
+        raise SystemExit(
+            f"{argument}: give a folder (an empty path or '.' would write into the current "
+            "directory; ./<name> names a folder there)"
+        )
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%d-%H%M%S")
     folder = Path(str(path).replace(TIME_FIELD, stamp))
     try:
@@ -146,7 +168,57 @@ def output_folder(path: Path, argument: str = "--out-dir") -> Path:
         probe.unlink()
     except OSError as exc:
         raise SystemExit(f"{argument}: cannot write to {folder}: {exc.strerror or exc}") from exc
+    if own:
+        try:
+            _HELD.append(FolderLock(folder, "one run at a time writes into an output folder"))
+        except FolderInUseError as exc:
+            raise SystemExit(f"{argument}: {exc}") from exc
+        (folder / COMPLETE_MARKER).unlink(missing_ok=True)
     return folder
+
+
+def mark_complete(folder: Path, command: Sequence[str] | None = None) -> None:
+    """Write ``folder``'s :data:`COMPLETE_MARKER` (the command that wrote it, the time), last,
+    atomically: every output before it is whole."""
+    argv = list(sys.argv if command is None else command)
+    text = f"{shlex.join(argv)}\ncompleted {time.strftime('%Y-%m-%dT%H:%M:%S')}\n"
+    atomic_write_text(folder / COMPLETE_MARKER, text)
+
+
+class _TerminatedError(Exception):
+    """SIGTERM, raised where the process is, so that the same clean-up runs as for Ctrl-C."""
+
+
+def run_script(main: Callable[[], Any], what: str = "") -> None:
+    """Run a script's ``main()``: Ctrl-C (SIGINT) ends it with one line on stderr and exit status
+    130, SIGTERM with one line and 143, a full disk (:data:`~dg_env.files.atomic.DISK_FULL`)
+    with one line and 1, instead of a traceback; an output folder it was writing stays without
+    its :data:`COMPLETE_MARKER` (visibly partial), every file in it whole (atomic writes)."""
+
+    def terminate(signum: int, frame: Any) -> None:
+        raise _TerminatedError
+
+    signal.signal(signal.SIGTERM, terminate)
+    name = what or Path(sys.argv[0]).name
+
+    def partial() -> str:
+        held = ", ".join(str(Path(lock.path).parent) for lock in _HELD)
+        return f"; {held} is partial (no {COMPLETE_MARKER})" if held else ""
+
+    try:
+        main()
+    except (KeyboardInterrupt, _TerminatedError) as exc:
+        how = "interrupted (Ctrl-C)" if isinstance(exc, KeyboardInterrupt) else "terminated"
+        print(f"{name}: {how}{partial()}", file=sys.stderr)
+        raise SystemExit(130 if isinstance(exc, KeyboardInterrupt) else 143) from None
+    except OSError as exc:
+        if not is_disk_full(exc):
+            raise
+        print(
+            f"{name}: no room to write {exc.filename or 'a file'} ({exc.strerror}){partial()}",
+            file=sys.stderr,
+        )
+        raise SystemExit(1) from None
 
 
 def given_path(path: Path) -> Path | None:

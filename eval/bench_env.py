@@ -80,7 +80,14 @@ from dg_env.analysis.env_benchmark import (
 )
 from dg_env.analysis.reference_loop import check_reference, reference_run
 from dg_env.analysis.rollout import rollout_bytes
-from dg_env.cli import given_path, output_folder, parse_args, require_memory, scenario_argument
+from dg_env.cli import (
+    given_path,
+    output_folder,
+    parse_args,
+    require_memory,
+    run_script,
+    scenario_argument,
+)
 from dg_env.envs.weave import WEAVE_ACTION_DIM
 from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.scenarios import load_scenario
@@ -346,7 +353,7 @@ def main(args: Args) -> None:
     grid = given_path(args.grid_table) is not None
     if grid and not args.grid_table.is_file():
         raise SystemExit(f"--grid-table: {args.grid_table} does not exist (eval/bench_grid.py)")
-    args.output = output_folder(args.output.parent, "--output") / args.output.name
+    args.output = output_folder(args.output.parent, "--output", own=False) / args.output.name
     compiled = compile_scenario(sc)
     rng = np.random.default_rng(args.seed)
 
@@ -378,4 +385,4 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(parse_args(Args))
+    run_script(lambda: main(parse_args(Args)))

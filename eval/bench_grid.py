@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dg_env.cli import output_folder, parse_args, require
+from dg_env.cli import output_folder, parse_args, require, run_script
 from dg_env.distributed import require_ray
 from dg_env.distributed.grid import load_script
 from dg_env.files.generated import write_json
@@ -118,7 +118,7 @@ def main(args: Args) -> None:
         require(algo in results.RECIPES, "--algos", f"unknown recipe {algo!r}")
     seeds = results.training_seeds(args.seeds)
     require_ray("the grid benchmark")
-    out = output_folder(args.output.parent, "--output") / args.output.name
+    out = output_folder(args.output.parent, "--output", own=False) / args.output.name
     work = Path(tempfile.mkdtemp(prefix="bench_grid_"))
     walls: dict[str, float] = {}
     per_run: dict[str, dict[str, float]] = {}
@@ -185,4 +185,4 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(parse_args(Args))
+    run_script(lambda: main(parse_args(Args)))

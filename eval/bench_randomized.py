@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dg_env.analysis.rollout import rollout_bytes
-from dg_env.cli import parse_args, require_memory, scenario_argument
+from dg_env.cli import parse_args, require_memory, run_script, scenario_argument
 from dg_env.envs.vector import DirectionalGyroVectorEnv
 
 
@@ -63,7 +63,7 @@ def bench_randomized(num_envs: int, steps: int, scenario: str = "randomized") ->
     return num_envs * steps / elapsed
 
 
-if __name__ == "__main__":
+def main() -> None:
     args = parse_args(Args)
     scenario = scenario_argument(args.scenario)
     env_bytes = rollout_bytes(scenario, args.num_envs, agents=0)
@@ -77,3 +77,7 @@ if __name__ == "__main__":
         f"{max(rates):,.0f} env-steps/s (runs: {', '.join(f'{r:,.0f}' for r in rates)}); "
         f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs"
     )
+
+
+if __name__ == "__main__":
+    run_script(main)

@@ -27,7 +27,15 @@ from typing import Any
 from dg_env.agents.lqg import unclipped_lqg_cost
 from dg_env.analysis.dual_bound import dual_bound
 from dg_env.analysis.statistics import NORMAL_Z, ControlVariateEstimate
-from dg_env.cli import output_folder, parse_args, require, scenario_arguments
+from dg_env.cli import (
+    mark_complete,
+    output_folder,
+    parse_args,
+    require,
+    run_script,
+    scenario_arguments,
+)
+from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import write_json
 from dg_env.params import Scenario
 from dg_env.progress import track
@@ -117,11 +125,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     table = {"episodes": args.episodes, "seed": args.seed, "scenarios": rows}
     write_json(out_dir / "dual_bound.json", table)
     md = markdown(table, shlex.join(["python", "eval/dual_bound.py", *argv]))
-    (out_dir / "dual_bound.md").write_text(md + "\n")
+    atomic_write_text(out_dir / "dual_bound.md", md + "\n")
     print(md)
+    mark_complete(out_dir)
     print(f"wrote {out_dir}/dual_bound.{{md,json}} in {time.perf_counter() - t0:.0f} s")
     return table
 
 
 if __name__ == "__main__":
-    main()
+    run_script(lambda: main())

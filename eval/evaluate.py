@@ -40,7 +40,16 @@ from dg_env.analysis.evaluation import MAX_EPISODES, evaluate
 from dg_env.analysis.plots import plot_rms_curves
 from dg_env.analysis.report import markdown_table
 from dg_env.analysis.rollout import rollout_bytes
-from dg_env.cli import output_folder, parse_args, require, require_memory, scenario_arguments
+from dg_env.cli import (
+    mark_complete,
+    output_folder,
+    parse_args,
+    require,
+    require_memory,
+    run_script,
+    scenario_arguments,
+)
+from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import thin_curves, write_json
 from dg_env.params import Scenario
 
@@ -136,13 +145,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     results = evaluate(factory, names, scenarios, episodes, args.seed, args.n_boot, args.progress)
     results["wall_s"] = time.perf_counter() - t0
     md = markdown_table(results, command=shlex.join(["python", "eval/evaluate.py", *argv]))
-    (out_dir / "evaluation.md").write_text(md + "\n")
+    atomic_write_text(out_dir / "evaluation.md", md + "\n")
     write_json(out_dir / "evaluation.json", thin_curves(results))
     plot_rms_curves(results, out_dir / "evaluation.png")
     print(md)
+    mark_complete(out_dir)
     print(f"wrote {out_dir}/evaluation.{{md,json,png}} in {results['wall_s']:.1f} s")
     return results
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    run_script(lambda: main(sys.argv[1:]))

@@ -37,8 +37,17 @@ from dg_env.agents.weave_agents import NoWeave, PeriodicWeave, SigmaWeave, Weave
 from dg_env.analysis.plots import plot_sigma_gamma
 from dg_env.analysis.rollout import WeaveRollout, rollout_weave
 from dg_env.analysis.statistics import NORMAL_Z, mean_ci, paired_difference
-from dg_env.cli import output_folder, parse_args, python_command, require, scenario_argument
+from dg_env.cli import (
+    mark_complete,
+    output_folder,
+    parse_args,
+    python_command,
+    require,
+    run_script,
+    scenario_argument,
+)
 from dg_env.envs.weave import WEAVE_ACTION_DIM
+from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import write_json
 from dg_env.files.package_data import TRAIN_CONFIG_DIR, TRAINED_AGENT_DIR
 from dg_env.params import DEG, Scenario
@@ -300,7 +309,7 @@ def main(args: Args) -> None:
         )
     command = python_command(__file__, *sys.argv[1:])
     write_json(out / "weave.json", results)
-    (out / "weave.md").write_text(page(results, args, command))
+    atomic_write_text(out / "weave.md", page(results, args, command))
     print(page(results, args, command))
     if args.ship:
         for run in trained:
@@ -308,8 +317,9 @@ def main(args: Args) -> None:
             shipped = TRAINED_AGENT_DIR / f"ppo-weave-seed{seed}"
             train_command = python_command("train/ppo_weave.py", "--seed", seed)
             print(f"shipped {run} as {export_weave_agent(run, shipped, train_command)}")
+    mark_complete(out)
     print(f"wrote {out}/weave.md in {time.perf_counter() - start:.0f} s")
 
 
 if __name__ == "__main__":
-    main(parse_args(Args))
+    run_script(lambda: main(parse_args(Args)))

@@ -47,12 +47,15 @@ from dg_env.analysis.statistics import NORMAL_Z, paired_difference
 from dg_env.analysis.summary import expected_cost
 from dg_env.cli import (
     given_path,
+    mark_complete,
     output_folder,
     parse_args,
     require,
     require_memory,
+    run_script,
     scenario_arguments,
 )
+from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import rounded, write_json
 from dg_env.params import Scenario
 from dg_env.progress import track
@@ -244,7 +247,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         require_memory(need, "--max-episodes", f"{args.max_episodes} episodes of {sc.name!r}")
     out_dir = output_folder(args.out_dir)
     if given_path(args.table) is not None:
-        output_folder(args.table.parent, "--table")
+        output_folder(args.table.parent, "--table", own=False)
     t0 = time.perf_counter()
     rows = {}
     for sc in track(scenarios, "reference costs", "scenario"):
@@ -269,11 +272,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     write_json(json_path, table)
     print(f"wrote {json_path}")
     md = markdown(table, shlex.join(["python", "eval/reference_costs.py", *argv]))
-    (out_dir / "reference_costs.md").write_text(md + "\n")
+    atomic_write_text(out_dir / "reference_costs.md", md + "\n")
     print(md)
+    mark_complete(out_dir)
     print(f"wrote {out_dir}/reference_costs.md in {table['wall_s']:.0f} s")
     return table
 
 
 if __name__ == "__main__":
-    main()
+    run_script(lambda: main())

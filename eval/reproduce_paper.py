@@ -42,7 +42,8 @@ from dg_env.analysis.paper_rows import (
 )
 from dg_env.analysis.plots import plot_error_histories, plot_estimates_vs_truth
 from dg_env.analysis.rollout import ClosedLoopRun, closed_loop, rollout_bytes
-from dg_env.cli import output_folder, parse_args, require, require_memory
+from dg_env.cli import mark_complete, output_folder, parse_args, require, require_memory, run_script
+from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import write_json
 from dg_env.params import Scenario
 from dg_env.physics.model import STATE_SYMBOLS, StateIndex
@@ -173,7 +174,7 @@ def write_markdown(doc: dict[str, Any], path: Path) -> None:
         cells = [r["claim"], r["paper"], r["ours"], r["filter_sigma"], r["criterion"]]
         cells.append("yes" if r["agrees"] else "**no**")
         lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def write_figures(runs: dict[str, ClosedLoopRun], out_dir: Path) -> None:
@@ -226,6 +227,7 @@ def main(args: Args) -> dict[str, Any]:
     write_figures(runs, out_dir)
     write_json(out_dir / "reproduction.json", doc)
     write_markdown(doc, out_dir / "reproduction.md")
+    mark_complete(out_dir)
     print(f"wrote {out_dir} in {time.perf_counter() - start:.1f} s", file=sys.stderr)
     for r in doc["rows"]:
         print(f"{r['id']:>18}: paper {r['paper']}; ours {r['ours']}")
@@ -233,4 +235,4 @@ def main(args: Args) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    main(parse_args(Args))
+    run_script(lambda: main(parse_args(Args)))

@@ -43,9 +43,17 @@ from dg_env.agents.lqg import LQGAgent
 from dg_env.analysis.evaluation import evaluate
 from dg_env.analysis.plots import plot_learning_curves
 from dg_env.analysis.results_page import BASELINES, GAIN_STEPS, RECIPES, Recipe, write_page
-from dg_env.cli import output_folder, parse_args, require, scenario_arguments
+from dg_env.cli import (
+    mark_complete,
+    output_folder,
+    parse_args,
+    require,
+    run_script,
+    scenario_arguments,
+)
 from dg_env.distributed import require_ray
 from dg_env.envs.vector import DirectionalGyroVectorEnv
+from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import thin_curves, write_json
 from dg_env.files.yaml_mapping import read_yaml_mapping
 from dg_env.params import Scenario
@@ -324,8 +332,9 @@ def main(args: Args) -> None:
     results["training_wall_min"] = training_minutes(runs)
     results["wall_s"] = time.perf_counter() - t0
     write_json(out_dir / "results.json", thin_curves(results))
-    (out_dir / "results.md").write_text(write_page(results))
+    atomic_write_text(out_dir / "results.md", write_page(results))
     print(f"wrote {out_dir / 'results.md'}")
+    mark_complete(out_dir)
     if args.ship:
         ship_agents(runs, [sc.name for sc in scenarios])
 
@@ -354,4 +363,4 @@ def ship_agents(runs: dict[str, dict[int, Path]], validated_on: list[str]) -> No
 
 
 if __name__ == "__main__":
-    main(parse_args(Args))
+    run_script(lambda: main(parse_args(Args)))

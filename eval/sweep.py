@@ -37,7 +37,14 @@ from dg_env.analysis.metrics import last_window_steps, paper_metric
 from dg_env.analysis.plots import plot_sigma_gamma, plot_sweeps
 from dg_env.analysis.rollout import rollout
 from dg_env.analysis.statistics import mean_ci
-from dg_env.cli import output_folder, parse_args, require, scenario_argument
+from dg_env.cli import (
+    mark_complete,
+    output_folder,
+    parse_args,
+    require,
+    run_script,
+    scenario_argument,
+)
 from dg_env.files.generated import write_json
 from dg_env.params import DEG, MAX_LATITUDE_DEG, Scenario
 from dg_env.physics.model import StateIndex
@@ -149,9 +156,10 @@ def main(args: Args) -> dict[str, Any]:
             f"{key}: RMS γ from {best['gamma_rms_arcmin']:.2f} arcmin ({best['x_deg']} deg) to "
             f"{worst['gamma_rms_arcmin']:.2f} arcmin ({worst['x_deg']} deg)"
         )
+    mark_complete(out_dir)
     print(f"wrote {out_dir / 'sweep.png'}, urban_sigma_gamma.png, sweep.json")
     return results
 
 
 if __name__ == "__main__":
-    main(parse_args(Args))
+    run_script(lambda: main(parse_args(Args)))

@@ -23,7 +23,7 @@ from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from dg_env.cli import parse_args
+from dg_env.cli import parse_args, run_script
 
 ROOT = Path(__file__).resolve().parent.parent
 FOLDERS = ("dg_env", "agents", "train", "eval", "tools")
@@ -150,4 +150,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_script(lambda: sys.exit(main()))

@@ -21,6 +21,7 @@ import warnings
 import gymnasium as gym
 
 import dg_env
+from dg_env.cli import run_script
 
 
 def main() -> None:
@@ -46,4 +47,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(lambda: main())

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
-from dg_env.cli import parse_args
+from dg_env.cli import parse_args, run_script
 from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import dumps_generated, normalize_zip_file, thin_curves
 from dg_env.scenarios import bundled_scenarios
@@ -260,4 +260,4 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(parse_args(Args))
+    run_script(lambda: main(parse_args(Args)))

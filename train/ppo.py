@@ -17,7 +17,7 @@ from pathlib import Path
 
 from stable_baselines3 import PPO
 
-from dg_env.cli import parse_args
+from dg_env.cli import parse_args, run_script
 from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.training import TrainArgs, TrainingError, run
 
@@ -30,8 +30,12 @@ class Args(TrainArgs):
     """hyperparameter YAML (keys are SB3 PPO keyword arguments; rl-zoo3 layout)"""
 
 
-if __name__ == "__main__":
+def main() -> None:
     try:
         run("ppo", PPO, parse_args(Args), __file__)
     except TrainingError as exc:
         raise SystemExit(f"error: {exc}") from exc
+
+
+if __name__ == "__main__":
+    run_script(main)

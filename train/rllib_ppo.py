@@ -23,8 +23,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dg_env.cli import output_folder, parse_args, scenario_argument, scenario_arguments
+from dg_env.cli import (
+    mark_complete,
+    output_folder,
+    parse_args,
+    run_script,
+    scenario_argument,
+    scenario_arguments,
+)
 from dg_env.distributed import require_ray
+from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import write_json
 
 RESULTS_SEED = 4_000_000
@@ -125,10 +133,11 @@ def main(args: Args) -> None:
 
     results = evaluate(factory, [name], scenarios, args.eval_episodes, RESULTS_SEED)
     write_json(out_dir / "evaluation.json", results)
-    (out_dir / "evaluation.md").write_text(markdown_table(results))
+    atomic_write_text(out_dir / "evaluation.md", markdown_table(results))
+    mark_complete(out_dir)
     print("\n".join(summary_lines(results, name)))
     print(f"saved {checkpoint} (evaluate with: eval/evaluate.py --agents {policy},fixed-gain,lqg)")
 
 
 if __name__ == "__main__":
-    main(parse_args(Args))
+    run_script(lambda: main(parse_args(Args)))

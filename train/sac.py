@@ -10,7 +10,7 @@ from pathlib import Path
 
 from stable_baselines3 import SAC
 
-from dg_env.cli import parse_args
+from dg_env.cli import parse_args, run_script
 from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.training import TrainArgs, TrainingError, run
 
@@ -27,8 +27,12 @@ class Args(TrainArgs):
     """env steps between checkpoints"""
 
 
-if __name__ == "__main__":
+def main() -> None:
     try:
         run("sac", SAC, parse_args(Args), __file__)
     except TrainingError as exc:
         raise SystemExit(f"error: {exc}") from exc
+
+
+if __name__ == "__main__":
+    run_script(main)

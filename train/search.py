@@ -28,13 +28,16 @@ from typing import Any, NamedTuple
 
 from dg_env.cli import (
     given_path,
+    mark_complete,
     output_folder,
     parse_args,
     python_command,
     require,
+    run_script,
     scenario_argument,
 )
 from dg_env.distributed import require_ray
+from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import write_json
 from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.params import Scenario
@@ -254,8 +257,9 @@ def main(args: Args) -> None:
         out_dir / "search.json",
         {"args": {k: str(v) for k, v in vars(args).items()}, "trials": trials},
     )
+    mark_complete(out_dir)
     if plan.save_as is not None:
-        plan.save_as.write_text(out.read_text())
+        atomic_write_text(plan.save_as, out.read_text())
         print(f"wrote {plan.save_as}")
     print(
         f"best of {len(trials)} trials: {METRIC} {best[METRIC]:+.1f} (final, held out: "
@@ -264,4 +268,4 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(parse_args(Args))
+    run_script(lambda: main(parse_args(Args)))

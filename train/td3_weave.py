@@ -10,7 +10,7 @@ from pathlib import Path
 
 from stable_baselines3 import TD3
 
-from dg_env.cli import parse_args
+from dg_env.cli import parse_args, run_script
 from dg_env.files.package_data import TRAIN_CONFIG_DIR
 from dg_env.training import TrainingError
 from dg_env.training.weave_runs import WeaveTrainArgs, run_weave
@@ -24,8 +24,12 @@ class Args(WeaveTrainArgs):
     """hyperparameter YAML (keys are SB3 TD3 keyword arguments; rl-zoo3 layout)"""
 
 
-if __name__ == "__main__":
+def main() -> None:
     try:
         run_weave("td3", TD3, parse_args(Args), __file__)
     except TrainingError as exc:
         raise SystemExit(f"error: {exc}") from exc
+
+
+if __name__ == "__main__":
+    run_script(main)

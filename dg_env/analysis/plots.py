@@ -9,6 +9,7 @@ imports matplotlib lazily; the model, filter and env modules never import this o
 
 from __future__ import annotations
 
+import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,8 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
+
+from dg_env.files.atomic import atomic_write_bytes
 
 Array = NDArray[np.float64]
 
@@ -26,7 +29,9 @@ def save_figure(fig: Figure, path: Path, title: str = "", dpi: int = 110) -> Pat
         fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+    atomic_write_bytes(path, buffer.getvalue())  # a reader sees the old figure or the new one
     return path
 
 

@@ -9,6 +9,7 @@ written this way.
 
 from __future__ import annotations
 
+import errno
 import os
 import secrets
 from collections.abc import Callable, Sequence
@@ -17,6 +18,16 @@ from typing import IO
 
 TEMP_MARK = ".tmp-"
 """What names a temporary file: ``.<name>.tmp-<pid>-<hex>``."""
+
+DISK_FULL = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})
+"""The errnos of a write that found no room: no space on the device, a file over the size limit
+(``ulimit -f``), a quota."""
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    """Whether ``exc`` is an OSError of :data:`DISK_FULL`."""
+    return isinstance(exc, OSError) and exc.errno in DISK_FULL
+
 
 Writer = Callable[[IO[bytes]], object]
 """Writes a file's content to an open binary file."""
@@ -37,6 +48,11 @@ def _write_temp(path: Path, write: Writer) -> Path:
             write(f)
             f.flush()
             os.fsync(f.fileno())
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.filename is None:  # a failed write names no file: name the one being written
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

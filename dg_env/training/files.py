@@ -14,11 +14,6 @@ and host written in the file, so a second ``--resume`` refuses at once, naming t
 
 from __future__ import annotations
 
-import errno
-import fcntl
-import os
-import socket
-import time
 from pathlib import Path
 
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -30,6 +25,7 @@ from dg_env.files.atomic import (
     Writer,
     atomic_write_many,
 )
+from dg_env.files.folder_lock import LOCK_FILE, FolderInUseError, FolderLock
 from dg_env.training.errors import TrainingError
 
 __all__ = [
@@ -40,9 +36,6 @@ __all__ = [
     "save_pair",
     "statistics_writer",
 ]
-
-LOCK_FILE = ".lock"
-"""The run folder's lock file (holds the holder's pid and host)."""
 
 
 def model_writer(model: BaseAlgorithm) -> Writer:
@@ -75,9 +68,9 @@ def remove_temporaries(folder: Path) -> list[Path]:
     return found
 
 
-class RunLock:
-    """The exclusive lock on a run folder (``<run>/.lock``), held until :meth:`release` or the
-    process's end.
+class RunLock(FolderLock):
+    """The exclusive lock on a run folder (``<run>/.lock``, :class:`FolderLock`), held until
+    :meth:`release` or the process's end.
 
     Raises
     ------
@@ -86,47 +79,9 @@ class RunLock:
     """
 
     def __init__(self, run: Path) -> None:
-        self.path = run / LOCK_FILE
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            super().__init__(run, "one process at a time trains in a run folder")
+        except FolderInUseError as exc:
+            raise TrainingError(str(exc)) from exc
         except OSError as exc:
-            holder = _holder(fd) if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN) else None
-            os.close(fd)
-            if holder is None:
-                raise TrainingError(f"cannot lock {self.path}: {exc}") from exc
-            raise TrainingError(
-                f"{run} is in use by {holder} (lock {self.path}): one process at a time "
-                f"trains in a run folder; wait for it to end, or stop it"
-            ) from exc
-        self.fd: int | None = fd
-        info = (
-            f"pid {os.getpid()} on host {socket.gethostname()} "
-            f"since {time.strftime('%Y-%m-%dT%H:%M:%S')}\n"
-        )
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, info.encode(), 0)
-        os.fsync(fd)
-
-    def release(self) -> None:
-        """Clear the holder and unlock (nothing if already released)."""
-        if self.fd is None:
-            return
-        try:
-            os.ftruncate(self.fd, 0)
-            fcntl.flock(self.fd, fcntl.LOCK_UN)
-        finally:
-            os.close(self.fd)
-            self.fd = None
-
-
-def _holder(fd: int) -> str:
-    """The holder written in the lock file (it writes it right after locking: wait a little
-    for it)."""
-    text = ""
-    for _ in range(20):
-        text = os.pread(fd, 4096, 0).decode(errors="replace").strip()
-        if text:
-            return text
-        time.sleep(0.05)
-    return "another process (its pid not yet written)"
+            raise TrainingError(f"cannot lock {run / LOCK_FILE}: {exc}") from exc

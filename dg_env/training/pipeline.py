@@ -32,7 +32,7 @@ from dg_env.cli import (
     scenario_argument,
     scenario_arguments,
 )
-from dg_env.files.atomic import atomic_write_text
+from dg_env.files.atomic import atomic_write_text, is_disk_full
 from dg_env.files.generated import write_json
 from dg_env.params import Scenario
 from dg_env.scenarios import load_scenario
@@ -46,6 +46,7 @@ from dg_env.training.callbacks import (
 from dg_env.training.checkpoints import (
     check_run_folder,
     checkpoint_callback,
+    checkpoint_candidates,
     learn_with_interrupt,
     load_checkpoint,
     restore_args,
@@ -113,7 +114,7 @@ def _check(args: TrainArgs) -> None:
         scenario_arguments(args.final_scenarios, "--final-scenarios")
         if not args.resume:  # a resumed run keeps its folder and its scenario
             scenario_argument(args.scenario)
-            output_folder(args.runs_dir, "--runs-dir")
+            output_folder(args.runs_dir, "--runs-dir", own=False)
     except SystemExit as exc:
         raise TrainingError(str(exc.code)) from None
 
@@ -182,6 +183,12 @@ def _resume(algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
         for folder in (run_dir, run_dir / "checkpoints"):
             for p in remove_temporaries(folder):
                 print(f"note: removed {p}, the partial write of a process that was stopped")
+        if _never_checkpointed(run_dir):
+            # stopped before its first checkpoint (a full disk): the same run from step 0
+            print(f"note: {run_dir} holds no checkpoint yet: training starts again from step 0")
+            _truncate_learning_curve(run_dir / "learning_curve.json", 0)
+            model = _new_model(algo, hyper, venv, args.seed, run_dir)
+            return Session(model, venv, run_dir, scenario, hyper, lock)
         model, venv, checkpoint, notes = load_checkpoint(
             algo, run_dir, venv, hyper.normalize is not None, args.allow_pickle
         )
@@ -196,6 +203,14 @@ def _resume(algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
         lock.release()
         raise
     return Session(model, venv, run_dir, scenario, hyper, lock)
+
+
+def _never_checkpointed(run_dir: Path) -> bool:
+    """Whether ``run_dir`` is a run this project started (its resolved scenario and
+    hyperparameters written) that holds no model at all: no checkpoint zip, no final model."""
+    started = all((run_dir / f).is_file() for f in ("scenario.yaml", "hyperparameters.yaml"))
+    models = [*(run_dir / "checkpoints").glob("*.zip"), *run_dir.glob(MODEL_FILE)]
+    return started and not models
 
 
 def _truncate_learning_curve(path: Path, steps: int) -> None:
@@ -282,11 +297,35 @@ def run(
     """
     _check(args)
     torch.set_num_threads(args.threads)
-    session = _start_or_resume(algo_name, algo, args)
+    try:
+        session = _start_or_resume(algo_name, algo, args)
+    except OSError as exc:
+        if not is_disk_full(exc):
+            raise
+        raise TrainingError(
+            f"no room to write {exc.filename or 'a file'} ({exc.strerror})"
+        ) from None
     try:
         return _train_and_evaluate(session, algo_name, args, script, on_evaluation)
+    except OSError as exc:
+        if not is_disk_full(exc):
+            raise
+        raise TrainingError(_disk_full(exc, session.run_dir, script)) from None
     finally:
         session.lock.release()
+
+
+def _disk_full(exc: OSError, run_dir: Path, script: str) -> str:
+    # one line: what could not be written, what the run folder keeps, how to go on
+    try:
+        kept = f"its last complete checkpoint, {checkpoint_candidates(run_dir)[0][0].model.name}"
+    except (TrainingError, IndexError):
+        kept = "no checkpoint yet (--resume starts it again from step 0)"
+    return (
+        f"no room to write {exc.filename or 'a file'} ({exc.strerror}): training stopped; "
+        f"{run_dir} keeps {kept}; free space, then resume with: "
+        f"{python_command(script, '--resume', str(run_dir))}"
+    )
 
 
 def _train_and_evaluate(

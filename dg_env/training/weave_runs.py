@@ -71,7 +71,7 @@ def run_weave(algo_name: str, algo: type[BaseAlgorithm], args: WeaveTrainArgs, s
     ):
         if value is not None:
             raise TrainingError(f"{args.hyperparameters}: {key} is not for the weave trainer")
-    output_folder(args.runs_dir, "--runs-dir")
+    output_folder(args.runs_dir, "--runs-dir", own=False)
     budget = args.total_timesteps or hyper.n_timesteps
     run = args.runs_dir / f"weave__{algo_name}__{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     run.mkdir(parents=True)
