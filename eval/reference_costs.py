@@ -245,9 +245,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for sc in scenarios:  # the agents' rollouts and the two linear laws' controls
         need = rollout_bytes(sc, args.max_episodes, len(AGENTS) + 2)
         require_memory(need, "--max-episodes", f"{args.max_episodes} episodes of {sc.name!r}")
-    out_dir = output_folder(args.out_dir)
-    if given_path(args.table) is not None:
+    if given_path(args.table) is not None:  # checked first: a refusal leaves nothing behind
         output_folder(args.table.parent, "--table", own=False)
+    out_dir = output_folder(args.out_dir)
     t0 = time.perf_counter()
     rows = {}
     for sc in track(scenarios, "reference costs", "scenario"):

@@ -23,14 +23,25 @@ N_ERROR = N_STATES - N_DYNAMIC
 """β, γ, δV_N: the states whose block F of Φ is full; the rest have a diagonal block D."""
 
 
+ROUNDING = 1e-12
+"""The largest |entry| off the diagonal of Φ's error-state rows taken as the matrix exponential's
+rounding: the model's value there is exactly 0 (the error states are autonomous Gauss-Markov
+processes, their diagonal e^{−μh} ≤ 1), but scipy's ``expm`` of the Van Loan block fills in
+about 5e-15 at h = 60 s and 300 m/s, where the dynamic block reaches 2e4."""
+
+
 def check_block_structure(Phi: Array, what: str) -> None:
     """Raise ``ValueError`` unless every Φ (..., 9, 9) has the module's block structure (its
-    error-state rows zero off the diagonal), which :func:`covariance_step` relies on."""
+    error-state rows zero off the diagonal), which :func:`covariance_step` relies on; entries
+    there within :data:`ROUNDING` are set to 0 in place (where ``Phi`` is writeable), so that
+    the truth's step and the filter's use the same Φ."""
     lower = Phi[..., N_DYNAMIC:, :]
     off = lower.copy()
     idx = np.arange(N_DYNAMIC, Phi.shape[-1])
     off[..., idx - N_DYNAMIC, idx] = 0.0
-    if np.any(off != 0.0):
+    if np.any(np.abs(off) <= ROUNDING) and Phi.flags.writeable:
+        lower[(off != 0.0) & (np.abs(off) <= ROUNDING)] = 0.0
+    if np.any(np.abs(off) > ROUNDING):
         raise ValueError(
             f"{what}: the error states of Φ are coupled (rows {N_DYNAMIC}.. must be zero off "
             "the diagonal); dg_env.filter.covariance_loop.covariance_step assumes they are not"

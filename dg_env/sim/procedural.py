@@ -245,7 +245,13 @@ def moving_model(scenario: Scenario) -> MovingModel:
     for fitted, ref in zip(model.at(check), exact_step_model(scenario, check), strict=True):
         # each entry to 1e-12 of its own size, plus rounding of the matrix's largest entry
         tol = 1e-12 * np.abs(ref).max(axis=0) + 1e-15 * np.abs(ref).max()
-        assert np.all(np.abs(fitted - ref) <= tol), float(np.max(np.abs(fitted - ref) - tol))
+        excess = float(np.max(np.abs(fitted - ref) - tol))
+        if excess > 0:
+            raise ValueError(
+                f"scenario {scenario.name!r}: its procedural routes' step model is not reached "
+                f"to 1e-12 by the degree-{DEGREE} fit over ±{omega_max:.3g} rad/s (off by "
+                f"{excess:.3g}); a smaller episode.dt_s or randomize.speed_mps narrows it"
+            )
     return model
 
 

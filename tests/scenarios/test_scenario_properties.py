@@ -26,6 +26,7 @@ from hypothesis import strategies as st
 from scenario_schema import FieldSpec, scenario_fields
 
 from dg_env.envs.vector import DirectionalGyroVectorEnv
+from dg_env.envs.weave import WeaveVectorEnv
 from dg_env.params import limits as lim
 from dg_env.scenarios import ScenarioError, load_scenario
 from dg_env.sim.plan import compile_scenario
@@ -97,10 +98,13 @@ def _put(doc: dict[str, Any], dotted: str, value: Any) -> None:
     node[key] = value
 
 
+MODES = ("straight", "turn", "legs", "csv", "randomize")
+
+
 @st.composite
-def scenario_documents(draw: Any) -> dict[str, Any]:
+def scenario_documents(draw: Any, modes: tuple[str, ...] = MODES) -> dict[str, Any]:
     """A scenario file's content (a mapping) inside the schema's ranges."""
-    mode = draw(st.sampled_from(["straight", "turn", "legs", "csv", "randomize"]))
+    mode = draw(st.sampled_from(modes))
     doc: dict[str, Any] = {"extends": draw(st.sampled_from(["paper", "nominal"]))}
     # the plain numbers of every section but those with cross-field rules
     special = ("vehicle.turn_rate_dps", "episode.", "trajectory.", "randomize.", "filter.")
@@ -148,6 +152,23 @@ def scenario_documents(draw: Any) -> dict[str, Any]:
             if draw(st.booleans()):
                 gate["gate_max_consecutive"] = draw(st.integers(1, lim.MAX_STEPS))
             doc["filter"] = gate
+    return doc
+
+
+STRAIGHT_ROUTE = {"legs": [1, 1], "turn_probability": 0.0, "speed_probability": 0.0}
+STRAIGHT_ROUTE["stop_probability"] = 0.0
+
+
+@st.composite
+def weave_documents(draw: Any) -> dict[str, Any]:
+    """A weave scenario: a randomized document on a straight procedural route (what the
+    section needs), its weave keys drawn inside their ranges (the rate limit always)."""
+    doc = draw(scenario_documents(modes=("randomize",)))
+    doc["randomize"]["trajectory"] = dict(STRAIGHT_ROUTE)
+    weave = {"heading_rate_limit_dps": draw(number(FIELDS["weave.heading_rate_limit_dps"]))}
+    for key in ("route_ref_m", "route_weight"):
+        _put(weave, key, _maybe(draw, FIELDS[f"weave.{key}"]))
+    doc["weave"] = weave
     return doc
 
 
@@ -230,17 +251,25 @@ def _randomize(draw: Any) -> dict[str, Any]:
     return out
 
 
-def _check_run(env: DirectionalGyroVectorEnv, seed: int) -> None:
+def _corners(width: int) -> np.ndarray:
+    # every corner of the action Box [-1, 1]^width
+    grid = np.array(np.meshgrid(*[(-1.0, 1.0)] * width, indexing="ij"))
+    return grid.reshape(width, -1).T.astype(np.float32)
+
+
+def _check_run(env: Any, seed: int, steps: int = STEPS_RUN) -> None:
     space = env.single_observation_space
+    width = env.single_action_space.shape[0]
+    corners = CORNERS if width == 3 else _corners(width)
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     rows = [obs]
-    for k in range(STEPS_RUN):
-        if k < len(CORNERS):
-            actions = np.repeat(CORNERS[k][None], N_ENVS, axis=0)
+    for k in range(steps):
+        if k < len(corners):
+            actions = np.repeat(corners[k][None], N_ENVS, axis=0)
         else:
-            corner = CORNERS[rng.integers(len(CORNERS), size=N_ENVS)]
-            inside = rng.uniform(-1, 1, size=(N_ENVS, 3)).astype(np.float32)
+            corner = corners[rng.integers(len(corners), size=N_ENVS)]
+            inside = rng.uniform(-1, 1, size=(N_ENVS, width)).astype(np.float32)
             actions = np.where(rng.random((N_ENVS, 1)) < 0.5, corner, inside)
         obs, reward, _, _, info = env.step(actions)
         assert np.all(np.isfinite(reward)), (k, reward)
@@ -257,10 +286,48 @@ def _check_run(env: DirectionalGyroVectorEnv, seed: int) -> None:
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
-@given(doc=scenario_documents(), seed=st.integers(0, 2**31 - 1))
+@given(doc=scenario_documents(), seed=st.integers(0, 2**31 - 1), v1=st.booleans())
 def test_accepted_scenarios_run_finite_inside_the_boxes(
+    workdir: Path, doc: dict[str, Any], seed: int, v1: bool
+) -> None:
+    # v0's observation, or v1's with the limit entries (25–27) and their Box
+    scenario = _load_drawn(workdir, doc)
+    env = DirectionalGyroVectorEnv(num_envs=N_ENVS, scenario=scenario, observe_limits=v1)
+    try:
+        _check_run(env, seed)
+    finally:
+        env.close()
+
+
+@settings(  # max_examples from the profile, as above
+    derandomize=True,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
+@given(doc=weave_documents(), seed=st.integers(0, 2**31 - 1))
+def test_accepted_weave_scenarios_run_finite_inside_the_boxes(
     workdir: Path, doc: dict[str, Any], seed: int
 ) -> None:
+    # the weave env: four actions (the corners of [-1, 1]^4 first), its 31 observations
+    scenario = _load_drawn(workdir, doc)
+    try:
+        env = WeaveVectorEnv(N_ENVS, scenario)
+    except ValueError as exc:
+        # a known limit, found by this property: at long steps (h ≈ 50 s) with speeds to
+        # 300 m/s the procedural routes' fitted step model misses the exact one by ~1e-18 in
+        # its smallest noise entries, past the fit check's tolerance; the env refuses, naming
+        # the scenario and what narrows it (dg_env/sim/procedural.py, moving_model)
+        assert "procedural routes' step model is not reached" in str(exc), str(exc)
+        assume(False)
+    try:
+        _check_run(env, seed)
+    finally:
+        env.close()
+
+
+def _load_drawn(workdir: Path, doc: dict[str, Any]) -> Any:
+    # the drawn document as a file (its CSV beside it), loaded; a draw that breaks a cross-field
+    # rule only a draw inside the ranges can break is discarded
     path = workdir / "drawn.yaml"
     table = doc.get("trajectory", {}).pop(TABLE, None)
     if table is not None:
@@ -273,11 +340,7 @@ def test_accepted_scenarios_run_finite_inside_the_boxes(
         # pole, and an episode of fewer than MIN_STEPS steps after rounding
         assert "latitude reaches" in str(exc) or "steps" in str(exc), str(exc)
         assume(False)
-    env = DirectionalGyroVectorEnv(num_envs=N_ENVS, scenario=scenario)
-    try:
-        _check_run(env, seed)
-    finally:
-        env.close()
+    return scenario
 
 
 def test_sigma_stays_inside_the_box_over_the_longest_unobservable_run(workdir: Path) -> None:

@@ -13,6 +13,7 @@ its
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from conftest import seeded_rngs
 from scipy import stats
 
 from dg_env import ENV_ID
+from dg_env.envs.vector import DirectionalGyroVectorEnv
 from dg_env.params import DEG, Scenario, Vehicle
 from dg_env.physics.discretize import model_sequence
 from dg_env.physics.truth import initial_law
@@ -370,3 +372,25 @@ def test_a_coupled_error_state_is_refused_by_the_block_structured_step() -> None
     Phi[1, 4, 3] = 1e-9
     with pytest.raises(ValueError, match=r"test Φ: the error states of Φ are coupled"):
         covariance_loop.check_block_structure(Phi, "test Φ")
+
+
+def test_the_matrix_exponentials_rounding_in_the_error_rows_is_cleared_not_refused() -> None:
+    # found by the scenario property: h = 60 s and speeds to 300 m/s, where scipy's expm of the
+    # Van Loan block leaves ~5e-15 in the exact zeros of Φ's error rows (the dynamic block
+    # reaches 2e4); those are rounding, set to 0 so that the truth and the filter share Φ
+    from dg_env.filter import covariance_loop
+
+    Phi = np.broadcast_to(np.eye(9), (2, 9, 9)).copy()
+    Phi[0, 5, 1] = 5e-15
+    covariance_loop.check_block_structure(Phi, "rounded Φ")
+    assert Phi[0, 5, 1] == 0.0 and np.array_equal(Phi, np.broadcast_to(np.eye(9), (2, 9, 9)))
+    doc = "extends: paper\nepisode: {dt_s: 60.0, duration_s: 600.0}\n"
+    doc += "randomize: {speed_mps: [0.0, 300.0], filter_knows_levels: false}\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "s.yaml"
+        path.write_text(doc)
+        env = DirectionalGyroVectorEnv(num_envs=3, scenario=str(path))
+        obs, _ = env.reset(seed=0)
+        for _ in range(10):
+            obs, reward, *_ = env.step(np.ones((3, 3), np.float32))
+        assert np.isfinite(obs).all() and np.isfinite(reward).all()
