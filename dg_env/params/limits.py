@@ -24,6 +24,9 @@ MAX_TURN_RATE_DPS = 45.0
 MIN_WEAVE_RATE_DPS = 0.01
 """Smallest weave heading-rate limit [deg/s]: the weave env observes log10(limit ÷ 1 deg/s)
 inside its Box's [−2, 2] (below it a weave turns the heading by less than 1° a minute)."""
+MIN_ROUTE_REF_M = 1e-3
+"""Smallest weave ``route_ref_m`` [m]: the route cost (e / route_ref_m)² stays finite for every
+cross-track distance a route can reach (1e-203 m made it −inf on the first step)."""
 MIN_TURN_RATE_DPS = 1e-6
 """Smallest |rate| [deg/s] of a 'turn' leg: the leg's closed-form latitude V (sin(ψ + ψ̇τ) − sin ψ)
 / ψ̇ cancels to rounding / ψ̇ (1e-16 V / ψ̇: 1e-6 m at this floor; a 1e-300 deg/s turn became a

@@ -341,6 +341,7 @@ class Weave:
         default=50.0,
         lo=0.0,
         lo_open=True,
+        floor=lim.MIN_ROUTE_REF_M,
         hi=1e6,
         hi_open=False,
         doc="cross-track distance that costs route_weight per step",
