@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -110,9 +111,11 @@ def popen(
     env: dict[str, str],
     stdout: Path,
     stderr: Path | None = None,
+    file_size_limit: int | None = None,
 ) -> WarmProcess | subprocess.Popen[bytes]:
     """Start ``python argv…`` (a script path and its arguments, or ``-m module …``), stdout to
-    the file ``stdout`` and stderr to ``stderr`` (or the same file), in its own process group."""
+    the file ``stdout`` and stderr to ``stderr`` (or the same file), in its own process group;
+    ``file_size_limit``: each file it writes at most that many bytes (``ulimit -f``)."""
     stdout.write_bytes(b"")
     if stderr is not None:
         stderr.write_bytes(b"")
@@ -121,6 +124,11 @@ def popen(
     if server is None:
         out: IO[Any] = stdout.open("ab")
         err: IO[Any] | int = stderr.open("ab") if stderr is not None else subprocess.STDOUT
+
+        def limit() -> None:
+            if file_size_limit is not None:
+                resource.setrlimit(resource.RLIMIT_FSIZE, (file_size_limit, file_size_limit))
+
         with out:
             proc = subprocess.Popen(
                 [sys.executable, *argv],
@@ -130,6 +138,7 @@ def popen(
                 stderr=err,
                 stdin=subprocess.DEVNULL,
                 start_new_session=True,
+                preexec_fn=limit,
             )
         if not isinstance(err, int):
             err.close()
@@ -142,6 +151,7 @@ def popen(
         "out": str(stdout),
         "err": str(stderr if stderr is not None else stdout),
         "status": str(status),
+        "file_size_limit": file_size_limit,
     }
     with _lock:
         assert server.stdin is not None and server.stdout is not None
@@ -152,12 +162,18 @@ def popen(
 
 
 def run(
-    argv: list[str], *, cwd: Path | str, env: dict[str, str], timeout: float
+    argv: list[str],
+    *,
+    cwd: Path | str,
+    env: dict[str, str],
+    timeout: float,
+    file_size_limit: int | None = None,
 ) -> subprocess.CompletedProcess[str]:
-    """``subprocess.run([python, *argv], capture_output=True, text=True, timeout=…)``, warm."""
+    """``subprocess.run([python, *argv], capture_output=True, text=True, timeout=…)``, warm
+    (``file_size_limit``: as :func:`popen`)."""
     folder = Path(tempfile.mkdtemp(prefix="warm-run-"))
     out, err = folder / "stdout", folder / "stderr"
-    proc = popen(argv, cwd=cwd, env=env, stdout=out, stderr=err)
+    proc = popen(argv, cwd=cwd, env=env, stdout=out, stderr=err, file_size_limit=file_size_limit)
     try:
         code = proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:

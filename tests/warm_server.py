@@ -16,6 +16,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import resource
 import runpy
 import select
 import signal
@@ -71,6 +72,9 @@ def _child(request: dict) -> None:
         os.dup2(null, 0)
         os.close(null)
         os.chdir(request["cwd"])
+        if request.get("file_size_limit") is not None:  # ulimit -f, as a preexec_fn would set it
+            limit = int(request["file_size_limit"])
+            resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
         os.environ.clear()
         os.environ.update(request["env"])
         _stdio(bool(request["env"].get("PYTHONUNBUFFERED")))

@@ -299,7 +299,9 @@ def test_accepted_scenarios_run_finite_inside_the_boxes(
         env.close()
 
 
-@settings(  # max_examples from the profile, as above
+@settings(  # a third of the profile's examples (100, or 10 in the fast tier): each builds a
+    # procedural route model; 100 still draw every weave key at its ends
+    max_examples=max(10, settings().max_examples // 3),
     derandomize=True,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],

@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+import warm_python
 
 from dg_env.cli import COMPLETE_MARKER
 
@@ -29,18 +28,9 @@ TRAIN += ["--final-scenarios", "nominal"]
 
 
 def _limited(argv: list[str], cwd: Path, limit: int | None) -> subprocess.CompletedProcess[str]:
-    def preexec() -> None:
-        if limit is not None:
-            resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-
-    return subprocess.run(
-        [sys.executable, str(ROOT / argv[0]), *argv[1:]],
-        cwd=cwd,
-        env=ENV,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        preexec_fn=preexec,
+    # a warm start (tests/warm_python.py) with the file-size limit set in the child
+    return warm_python.run(
+        [str(ROOT / argv[0]), *argv[1:]], cwd=cwd, env=ENV, timeout=300, file_size_limit=limit
     )
 
 
