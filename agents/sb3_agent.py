@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -23,6 +22,7 @@ from dg_env.agents.policy_file import (
 )
 from dg_env.agents.sb3_model import check_spaces, load_model, observation_dim, resolve_model_path
 from dg_env.agents.vecnormalize_stats import ObsNormalizer, stats_files
+from dg_env.files.yaml_mapping import read_yaml_mapping
 from dg_env.params import Scenario
 from dg_env.task.spaces import ACTION_MAPPINGS, OBS_DIM_V1, REFERENCE_LIMITS, map_action
 
@@ -37,8 +37,10 @@ def _run_normalized(model: Path) -> bool:
         path = folder / RUN_HYPERPARAMETERS
         if path.is_file():
             try:
-                normalize = yaml.safe_load(path.read_text()).get("normalize", False)
-            except (OSError, yaml.YAMLError, AttributeError):
+                normalize = read_yaml_mapping(path, ValueError, "hyperparameters").get(
+                    "normalize", False
+                )
+            except ValueError:
                 return False
             if isinstance(normalize, dict):
                 return bool(normalize.get("norm_obs", True))

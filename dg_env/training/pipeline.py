@@ -22,6 +22,7 @@ from stable_baselines3.common.logger import configure as configure_logger
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
+from dg_env.agents.sb3_agent import RUN_HYPERPARAMETERS
 from dg_env.agents.vecnormalize_stats import VECNORMALIZE_FILE, VECNORMALIZE_PICKLE
 from dg_env.analysis.evaluation import evaluate
 from dg_env.analysis.report import markdown_table
@@ -208,7 +209,7 @@ def _resume(algo: type[BaseAlgorithm], args: TrainArgs) -> Session:
 def _never_checkpointed(run_dir: Path) -> bool:
     """Whether ``run_dir`` is a run this project started (its resolved scenario and
     hyperparameters written) that holds no model at all: no checkpoint zip, no final model."""
-    started = all((run_dir / f).is_file() for f in ("scenario.yaml", "hyperparameters.yaml"))
+    started = all((run_dir / f).is_file() for f in ("scenario.yaml", RUN_HYPERPARAMETERS))
     models = [*(run_dir / "checkpoints").glob("*.zip"), *run_dir.glob(MODEL_FILE)]
     return started and not models
 

@@ -18,6 +18,7 @@ import torch
 import yaml
 
 from dg_env.agents.policy_file import POLICY_FILE, policy_file_text
+from dg_env.agents.sb3_agent import RUN_HYPERPARAMETERS
 from dg_env.files.atomic import atomic_write_text
 from dg_env.params import Scenario
 from dg_env.training.args import TrainArgs
@@ -89,7 +90,7 @@ def write_run_files(
     )
     resolved = {**hyper.raw, "n_envs": hyper.n_envs, "n_timesteps": hyper.n_timesteps}
     atomic_write_text(
-        run / "hyperparameters.yaml",
+        run / RUN_HYPERPARAMETERS,
         f"# resolved from {args.hyperparameters} and the command line\n"
         + yaml.safe_dump(resolved, sort_keys=False),
     )
