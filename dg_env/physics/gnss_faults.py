@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
+from scipy import special
 
 from dg_env.params import Scenario
 
@@ -67,7 +67,9 @@ def gnss_faults(scenario: Scenario) -> GnssFaults | None:
         a=a,
         q=g.markov_rms_mps * float(np.sqrt(1.0 - a * a)),
         sigma=g.markov_rms_mps,
-        outlier_c=float(stats.norm.isf(g.outlier_probability / 2)) if spikes else np.inf,
+        # the normal's upper p/2 quantile, −Φ⁻¹(p/2): scipy.stats.norm.isf's own formula, without
+        # importing scipy.stats (about a second per interpreter)
+        outlier_c=float(-special.ndtri(g.outlier_probability / 2)) if spikes else np.inf,
         outlier_mps=g.outlier_mps,
     )
 

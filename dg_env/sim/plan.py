@@ -14,7 +14,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from dg_env.filter import covariance, kalman
 from dg_env.params import Scenario
@@ -76,6 +75,9 @@ def _schedule(scenario: Scenario, model: ModelSequence) -> _Schedule:
     gate = None
     if scenario.filter_options.gating:
         # threshold of the NIS: χ²(measurements taken) quantile; probability 1 gives inf
+        # (scipy.stats imported here: it takes about a second, which every env would pay)
+        from scipy import stats
+
         gate = stats.chi2.ppf(scenario.filter_options.gate_probability, nis_dof).astype(float)
     return _Schedule(available, nu_mask, nis_dof, gate)
 
