@@ -17,6 +17,37 @@ from numpy.typing import NDArray
 from dg_env.params import DEG_PER_H, Scenario
 
 
+class RenderModes(list[str]):
+    """The render modes of an env's ``metadata``: a list of strings that also reports any
+    non-string as contained.
+
+    ``gym.make`` checks ``render_mode in metadata["render_modes"]`` before it builds the env and,
+    for a mode it does not find, calls ``render_mode.endswith`` (a raw ``AttributeError`` for
+    ``render_mode=5``). Reported as contained, a non-string reaches the env, whose
+    :func:`check_render_mode` names it; strings are looked up as in a list.
+
+    >>> modes = RenderModes(["rgb_array", "ansi"])
+    >>> "ansi" in modes, "human" in modes, 5 in modes, modes == ["rgb_array", "ansi"]
+    (True, False, True, True)
+    """
+
+    def __contains__(self, mode: object) -> bool:
+        return not isinstance(mode, str) or super().__contains__(mode)
+
+
+def check_render_mode(render_mode: object, modes: list[str]) -> str | None:
+    """``render_mode`` if it is None or one of ``modes``.
+
+    Raises
+    ------
+    ValueError
+        Naming the modes and the value given, whatever its type.
+    """
+    if render_mode is not None and not (isinstance(render_mode, str) and render_mode in modes):
+        raise ValueError(f"render_mode must be one of {list(modes)} or None, got {render_mode!r}")
+    return render_mode
+
+
 def status_line(info: dict[str, Any], n_steps: int) -> str:
     """One line: step, true γ and β against the filter's σ, and the last corrections."""
     text = (

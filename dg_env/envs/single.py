@@ -12,6 +12,7 @@ from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
 from numpy.typing import NDArray
 
+from dg_env.envs.render import RenderModes, check_render_mode
 from dg_env.envs.transition import check_action, check_flag, check_options, env_info, transition
 from dg_env.params import Scenario
 from dg_env.physics.model import StateIndex
@@ -126,7 +127,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
     (True, False, False)
     """
 
-    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 30}
+    metadata = {"render_modes": RenderModes(["rgb_array", "ansi"]), "render_fps": 30}
     _spec: EnvSpec | None = None  # an env made directly, not by gym.make, has no spec
 
     @property  # type: ignore[override]
@@ -153,11 +154,7 @@ class DirectionalGyroEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None = None,
         observe_limits: bool = False,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.observe_limits = check_flag(observe_limits, "observe_limits")
         self.scenario = load_scenario(scenario)
         self._compiled = compile_scenario(self.scenario)

@@ -12,6 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from dg_env.envs.render import RenderModes, check_render_mode
 from dg_env.envs.single import action_space, observation_space
 from dg_env.envs.transition import batch_info, check_action, check_flag, check_options, transition
 from dg_env.params import DEG_PER_H, Scenario
@@ -61,7 +62,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
 
     metadata = {
         "autoreset_mode": AutoresetMode.SAME_STEP,
-        "render_modes": ["rgb_array"],
+        "render_modes": RenderModes(["rgb_array"]),
         "render_fps": 30,
     }
 
@@ -79,11 +80,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
             or num_envs < 1
         ):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.observe_limits = check_flag(observe_limits, "observe_limits")
         self.scenario = load_scenario(scenario)
         self._compiled = compile_scenario(self.scenario)

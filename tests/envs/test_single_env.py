@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib
 import json
 import pickle
+import re
 import subprocess
 import sys
 import warnings
@@ -334,6 +335,21 @@ def test_unknown_render_mode_is_a_value_error() -> None:
         warnings.simplefilter("ignore")
         with pytest.raises(ValueError, match="render_mode must be one of"):
             gym.make(ENV_ID, render_mode="bogus")
+
+
+@pytest.mark.parametrize("mode", [5, b"ansi", ["ansi"], 1.5])
+@pytest.mark.parametrize("env_id", ["DirectionalGyro-v0", ENV_ID, "DirectionalGyroWeave-v0"])
+def test_a_render_mode_of_another_type_is_named_through_gym_make(env_id: str, mode: object) -> None:
+    # Gymnasium's make calls render_mode.endswith on a mode missing from the metadata (a raw
+    # AttributeError for 5); the metadata's RenderModes passes a non-string on to the env
+    with pytest.raises(
+        ValueError, match=rf"render_mode must be one of .* got {re.escape(repr(mode))}"
+    ):
+        gym.make(env_id, render_mode=mode)
+    with pytest.raises(ValueError, match="render_mode must be one of"):
+        gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", render_mode=mode)
+    modes = gym.spec(env_id).make().metadata["render_modes"]  # still a list for other tools
+    assert modes == ["rgb_array", "ansi"] and "rgb_array" in modes and "human" not in modes
 
 
 def test_step_before_reset_raises() -> None:
