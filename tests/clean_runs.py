@@ -29,6 +29,7 @@ PRINT_ONLY = {
     "tools/check_size.py",
     "tools/compile_kernels.py",
     "eval/bench_randomized.py",
+    "eval/bench_memory.py",
 }
 """Scripts that only print: they write no file at all."""
 

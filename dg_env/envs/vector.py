@@ -12,12 +12,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from dg_env.envs.memory import MEASURED_BATCHES, env_bytes
 from dg_env.envs.render import RenderModes, check_render_mode
 from dg_env.envs.single import action_space, observation_space
 from dg_env.envs.transition import batch_info, check_action, check_flag, check_options, transition
 from dg_env.params import DEG_PER_H, Scenario
 from dg_env.scenarios import load_scenario
-from dg_env.sim.memory import check_memory, state_bytes_per_env
+from dg_env.sim.memory import check_memory
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.state import BatchState
 from dg_env.sim.step import observe, reset_batch
@@ -97,7 +98,9 @@ class DirectionalGyroVectorEnv(VectorEnv):
                 )
             self.horizon = int(max_episode_steps)
         self.num_envs = int(num_envs)
-        check_memory(state_bytes_per_env(self.scenario) * self.num_envs, f"num_envs={num_envs}")
+        if self.num_envs > MEASURED_BATCHES[-1]:  # the measurement's own batches pass
+            planned = env_bytes(type(self), self.scenario, render_mode).planned(self.num_envs)
+            check_memory(planned, f"num_envs={num_envs}")
         self.single_observation_space = observation_space(self.observe_limits)
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)

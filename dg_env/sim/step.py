@@ -109,10 +109,8 @@ def reset_batch(
                     for j, i in enumerate(reset)
                 ]
             )
-        em = randomize.episode_models(compiled.scenario, values, legs, compiled.moving)
-        for name in randomize.EpisodeModels._fields:
-            getattr(state.episode, name)[reset] = getattr(em, name)
-        mean, std = em.truth_mean, em.truth_std
+        _episode_models_into(compiled, state.episode, reset, values, legs)
+        mean, std = state.episode.truth_mean[reset], state.episode.truth_std[reset]
     z0 = np.empty((len(reset), N_STATES))
     for j, i in enumerate(reset):
         rng = rngs[int(i)]
@@ -130,6 +128,31 @@ def reset_batch(
         state.n_rejected[which] = 0
         state.n_consecutive[which] = 0
     return state
+
+
+RESET_CHUNK = 256
+"""Episodes whose matrices one call of :func:`randomize.episode_models` builds: their
+discretization's temporaries (about 50 KiB an episode) are held for one chunk at a time, so a
+reset of N envs peaks near what N envs hold afterwards (:mod:`dg_env.sim.memory`). Every
+episode's matrices are its own (a batched ``expm`` works matrix by matrix), so the chunk size
+changes no number."""
+
+
+def _episode_models_into(
+    compiled: CompiledScenario,
+    episode: randomize.EpisodeModels,
+    rows: NDArray[np.int64],
+    values: Array,
+    legs: Array | None,
+) -> None:
+    # the drawn episodes' matrices, written into their rows of the batch, RESET_CHUNK at a time
+    for start in range(0, len(rows), RESET_CHUNK):
+        part = slice(start, start + RESET_CHUNK)
+        em = randomize.episode_models(
+            compiled.scenario, values[part], None if legs is None else legs[part], compiled.moving
+        )
+        for name in randomize.EpisodeModels._fields:
+            getattr(episode, name)[rows[part]] = getattr(em, name)
 
 
 def _reset_faults(

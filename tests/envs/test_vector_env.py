@@ -8,17 +8,21 @@ env, as the single envs draw them). Warnings are errors here.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from clean_runs import run_cleanly
 from env_helpers import HORIZON, random_actions, scenario_params, warnings_are_errors
 
 from dg_env import ENV_ID
 from dg_env.envs.single import DirectionalGyroEnv
 from dg_env.envs.vector import DirectionalGyroVectorEnv
+from dg_env.scenarios import load_scenario
 
 
 @pytest.fixture(autouse=True)
@@ -202,3 +206,37 @@ def test_vector_env_render_mode_is_checked() -> None:
         assert venv.render() is None
     with pytest.raises(RuntimeError, match=r"call reset\(\) before render\(\)"):
         DirectionalGyroVectorEnv(num_envs=2, render_mode="rgb_array").render()
+
+
+@pytest.mark.slow
+def test_the_planned_memory_is_within_a_quarter_of_the_measured_peak(tmp_path: Path) -> None:
+    # eval/bench_memory.py: each env class (fixed, per-env randomized matrices, GNSS faults,
+    # the weave env) built at 8000 envs in a fresh interpreter, its peak resident memory against
+    # what the constructor planned (dg_env.envs.memory)
+    scenarios = ["paper", "randomized-wide", "gnss-faults", "weave-randomized"]
+    args = ["--num-envs", "8000", "--steps", "2", "--scenarios", ",".join(scenarios)]
+    done = run_cleanly("eval/bench_memory.py", args, tmp_path)
+    rows = re.findall(r"^(\S+) +(\S+) +(\d+) +(\d+) +([\d.]+)$", done.stdout, re.M)
+    assert [r[1] for r in rows] == scenarios, done.stdout
+    for env_id, scenario, plan, peak, ratio in rows:
+        assert 0.75 <= int(plan) / int(peak) <= 1.25, (env_id, scenario, plan, peak)
+        assert float(ratio) == pytest.approx(int(plan) / int(peak), abs=0.02)
+    assert {r[0] for r in rows} == {"DirectionalGyro-v1", "DirectionalGyroWeave-v0"}
+
+
+def test_a_batch_past_the_memory_budget_is_refused_naming_num_envs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # the plan (dg_env.envs.memory) is checked before any buffer of the batch is allocated
+    from dg_env.envs import memory
+    from dg_env.sim import memory as sim_memory
+
+    held = memory.env_bytes(DirectionalGyroVectorEnv, load_scenario("paper"))
+    budget = sim_memory.MEMORY_FRACTION * sim_memory.physical_memory()
+    too_many = int(budget / held.held) + 1000
+    with pytest.raises(sim_memory.MemoryBudgetError, match=f"num_envs={too_many}"):
+        DirectionalGyroVectorEnv(num_envs=too_many, scenario="paper")
+    assert held.planned(10**4) >= 10**4 * held.held
+    assert held.planned(10**4) - 10**4 * held.held == pytest.approx(
+        max(10**4 * held.step_temporaries, memory.RESET_CHUNK * held.reset_temporaries)
+    )

@@ -53,9 +53,10 @@ def test_every_script_is_covered() -> None:
     assert scripts == set(SCRIPTS) | ELSEWHERE
 
 
-ELSEWHERE = {"train/search.py", "train/rllib_ppo.py", "eval/results.py"}
-"""Scripts whose acceptance runs in tests/distributed/test_distributed.py do this check there
-(through :func:`clean_runs.run_cleanly`), on the same run."""
+ELSEWHERE = {"train/search.py", "train/rllib_ppo.py", "eval/results.py", "eval/bench_memory.py"}
+"""Scripts whose acceptance runs elsewhere do this check there (through
+:func:`clean_runs.run_cleanly`), on the same run: tests/distributed/test_distributed.py, and
+tests/envs/test_vector_env.py for eval/bench_memory.py."""
 
 
 ON_RAY = {"eval/bench_grid.py"}

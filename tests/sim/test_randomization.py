@@ -29,6 +29,7 @@ from dg_env.params import DEG, Scenario, Vehicle
 from dg_env.physics.discretize import model_sequence
 from dg_env.physics.truth import initial_law
 from dg_env.scenarios import load_scenario
+from dg_env.sim import step as step_module
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.randomize import EpisodeModels, draw_values, episode_models
 from dg_env.sim.step import reset_batch, step_batch
@@ -394,3 +395,26 @@ def test_the_matrix_exponentials_rounding_in_the_error_rows_is_cleared_not_refus
         for _ in range(10):
             obs, reward, *_ = env.step(np.ones((3, 3), np.float32))
         assert np.isfinite(obs).all() and np.isfinite(reward).all()
+
+
+@pytest.mark.parametrize("name", ["randomized-wide", "weave-randomized"])
+def test_a_reset_in_chunks_builds_the_same_episodes(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the reset builds its episodes' matrices RESET_CHUNK at a time (memory): every episode's
+    # matrices are its own, so any chunk size gives the same bits, in a first reset and an
+    # autoreset of some rows
+    compiled = compile_scenario(load_scenario(name))
+    which = np.arange(40) % 3 == 0
+    states = []
+    for chunk in (7, 10**6):
+        monkeypatch.setattr(step_module, "RESET_CHUNK", chunk)
+        state = reset_batch(compiled, seeded_rngs(5, 40))
+        reset_batch(compiled, seeded_rngs(6, 40), state, which)
+        states.append(state)
+    a, b = states
+    assert a.episode is not None and b.episode is not None
+    for field_name in EpisodeModels._fields:
+        assert np.array_equal(getattr(a.episode, field_name), getattr(b.episode, field_name))
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.noise, b.noise)
+    assert a.P is not None and b.P is not None and np.array_equal(a.P, b.P)
