@@ -4,7 +4,9 @@ Each case is a small tree of files (the scenario, its bases, its CSV, files it s
 loaded by ``load_scenario`` in a forked child under a time limit (:data:`TIME_LIMIT_S`) and an
 address-space limit (:data:`MEMORY_LIMIT_BYTES` beyond the parent's), which also measures its
 peak RSS. Every case must end in a :class:`ScenarioError` (or load, where the case allows it:
-then its env must run finite inside the observation Box), never another exception and never
+then its env, v1's or the weave env's, must run finite inside the observation Box under corner
+actions: 12 steps, or :data:`BOUND_STEPS` for a value at a documented bound or just inside an
+open one), never another exception and never
 past the limits; the message names the file (and the key, where one is involved), is at most
 :data:`MAX_MESSAGE_CHARS` long, and never contains a line of a file that is not a scenario.
 
@@ -49,6 +51,10 @@ TIME_LIMIT_S = 2.0
 """Longest load of one case [s] (the slowest measured here: about 0.3 s)."""
 ENV_TIME_LIMIT_S = 30.0
 """Longest env check of a case that loads."""
+BOUND_STEPS = 300
+"""Steps of corner actions a scenario with a value at a documented bound runs (finite
+observations inside the Box over a 300-step episode), through its autoreset where it is
+shorter."""
 MEMORY_LIMIT_BYTES = 1 << 30
 """Address space a case may add to the parent's (RLIMIT_AS in the child)."""
 MAX_MESSAGE_CHARS = 300
@@ -87,6 +93,9 @@ class Case:
     cwd: str | None = None
     """Folder (relative) the child runs in: what lies there must not be read."""
     extra_secret_lines: tuple[str, ...] = ()
+    steps: int = 12
+    """Steps of corner actions the env check runs if it loads (a value at a documented bound:
+    :data:`BOUND_STEPS`)."""
 
 
 @dataclass
@@ -108,7 +117,9 @@ def _ext(body: str, base: str = "paper") -> str:
 
 
 def _doc(spec: FieldSpec, token: str) -> str:
-    return _ext(emit(tree_with(spec, token)))
+    # a weave key on a weave scenario (paper has no route: its weave section is refused first)
+    base = "weave-heading-1deg" if spec.dotted.startswith("weave.") else "paper"
+    return _ext(emit(tree_with(spec, token)), base)
 
 
 def _fmt(v: float) -> str:
@@ -137,6 +148,9 @@ def _bound_cases(spec: FieldSpec) -> Iterator[tuple[str, str, str]]:
     ):
         step = max(abs(value), 1.0) * 1e-6
         yield f"{end}-at", _fmt(value), "error" if is_open else "any"
+        if is_open and not (end == "lo" and spec.floor is not None):
+            # the documented bound is open: the value just inside it (a floor has its own case)
+            yield f"{end}-inside", _fmt(value - sign * step), "any"
         yield f"{end}-beyond", _fmt(value + sign * step), "error"
         yield f"{end}-far", _fmt(sign * 1e300), "error"
     if spec.floor is not None:
@@ -169,8 +183,14 @@ def field_cases(rng: random.Random) -> Iterator[Case]:
                     pair = _range_token(spec, token, mid if expect == "error" else token)
                 token = pair
             names = (key,) if expect == "error" else ()
+            steps = 12 if expect == "error" else BOUND_STEPS
             yield Case(
-                "out_of_range", f"{key} {what}", {"s.yaml": _doc(spec, token)}, expect, names
+                "out_of_range",
+                f"{key} {what}",
+                {"s.yaml": _doc(spec, token)},
+                expect,
+                names,
+                steps=steps,
             )
         if spec.kind == "range":
             reversed_ = _range_token(
@@ -957,14 +977,20 @@ def _attr(obj: Any, dotted: str) -> float:
     return float(obj)
 
 
-def _env_check(scenario: Any) -> str:
+def _env_check(scenario: Any, steps: int = 12) -> str:
+    # v1's observations (the limit columns too), or the weave env's where the scenario weaves
     from dg_env.envs.vector import DirectionalGyroVectorEnv
+    from dg_env.envs.weave import WeaveVectorEnv
 
-    env = DirectionalGyroVectorEnv(num_envs=2, scenario=scenario)
+    env: Any
+    if scenario.weave.is_set:
+        env = WeaveVectorEnv(num_envs=2, scenario=scenario)
+    else:
+        env = DirectionalGyroVectorEnv(num_envs=2, scenario=scenario, observe_limits=True)
     space = env.single_observation_space
     obs, _ = env.reset(seed=0)
-    corners = [np.full((2, 3), s, np.float32) for s in (-1.0, 1.0)]
-    for k in range(12):
+    corners = [np.full(env.action_space.shape, s, np.float32) for s in (-1.0, 1.0)]
+    for k in range(steps):
         if not (np.all(np.isfinite(obs)) and all(space.contains(o) for o in obs)):
             return f"observation outside the Box at step {k}"
         obs, reward, *_ = env.step(corners[k % 2])
@@ -1006,7 +1032,7 @@ def _child(case: Case, root: Path, out: int) -> None:
         if scenario is not None:
             env = {"probe": _attr(scenario, case.probe[0]) if case.probe else None}
             try:
-                env["env"] = _env_check(scenario)
+                env["env"] = _env_check(scenario, case.steps)
             except BaseException:
                 env["env"] = "raw: " + traceback.format_exc()[-2000:]
             os.write(out, (json.dumps(env) + "\n").encode())
