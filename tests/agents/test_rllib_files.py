@@ -10,12 +10,12 @@ import io
 import json
 import pickle
 import random
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from policy_tampering import Tamper, contents, edit_weights, generic_tamperings
 
 from dg_env.agents import agent_factory, make_agent
 from dg_env.agents.model_files import UnsafeModelFileError
@@ -97,63 +97,20 @@ def test_the_readable_policy_acts_as_its_layers_say(tmp_path: Path) -> None:
     assert np.allclose(action, np.clip(mean, -1, 1), atol=1e-6)
 
 
-def _edit_doc(edit: Callable[[dict[str, Any]], None]) -> Callable[[Path], None]:
-    def tamper(folder: Path) -> None:
-        doc = json.loads((folder / POLICY_NET).read_text())
-        edit(doc)
-        (folder / POLICY_NET).write_text(json.dumps(doc))
-
-    return tamper
-
-
-def _weights(arrays: dict[str, Any], reseal: bool = True) -> Callable[[Path], None]:
-    def tamper(folder: Path) -> None:
-        buffer = io.BytesIO()
-        np.savez(buffer, **arrays)
-        (folder / POLICY_WEIGHTS).write_bytes(buffer.getvalue())
-        if reseal:  # the digest updated: only the checks of the weights remain
-            doc = json.loads((folder / POLICY_NET).read_text())
-            doc["weights"]["sha256"] = content_digest(buffer.getvalue())
-            (folder / POLICY_NET).write_text(json.dumps(doc))
-
-    return tamper
-
-
-def _text(edit: Callable[[str], str]) -> Callable[[Path], None]:
-    def tamper(folder: Path) -> None:
-        path = folder / POLICY_NET
-        path.write_text(edit(path.read_text()))
-
-    return tamper
-
-
-def _tamperings(rng: random.Random) -> list[Callable[[Path], None]]:
+def _tamperings(rng: random.Random) -> list[Tamper]:
+    # the generic ones (tests/policy_tampering.py) and those of this policy's own shapes
     w = np.ones((8, 25))
     return [
-        _edit_doc(lambda d: d.update(format="dg-env/rllib-policy/v0")),
-        _edit_doc(lambda d: d.update(observation_dim=24)),
-        _edit_doc(lambda d: d.update(observation_dim=25.5)),
-        _edit_doc(lambda d: d.update(action_dim=4)),
-        _edit_doc(lambda d: d.update(extra=1)),
-        _edit_doc(lambda d: d["layers"].append({"activation": "softmax"})),
-        _edit_doc(lambda d: d["layers"].insert(1, {"linear": 0})),
-        _edit_doc(lambda d: d["layers"].__setitem__(0, {"conv": 0})),
-        _edit_doc(lambda d: d.update(layers=[])),
-        _edit_doc(lambda d: d["weights"].update(file="../weights.npz")),
-        _edit_doc(lambda d: d["weights"].update(sha256="0" * 64)),
-        _edit_doc(lambda d: d.update(weights="dg_env_policy.npz")),
-        _weights({"w0": w, "b0": np.ones(8)}, reseal=False),
-        _weights({"w0": w, "b0": np.ones(8), "w1": np.ones((6, 8)), "b1": np.ones(6) * np.nan}),
-        _weights({"w0": w, "b0": np.ones(8), "w1": np.ones((5, 8)), "b1": np.ones(5)}),
-        _weights({"w0": w, "b0": np.ones(7), "w1": np.ones((6, 8)), "b1": np.ones(6)}),
-        _weights({"w0": w, "b0": np.ones(8), "w1": np.array([None] * 48).reshape(6, 8)}),
-        _text(lambda t: t.replace('"format"', '"format": "x", "format"', 1)),
-        _text(lambda t: t[: rng.randrange(len(t) - 1)]),
-        _text(lambda t: t.replace('"observation_dim": 25', '"observation_dim": NaN')),
+        *generic_tamperings(rng),
+        edit_weights(lambda a: a.update(w0=w, b0=np.ones(8)), reseal=False),
+        edit_weights(lambda a: a.update(b1=np.ones(6) * np.nan)),
+        edit_weights(lambda a: a.update(w1=np.ones((5, 8)), b1=np.ones(5))),
+        edit_weights(lambda a: a.update(b0=np.ones(7))),
+        edit_weights(lambda a: a.update(w1=np.array([None] * 48).reshape(6, 8))),
     ]
 
 
-N_TAMPERINGS = 20
+N_TAMPERINGS = 25
 
 
 @pytest.mark.parametrize("index", range(N_TAMPERINGS))
@@ -161,7 +118,9 @@ def test_a_tampered_readable_policy_is_refused_naming_the_file(tmp_path: Path, i
     rng = random.Random(20261225 + index)
     folder = tmp_path / "ckpt"
     _policy(folder, np.random.default_rng(index))
+    before = contents(folder)
     _tamperings(rng)[index](folder)
+    assert contents(folder) != before, f"tampering {index} changed nothing"
     with pytest.raises(ValueError) as err:
         agent = RLlibAgent(folder)
         pytest.fail(f"case {index}: loaded {agent.name}")

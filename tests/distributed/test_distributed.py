@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import re
 import shutil
 import signal
@@ -22,6 +23,7 @@ import numpy as np
 import pytest
 import yaml
 from clean_runs import ROOT, git_status, run_cleanly
+from policy_tampering import contents, generic_tamperings
 from stable_baselines3 import PPO
 
 from dg_env.distributed import INSTALL_HINT
@@ -283,6 +285,19 @@ def test_rllib_two_iterations_on_two_runners_then_a_paired_evaluation(tmp_path: 
         make_agent(f"rllib:{bare}", "nominal")
     module = agent_factory(allow_pickle=True)(f"rllib:{bare}", "nominal")
     assert np.allclose(module.predict(obs, deterministic=True)[0], a1, rtol=0, atol=1e-5)
+    # the trained checkpoint's readable policy tampered (tests/policy_tampering.py): each copy
+    # refused, naming it; none falls back to the pickles
+    tamperings = generic_tamperings(random.Random(20261225))
+    for i, tamper in enumerate(tamperings):
+        copy = tmp_path / "runs" / f"tampered-{i}"
+        shutil.copytree(out / "checkpoint", copy)
+        before = contents(copy)
+        tamper(copy)
+        assert contents(copy) != before, f"tampering {i} changed nothing"
+        with pytest.raises(ValueError, match=re.escape(str(copy))):
+            make_agent(f"rllib:{copy}", "nominal")
+            pytest.fail(f"tampering {i} was loaded")
+        shutil.rmtree(copy)
     # and eval/evaluate.py takes the checkpoint as train/rllib_ppo.py says
     printed = (out / "checkpoint").relative_to(tmp_path)  # as the run was asked: relative
     assert f"eval/evaluate.py --agents rllib:{printed},fixed-gain,lqg" in done.stdout
