@@ -491,3 +491,35 @@ def test_a_masked_action_is_refused_and_an_unmasked_one_is_its_data() -> None:
     a = env.step(np.ma.masked_array(action, mask=False))
     b = plain.step(action)
     assert np.array_equal(a[0], b[0]) and a[1] == b[1]
+
+
+def test_other_array_subclasses_act_as_their_data_or_are_refused(tmp_path: Path) -> None:
+    # np.asarray reads a subclass's own buffer: a memmap, a matrix row (in the vector env, where
+    # it has the batch's shape) and a read-only view act as the plain array; a record array (a
+    # structured dtype) and a matrix of the wrong shape are refused naming what is wrong
+    action = np.array([0.3, -0.2, 0.1], np.float32)
+    mapped = np.memmap(tmp_path / "a.bin", dtype=np.float32, mode="w+", shape=(3,))
+    mapped[:] = action
+    readonly = action.copy()
+    readonly.flags.writeable = False
+    plain = gym.make(dg_env.ENV_ID_V1, scenario="paper")
+    plain.reset(seed=0)
+    expected = plain.step(action)
+    for given in (mapped, readonly):
+        env = gym.make(dg_env.ENV_ID_V1, scenario="paper")
+        env.reset(seed=0)
+        got = env.step(given)
+        assert np.array_equal(got[0], expected[0]) and got[1] == expected[1], type(given)
+    with warnings.catch_warnings():  # numpy's PendingDeprecationWarning for np.matrix itself
+        warnings.simplefilter("ignore", PendingDeprecationWarning)
+        row = np.matrix(action)
+    venv = DirectionalGyroVectorEnv(num_envs=1, scenario="paper", observe_limits=True)
+    venv.reset(seed=0)
+    assert np.array_equal(venv.step(row)[0][0], expected[0])
+    env = gym.make(dg_env.ENV_ID_V1, scenario="paper")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(3,\), got \(1, 3\)"):
+        env.step(row)
+    records = np.rec.fromarrays([action[:1], action[1:2], action[2:]], names="a,b,c")
+    with pytest.raises(ValueError, match="real numeric array"):
+        env.step(records)
