@@ -2,9 +2,10 @@
 
 For each env class and scenario (v0 on ``paper``; v1 on every bundled scenario; the weave env on
 every weave scenario), a fresh interpreter builds the native vector env of ``--num-envs`` envs,
-resets it and steps it ``--steps`` times with zero actions, and reports its peak resident memory
-(``ru_maxrss``) above what it held before the large env was made, beside the plan the
-constructor checked (:func:`dg_env.envs.memory.env_bytes`). The ratio is plan ÷ peak.
+resets it and steps it ``--steps`` times with zero actions, and reports its peak resident
+memory (``VmHWM``, reset just before) above what it held before the large env was made, beside
+the plan the constructor checked (:func:`dg_env.envs.memory.env_bytes`). The ratio is
+plan ÷ peak.
 
 Usage: ``python eval/bench_memory.py [--num-envs 20000] [--steps 3] [--scenarios all]``.
 Prints one row per env and scenario and the ratios' range.
@@ -41,12 +42,12 @@ class Args:
 
 
 CHILD = """
-import json, resource, sys
+import json, sys
 import numpy as np, gymnasium as gym, dg_env
 env_id, scenario, n, steps = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-def rss():
+def status(key):
     with open("/proc/self/status") as f:
-        return next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmRSS"))
+        return next(int(line.split()[1]) * 1024 for line in f if line.startswith(key))
 def make(n):
     return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
                         scenario=scenario)
@@ -55,16 +56,19 @@ small.reset(seed=0)
 small.step(np.zeros(small.action_space.shape, np.float32))
 small.close()
 del small
-base = rss()
+# the peak so far (a kernel compiled at the warm-up, say) reset to the current resident memory
+with open("/proc/self/clear_refs", "w") as f:
+    f.write("5")
+base = status("VmRSS")
 envs = make(n)
 envs.reset(seed=0)
 actions = np.zeros(envs.action_space.shape, np.float32)
 for _ in range(steps):
     envs.step(actions)
-print(json.dumps({"peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - base}))
+print(json.dumps({"peak": status("VmHWM") - base}))
 """
 """The measurement, run in a fresh interpreter (argv: env id, scenario, N, steps) so that its
-``ru_maxrss`` is this env's peak alone."""
+peak resident memory (``VmHWM``, reset before the large env is made) is this env's alone."""
 
 
 def cases(text: str) -> list[tuple[str, str]]:

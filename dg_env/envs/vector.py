@@ -21,7 +21,7 @@ from dg_env.scenarios import load_scenario
 from dg_env.sim.memory import check_memory
 from dg_env.sim.plan import compile_scenario
 from dg_env.sim.state import BatchState
-from dg_env.sim.step import observe, reset_batch
+from dg_env.sim.step import observe, reset_batch, restore_rows, save_rows
 from dg_env.task.cost import diverged, reward_terms
 from dg_env.task.spaces import ACTION_DIM
 
@@ -33,10 +33,18 @@ class DirectionalGyroVectorEnv(VectorEnv):
     computation with N = 1), as arrays with a leading axis N. Sub-env i is seeded seed + i, so
     ``reset(seed=s)`` reproduces N single envs reset with seeds s, …, s + N − 1 bit for bit.
 
-    Autoreset is ``SAME_STEP`` (declared in ``metadata``): an env whose episode ends is reset
-    within the same ``step``; the returned observation starts its new episode, and
-    ``info["final_obs"]`` / ``info["final_info"]`` (masked by ``info["_final_obs"]``) hold the
-    last observation and info of the episode that ended.
+    Autoreset (``metadata["autoreset_mode"]``, chosen at construction):
+
+    - ``SAME_STEP`` (the default): an env whose episode ends is reset within the same ``step``;
+      the returned observation starts its new episode, and ``info["final_obs"]`` /
+      ``info["final_info"]`` (masked by ``info["_final_obs"]``) hold the last observation and
+      info of the episode that ended.
+    - ``NEXT_STEP`` (Gymnasium 1.x's default, what ``SyncVectorEnv`` does unless told
+      otherwise): the step where an episode ends returns its last observation; the next
+      ``step`` resets that env instead of stepping it (its action is ignored) and returns its
+      first observation with reward 0, ``terminated`` and ``truncated`` False, its reset info,
+      and 0 in the info entries only a step has (``control``, ``cost_*``, ``nis``, …). Bit for
+      bit ``SyncVectorEnv(..., autoreset_mode=NEXT_STEP)`` of single envs.
 
     Parameters
     ----------
@@ -50,6 +58,9 @@ class DirectionalGyroVectorEnv(VectorEnv):
     render_mode : {None, "rgb_array"}
         ``"rgb_array"``: :meth:`render` returns a tuple of N frames, sub-env i's episode so far
         as the single env draws it (``gym.make_vec(..., render_mode="rgb_array")`` passes it).
+    autoreset_mode : AutoresetMode or str
+        ``SAME_STEP`` (default) or ``NEXT_STEP`` (``gym.make_vec(..., autoreset_mode=...)``
+        passes it); ``DISABLED`` is refused.
 
     Examples
     --------
@@ -74,7 +85,10 @@ class DirectionalGyroVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
         observe_limits: bool = False,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
     ) -> None:
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         if (
             not isinstance(num_envs, (int, np.integer))
             or isinstance(num_envs, bool)
@@ -112,6 +126,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator] = []
         self._state: BatchState | None = None
         self._clipped_total = np.zeros(self.num_envs, dtype=np.int64)
+        self._ended = np.zeros(self.num_envs, dtype=bool)  # NEXT_STEP: reset at the next step
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -131,6 +146,7 @@ class DirectionalGyroVectorEnv(VectorEnv):
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._state = reset_batch(self._compiled, self._rngs, self._state)
         self._clipped_total[:] = 0
+        self._ended[:] = False
         info = batch_info(self._compiled, self._state)
         if self.render_mode is not None:
             if self._trace is None:
@@ -145,20 +161,32 @@ class DirectionalGyroVectorEnv(VectorEnv):
     ]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
+        a = check_action(actions, (self.num_envs, ACTION_DIM))
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            out = self._step_next(a)
+        else:
+            out = self._step_same(a)
+        if self.render_mode is not None:
+            self._record(out[4])
+        return out
+
+    def _advance(self, a: NDArray[np.float64]) -> _StepOut:
+        # every env one step, no autoreset: observation, reward, terminated, truncated, info
         compiled, state = self._compiled, self._state
-        tr = transition(
-            compiled,
-            state,
-            check_action(actions, (self.num_envs, ACTION_DIM)),
-            self.observe_limits,
-        )
+        assert state is not None
+        tr = transition(compiled, state, a, self.observe_limits)
         terms = reward_terms(compiled.cost, state.x, tr.action)
         terminated = diverged(compiled.divergence_limit, state.x)
         truncated = (state.k >= self.horizon) & ~terminated
         self._clipped_total += tr.n_clipped
         info = batch_info(compiled, state, tr, terms)
         info["n_clipped_total"] = self._clipped_total.copy()
-        obs = tr.obs
+        return tr.obs, terms.reward, terminated, truncated, info
+
+    def _step_same(self, a: NDArray[np.float64]) -> _StepOut:
+        state = self._state
+        assert state is not None
+        obs, reward, terminated, truncated, info = self._advance(a)
         done = terminated | truncated
         if done.any():
             # the step's arrays are fresh and are replaced below, never written into, so the
@@ -167,17 +195,39 @@ class DirectionalGyroVectorEnv(VectorEnv):
             info["_final_info"] = done
             info["final_obs"] = obs
             info["_final_obs"] = done
-            reset_batch(self._compiled, self._rngs, self._state, which=done)
-            self._clipped_total[done] = 0
-            rows = np.flatnonzero(done)
+            rows = self._reset_rows(done)
             obs = obs.copy()
-            obs[rows] = observe(self._compiled, self._state, rows, self.observe_limits)
-            fresh = batch_info(self._compiled, self._state)
+            obs[rows] = observe(self._compiled, state, rows, self.observe_limits)
+            fresh = batch_info(self._compiled, state)
             for key, value in fresh.items():
                 info[key] = np.where(_column(done, value), value, info[key])
-        if self.render_mode is not None:
-            self._record(info)
-        return obs, terms.reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info
+
+    def _step_next(self, a: NDArray[np.float64]) -> _StepOut:
+        # the envs that ended at the last step are reset and sit this step out: the batch steps
+        # them too (one computation), then their reset state is put back
+        state, ended = self._state, self._ended.copy()
+        assert state is not None
+        rows = self._reset_rows(ended) if ended.any() else None
+        saved = None if rows is None else save_rows(state, rows)
+        obs, reward, terminated, truncated, info = self._advance(a)
+        if rows is not None and saved is not None:
+            restore_rows(state, rows, saved)
+            self._clipped_total[rows] = 0
+            obs[rows] = observe(self._compiled, state, rows, self.observe_limits)
+            reward[rows] = 0.0
+            terminated[rows] = truncated[rows] = False
+            fresh = batch_info(self._compiled, state)
+            for key, value in info.items():
+                value[rows] = fresh[key][rows] if key in fresh else 0
+        self._ended = terminated | truncated
+        return obs, reward, terminated, truncated, info
+
+    def _reset_rows(self, which: NDArray[np.bool_]) -> NDArray[np.int64]:
+        # new episodes where ``which``; returns their rows
+        reset_batch(self._compiled, self._rngs, self._state, which=which)
+        self._clipped_total[which] = 0
+        return np.flatnonzero(which)
 
     def _record(self, info: dict[str, Any]) -> None:
         # row info["step"] of each env's trace: its γ, β, σ and (after a step) corrections
@@ -217,6 +267,25 @@ class DirectionalGyroVectorEnv(VectorEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+_StepOut = tuple[
+    NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+]
+
+
+def _autoreset_mode(mode: Any) -> AutoresetMode:
+    # SAME_STEP or NEXT_STEP, as the enum or its value ("SameStep", "NextStep")
+    try:
+        chosen = mode if isinstance(mode, AutoresetMode) else AutoresetMode(mode)
+    except ValueError:
+        chosen = None
+    if chosen not in (AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP):
+        raise ValueError(
+            "autoreset_mode must be AutoresetMode.SAME_STEP or AutoresetMode.NEXT_STEP (or "
+            f"{AutoresetMode.SAME_STEP.value!r}, {AutoresetMode.NEXT_STEP.value!r}), got {mode!r}"
+        )
+    return chosen
 
 
 _TRACED = ("gamma_arcmin", "sigma_gamma_arcmin", "beta_arcmin", "sigma_beta_arcmin")

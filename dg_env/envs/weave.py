@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
@@ -153,7 +154,13 @@ class WeaveVectorEnv(DirectionalGyroVectorEnv):
         scenario: str | Path | Scenario = "weave-heading-1deg",
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
     ) -> None:
+        if autoreset_mode not in (AutoresetMode.SAME_STEP, AutoresetMode.SAME_STEP.value):
+            raise ValueError(
+                f"autoreset_mode: the weave env resets SAME_STEP only, got {autoreset_mode!r} "
+                "(the three-action env, DirectionalGyroVectorEnv, has NEXT_STEP too)"
+            )
         super().__init__(num_envs, scenario, max_episode_steps, render_mode, observe_limits=True)
         weave.check_scenario(self.scenario)
         self.single_observation_space = weave_observation_space()

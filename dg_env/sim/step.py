@@ -15,6 +15,7 @@ only their step's gain and S⁻¹. Each env draws its noise in a few blocks per 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -265,3 +266,46 @@ def filter_sigma(compiled: CompiledScenario, state: BatchState) -> Array:
     if state.P is None:
         return take_rows(compiled.cov.sigma_post, state.k)
     return np.sqrt(np.maximum(np.einsum("nii->ni", state.P), 0.0))
+
+
+RowSnapshot = list[Any]
+"""What :func:`save_rows` keeps of a batch state's rows, in the order of its fields."""
+
+
+def save_rows(state: BatchState, rows: NDArray[np.int64]) -> RowSnapshot:
+    """A copy of ``rows`` of every per-env part of ``state``: its (N, …) arrays (the episodes'
+    randomized matrices among them) and its generators' states; :func:`restore_rows` puts them
+    back. The native vector env's ``NEXT_STEP`` autoreset keeps the envs it resets out of the
+    batch's step this way."""
+    n = len(state.k)
+    return [_save_part(part, rows, n) for part in state]
+
+
+def restore_rows(state: BatchState, rows: NDArray[np.int64], saved: RowSnapshot) -> None:
+    """Write ``saved`` (from :func:`save_rows` with the same ``rows``) back into ``state``."""
+    for part, kept in zip(state, saved, strict=True):
+        _restore_part(part, rows, kept)
+
+
+def _save_part(part: Any, rows: NDArray[np.int64], n: int) -> Any:
+    if isinstance(part, np.ndarray):
+        # (N, …) arrays; the padded scratch rows (step_in) are rewritten by every step
+        return part[rows].copy() if part.shape[:1] == (n,) else None
+    if isinstance(part, randomize.EpisodeModels):
+        return [_save_part(field, rows, n) for field in part]
+    if isinstance(part, list):  # generators, one per env
+        return [part[int(i)].bit_generator.state for i in rows]
+    return None
+
+
+def _restore_part(part: Any, rows: NDArray[np.int64], kept: Any) -> None:
+    if kept is None:
+        return
+    if isinstance(part, np.ndarray):
+        part[rows] = kept
+    elif isinstance(part, randomize.EpisodeModels):
+        for field, field_kept in zip(part, kept, strict=True):
+            _restore_part(field, rows, field_kept)
+    else:
+        for i, bit_state in zip(rows, kept, strict=True):
+            part[int(i)].bit_generator.state = bit_state
