@@ -3,6 +3,7 @@ Hypothesis profiles."""
 
 from __future__ import annotations
 
+import os
 import signal
 import tracemalloc
 from collections.abc import Callable, Iterator
@@ -32,6 +33,13 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     sort): pytest-xdist hands out the tests in this order, so the long ones start early and the
     quick ones fill in the end of a run on every worker."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _sb3_logs_in_the_session_folder(tmp_path_factory: pytest.TempPathFactory) -> None:
+    # SB3's learn() without a logger of its own makes a folder /tmp/SB3-<time> (its configure
+    # reads SB3_LOGDIR first): the tests' go to pytest's temporary folder, which it prunes
+    os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3-logs"))
 
 
 @pytest.fixture(scope="session")

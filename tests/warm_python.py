@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import shutil
 import signal
 import subprocess
 import sys
@@ -79,6 +80,7 @@ class WarmProcess:
     def poll(self) -> int | None:
         if self.returncode is None and self._status.is_file():
             self.returncode = int(self._status.read_text())
+            shutil.rmtree(self._status.parent, ignore_errors=True)  # its own temporary folder
         return self.returncode
 
     def wait(self, timeout: float | None = None) -> int:
@@ -180,9 +182,12 @@ def run(
         proc.kill()
         proc.wait()
         raise
-    return subprocess.CompletedProcess(
-        [sys.executable, *argv],
-        code,
-        out.read_text(errors="replace"),
-        err.read_text(errors="replace"),
-    )
+    try:
+        return subprocess.CompletedProcess(
+            [sys.executable, *argv],
+            code,
+            out.read_text(errors="replace"),
+            err.read_text(errors="replace"),
+        )
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)

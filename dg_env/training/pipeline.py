@@ -18,7 +18,7 @@ from typing import Any, NamedTuple
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.logger import configure as configure_logger
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from dg_env.agents import make_agent
@@ -368,7 +368,8 @@ def _train_and_evaluate(
         raise SystemExit(130)
     elapsed = time.perf_counter() - t0
     if remaining <= 0:  # nothing was learned, so the callbacks were never bound to the model
-        model.set_logger(configure_logger(None, []))
+        # a logger with no output (SB3's configure(None, []) would make a folder in /tmp)
+        model.set_logger(Logger(folder=None, output_formats=[]))
         callback.init_callback(model)
         evaluation.num_timesteps = model.num_timesteps  # set by on_step, which never ran
     if not evaluation.curve or evaluation.curve[-1]["timesteps"] != model.num_timesteps:
