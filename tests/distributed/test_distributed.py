@@ -132,12 +132,45 @@ def test_without_ray_everything_else_works_and_the_entry_points_say_how_to_insta
         ["train/rllib_ppo.py", "--iterations", "1"],
         ["eval/results.py", "--algos", "ppo", "--seeds", "0", "--scenarios", "paper"],
     ]
-    for cmd in commands:
-        done = run(str(ROOT / cmd[0]), *cmd[1:], "--help")
-        assert done.returncode == 0, done.stderr[-2000:]  # the help needs no Ray
-        done = run(str(ROOT / cmd[0]), *cmd[1:])
-        assert done.returncode != 0
-        assert INSTALL_HINT in done.stderr and "Traceback" not in done.stderr, done.stderr[-2000:]
+    # each entry point as its __main__, with --help and without, in one interpreter where Ray is
+    # hidden (SystemExit's code and stderr as the interpreter would report them)
+    runs = [[str(ROOT / c[0]), *c[1:], "--help"] for c in commands]
+    runs += [[str(ROOT / c[0]), *c[1:]] for c in commands]
+    done = run("-c", ENTRY_POINTS, json.dumps(runs))
+    assert done.returncode == 0, done.stderr[-2000:]
+    results = json.loads(done.stdout.splitlines()[-1])
+    for argv, (code, err) in zip(runs, results, strict=True):
+        if argv[-1] == "--help":
+            assert code == 0, (argv, err[-2000:])  # the help needs no Ray
+        else:
+            assert code not in (0, None), argv
+            assert INSTALL_HINT in err and "Traceback" not in err, (argv, err[-2000:])
+
+
+ENTRY_POINTS = """
+import contextlib, io, json, runpy, sys
+results = []
+for argv in json.loads(sys.argv[1]):
+    sys.argv = argv
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            runpy.run_path(argv[0], run_name="__main__")
+            code = 0
+        except SystemExit as stop:
+            code = stop.code
+        except BaseException:
+            import traceback
+            traceback.print_exc(file=err)
+            code = 1
+    if isinstance(code, str):  # what the interpreter prints for SystemExit("message")
+        err.write(code + "\\n")
+        code = 1
+    results.append([code, err.getvalue()])
+print(json.dumps(results))
+"""
+"""Runs each argv of ``sys.argv[1]`` (JSON) as ``__main__`` in this interpreter and prints the
+exit codes and stderr, as JSON."""
 
 
 # --- the grid on Tune --------------------------------------------------------------------------

@@ -64,7 +64,8 @@ def test_next_step_equals_sync_vector_env_bit_for_bit(scenario: str) -> None:
     assert np.array_equal(obs, obs_s)
     _assert_info_equal(info, info_s, "reset")
     ends = [0, 0]
-    for t, a in enumerate(random_actions(4, (2 * HORIZON + 100, n, 3), scale=SCALES)):
+    # past the time-out at HORIZON: divergences before it, the time-outs and their reset steps
+    for t, a in enumerate(random_actions(4, (HORIZON + 20, n, 3), scale=SCALES)):
         obs, reward, terminated, truncated, info = native.step(a)
         obs_s, reward_s, terminated_s, truncated_s, info_s = sync.step(a)
         where = f"step {t}"

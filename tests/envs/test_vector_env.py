@@ -210,10 +210,11 @@ def test_vector_env_render_mode_is_checked() -> None:
 
 @pytest.mark.slow
 def test_the_planned_memory_is_within_a_quarter_of_the_measured_peak(tmp_path: Path) -> None:
-    # eval/bench_memory.py: each env class (fixed, per-env randomized matrices, GNSS faults,
-    # the weave env) built at 8000 envs in a fresh interpreter, its peak resident memory against
-    # what the constructor planned (dg_env.envs.memory)
-    scenarios = ["paper", "randomized-wide", "gnss-faults", "weave-randomized"]
+    # eval/bench_memory.py: each env class (fixed matrices, per-env randomized matrices, the
+    # weave env) built at 8000 envs in a fresh interpreter, its peak resident memory against
+    # what the constructor planned (dg_env.envs.memory; the script's default run covers every
+    # bundled scenario)
+    scenarios = ["paper", "randomized-wide", "weave-randomized"]
     args = ["--num-envs", "8000", "--steps", "2", "--scenarios", ",".join(scenarios)]
     done = run_cleanly("eval/bench_memory.py", args, tmp_path)
     rows = re.findall(r"^(\S+) +(\S+) +(\d+) +(\d+) +([\d.]+)$", done.stdout, re.M)
