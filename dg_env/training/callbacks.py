@@ -7,6 +7,7 @@ the end of VecNormalize's updates (``freeze_normalization_after``).
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TextIO
@@ -22,7 +23,7 @@ from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 from dg_env.agents import make_agent
 from dg_env.agents.sb3_agent import SB3Agent
 from dg_env.analysis.rollout import rollout
-from dg_env.analysis.statistics import optimality_gap, paired_difference
+from dg_env.analysis.statistics import bootstrap, optimality_gap, paired_difference
 from dg_env.analysis.summary import OPTIMUM, REFERENCE
 from dg_env.files.generated import write_json
 from dg_env.params import Scenario
@@ -63,7 +64,12 @@ class FreezeNormalization(BaseCallback):
 class PairedEvalCallback(BaseCallback):
     """Every ``eval_freq`` env steps, the policy's return on held-out seeds, paired with
     ``fixed-gain`` and ``lqg`` on the same seeds; logged to TensorBoard and to
-    ``learning_curve.json`` in the run folder (appended to when a run is resumed).
+    ``learning_curve.json`` in the run folder (appended to when a run is resumed). Each point:
+    the env steps, the mean return and its standard error, the paired difference to
+    fixed-gain and its standard error, the gap to lqg with its paired 95 % bootstrap interval
+    (``gap_to_lqg_ci_low``, ``gap_to_lqg_ci_high``), the baselines' returns, and ``wall_s``:
+    seconds since the run's training started, evaluations included (a resumed run's clock goes
+    on from its last point; ``eval/time_to_target.py`` reads it).
 
     Parameters
     ----------
@@ -105,6 +111,9 @@ class PairedEvalCallback(BaseCallback):
             json.loads(out.read_text())["points"] if out.is_file() else []
         )
         self._next = 0
+        # wall time of the run: a resumed run's clock goes on from its last point
+        self._wall_before = float(self.curve[-1].get("wall_s", 0.0)) if self.curve else 0.0
+        self._t0 = time.perf_counter()
         # per-episode returns of fixed-gain and lqg on the held-out seeds, computed once
         self.baselines = {
             name: rollout(make_agent(name, scenario), scenario, episodes, EVAL_SEED).rewards.sum(1)
@@ -113,6 +122,7 @@ class PairedEvalCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         self._next = self.num_timesteps
+        self._t0 = time.perf_counter()
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
@@ -151,6 +161,12 @@ class PairedEvalCallback(BaseCallback):
             "minus_fixed_gain": minus_fixed.mean,
             "minus_fixed_gain_se": minus_fixed.se,
             "gap_to_lqg": float(optimality_gap(ret, lqg)),
+            # its 95 % interval, paired (episodes resampled jointly) and seeded: the same returns
+            # give the same bounds
+            **_gap_interval(ret, lqg),
+            # seconds since this run's training started (evaluations included: what a user
+            # waits), resumed runs counting their earlier processes' time
+            "wall_s": self._wall_before + time.perf_counter() - self._t0,
             "fixed_gain_return": float(fixed.mean()),
             "lqg_return": float(lqg.mean()),
         }
@@ -167,6 +183,11 @@ class PairedEvalCallback(BaseCallback):
         if self.on_point is not None:
             self.on_point(point)
         return point
+
+
+def _gap_interval(ret: np.ndarray, ret_opt: np.ndarray) -> dict[str, float]:
+    gap = bootstrap(optimality_gap, ret, ret_opt, rng=np.random.default_rng(EVAL_SEED))
+    return {"gap_to_lqg_ci_low": gap.lo, "gap_to_lqg_ci_high": gap.hi}
 
 
 def final_timesteps(model: BaseAlgorithm, target: int) -> int:

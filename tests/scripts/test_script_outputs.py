@@ -28,6 +28,10 @@ SCRIPTS: dict[str, list[str]] = {
         *("--train-steps", "0"),
     ],
     "eval/bench_randomized.py": ["--num-envs", "8", "--episodes", "1", "--repeats", "1"],
+    "eval/time_to_target.py": [
+        *("--recipes", "ppo", "--seeds", "0", "--total-timesteps", "2048", "--eval-freq", "1024"),
+        *("--target", "10"),
+    ],
     "eval/bench_grid.py": [
         *("--seeds", "0", "--parallel", "1", "--total-timesteps", "1024", "--n-envs", "4"),
     ],

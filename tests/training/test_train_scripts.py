@@ -24,6 +24,7 @@ import sys
 import time
 import zipfile
 from collections.abc import Callable
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -319,6 +320,11 @@ def test_smoke_learning_curve(trained: Path) -> None:
     assert steps == sorted(steps)
     for p in points:
         assert all(np.isfinite(v) for v in p.values()), p
+        # the gap's paired 95 % interval holds the gap (4 episodes: wide, but around it)
+        assert p["gap_to_lqg_ci_low"] <= p["gap_to_lqg"] <= p["gap_to_lqg_ci_high"], p
+    # the run's wall time at each evaluation, from its training's start
+    walls = [p["wall_s"] for p in points]
+    assert walls[0] >= 0 and all(b > a for a, b in pairwise(walls)), walls
     # the baselines are evaluated once, on the same held-out seeds each time
     assert len({p["fixed_gain_return"] for p in points}) == 1
     assert len({p["lqg_return"] for p in points}) == 1
@@ -458,6 +464,9 @@ def test_resume_continues_from_the_interrupted_checkpoint(resumed: dict[str, Any
     assert meta["training"]["timesteps"] == model.num_timesteps
     curve = json.loads((run / "learning_curve.json").read_text())["points"]
     assert len(curve) > resumed["curve_before"]  # appended to, not restarted
+    # the resumed run's clock goes on from its last point before the interruption
+    walls = [p["wall_s"] for p in curve]
+    assert all(b > a for a, b in pairwise(walls)), walls
     assert curve[-1]["timesteps"] == model.num_timesteps
     evaluation = json.loads((run / "evaluation.json").read_text())
     assert set(evaluation["scenarios"]) == {"nominal"}
