@@ -52,7 +52,17 @@ def _assert_info_equal(native: dict[str, Any], sync: dict[str, Any], where: str)
     assert set(native) == {k for k in sync if not k.startswith("_")}, where
 
 
-@pytest.mark.parametrize("scenario", scenario_params())
+FAST = ("paper", "randomized-wide")
+"""The fast tier's sample: the fixed matrices and every per-env draw (limits, outages, legs)."""
+
+
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        p if p.values[0] in FAST else pytest.param(*p.values, marks=pytest.mark.slow, id=p.id)
+        for p in scenario_params()
+    ],
+)
 def test_next_step_equals_sync_vector_env_bit_for_bit(scenario: str) -> None:
     n = len(SCALES)
     native = gym.make_vec(ENV_ID_V1, num_envs=n, scenario=scenario, autoreset_mode=NEXT)

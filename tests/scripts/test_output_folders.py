@@ -148,6 +148,7 @@ OWNED_FOLDERS = {
     "eval/results.py": ["--algos", "ppo", "--seeds", "0", "--scenarios", "paper"],
     "train/rllib_ppo.py": ["--iterations", "1"],
     "train/search.py": ["--trials", "1", "--budget", "4096"],
+    "eval/time_to_target.py": ["--recipes", "ppo", "--seeds", "0", "--total-timesteps", "2048"],
 }
 """Every script that owns its ``--out-dir`` (:func:`dg_env.cli.output_folder`), with valid tiny
 arguments."""
@@ -163,7 +164,17 @@ def test_every_script_with_an_output_folder_is_covered() -> None:
     assert owners == set(OWNED_FOLDERS)
 
 
-@pytest.mark.parametrize("script", sorted(OWNED_FOLDERS))
+FAST_OWNERS = {"eval/evaluate.py", "eval/reproduce_paper.py"}
+"""The fast tier's sample of the scripts above (the others import more: Ray, RLlib, the weave)."""
+
+
+@pytest.mark.parametrize(
+    "script",
+    [
+        s if s in FAST_OWNERS else pytest.param(s, marks=pytest.mark.slow)
+        for s in sorted(OWNED_FOLDERS)
+    ],
+)
 def test_every_script_refuses_a_folder_in_use_before_any_work(
     script: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
