@@ -2,6 +2,7 @@
 and a heading rate. :class:`WeaveAgent` pairs a correction agent (on v1's 28 entries) with a
 :class:`Steering` law (:class:`NoWeave`, :class:`PeriodicWeave`, :class:`SigmaWeave`), which
 commands the rate (δψ*(t_{k+1}) − δψ_k)/h to its target offset δψ*, clipped to the limit;
+:class:`PlannedWeave` is the optimized heading plan with time-varying LQG along it;
 :class:`WeavePolicy` is a trained four-action SB3 policy. ``docs/agents.md``, "Agents of the
 weave env"."""
 
@@ -14,9 +15,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dg_env.agents.base import Agent, Array
+from dg_env.agents.lqg import elapsed_steps
 from dg_env.params import Scenario
+from dg_env.physics.model import N_STATES
 from dg_env.sim.weave_route import CROSS_TRACK_OBS_SCALE
-from dg_env.task.spaces import ACTION_DIM, OBS_DIM_V1, OBS_ELAPSED, OBS_LOG_SIGMA, OBS_MOTION
+from dg_env.task.spaces import (
+    ACTION_DIM,
+    OBS_DIM_V1,
+    OBS_ELAPSED,
+    OBS_LOG_SIGMA,
+    OBS_MOTION,
+    estimate_from_observation,
+)
 
 WEAVE_OBS_DIM = OBS_DIM_V1 + 3
 HEADING_OFFSET = OBS_DIM_V1
@@ -154,6 +164,56 @@ class WeaveAgent(WeavePredictor):
         """The corrections' action on v1's 28 entries, then the steering law's rate."""
         a, _ = self.corrections.predict(obs[:, :OBS_DIM_V1])
         return np.concatenate([a, self.steering.rate_action(obs)[:, None]], axis=1)
+
+
+class PlannedWeave(WeavePredictor):
+    """The planned weave: a heading-rate plan (the fourth action of each step) and time-varying
+    LQG along it, a_k = −G_k x̂_k (:mod:`dg_env.analysis.weave_plan`); the step k is read from
+    the observation's elapsed fraction.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A weave scenario.
+    actions : array (T,), optional
+        The plan; by default the scenario's planned weave from the committed table
+        (:func:`dg_env.analysis.weave_plan.shipped_plan`: a KeyError for a scenario without one,
+        such as ``weave-randomized``, whose routes are drawn).
+    gains : array (T, 3, 9), optional
+        The torque law; by default time-varying LQG along the plan
+        (:func:`dg_env.analysis.weave_plan.plan_gains`).
+    """
+
+    name = "planned-weave"
+
+    def __init__(
+        self, scenario: Scenario, actions: ArrayLike | None = None, gains: ArrayLike | None = None
+    ) -> None:
+        from dg_env.analysis import weave_plan
+
+        Steering(scenario)  # a ValueError for a scenario with no weave section
+        self.n_steps = scenario.n_steps
+        if actions is None:
+            self.plan = weave_plan.shipped_plan(scenario)
+        else:
+            self.plan = weave_plan.plan_actions(scenario, actions)
+        if gains is None:
+            pl = weave_plan.plan_loop(scenario, self.plan)
+            self.gains = weave_plan.plan_gains(scenario, pl)
+        else:
+            self.gains = np.asarray(gains, dtype=float)
+            if self.gains.shape != (self.n_steps, ACTION_DIM, N_STATES):
+                raise ValueError(
+                    f"gains must have shape ({self.n_steps}, {ACTION_DIM}, {N_STATES}), "
+                    f"got {self.gains.shape}"
+                )
+
+    def act(self, obs: Array) -> Array:
+        """a = −G_k x̂_k and the plan's rate of step k (at k = T, step T − 1's)."""
+        k = np.minimum(elapsed_steps(obs, self.n_steps), self.n_steps - 1)
+        x_hat = estimate_from_observation(obs[:, :OBS_DIM_V1])
+        corrections = -np.einsum("nij,nj->ni", self.gains[k], x_hat)
+        return np.concatenate([corrections, self.plan[k, None].astype(np.float64)], axis=1)
 
 
 class WeavePolicy(WeavePredictor):

@@ -10,7 +10,8 @@
    σ_γ exceeds the threshold, then back onto the route) on the same training episodes;
 3. evaluates, on ``--episodes`` test episodes (seeds from ``--test-seed``, never searched on),
    lqg without a weave, fixed-gain without a weave, lqg with the frozen periodic weave, lqg
-   with the heuristic, and every trained policy given with ``--policies`` (run folders of
+   with the heuristic, the planned weave where ``dg_env/data/weave_plans.json`` has one
+   (``eval/plan_weave.py``), and every trained policy given with ``--policies`` (run folders of
    ``train/ppo_weave.py`` or ``train/td3_weave.py``), all on the same episodes (paired).
 
 It writes ``weave.md`` and ``weave.json`` (total cost, heading RMS, cross-track RMS, the final
@@ -33,9 +34,17 @@ from stable_baselines3 import PPO, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from dg_env.agents import make_agent
-from dg_env.agents.weave_agents import NoWeave, PeriodicWeave, SigmaWeave, WeaveAgent, WeavePolicy
+from dg_env.agents.weave_agents import (
+    NoWeave,
+    PeriodicWeave,
+    PlannedWeave,
+    SigmaWeave,
+    WeaveAgent,
+    WeavePolicy,
+)
 from dg_env.analysis.plots import plot_sigma_gamma
 from dg_env.analysis.rollout import WeaveRollout, rollout_weave
+from dg_env.analysis.score import planned_weave_scenarios
 from dg_env.analysis.statistics import NORMAL_Z, mean_ci, paired_difference
 from dg_env.cli import (
     mark_complete,
@@ -168,6 +177,8 @@ def evaluate(scenario: Scenario, args: Args, progress: Progress) -> dict[str, An
             lqg, SigmaWeave(scenario, a * DEG, p, threshold)
         ),
     }
+    if scenario.name in planned_weave_scenarios():
+        controllers["planned weave (time-varying lqg)"] = PlannedWeave(scenario)
     for folder in [f for f in args.policies.split(",") if f.strip()]:
         path = Path(folder)
         parts = path.name.split("__")  # a run folder: weave__<algo>__<seed>__<time>
@@ -296,7 +307,8 @@ def main(args: Args) -> None:
     n_policies = len(given) + len(trained) + len(off_policy)
     start = time.perf_counter()
     results = {}
-    total = len(scenarios) * (n_grid + 4 + n_policies)
+    planned = sum(sc.name in planned_weave_scenarios() for sc in scenarios)
+    total = len(scenarios) * (n_grid + 4 + n_policies) + planned
     with Progress(total, desc="weave", unit="rollout") as progress:
         for sc in scenarios:
             results[sc.name] = evaluate(sc, args, progress)

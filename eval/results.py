@@ -244,7 +244,7 @@ def collect_runs(args: Args) -> dict[str, dict[int, Path]]:
         return _by_recipe({job: run for job, run in found.items() if run is not None})
     require_ray("training the results grid")
     from dg_env.distributed import init_ray
-    from dg_env.distributed.grid import GridInterruptedError, grid_name, run_grid
+    from dg_env.distributed.grid import PLACEMENT, GridInterruptedError, grid_name, run_grid
 
     resources = init_ray(args.address, args.cpus_per_trial)
     spec = {"jobs": jobs, "reuse": args.reuse, "total_timesteps": args.total_timesteps}
@@ -265,6 +265,10 @@ def collect_runs(args: Args) -> dict[str, dict[int, Path]]:
         raise SystemExit(130) from None
     except RuntimeError as exc:
         raise SystemExit(f"error: {exc}") from None
+    placement = experiment / PLACEMENT
+    nodes = json.loads(placement.read_text())["nodes"]
+    used = len(set(nodes.values()))
+    print(f"{len(nodes)} trials ran on {used} Ray node{'s' * (used != 1)} ({placement})")
     return _by_recipe(dict(zip(jobs, runs, strict=True)))
 
 

@@ -105,6 +105,21 @@ STEPS = (
         80,
     ),
     Step(
+        "weave-plans",
+        (
+            "eval/plan_weave.py",
+            *("--out-dir", "docs", "--max-iterations", "80"),
+            *("--table", "dg_env/data/weave_plans.json"),
+        ),
+        (
+            "docs/weave_plans.md",
+            "docs/weave_plans.json",
+            *(f"docs/weave_plans_weave-heading-{h}deg.png" for h in (1, 179)),
+            "dg_env/data/weave_plans.json",
+        ),
+        12,
+    ),
+    Step(
         "weave",
         (
             "eval/evaluate_weave.py",

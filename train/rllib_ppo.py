@@ -11,8 +11,9 @@ policy (``rllib:<checkpoint>``, :class:`dg_env.agents.rllib_agent.RLlibAgent`) a
 ``fixed-gain`` and ``lqg`` on ``--eval-episodes`` held-out episodes of ``--eval-scenarios``.
 
 Writes to ``--out-dir`` (default ``runs/rllib/<time>/``): ``checkpoint/`` (``algo.save``),
-``progress.json`` (each iteration's mean episode return and env steps), ``evaluation.json``
-and ``evaluation.md``. Local Ray on this machine's cores, or ``--address`` for a cluster
+``progress.json`` (each iteration's mean episode return and env steps), ``placement.json``
+(the Ray node of the driver and of each env runner), ``evaluation.json`` and
+``evaluation.md``. Local Ray on this machine's cores, or ``--address`` for a cluster
 (docs/ray.md). Needs the ``sweep`` extra.
 """
 
@@ -81,6 +82,7 @@ def main(args: Args) -> None:
     from dg_env.analysis.evaluation import evaluate
     from dg_env.analysis.report import markdown_table
     from dg_env.distributed import init_ray
+    from dg_env.distributed.grid import node_id
     from dg_env.distributed.rllib import export_policy_net, ppo_config
     from dg_env.params import Scenario
     from dg_env.training import summary_lines
@@ -97,6 +99,17 @@ def main(args: Args) -> None:
         args.seed,
     )
     algo = config.build_algo()
+    # where the driver (with its learner) and each env runner run: the cluster's nodes used
+    runner_nodes = algo.env_runner_group.foreach_env_runner(
+        lambda _runner: node_id(), local_env_runner=False
+    )
+    placement = {"driver": node_id(), "env_runners": [str(n) for n in runner_nodes]}
+    write_json(out_dir / "placement.json", placement)
+    used = len({placement["driver"], *placement["env_runners"]})
+    print(
+        f"{len(runner_nodes)} env runners and the driver on {used} Ray node{'s' * (used != 1)}",
+        flush=True,
+    )
     progress: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     for i in range(args.iterations):

@@ -83,8 +83,9 @@ def law_gains_from_si(G_si: ArrayLike, u_max: ArrayLike) -> Array:
     return np.asarray(G_si, dtype=float) / np.asarray(u_max, dtype=float)[:, None]
 
 
-def _law_gains(scenario: Scenario, gains: ArrayLike) -> Array:
-    # (T, 3, 9) gains, one per step (a single (3, 9) gain is used at every step)
+def law_gains(scenario: Scenario, gains: ArrayLike) -> Array:
+    """(T, 3, 9) gains, one per step, from ``gains`` (T, 3, 9) or (3, 9) (held at every step);
+    a ValueError naming the shape if it is neither, or if they are not finite."""
     T = scenario.n_steps
     G = np.asarray(gains, dtype=float)
     if G.shape not in ((N_CONTROLS, N_STATES), (T, N_CONTROLS, N_STATES)):
@@ -97,6 +98,62 @@ def _law_gains(scenario: Scenario, gains: ArrayLike) -> Array:
     return np.broadcast_to(G, (T, N_CONTROLS, N_STATES))
 
 
+class LinearLoop(NamedTuple):
+    """A linear truth and its filter, step by step: all the closed loop of a linear law needs.
+
+    Matrices have a leading step axis of T (or 1 where they do not change); the truth's step is
+    x_{k+1} = Φt x_k + Γt u_k + w_k (+ dx_k), y_{k+1} = Ht x_{k+1} + v_{k+1} (+ dy_k), the
+    filter's x̂_{k+1} = x̂⁻ + K_k (y_{k+1} − H x̂⁻), x̂⁻ = Φ x̂_k + Γ u_k, u_k = diag(u_max) a_k.
+    """
+
+    truth_Phi: Array
+    truth_Gamma: Array
+    truth_Qd: Array
+    """Cov[w_k]."""
+    truth_H: Array
+    truth_R: Array
+    """Cov[v_{k+1}]."""
+    Phi: Array
+    Gamma: Array
+    H: Array
+    K: Array
+    """(T, 9, 2) the filter's gains (zero columns for measurements not taken)."""
+    offset: Array | None
+    """(T, 11) the truth's known input [dx_k; dy_k], or None."""
+    u_max: Array
+    """(3,) action ±1 ↦ ±u_max."""
+    truth_mean: Array
+    """(9,) E[x_0]."""
+    truth_std: Array
+    """(9,) the standard deviations of the independent entries of x_0."""
+    x0_filter: Array
+    """(9,) x̂_0."""
+
+
+def scenario_loop(scenario: Scenario) -> LinearLoop:
+    """The :class:`LinearLoop` of a linear scenario (:func:`linearity_error` None): the
+    compiled filter, its shared gains, and :func:`dg_env.physics.mismatch.truth_model`."""
+    compiled = compile_scenario(scenario)
+    filt, truth = compiled.model, truth_model(scenario)
+    tm, law = truth.model, compiled.law
+    return LinearLoop(
+        truth_Phi=tm.Phi,
+        truth_Gamma=tm.Gamma,
+        truth_Qd=tm.Qd,
+        truth_H=tm.H,
+        truth_R=tm.R,
+        Phi=filt.Phi,
+        Gamma=filt.Gamma,
+        H=filt.H,
+        K=compiled.cov.K,
+        offset=truth.offset,
+        u_max=compiled.u_max,
+        truth_mean=law.truth_mean,
+        truth_std=law.truth_std,
+        x0_filter=law.x0_filter,
+    )
+
+
 class _ClosedLoop(NamedTuple):
     # z_{k+1} = A_k z_k + c_k + noise of covariance W_k, for all k at once
     A: Array
@@ -107,38 +164,69 @@ class _ClosedLoop(NamedTuple):
     """(T, 18)"""
 
 
-def _closed_loop(scenario: Scenario, G: Array) -> _ClosedLoop:
+def _closed_loop(loop: LinearLoop, G: Array) -> _ClosedLoop:
     # the closed loop's matrices, for every step at once (docs/optimum.md, "The exact cost of
     # a linear law")
-    compiled = compile_scenario(scenario)
-    T, n = scenario.n_steps, N_STATES
-    filt, truth = compiled.model, truth_model(scenario)
-    tm = truth.model
-    K = compiled.cov.K
+    T, n = len(G), N_STATES
+    K = loop.K
     # u_k = diag(u_max) a_k = −G^u_k x̂_k
-    Gu = compiled.u_max[:, None] * G
+    Gu = loop.u_max[:, None] * G
     # x_{k+1} = Φt x_k − Γt G^u x̂_k + w_k (+ dx_k)
-    truth_xhat = -tm.Gamma @ Gu
+    truth_xhat = -loop.truth_Gamma @ Gu
     # x̂⁻ = (Φ − Γ G^u) x̂_k
-    prior = filt.Phi - filt.Gamma @ Gu
+    prior = loop.Phi - loop.Gamma @ Gu
     # x̂_{k+1} = (I − K H) x̂⁻ + K y,  y = Ht (x_{k+1} − dx_k) + v + dy_k
-    KHt = K @ tm.H
+    KHt = K @ loop.truth_H
     A = np.empty((T, 2 * n, 2 * n))
-    A[:, :n, :n] = tm.Phi
+    A[:, :n, :n] = loop.truth_Phi
     A[:, :n, n:] = truth_xhat
-    A[:, n:, :n] = KHt @ tm.Phi
-    A[:, n:, n:] = (np.eye(n) - K @ filt.H) @ prior + KHt @ truth_xhat
+    A[:, n:, :n] = KHt @ loop.truth_Phi
+    A[:, n:, n:] = (np.eye(n) - K @ loop.H) @ prior + KHt @ truth_xhat
     # noise [w; K Ht w + K v]: W = M Qd_t Mᵀ + [0; K] R_t [0; K]ᵀ, with M = [I; K Ht]
     M = np.concatenate([np.broadcast_to(np.eye(n), (T, n, n)), KHt], axis=1)
-    W = M @ tm.Qd @ M.transpose(0, 2, 1)
-    W[:, n:, n:] += K @ tm.R @ K.transpose(0, 2, 1)
+    W = M @ loop.truth_Qd @ M.transpose(0, 2, 1)
+    W[:, n:, n:] += K @ loop.truth_R @ K.transpose(0, 2, 1)
     c = np.zeros((T, 2 * n))
-    if truth.offset is not None:
+    if loop.offset is not None:
         # the truth's known input: dx_k on x_{k+1}, dy_k on y (so K dy_k on x̂_{k+1})
-        dx, dy = truth.offset[:, :n], truth.offset[:, n:]
+        dx, dy = loop.offset[:, :n], loop.offset[:, n:]
         c[:, :n] = dx
         c[:, n:] = np.einsum("tij,tj->ti", K, dy)
     return _ClosedLoop(A=A, W=W, c=c)
+
+
+def loop_cost(loop: LinearLoop, G: Array, Q: Array, R: Array) -> ExpectedCost:
+    """The exact :class:`ExpectedCost` of the unclipped law a_k = −G_k x̂_k, G (T, 3, 9), on
+    ``loop`` with the cost x_{k+1}ᵀ Q x_{k+1} + a_kᵀ R a_k per step: the moments of
+    z = [x; x̂] propagated step by step (:func:`expected_cost` on a scenario's loop)."""
+    T, n = len(G), N_STATES
+    A, W, c = _closed_loop(loop, G)
+    m = np.empty((T + 1, 2 * n))
+    S = np.empty((T + 1, 2 * n, 2 * n))
+    # m_0 = [μ0; x̂0], Σ0 = blkdiag(diag σ0², 0)
+    m[0, :n], m[0, n:] = loop.truth_mean, loop.x0_filter
+    S[0] = 0.0
+    S[0, :n, :n] = np.diag(loop.truth_std**2)
+    for k in range(T):
+        # m_{k+1} = A m_k + c_k
+        m[k + 1] = A[k] @ m[k] + c[k]
+        # Σ_{k+1} = A Σ_k Aᵀ + W_k, symmetrized against rounding
+        Sk = A[k] @ S[k] @ A[k].T + W[k]
+        S[k + 1] = 0.5 * (Sk + Sk.T)
+    # E[z zᵀ] = Σ + m mᵀ
+    second = S + m[:, :, None] * m[:, None, :]
+    # tr(Q E[x_{k+1} x_{k+1}ᵀ])
+    state_cost = np.einsum("ij,tji->t", Q, second[1:, :n, :n])
+    # tr(G_kᵀ R G_k E[x̂_k x̂_kᵀ])
+    action_weight = np.einsum("tai,ab,tbj->tij", G, R, G)
+    action_cost = np.einsum("tij,tji->t", action_weight, second[:-1, n:, n:])
+    return ExpectedCost(
+        total=float(state_cost.sum() + action_cost.sum()),
+        state_cost=state_cost,
+        action_cost=action_cost,
+        mean=m,
+        covariance=S,
+    )
 
 
 def expected_cost(scenario: Scenario, gains: ArrayLike) -> ExpectedCost:
@@ -176,38 +264,9 @@ def expected_cost(scenario: Scenario, gains: ArrayLike) -> ExpectedCost:
     why = linearity_error(scenario)
     if why is not None:
         raise ValueError(why)
-    G = _law_gains(scenario, gains)
-    compiled = compile_scenario(scenario)
-    law = compiled.law
-    T, n = scenario.n_steps, N_STATES
-    A, W, c = _closed_loop(scenario, G)
-    m = np.empty((T + 1, 2 * n))
-    S = np.empty((T + 1, 2 * n, 2 * n))
-    # m_0 = [μ0; x̂0], Σ0 = blkdiag(diag σ0², 0)
-    m[0, :n], m[0, n:] = law.truth_mean, law.x0_filter
-    S[0] = 0.0
-    S[0, :n, :n] = np.diag(law.truth_std**2)
-    for k in range(T):
-        # m_{k+1} = A m_k + c_k
-        m[k + 1] = A[k] @ m[k] + c[k]
-        # Σ_{k+1} = A Σ_k Aᵀ + W_k, symmetrized against rounding
-        Sk = A[k] @ S[k] @ A[k].T + W[k]
-        S[k + 1] = 0.5 * (Sk + Sk.T)
-    # E[z zᵀ] = Σ + m mᵀ
-    second = S + m[:, :, None] * m[:, None, :]
+    G = law_gains(scenario, gains)
     Q, R = cost_matrices(scenario.reward)
-    # tr(Q E[x_{k+1} x_{k+1}ᵀ])
-    state_cost = np.einsum("ij,tji->t", Q, second[1:, :n, :n])
-    # tr(G_kᵀ R G_k E[x̂_k x̂_kᵀ])
-    action_weight = np.einsum("tai,ab,tbj->tij", G, R, G)
-    action_cost = np.einsum("tij,tji->t", action_weight, second[:-1, n:, n:])
-    return ExpectedCost(
-        total=float(state_cost.sum() + action_cost.sum()),
-        state_cost=state_cost,
-        action_cost=action_cost,
-        mean=m,
-        covariance=S,
-    )
+    return loop_cost(scenario_loop(scenario), G, Q, R)
 
 
 def episode_generators(seed: int, episodes: int) -> list[np.random.Generator]:
@@ -235,7 +294,7 @@ def per_episode_costs(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    G = _law_gains(scenario, gains)
+    G = law_gains(scenario, gains)
     compiled = compile_scenario(scenario)
     state = reset_batch(compiled, episode_generators(seed, episodes))
     total = np.zeros(episodes)

@@ -242,3 +242,26 @@ def plot_sigma_gamma(
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     return save_figure(fig, path, dpi=120)
+
+
+def plot_weave_plans(
+    series: Mapping[str, Mapping[str, Sequence[float]]], dt_s: float, path: Path, title: str
+) -> Path:
+    """Two panels against time: each plan's heading offset δψ [deg] (``series
+    ["heading_offset_deg"]``) and the filter's σ_γ [arcmin] along it
+    (``series["sigma_gamma_arcmin"]``), by plan name."""
+    fig = Figure(figsize=(7, 5.5))
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    for name, offset in series["heading_offset_deg"].items():
+        t = np.arange(len(offset)) * dt_s
+        top.plot(t, offset, label=name)
+        bottom.plot(t, series["sigma_gamma_arcmin"][name], label=name)
+    top.set_ylabel("heading off the route δψ [deg]")
+    bottom.set_yscale("log")
+    bottom.set_ylabel("filter σ_γ [arcmin]")
+    bottom.set_xlabel("t [s]")
+    top.set_title(title)
+    for ax in (top, bottom):
+        ax.grid(True, which="both", alpha=0.3)
+    top.legend()
+    return save_figure(fig, path, dpi=80)

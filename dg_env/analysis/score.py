@@ -20,6 +20,12 @@ score, and :func:`score` says so rather than return noise.
 The reference values come from the committed table ``docs/reference_costs.json``, written by
 ``python eval/reference_costs.py`` (each value says how it was obtained: exact moment
 propagation, or Monte Carlo with its interval).
+
+A weave scenario (the fourth action, ``DirectionalGyroWeave-v0``) has its own ends: 0 = ``lqg``
+without a weave, 100 = the planned weave (the open-loop heading plan that minimizes the exact
+expected cost, with time-varying LQG along it: :mod:`dg_env.analysis.weave_plan`), both exact,
+from the committed table ``dg_env/data/weave_plans.json`` that ``python eval/plan_weave.py``
+writes. Above 100 beats the best plan found (a local optimum, not a bound).
 """
 
 from __future__ import annotations
@@ -43,13 +49,21 @@ SCHEMA = "dg-env/reference-costs/v4"
 """The table's version: v3 added the dual bound, the score's top where the filter is exact; v4
 a digest of each row (:func:`row_digest`)."""
 REGENERATE = "regenerate it with `python eval/reference_costs.py`"
+WEAVE_PLANS = DATA_DIR / "weave_plans.json"
+"""The committed table of the weave scenarios' planned weaves and their exact costs
+(``python eval/plan_weave.py`` writes it): the weave score's two ends, and the plans of the
+``planned-weave`` agent."""
+WEAVE_SCHEMA = "dg-env/weave-plans/v1"
+REGENERATE_WEAVE = (
+    "regenerate it with `python eval/plan_weave.py --table dg_env/data/weave_plans.json`"
+)
 
 
 class ScoreReference(NamedTuple):
     """The two ends of a scenario's score."""
 
     fixed_gain_cost: float
-    """J of the paper's fixed gains (score 0)."""
+    """J at score 0: the paper's fixed gains (a weave scenario: ``lqg`` without a weave)."""
     top_cost: float
     """J of the proven bound or the best reference (score 100)."""
     top: str
@@ -64,6 +78,14 @@ def scenario_fingerprint(scenario: Scenario) -> str:
     return hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
 
 
+def weave_fingerprint(scenario: Scenario) -> str:
+    """:func:`scenario_fingerprint` with the ``weave`` section too (which the scenario's repr
+    leaves out, so that the three-action envs' rows do not depend on it): a weave-plan row is
+    never used for a scenario with another rate limit or route cost."""
+    text = repr(scenario) + repr(scenario.weave)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 def row_digest(row: dict[str, Any]) -> str:
     """The SHA-256 of a row's content without its own ``digest`` (the row as the file holds it):
     ``eval/reference_costs.py`` records it, the reader refuses a row that no longer matches, so
@@ -75,32 +97,54 @@ def reference_costs(path: Path = REFERENCE_COSTS) -> dict[str, Any]:
     """The reference-cost table's rows by scenario name (``docs/reference_costs.json``), the
     file checked for its schema, each row for its digest (a ValueError naming the file and the
     row otherwise)."""
+    return _table(path, _REFERENCE_TABLE)
+
+
+class _Table(NamedTuple):
+    # a committed table of rows by scenario: what it is called, its schema, how to remake it
+    what: str
+    noun: str
+    schema: str
+    script: str
+    regenerate: str
+
+
+_REFERENCE_TABLE = _Table(
+    "reference costs", "reference-cost table", SCHEMA, "eval/reference_costs.py", REGENERATE
+)
+_WEAVE_TABLE = _Table(
+    "weave plans", "weave-plan table", WEAVE_SCHEMA, "eval/plan_weave.py", REGENERATE_WEAVE
+)
+
+
+def _table(path: Path, kind: _Table) -> dict[str, Any]:
     path = Path(path)
-    return _read_table(path.resolve(), path.stat().st_mtime_ns if path.exists() else 0)
+    return _read_table(path.resolve(), path.stat().st_mtime_ns if path.exists() else 0, kind)
 
 
-@functools.lru_cache(maxsize=4)
-def _read_table(path: Path, mtime_ns: int) -> dict[str, Any]:
+@functools.lru_cache(maxsize=8)
+def _read_table(path: Path, mtime_ns: int, kind: _Table) -> dict[str, Any]:
     # cached per file and modification time, so a regenerated table is read again
+    what, regenerate = kind.what, kind.regenerate
     try:
-        table = read_json_object(path, "reference-cost table")
+        table = read_json_object(path, kind.noun)
     except FileNotFoundError as exc:
-        raise FileNotFoundError(f"reference costs {exc}; {REGENERATE}") from exc
+        raise FileNotFoundError(f"{what} {exc}; {regenerate}") from exc
     except ValueError as exc:
-        raise ValueError(f"reference costs {exc}; {REGENERATE}") from exc
-    if table.get("schema") != SCHEMA:
+        raise ValueError(f"{what} {exc}; {regenerate}") from exc
+    if table.get("schema") != kind.schema:
         raise ValueError(
-            f"reference costs {path}: table version {table.get('schema')!r} is not the one this "
-            f"dg_env reads ({SCHEMA}); {REGENERATE}"
+            f"{what} {path}: table version {table.get('schema')!r} is not the one this "
+            f"dg_env reads ({kind.schema}); {regenerate}"
         )
     scenarios = table.get("scenarios")
     if not isinstance(scenarios, dict):
-        raise ValueError(f"reference costs {path}: 'scenarios' must be an object; {REGENERATE}")
+        raise ValueError(f"{what} {path}: 'scenarios' must be an object; {regenerate}")
     for name, row in scenarios.items():
         if not isinstance(row, dict) or row.get("digest") != row_digest(row):
             raise ValueError(
-                f"reference costs {path}: scenarios.{name} does not match its digest (the row "
-                f"was edited after eval/reference_costs.py wrote it); {REGENERATE}"
+                f"{what} {path}: scenarios.{name} does not match its digest (the row "
+                f"was edited after {kind.script} wrote it); {regenerate}"
             )
     return scenarios
 
@@ -188,10 +232,58 @@ def score_reference(
     )
 
 
+def planned_weave_scenarios(path: Path = WEAVE_PLANS) -> tuple[str, ...]:
+    """The names of the scenarios the weave-plan table has a planned weave for."""
+    return tuple(sorted(_table(path, _WEAVE_TABLE)))
+
+
+def weave_row(scenario: Scenario, path: Path = WEAVE_PLANS) -> dict[str, Any]:
+    """The weave-plan table's row of this very scenario (``dg_env/data/weave_plans.json``,
+    checked for its schema, digest and the scenario's fingerprint, weave section included:
+    :func:`weave_fingerprint`); a KeyError naming the
+    scenarios it has if it has no row of this name, a ValueError naming the file and the field
+    otherwise."""
+    rows = _table(path, _WEAVE_TABLE)
+    row = rows.get(scenario.name)
+    if row is None:
+        raise KeyError(
+            f"no planned weave for scenario {scenario.name!r} in {path}; planned: "
+            f"{', '.join(sorted(rows)) or 'none'} ({REGENERATE_WEAVE} --scenarios <it>)"
+        )
+    where = f"weave plans {path}: scenarios.{scenario.name}"
+    if row.get("fingerprint") != weave_fingerprint(scenario):
+        raise ValueError(
+            f"{where}.fingerprint: {row.get('fingerprint')!r} is not the scenario's "
+            f"({weave_fingerprint(scenario)}): the plan was made for another scenario named "
+            f"{scenario.name!r}; {REGENERATE_WEAVE}"
+        )
+    return row
+
+
+def weave_score_reference(
+    scenario: str | Path | Scenario, path: Path = WEAVE_PLANS
+) -> ScoreReference:
+    """A weave scenario's score ends (:func:`weave_row`): 0 = ``lqg`` without a weave, 100 = the
+    planned weave, both exact expected costs (:mod:`dg_env.analysis.weave_plan`)."""
+    sc = load_scenario(scenario)
+    row = weave_row(sc, path)
+    where = f"weave plans {path}: scenarios.{sc.name}"
+    low = _finite(row, "no_weave.cost", where)
+    top = _finite(row, "planned.cost", where)
+    if not low > top:
+        raise ValueError(
+            f"{where}: the planned weave's cost ({top}) must be below no weave's ({low})"
+        )
+    return ScoreReference(fixed_gain_cost=low, top_cost=top, top="planned weave", span=low - top)
+
+
 def score(
     scenario: str | Path | Scenario, mean_return: float, path: Path = REFERENCE_COSTS
 ) -> float:
-    """The normalized score of a policy's mean return on a bundled scenario (module docstring).
+    """The normalized score of a policy's mean return on a bundled scenario (module docstring);
+    on a weave scenario, 0 = ``lqg`` without a weave and 100 = the planned weave
+    (:func:`weave_score_reference`). ``path``: the table (for a weave scenario, of weave plans;
+    by default each kind's committed one).
 
     Examples
     --------
@@ -203,6 +295,10 @@ def score(
         raise ValueError(f"mean_return must be a number, got {type(mean_return).__name__}")
     if not np.isfinite(mean_return):
         raise ValueError(f"mean_return must be finite, got {mean_return}")
-    ref = score_reference(scenario, path)
+    sc = load_scenario(scenario)
+    if sc.weave.is_set:
+        ref = weave_score_reference(sc, WEAVE_PLANS if path == REFERENCE_COSTS else path)
+    else:
+        ref = score_reference(sc, path)
     # score = 100 (J_fixed − J) / (J_fixed − J_top), J = −mean return
     return 100.0 * (ref.fixed_gain_cost + float(mean_return)) / (ref.fixed_gain_cost - ref.top_cost)

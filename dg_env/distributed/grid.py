@@ -29,6 +29,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from dg_env.files.atomic import atomic_write_text
 from dg_env.training.errors import TrainingError
 from dg_env.training.run_folder import is_finished
 
@@ -72,7 +73,18 @@ def train_trial(config: dict[str, Any]) -> None:
         run_dir = train_script(trial)
         marker.parent.mkdir(parents=True, exist_ok=True)
         marker.write_text(f"{run_dir}\n")
-    tune.report(run_metrics(run_dir, trial["algo"]))
+    tune.report({**run_metrics(run_dir, trial["algo"]), "node": node_id()})
+
+
+def node_id() -> str:
+    """The Ray node this process runs on (a hex id, unique per raylet: local nodes share an IP)."""
+    import ray
+
+    return str(ray.get_runtime_context().get_node_id())
+
+
+PLACEMENT = "placement.json"
+"""The file in a grid's experiment folder that maps each trial to the node it ran on."""
 
 
 def train_script(
@@ -141,7 +153,8 @@ def run_grid(
     max_concurrent: int = 0,
 ) -> list[Path]:
     """Run ``trials`` (configs of :func:`train_trial`) as one Tune experiment; return each
-    trial's run folder, in the order given.
+    trial's run folder, in the order given, and write which Ray node each trial ran on to
+    ``<storage>/<name>/placement.json`` (:data:`PLACEMENT`: ``{"nodes": {trial: node id}}``).
 
     Ray must be initialized (:func:`dg_env.distributed.init_ray`). Each trial gets its
     ``marker`` here (``<storage>/<name>/finished/<trial>.run``). An experiment ``name``
@@ -181,6 +194,7 @@ def run_grid(
         )
     results = tuner.fit()
     by_log: dict[str, Path] = {}
+    nodes: dict[str, str] = {}
     for result in (results[i] for i in range(len(results))):
         cfg = (result.config or {}).get("trial")
         if cfg is not None and result.error is not None:
@@ -190,12 +204,15 @@ def run_grid(
         metrics = result.metrics or {}
         if cfg is not None and "run" in metrics:
             by_log[cfg["log"]] = Path(metrics["run"])
+            nodes[Path(cfg["log"]).stem] = str(metrics.get("node", ""))
     unfinished = [Path(t["log"]).stem for t in trials if t["log"] not in by_log]
     if unfinished:
         raise GridInterruptedError(
             f"the grid stopped with {len(unfinished)} of {len(trials)} trials unfinished "
             f"({', '.join(unfinished)}); the same command continues it from {path}"
         )
+    # where each trial ran, beside the experiment (a restored trial: where it last reported)
+    atomic_write_text(path / PLACEMENT, json.dumps({"nodes": nodes}, indent=1) + "\n")
     return [by_log[t["log"]] for t in trials]
 
 

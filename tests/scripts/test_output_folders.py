@@ -149,6 +149,9 @@ OWNED_FOLDERS = {
     "train/rllib_ppo.py": ["--iterations", "1"],
     "train/search.py": ["--trials", "1", "--budget", "4096"],
     "eval/time_to_target.py": ["--recipes", "ppo", "--seeds", "0", "--total-timesteps", "2048"],
+    "eval/plan_weave.py": [
+        *("--scenarios", "weave-heading-1deg", "--spacing", "60", "--episodes", "4"),
+    ],
 }
 """Every script that owns its ``--out-dir`` (:func:`dg_env.cli.output_folder`), with valid tiny
 arguments."""

@@ -41,6 +41,10 @@ SCRIPTS: dict[str, list[str]] = {
         *("--amplitudes-deg", "10", "--periods-s", "30", "--thresholds-arcmin", "5"),
         *("--grid-episodes", "4", "--episodes", "4", "--scenarios", "weave-heading-1deg"),
     ],
+    "eval/plan_weave.py": [
+        *("--scenarios", "weave-heading-1deg", "--max-iterations", "1", "--spacing", "60"),
+        *("--episodes", "4"),
+    ],
     "tools/regenerate_docs.py": [],
     "tools/check_size.py": [],
     "tools/compile_kernels.py": [],
