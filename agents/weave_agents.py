@@ -182,23 +182,37 @@ class PlannedWeave(WeavePredictor):
     gains : array (T, 3, 9), optional
         The torque law; by default time-varying LQG along the plan
         (:func:`dg_env.analysis.weave_plan.plan_gains`).
+    track : bool
+        Steer toward the plan's heading offsets instead of replaying its rates: the rate
+        (δψ*_{k+1} − δψ_k)/h, clipped, with δψ* the offsets the plan flies (the rule of
+        :class:`Steering`). On the plan's own path the two agree to the float32 rounding of
+        the observation; off it (a perturbed heading) tracking returns to the plan's offsets,
+        which makes it the teacher of ``train/bc_weave.py``.
     """
 
     name = "planned-weave"
 
     def __init__(
-        self, scenario: Scenario, actions: ArrayLike | None = None, gains: ArrayLike | None = None
+        self,
+        scenario: Scenario,
+        actions: ArrayLike | None = None,
+        gains: ArrayLike | None = None,
+        track: bool = False,
     ) -> None:
         from dg_env.analysis import weave_plan
 
-        Steering(scenario)  # a ValueError for a scenario with no weave section
+        self.steering = Steering(scenario)  # a ValueError for a scenario with no weave section
         self.n_steps = scenario.n_steps
         if actions is None:
             self.plan = weave_plan.shipped_plan(scenario)
         else:
             self.plan = weave_plan.plan_actions(scenario, actions)
+        pl = weave_plan.plan_loop(scenario, self.plan)
+        self.offsets = pl.heading_offset
+        self.track = bool(track)
+        if track:
+            self.name = "planned-weave-tracking"
         if gains is None:
-            pl = weave_plan.plan_loop(scenario, self.plan)
             self.gains = weave_plan.plan_gains(scenario, pl)
         else:
             self.gains = np.asarray(gains, dtype=float)
@@ -209,11 +223,18 @@ class PlannedWeave(WeavePredictor):
                 )
 
     def act(self, obs: Array) -> Array:
-        """a = −G_k x̂_k and the plan's rate of step k (at k = T, step T − 1's)."""
+        """a = −G_k x̂_k and the plan's rate of step k, or with ``track`` the rate toward its
+        offset δψ*_{k+1} (at k = T, step T − 1's)."""
         k = np.minimum(elapsed_steps(obs, self.n_steps), self.n_steps - 1)
         x_hat = estimate_from_observation(obs[:, :OBS_DIM_V1])
         corrections = -np.einsum("nij,nj->ni", self.gains[k], x_hat)
-        return np.concatenate([corrections, self.plan[k, None].astype(np.float64)], axis=1)
+        if self.track:
+            s = self.steering
+            rate = (self.offsets[k + 1] - obs[:, HEADING_OFFSET]) / s.dt
+            steer = np.clip(rate / s.rate_limit, -1.0, 1.0)
+        else:
+            steer = self.plan[k].astype(np.float64)
+        return np.concatenate([corrections, steer[:, None]], axis=1)
 
 
 class WeavePolicy(WeavePredictor):

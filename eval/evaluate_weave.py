@@ -22,6 +22,7 @@ It writes ``weave.md`` and ``weave.json`` (total cost, heading RMS, cross-track 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -119,9 +120,12 @@ def _cost(r: WeaveRollout) -> np.ndarray:
     return -r.rewards.sum(axis=1)
 
 
-def summary(r: WeaveRollout, reference: WeaveRollout | None) -> dict[str, Any]:
+def summary(
+    r: WeaveRollout, reference: WeaveRollout | None, heuristic: WeaveRollout | None = None
+) -> dict[str, Any]:
     """Per-controller figures: mean cost (95 % CI), heading RMS, cross-track RMS, route cost,
-    final σ_γ, and the paired cost difference reference − this (positive: this is better)."""
+    final σ_γ, and the paired cost differences reference − this and heuristic − this
+    (positive: this is better)."""
     cost = mean_ci(_cost(r))
     row: dict[str, Any] = {
         "cost": cost.value,
@@ -135,6 +139,9 @@ def summary(r: WeaveRollout, reference: WeaveRollout | None) -> dict[str, Any]:
     if reference is not None:
         d = paired_difference(_cost(reference), _cost(r))
         row.update(gain_vs_periodic=d.mean, gain_vs_periodic_ci=NORMAL_Z * d.se)
+    if heuristic is not None:
+        d = paired_difference(_cost(heuristic), _cost(r))
+        row.update(gain_vs_heuristic=d.mean, gain_vs_heuristic_ci=NORMAL_Z * d.se)
     return row
 
 
@@ -181,15 +188,14 @@ def evaluate(scenario: Scenario, args: Args, progress: Progress) -> dict[str, An
         controllers["planned weave (time-varying lqg)"] = PlannedWeave(scenario)
     for folder in [f for f in args.policies.split(",") if f.strip()]:
         path = Path(folder)
-        parts = path.name.split("__")  # a run folder: weave__<algo>__<seed>__<time>
-        label = f"{parts[1]}, seed {parts[2]}" if len(parts) == 4 else path.name
-        controllers[f"{label} ({path.name})"] = WeavePolicy(path / "model.zip")
+        controllers[policy_label(path)] = WeavePolicy(path / "model.zip")
     periodic_name = list(controllers)[2]
     runs = {}
     for name, agent in controllers.items():
         runs[name] = rollout_weave(agent, scenario, args.episodes, args.test_seed)
         progress.update(1)
-    rows = {name: summary(r, runs[periodic_name]) for name, r in runs.items()}
+    heuristic = runs[list(controllers)[3]]
+    rows = {name: summary(r, runs[periodic_name], heuristic) for name, r in runs.items()}
     sigma = {name: np.nanmean(r.sigma_gamma_arcmin, axis=0).tolist() for name, r in runs.items()}
     return {
         "periodic": {"amplitude_deg": a, "period_s": p},
@@ -201,6 +207,25 @@ def evaluate(scenario: Scenario, args: Args, progress: Progress) -> dict[str, An
     }
 
 
+def policy_label(path: Path) -> str:
+    """A policy's row name: ``<algo>, seed <N> (<folder>)`` for a run folder
+    (``weave__<algo>__<seed>__<time>``) or a shipped one (``<algo>-weave-seed<N>``), else the
+    folder's name.
+
+    >>> policy_label(Path("runs/weave/weave__bc__2__20261225-150000"))
+    'bc, seed 2 (weave__bc__2__20261225-150000)'
+    >>> policy_label(Path("dg_env/data/agents/ppo-weave-seed0"))
+    'ppo, seed 0 (shipped ppo-weave-seed0)'
+    """
+    parts = path.name.split("__")
+    if len(parts) == 4:
+        return f"{parts[1]}, seed {parts[2]} ({path.name})"
+    shipped = re.fullmatch(r"([a-z0-9]+)-weave-seed(\d+)", path.name)
+    if shipped:
+        return f"{shipped[1]}, seed {shipped[2]} (shipped {path.name})"
+    return path.name
+
+
 def page(results: dict[str, Any], args: Args, command: str) -> str:
     """weave.md: one table per scenario."""
     lines = [
@@ -209,22 +234,23 @@ def page(results: dict[str, Any], args: Args, command: str) -> str:
         f"Written by `{command}`. Periodic weave and heuristic searched on {args.grid_episodes} "
         f"training episodes (seeds from {args.train_seed}); every controller then runs the same "
         f"{args.episodes} test episodes (seeds from {args.test_seed}). Cost: the episode's sum "
-        "of −reward, route cost included; gain: the periodic weave's cost − this one's, paired "
-        "(95 % CI; positive: better than the periodic weave).",
+        "of −reward, route cost included; gain: the periodic weave's (or the σ_γ heuristic's) "
+        "cost − this one's, paired (95 % CI; positive: better than it).",
         "",
     ]
     for name, res in results.items():
         lines += [
             f"## {name}",
             "",
-            "| controller | cost (95 % CI) | gain vs periodic | heading RMS ′ "
+            "| controller | cost (95 % CI) | gain vs periodic | gain vs heuristic | heading RMS ′ "
             "| final heading RMS ′ | cross-track RMS m | route cost | final σ_γ ′ |",
-            "|---|---|---|---|---|---|---|---|",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for ctrl, row in res["controllers"].items():
             lines.append(
                 f"| {ctrl} | {row['cost']:.1f} ± {row['cost_ci']:.1f} | "
                 f"{row['gain_vs_periodic']:+.1f} ± {row['gain_vs_periodic_ci']:.1f} | "
+                f"{row['gain_vs_heuristic']:+.1f} ± {row['gain_vs_heuristic_ci']:.1f} | "
                 f"{row['heading_rms_arcmin']:.2f} | {row['final_heading_rms_arcmin']:.2f} | "
                 f"{row['cross_track_rms_m']:.1f} | {row['route_cost']:.1f} | "
                 f"{row['final_sigma_gamma_arcmin']:.2f} |"

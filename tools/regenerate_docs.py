@@ -120,24 +120,50 @@ STEPS = (
         12,
     ),
     Step(
+        "weave-ppo",
+        ("eval/evaluate_weave.py", "--train-seeds", "0,1,2", "--ship"),
+        tuple(
+            f"dg_env/data/agents/ppo-weave-seed{seed}/{f}"
+            for seed in (0, 1, 2)
+            for f in ("model.zip", "vecnormalize.json", "agent.json")
+        ),
+        # with the three runs in runs/weave reused; without them it trains them first, one
+        # after the other (about 16 min a seed); its page goes to runs/weave/<time>/
+        50,
+    ),
+    *(
+        Step(
+            f"weave-bc-{seed}",
+            ("train/bc_weave.py", "--seed", str(seed), "--ship", "--runs-dir", "runs/weave"),
+            tuple(
+                f"dg_env/data/agents/bc-weave-seed{seed}/{f}"
+                for f in ("model.zip", "vecnormalize.json", "agent.json")
+            ),
+            5,
+        )
+        for seed in (0, 1, 2)
+    ),
+    Step(
         "weave",
         (
             "eval/evaluate_weave.py",
-            *("--out-dir", "docs", "--train-seeds", "0,1,2", "--td3-seeds", "0,1,2", "--ship"),
+            "--out-dir",
+            "docs",
+            "--policies",
+            ",".join(
+                f"dg_env/data/agents/{algo}-weave-seed{seed}"
+                for algo in ("ppo", "bc")
+                for seed in (0, 1, 2)
+            ),
         ),
         (
             "docs/weave.md",
             "docs/weave.json",
             *(f"docs/weave_sigma_gamma_weave-heading-{h}deg.png" for h in (1, 179)),
-            *(
-                f"dg_env/data/agents/ppo-weave-seed{seed}/{f}"
-                for seed in (0, 1, 2)
-                for f in ("model.zip", "vecnormalize.json", "agent.json")
-            ),
         ),
-        # with the six runs in runs/weave reused; without them it trains them first, one after
-        # the other (3 PPO seeds of about 16 min, 3 TD3 seeds of about 20 min)
-        2,
+        # the shipped policies: PPO's (trained by `eval/evaluate_weave.py --train-seeds 0,1,2
+        # --ship`, about 16 min a seed) and the cloned ones of the weave-bc steps
+        3,
     ),
     Step(
         "paper",

@@ -37,6 +37,7 @@ SCRIPTS: dict[str, list[str]] = {
     ],
     "train/ppo_weave.py": ["--total-timesteps", "2048", "--episodes", "4"],
     "train/td3_weave.py": ["--total-timesteps", "1200", "--episodes", "4"],
+    "train/bc_weave.py": ["--teacher-episodes", "2", "--epochs", "2", "--episodes", "4"],
     "eval/evaluate_weave.py": [
         *("--amplitudes-deg", "10", "--periods-s", "30", "--thresholds-arcmin", "5"),
         *("--grid-episodes", "4", "--episodes", "4", "--scenarios", "weave-heading-1deg"),
