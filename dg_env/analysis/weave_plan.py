@@ -60,31 +60,26 @@ def fixed_episode_error(scenario: Scenario) -> str | None:
     rz = scenario.randomize
     if not scenario.weave.is_set:
         return f"scenario {scenario.name!r} has no weave section"
-    drawn = [
-        name
-        for name, value in (
-            ("randomize.latitude_rad", rz.latitude_rad),
-            ("randomize.heading_rad", rz.heading_rad),
-            ("randomize.speed_mps", rz.speed_mps),
-            ("randomize.drift_scale", rz.drift_scale),
-            ("randomize.noise_scale", rz.noise_scale),
-            ("randomize.control_limit_scale", rz.control_limit_scale),
-        )
-        if value is not None
-    ]
     tr = rz.trajectory
-    drawn += [
-        name
-        for name, p in (
-            ("randomize.mismatch_probability", rz.mismatch_probability),
-            ("randomize.stop_probability", rz.stop_probability),
-            ("randomize.heading_axis_probability", rz.heading_axis_probability),
-            ("randomize.outage_probability", rz.outage_probability),
-            ("randomize.trajectory.turn_probability", tr.turn_probability),
-            ("randomize.trajectory.speed_probability", tr.speed_probability),
-            ("randomize.trajectory.stop_probability", tr.stop_probability),
+    # a range that is set, or a probability above 0
+    drawn = [
+        f"randomize.{name}"
+        for name, value in (
+            ("latitude_rad", rz.latitude_rad),
+            ("heading_rad", rz.heading_rad),
+            ("speed_mps", rz.speed_mps),
+            ("drift_scale", rz.drift_scale),
+            ("noise_scale", rz.noise_scale),
+            ("control_limit_scale", rz.control_limit_scale),
+            ("mismatch_probability", rz.mismatch_probability),
+            ("stop_probability", rz.stop_probability),
+            ("heading_axis_probability", rz.heading_axis_probability),
+            ("outage_probability", rz.outage_probability),
+            ("trajectory.turn_probability", tr.turn_probability),
+            ("trajectory.speed_probability", tr.speed_probability),
+            ("trajectory.stop_probability", tr.stop_probability),
         )
-        if p > 0.0
+        if value is not None and value != 0.0
     ]
     if not drawn:
         return None

@@ -230,11 +230,13 @@ def test_the_grid_interrupted_and_restored_does_not_rerun_completed_trials(
         if log.stem in {_recipe_seed(d) for d in done}:
             assert log.stat().st_mtime_ns == stamp, log
     assert len(_finished(runs)) == 4
-    # where each trial ran (one local node), the restored trials among them
+    # where each trial ran: the local node of the run that finished it (each run of the
+    # command starts its own local Ray, so the trials restored from the first run keep its node)
     (placement,) = runs.glob("tune/*/placement.json")
     nodes = json.loads(placement.read_text())["nodes"]
-    assert len(nodes) == 4 and len(set(nodes.values())) == 1, nodes
-    assert "4 trials ran on 1 Ray node (" in again.stdout
+    assert sorted(nodes) == ["ppo-0", "ppo-1", "ppo-generalist-0", "ppo-generalist-1"]
+    assert 1 <= len(set(nodes.values())) <= 2 and all(nodes.values()), nodes
+    assert f"4 trials ran on {len(set(nodes.values()))} Ray node" in again.stdout
     # the page in today's layout: the committed page's sections, every policy of the grid
     page = next((tmp_path / "runs" / "results").glob("*/results.md")).read_text()
     committed = (ROOT / "docs" / "results.md").read_text()
