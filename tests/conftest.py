@@ -26,6 +26,14 @@ settings.register_profile("full", max_examples=300)
 settings.register_profile("fast", max_examples=30)
 settings.load_profile("full")
 
+# A suite started in the background of a shell without job control (`bash tools/test.sh &`,
+# nohup) inherits SIGINT ignored (POSIX), and so would every script the tests interrupt with
+# Ctrl-C (tests/training, tests/scripts/test_output_folders.py): they would run to the end and
+# exit 0. Give SIGINT back Python's own handler, which the interpreters the tests start inherit
+# as the default.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 @pytest.hookimpl(trylast=True)  # after pytest's own reordering by fixture
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
