@@ -127,6 +127,7 @@ def test_the_committed_table_holds_the_costs_of_its_plans(name: str) -> None:
     assert score(sc, -ref.fixed_gain_cost) == pytest.approx(0.0, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_optimize_plan_never_returns_a_worse_plan_than_its_start() -> None:
     """Two iterations from the heuristic's plan: a plan inside the box whose exact cost is at
     most the start's."""
