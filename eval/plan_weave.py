@@ -59,7 +59,7 @@ from dg_env.cli import (
 )
 from dg_env.files.atomic import atomic_write_text
 from dg_env.files.generated import stored, write_json
-from dg_env.params import DEG, Scenario
+from dg_env.params import ARCMIN, DEG, Scenario
 from dg_env.progress import Progress
 
 
@@ -143,7 +143,7 @@ def scenario_row(
         name: {
             "exact_cost": exact[name].total,
             "route_cost": exact[name].route,
-            "final_sigma_gamma_arcmin": float(loops[name].sigma_gamma[-1] / DEG * 60.0),
+            "final_sigma_gamma_arcmin": float(loops[name].sigma_gamma[-1] / ARCMIN),
             "monte_carlo": mc[name],
         }
         for name in plans
@@ -175,7 +175,7 @@ def scenario_row(
         "actions": [float(v) for v in plans["planned weave"]],
     }, {
         "heading_offset_deg": {n: (pl.heading_offset / DEG).tolist() for n, pl in loops.items()},
-        "sigma_gamma_arcmin": {n: (pl.sigma_gamma / DEG * 60).tolist() for n, pl in loops.items()},
+        "sigma_gamma_arcmin": {n: (pl.sigma_gamma / ARCMIN).tolist() for n, pl in loops.items()},
         "cost_per_iteration": result.trace,
     }
 
